@@ -1,0 +1,11 @@
+//! One module per subcommand: its clap arguments and its `run` function.
+
+pub mod bench;
+pub mod common;
+pub mod crosscheck;
+pub mod demo;
+pub mod eval;
+pub mod info;
+pub mod render;
+pub mod sample;
+pub mod train;

@@ -1,0 +1,1 @@
+//! Evaluation: light sweep, box projection, metrics (MSE, IoU, FLIP, confusion), report.

@@ -1,0 +1,1 @@
+//! The visibility classifier: layers, batch norm, loss, Adam, encodings, model files.

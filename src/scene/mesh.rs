@@ -1,0 +1,3 @@
+//! OBJ mesh loading (tobj) and validation.
+//!
+//! (Being written: see the module map in README.md.)

@@ -1,0 +1,361 @@
+//! Scenes: what is rendered and sampled, validated and flattened.
+//!
+//! A scene file (versioned TOML, see [`format`]) names one occluder (a mesh file,
+//! an analytic sphere, a box or a procedural mesh), its normalisation, receivers,
+//! lights, a camera, albedos and the Algorithm-1 sampling parameters. Loading parses
+//! (unknown keys are errors), validates every field with a message naming the file
+//! and field, normalises the occluder and yields a flat [`Scene`].
+//!
+//! Conventions: world space is right-handed and z up. After normalisation the
+//! occluder's bounding box is centred at the origin and scaled so that
+//! `(1 + α) · half_diagonal = r_min = 1` (thesis Algorithm 1, lines 1–5). The
+//! occluder is the only geometry the accelerators hold; receivers are analytic
+//! planes handled by the integrator. Primitive ids number the triangles first,
+//! then the spheres.
+
+pub mod format;
+pub mod mesh;
+pub mod normalise;
+pub mod procedural;
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+use crate::Result;
+
+/// An axis-aligned bounding box.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Bounds {
+    /// Smallest corner.
+    pub min: Vec3,
+    /// Largest corner.
+    pub max: Vec3,
+}
+
+impl Bounds {
+    /// The empty box (min = +∞, max = −∞), the identity of [`Bounds::grow`].
+    pub const EMPTY: Bounds = Bounds {
+        min: Vec3::splat(f32::INFINITY),
+        max: Vec3::splat(f32::NEG_INFINITY),
+    };
+
+    /// The box grown to contain `point`.
+    pub fn grow(self, point: Vec3) -> Bounds {
+        Bounds {
+            min: self.min.min(point),
+            max: self.max.max(point),
+        }
+    }
+
+    /// The smallest box containing both.
+    pub fn union(self, other: Bounds) -> Bounds {
+        Bounds {
+            min: self.min.min(other.min),
+            max: self.max.max(other.max),
+        }
+    }
+
+    /// Centre of the box.
+    pub fn center(&self) -> Vec3 {
+        0.5 * (self.min + self.max)
+    }
+
+    /// Half the length of the diagonal.
+    pub fn half_diagonal(&self) -> f32 {
+        0.5 * (self.max - self.min).length()
+    }
+
+    /// True when the box contains no point.
+    pub fn is_empty(&self) -> bool {
+        self.min.cmpgt(self.max).any()
+    }
+}
+
+/// An analytic sphere primitive.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sphere {
+    /// Centre.
+    pub center: Vec3,
+    /// Radius (> 0).
+    pub radius: f32,
+}
+
+/// The occluder's geometry in world space: triangles (indexed) and analytic spheres.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Geometry {
+    /// Vertex positions.
+    pub positions: Vec<Vec3>,
+    /// Triangles as vertex indices; primitive id `i` is `triangles[i]`.
+    pub triangles: Vec<[u32; 3]>,
+    /// Analytic spheres; primitive id `triangles.len() + j` is `spheres[j]`.
+    pub spheres: Vec<Sphere>,
+}
+
+impl Geometry {
+    /// Number of triangles.
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+
+    /// Number of primitives (triangles, then spheres).
+    pub fn primitive_count(&self) -> usize {
+        self.triangles.len() + self.spheres.len()
+    }
+
+    /// The three vertices of triangle `index`.
+    pub fn triangle(&self, index: usize) -> [Vec3; 3] {
+        let [a, b, c] = self.triangles[index];
+        [
+            self.positions[a as usize],
+            self.positions[b as usize],
+            self.positions[c as usize],
+        ]
+    }
+
+    /// Bounding box of every primitive.
+    pub fn bounds(&self) -> Bounds {
+        let mut bounds = Bounds::EMPTY;
+        for triangle in &self.triangles {
+            for &index in triangle {
+                bounds = bounds.grow(self.positions[index as usize]);
+            }
+        }
+        for sphere in &self.spheres {
+            bounds = bounds
+                .grow(sphere.center - Vec3::splat(sphere.radius))
+                .grow(sphere.center + Vec3::splat(sphere.radius));
+        }
+        bounds
+    }
+}
+
+/// How the occluder was moved into place (thesis Algorithm 1, lines 1–5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Normalisation {
+    /// Bounding-sphere expansion factor α ∈ [0, 1).
+    pub alpha: f32,
+    /// Radius of the object's expanded bounding sphere after normalisation, `(1 + α)·half_diagonal`.
+    pub r_min: f32,
+    /// Uniform scale applied to the source geometry.
+    pub scale: f32,
+    /// Translation applied after scaling (moves the box centre to the origin).
+    pub translation: Vec3,
+    /// Bounding box of the source geometry before normalisation.
+    pub source_bounds: Bounds,
+}
+
+/// A light source. Closed set.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum Light {
+    /// Point light of radiant intensity `intensity` (W/sr, RGB).
+    Point {
+        /// Position.
+        position: Vec3,
+        /// Radiant intensity per channel.
+        intensity: Vec3,
+    },
+    /// Spherical area light of uniform radiance.
+    Sphere {
+        /// Centre.
+        center: Vec3,
+        /// Radius (> 0).
+        radius: f32,
+        /// Emitted radiance per channel.
+        radiance: Vec3,
+    },
+}
+
+impl Light {
+    /// The light's position (centre for a sphere light).
+    pub fn position(&self) -> Vec3 {
+        match *self {
+            Light::Point { position, .. } => position,
+            Light::Sphere { center, .. } => center,
+        }
+    }
+}
+
+/// A perspective pinhole camera.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Camera {
+    /// Eye position.
+    pub eye: Vec3,
+    /// Point looked at.
+    pub target: Vec3,
+    /// Up hint (not parallel to `target − eye`).
+    pub up: Vec3,
+    /// Vertical field of view in degrees, in (0, 180).
+    pub fov_y_deg: f32,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+}
+
+/// A receiver surface. Closed set.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum Receiver {
+    /// Infinite plane through `point` with unit `normal`.
+    Plane {
+        /// A point on the plane.
+        point: Vec3,
+        /// Unit normal (the lit side).
+        normal: Vec3,
+    },
+}
+
+/// Lambertian albedos.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Albedo {
+    /// Albedo of the occluder.
+    pub occluder: Vec3,
+    /// Albedo of the receivers.
+    pub receiver: Vec3,
+}
+
+/// How Algorithm 1 picks the radius of a sample position.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RadialLaw {
+    /// `R = R_min + ξ (R_max − R_min)` (the thesis).
+    Uniform,
+    /// Uniform in the volume of the shell between R_min and R_max.
+    Volume,
+}
+
+/// How Algorithm 1 picks a direction at a sample position.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DirectionSampler {
+    /// Uniform in the cone toward the bounding sphere of radius R_min (thesis §4.1.3).
+    Cone,
+    /// Uniform on the whole sphere of directions (thesis §4.1.2, "naive").
+    Naive,
+}
+
+/// Parameters of Algorithm 1 for this scene.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SamplingParams {
+    /// Bounding-sphere expansion factor α ∈ [0, 1).
+    pub alpha: f32,
+    /// Inner radius (the object's expanded bounding sphere), 1 after normalisation.
+    pub r_min: f32,
+    /// Outer radius of the sampling region.
+    pub r_max: f32,
+    /// Radial law.
+    pub radial: RadialLaw,
+    /// Direction sampler.
+    pub sampler: DirectionSampler,
+}
+
+/// Command-line overrides applied to a scene after loading.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SceneOverrides {
+    /// Move the (first) light's position/centre here.
+    pub light_position: Option<Vec3>,
+    /// Light radius: 0 turns it into a point light, > 0 into a sphere light of
+    /// that radius with the same power (I = π R² L).
+    pub light_radius: Option<f32>,
+}
+
+/// A validated, normalised, flat scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// Scene name (file stem).
+    pub name: String,
+    /// File it came from (empty for scenes built in code).
+    pub source: PathBuf,
+    /// BLAKE3 hash (hex) of the scene file bytes and the mesh bytes it references.
+    pub content_hash: String,
+    /// The occluder in world space, after normalisation.
+    pub geometry: Geometry,
+    /// How the occluder was normalised.
+    pub normalisation: Normalisation,
+    /// Lights (may be empty: the image is then black and nothing is traced).
+    pub lights: Vec<Light>,
+    /// The camera.
+    pub camera: Camera,
+    /// Receiver surfaces.
+    pub receivers: Vec<Receiver>,
+    /// Albedos.
+    pub albedo: Albedo,
+    /// Algorithm-1 parameters.
+    pub sampling: SamplingParams,
+}
+
+impl Scene {
+    /// Load, validate and normalise a scene file, then apply `overrides`.
+    pub fn load(path: &Path, overrides: &SceneOverrides) -> Result<Scene> {
+        let mut scene = format::load_scene_file(path)?;
+        scene.apply_overrides(overrides)?;
+        Ok(scene)
+    }
+
+    /// Apply command-line overrides (validated: finite position, radius ≥ 0).
+    pub fn apply_overrides(&mut self, overrides: &SceneOverrides) -> Result<()> {
+        if let Some(position) = overrides.light_position {
+            if !position.is_finite() {
+                return Err(crate::Error::input(format!(
+                    "--light-pos: coordinates must be finite, got {position}"
+                )));
+            }
+            if self.lights.is_empty() {
+                self.lights.push(Light::Point {
+                    position,
+                    intensity: Vec3::splat(10.0),
+                });
+            }
+            match &mut self.lights[0] {
+                Light::Point { position: p, .. } => *p = position,
+                Light::Sphere { center, .. } => *center = position,
+            }
+        }
+        if let Some(radius) = overrides.light_radius {
+            if !(radius.is_finite() && radius >= 0.0) {
+                return Err(crate::Error::input(format!(
+                    "--light-radius: must be a finite number ≥ 0, got {radius}"
+                )));
+            }
+            if let Some(light) = self.lights.first_mut() {
+                *light = with_radius(*light, radius);
+            }
+        }
+        Ok(())
+    }
+
+    /// Radius of the object's bounding sphere (centred at the origin), `r_min`.
+    pub fn bounding_radius(&self) -> f32 {
+        self.normalisation.r_min
+    }
+}
+
+/// The same light with another radius and the same power: a point light of
+/// intensity I ↔ a sphere light of radiance L with I = π R² L.
+pub fn with_radius(light: Light, radius: f32) -> Light {
+    let (position, intensity) = match light {
+        Light::Point {
+            position,
+            intensity,
+        } => (position, intensity),
+        Light::Sphere {
+            center,
+            radius: r,
+            radiance,
+        } => (center, radiance * std::f32::consts::PI * r * r),
+    };
+    if radius == 0.0 {
+        Light::Point {
+            position,
+            intensity,
+        }
+    } else {
+        Light::Sphere {
+            center: position,
+            radius,
+            radiance: intensity / (std::f32::consts::PI * radius * radius),
+        }
+    }
+}
