@@ -1,34 +1,481 @@
-//! Embree 3 back end: bindgen bindings and a safe RAII wrapper (being written).
+//! Embree 3 back end (the ground truth): a safe RAII wrapper over bindgen bindings.
+//!
+//! [`Embree::build`] validates the geometry, creates a [`device::Device`] (error
+//! callback registered once), adds the triangle mesh and the spheres (a user
+//! geometry running the shared sphere test, see [`scene`]) to a
+//! [`scene::SceneBuilder`] and commits it with `RTC_SCENE_FLAG_ROBUST`
+//! (watertight). Only the committed scene can be queried.
+//!
+//! Ray conventions, for every query: `tnear = 0`, `tfar = ray.t_max`,
+//! `mask = u32::MAX` (Embree is compiled with ray masks: any other mask may miss
+//! everything), `time = 0`. A hit from `rtcOccluded*` sets `tfar = −∞`. Invalid rays
+//! ([`Ray::is_valid`]) are answered "no hit" / "not occluded" without being traced.
+//! Primitive ids: triangles `0..n`, then spheres `n..` (geometry ids 0 and 1).
+//!
+//! Batches ([`Visibility::occluded`]) go through `rtcOccluded16` packets by
+//! default (`benches/backends.rs` measures single rays, 8- and 16-packets and
+//! `rtcOccluded1M` streams side by side); [`EmbreeOptions::queries`] picks another path.
 
+pub mod device;
+pub mod scene;
+pub mod sys;
+
+use crate::accel::bvh::validate::validate_geometry;
+use crate::accel::{Hit, Intersector};
+use crate::geometry::Ray;
 use crate::scene::Geometry;
-use crate::{Error, Result};
+use crate::visibility::Visibility;
+use crate::Result;
+use scene::{CommittedScene, SceneBuilder, SceneSettings, SPHERE_GEOMETRY_ID};
+use std::sync::Arc;
 
-/// A committed Embree scene over the occluder (being written).
-pub struct Embree {
-    never: std::convert::Infallible,
+/// How batched occlusion queries are issued.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QueryPath {
+    /// One `rtcOccluded1` per ray.
+    Single,
+    /// `rtcOccluded8` packets of 8 rays.
+    Packet8,
+    /// `rtcOccluded16` packets of 16 rays.
+    Packet16,
+    /// One `rtcOccluded1M` stream per batch.
+    Stream,
 }
+
+/// Options of [`Embree::build_with`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EmbreeOptions {
+    /// Watertight mode (`RTC_SCENE_FLAG_ROBUST`); the ground truth needs it.
+    pub robust: bool,
+    /// `RTC_BUILD_QUALITY_HIGH` instead of medium.
+    pub high_quality: bool,
+    /// How [`Visibility::occluded`] issues its rays.
+    pub queries: QueryPath,
+    /// Set the FTZ/DAZ bits of MXCSR for the duration of each batch (restored
+    /// after). Embree warns when they are off; `benches/backends.rs` measures it.
+    pub flush_denormals: bool,
+}
+
+impl Default for EmbreeOptions {
+    fn default() -> Self {
+        EmbreeOptions {
+            robust: true,
+            high_quality: false,
+            queries: QueryPath::Packet16,
+            flush_denormals: false,
+        }
+    }
+}
+
+/// A committed Embree scene over the occluder.
+pub struct Embree {
+    scene: CommittedScene,
+    triangle_count: u32,
+    options: EmbreeOptions,
+}
+
+// `Embree` is Send + Sync because `CommittedScene` is (see its SAFETY notes): the
+// committed scene is immutable and Embree's queries are thread safe.
 
 impl Embree {
     /// Build and commit a robust (watertight) Embree scene over `geometry`.
-    pub fn build(_geometry: &Geometry) -> Result<Embree> {
-        Err(Error::runtime("the Embree back end is not implemented yet"))
+    /// Empty or invalid geometry (non-finite positions, indices out of range, bad
+    /// spheres) is [`crate::Error::Input`]; Embree failures are `Error::Runtime`.
+    pub fn build(geometry: &Geometry) -> Result<Embree> {
+        Embree::build_with(geometry, EmbreeOptions::default())
+    }
+
+    /// Build with explicit options (e.g. the non-robust mode for comparisons).
+    pub fn build_with(geometry: &Geometry, options: EmbreeOptions) -> Result<Embree> {
+        validate_geometry(geometry)?;
+        let device = Arc::new(device::Device::new("")?);
+        let mut builder = SceneBuilder::new(
+            device,
+            SceneSettings {
+                robust: options.robust,
+                high_quality: options.high_quality,
+            },
+        )?;
+        if !geometry.triangles.is_empty() {
+            builder.add_triangles(&geometry.positions, &geometry.triangles)?;
+        }
+        if !geometry.spheres.is_empty() {
+            builder.add_spheres(&geometry.spheres)?;
+        }
+        Ok(Embree {
+            scene: builder.commit()?,
+            triangle_count: geometry.triangles.len() as u32,
+            options,
+        })
+    }
+
+    /// The options this scene was built with.
+    pub fn options(&self) -> EmbreeOptions {
+        self.options
+    }
+
+    /// The same scene answering batches through `queries` (shares the committed scene).
+    pub fn with_query_path(self, queries: QueryPath) -> Embree {
+        Embree {
+            options: EmbreeOptions {
+                queries,
+                ..self.options
+            },
+            ..self
+        }
+    }
+
+    /// Set the FTZ/DAZ option (see [`EmbreeOptions::flush_denormals`]).
+    pub fn with_flush_denormals(self, flush_denormals: bool) -> Embree {
+        Embree {
+            options: EmbreeOptions {
+                flush_denormals,
+                ..self.options
+            },
+            ..self
+        }
+    }
+
+    /// Occlusion of `segments` through the chosen path, no FTZ/DAZ handling.
+    fn occluded_inner(&self, segments: &[Ray], occluded: &mut [bool]) {
+        match self.options.queries {
+            QueryPath::Single => {
+                for (segment, answer) in segments.iter().zip(occluded.iter_mut()) {
+                    *answer = self.occluded1(segment);
+                }
+            }
+            QueryPath::Packet8 => self.occluded_packets::<Packet8>(segments, occluded),
+            QueryPath::Packet16 => self.occluded_packets::<Packet16>(segments, occluded),
+            QueryPath::Stream => self.occluded_stream(segments, occluded),
+        }
+    }
+
+    /// One `rtcOccluded1` query.
+    fn occluded1(&self, segment: &Ray) -> bool {
+        if !segment.is_valid() {
+            return false;
+        }
+        let mut ray = to_rtc_ray(segment);
+        let mut context = new_context();
+        // SAFETY: the scene is committed; `context` is initialised; `ray` is a
+        // properly aligned RTCRay (align 16 by its type).
+        unsafe { sys::rtcOccluded1(self.scene.handle(), &mut context, &mut ray) };
+        ray.tfar == f32::NEG_INFINITY
+    }
+
+    /// Packets of `P::WIDTH` rays; invalid rays become inactive lanes.
+    fn occluded_packets<P: Packet>(&self, segments: &[Ray], occluded: &mut [bool]) {
+        let mut context = new_context();
+        for (chunk, answers) in segments.chunks(P::WIDTH).zip(occluded.chunks_mut(P::WIDTH)) {
+            let mut packet = P::default();
+            let mut any = false;
+            for (lane, segment) in chunk.iter().enumerate() {
+                if segment.is_valid() {
+                    packet.set(lane, segment);
+                    any = true;
+                }
+            }
+            if !any {
+                answers.fill(false);
+                continue;
+            }
+            packet.trace(self.scene.handle(), &mut context);
+            for (lane, answer) in answers.iter_mut().enumerate() {
+                *answer = packet.occluded(lane);
+            }
+        }
+    }
+
+    /// One `rtcOccluded1M` stream over the valid rays of the batch.
+    fn occluded_stream(&self, segments: &[Ray], occluded: &mut [bool]) {
+        let mut rays: Vec<sys::RTCRay> = Vec::with_capacity(segments.len());
+        let mut lanes: Vec<usize> = Vec::with_capacity(segments.len());
+        for (index, segment) in segments.iter().enumerate() {
+            occluded[index] = false;
+            if segment.is_valid() {
+                rays.push(to_rtc_ray(segment));
+                lanes.push(index);
+            }
+        }
+        if rays.is_empty() {
+            return;
+        }
+        let mut context = new_context();
+        // SAFETY: `rays` holds `rays.len()` contiguous aligned RTCRay values with
+        // stride size_of::<RTCRay>(); the scene is committed.
+        unsafe {
+            sys::rtcOccluded1M(
+                self.scene.handle(),
+                &mut context,
+                rays.as_mut_ptr(),
+                rays.len() as u32,
+                std::mem::size_of::<sys::RTCRay>(),
+            )
+        };
+        for (ray, &index) in rays.iter().zip(&lanes) {
+            occluded[index] = ray.tfar == f32::NEG_INFINITY;
+        }
     }
 }
 
-impl crate::accel::Intersector for Embree {
+impl Intersector for Embree {
     fn name(&self) -> &'static str {
         "embree"
     }
-    fn intersect(&self, _ray: &crate::geometry::Ray) -> Option<crate::accel::Hit> {
-        match self.never {}
+
+    fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        if !ray.is_valid() {
+            return None;
+        }
+        let mut rayhit = sys::RTCRayHit {
+            ray: to_rtc_ray(ray),
+            hit: sys::RTCHit {
+                geomID: sys::RTC_INVALID_GEOMETRY_ID,
+                primID: sys::RTC_INVALID_GEOMETRY_ID,
+                instID: [sys::RTC_INVALID_GEOMETRY_ID],
+                ..Default::default()
+            },
+        };
+        let mut context = new_context();
+        // SAFETY: the scene is committed; `rayhit` is an aligned RTCRayHit.
+        unsafe { sys::rtcIntersect1(self.scene.handle(), &mut context, &mut rayhit) };
+        let hit = rayhit.hit;
+        if hit.geomID == sys::RTC_INVALID_GEOMETRY_ID {
+            return None;
+        }
+        let primitive = if hit.geomID == SPHERE_GEOMETRY_ID {
+            self.triangle_count + hit.primID
+        } else {
+            hit.primID
+        };
+        Some(Hit {
+            t: rayhit.ray.tfar,
+            primitive,
+            u: hit.u,
+            v: hit.v,
+        })
     }
 }
 
-impl crate::visibility::Visibility for Embree {
+impl Visibility for Embree {
     fn name(&self) -> &str {
         "embree"
     }
-    fn occluded(&self, _segments: &[crate::geometry::Ray], _occluded: &mut [bool]) {
-        match self.never {}
+
+    fn occluded(&self, segments: &[Ray], occluded: &mut [bool]) {
+        assert_eq!(segments.len(), occluded.len(), "one answer per segment");
+        if self.options.flush_denormals {
+            let _guard = DenormalsFlushed::new();
+            self.occluded_inner(segments, occluded);
+        } else {
+            self.occluded_inner(segments, occluded);
+        }
+    }
+}
+
+/// A fresh intersect context (`rtcInitIntersectContext` through the C shim).
+fn new_context() -> sys::RTCIntersectContext {
+    let mut context = sys::RTCIntersectContext::default();
+    // SAFETY: `context` is a valid, writable RTCIntersectContext.
+    unsafe { sys::rayvis_init_intersect_context(&mut context) };
+    context
+}
+
+/// The RTCRay of `ray`: tnear 0, tfar t_max, every mask bit set.
+fn to_rtc_ray(ray: &Ray) -> sys::RTCRay {
+    sys::RTCRay {
+        org_x: ray.origin.x,
+        org_y: ray.origin.y,
+        org_z: ray.origin.z,
+        tnear: 0.0,
+        dir_x: ray.direction.x,
+        dir_y: ray.direction.y,
+        dir_z: ray.direction.z,
+        time: 0.0,
+        tfar: ray.t_max,
+        mask: u32::MAX,
+        id: 0,
+        flags: 0,
+    }
+}
+
+/// A ray packet with its valid mask, both aligned as Embree requires.
+trait Packet: Default {
+    /// Number of lanes.
+    const WIDTH: usize;
+    /// Fill lane `lane` with `ray` and mark it valid.
+    fn set(&mut self, lane: usize, ray: &Ray);
+    /// Trace the packet with `rtcOccluded{WIDTH}`.
+    fn trace(&mut self, scene: sys::RTCScene, context: &mut sys::RTCIntersectContext);
+    /// True when lane `lane` was valid and found occluded.
+    fn occluded(&self, lane: usize) -> bool;
+}
+
+macro_rules! packet_type {
+    ($name:ident, $ray:ty, $width:literal, $align:literal, $function:ident) => {
+        /// A packet and its valid mask (`-1` = active lane), aligned to the packet width.
+        #[repr(C, align($align))]
+        #[derive(Default)]
+        struct $name {
+            rays: $ray,
+            valid: [i32; $width],
+        }
+
+        impl Packet for $name {
+            const WIDTH: usize = $width;
+
+            #[inline]
+            fn set(&mut self, lane: usize, ray: &Ray) {
+                let rays = &mut self.rays;
+                rays.org_x[lane] = ray.origin.x;
+                rays.org_y[lane] = ray.origin.y;
+                rays.org_z[lane] = ray.origin.z;
+                rays.tnear[lane] = 0.0;
+                rays.dir_x[lane] = ray.direction.x;
+                rays.dir_y[lane] = ray.direction.y;
+                rays.dir_z[lane] = ray.direction.z;
+                rays.time[lane] = 0.0;
+                rays.tfar[lane] = ray.t_max;
+                rays.mask[lane] = u32::MAX;
+                self.valid[lane] = -1;
+            }
+
+            #[inline]
+            fn trace(&mut self, scene: sys::RTCScene, context: &mut sys::RTCIntersectContext) {
+                // SAFETY: `valid` sits at a multiple of the packet's alignment inside
+                // a struct aligned to it (the layout test pins the ray packet size),
+                // the rays are aligned by their type, the scene is committed.
+                unsafe { sys::$function(self.valid.as_ptr(), scene, context, &mut self.rays) };
+            }
+
+            #[inline]
+            fn occluded(&self, lane: usize) -> bool {
+                self.valid[lane] == -1 && self.rays.tfar[lane] == f32::NEG_INFINITY
+            }
+        }
+    };
+}
+
+packet_type!(Packet8, sys::RTCRay8, 8, 32, rtcOccluded8);
+packet_type!(Packet16, sys::RTCRay16, 16, 64, rtcOccluded16);
+
+/// Sets MXCSR's flush-to-zero and denormals-are-zero bits; restores them on drop.
+struct DenormalsFlushed {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+impl DenormalsFlushed {
+    #[allow(deprecated)]
+    fn new() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            // SAFETY: reading and writing MXCSR only changes this thread's FP mode;
+            // FTZ (bit 15) and DAZ (bit 6) are supported on every x86-64 CPU with SSE3+.
+            let saved = unsafe { std::arch::x86_64::_mm_getcsr() };
+            unsafe { std::arch::x86_64::_mm_setcsr(saved | 0x8040) };
+            DenormalsFlushed { saved }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        DenormalsFlushed {}
+    }
+}
+
+impl Drop for DenormalsFlushed {
+    #[allow(deprecated)]
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: restores the mode saved in `new` on the same thread.
+        unsafe {
+            std::arch::x86_64::_mm_setcsr(self.saved)
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Sphere;
+    use glam::Vec3;
+
+    fn unit_square() -> Geometry {
+        Geometry {
+            positions: vec![
+                Vec3::new(-1.0, -1.0, 0.0),
+                Vec3::new(1.0, -1.0, 0.0),
+                Vec3::new(1.0, 1.0, 0.0),
+                Vec3::new(-1.0, 1.0, 0.0),
+            ],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+            spheres: vec![Sphere {
+                center: Vec3::new(0.0, 0.0, 5.0),
+                radius: 1.0,
+            }],
+        }
+    }
+
+    #[test]
+    fn closest_hits_on_triangles_and_spheres() {
+        let embree = Embree::build(&unit_square()).unwrap();
+        let down = Ray::new(Vec3::new(0.5, -0.25, 2.0), -Vec3::Z);
+        let hit = embree.intersect(&down).unwrap();
+        assert!((hit.t - 2.0).abs() < 1e-6);
+        assert_eq!(hit.primitive, 0);
+        let up = Ray::new(Vec3::new(0.0, 0.0, 2.0), Vec3::Z);
+        let hit = embree.intersect(&up).unwrap();
+        assert_eq!(hit.primitive, 2, "spheres follow the triangles");
+        assert!((hit.t - 2.0).abs() < 1e-5);
+        let inside = Ray::new(Vec3::new(0.0, 0.0, 5.0), Vec3::X);
+        assert!((embree.intersect(&inside).unwrap().t - 1.0).abs() < 1e-5);
+        assert!(embree.intersect(&Ray::new(Vec3::new(3.0, 0.0, 2.0), Vec3::Z)).is_none());
+    }
+
+    #[test]
+    fn every_query_path_agrees_with_single_rays() {
+        let base = Embree::build(&unit_square()).unwrap();
+        let mut segments = Vec::new();
+        for i in 0..37 {
+            let x = -1.5 + 3.0 * (i as f32 + 0.5) / 37.0;
+            segments.push(Ray::with_t_max(Vec3::new(x, 0.3, 2.0), -Vec3::Z, 2.5));
+            segments.push(Ray::with_t_max(Vec3::new(x, 0.3, 2.0), -Vec3::Z, 1.5));
+            segments.push(Ray::new(Vec3::new(x * 0.5, 0.0, 2.0), Vec3::Z));
+        }
+        segments.push(Ray::new(Vec3::new(f32::NAN, 0.0, 2.0), -Vec3::Z));
+        segments.push(Ray::with_t_max(Vec3::new(0.0, 0.0, 2.0), -Vec3::Z, -1.0));
+        let expected: Vec<bool> = segments
+            .iter()
+            .map(|s| {
+                let x = s.origin.x;
+                s.is_valid()
+                    && if s.direction.z < 0.0 {
+                        x.abs() < 1.0 && s.t_max >= 2.0
+                    } else {
+                        x.abs() < 1.0
+                    }
+            })
+            .collect();
+        let mut embree = base;
+        for path in [
+            QueryPath::Single,
+            QueryPath::Packet8,
+            QueryPath::Packet16,
+            QueryPath::Stream,
+        ] {
+            for flush in [false, true] {
+                embree = embree.with_query_path(path).with_flush_denormals(flush);
+                let mut answers = vec![true; segments.len()];
+                embree.occluded(&segments, &mut answers);
+                assert_eq!(answers, expected, "{path:?} flush={flush}");
+            }
+        }
+    }
+
+    #[test]
+    fn empty_and_invalid_geometry_are_input_errors() {
+        let error = Embree::build(&Geometry::default()).err().unwrap();
+        assert_eq!(error.exit_code(), 2);
+        let mut bad = unit_square();
+        bad.triangles.push([0, 1, 9]);
+        assert_eq!(Embree::build(&bad).err().unwrap().exit_code(), 2);
     }
 }
