@@ -39,7 +39,7 @@ pub fn validate_geometry(geometry: &Geometry) -> Result<()> {
             && sphere.center.abs().max_element() <= MAX_COORDINATE
             && sphere.radius.is_finite()
             && sphere.radius <= MAX_COORDINATE;
-        if !finite || !(sphere.radius > 0.0) {
+        if !finite || sphere.radius.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
             return Err(Error::input(format!(
                 "sphere {index}: centre {} and radius {} must be finite with radius > 0",
                 sphere.center, sphere.radius

@@ -40,7 +40,7 @@ pub struct SceneSettings {
 pub struct SceneBuilder {
     device: Arc<Device>,
     handle: sys::RTCScene,
-    spheres: Option<Box<Vec<Sphere>>>,
+    spheres: Option<Box<[Sphere]>>,
 }
 
 /// A committed scene: immutable, queried from many threads at once.
@@ -48,7 +48,7 @@ pub struct CommittedScene {
     // Field order matters only for documentation: Drop releases the scene, then the
     // sphere data its callbacks read, then the device (Arc).
     handle: sys::RTCScene,
-    spheres: Option<Box<Vec<Sphere>>>,
+    spheres: Option<Box<[Sphere]>>,
     device: Arc<Device>,
 }
 
@@ -162,8 +162,8 @@ impl SceneBuilder {
 
     /// Attach the analytic spheres as user geometry [`SPHERE_GEOMETRY_ID`].
     pub fn add_spheres(&mut self, spheres: &[Sphere]) -> Result<()> {
-        let data: Box<Vec<Sphere>> = Box::new(spheres.to_vec());
-        let user = &*data as *const Vec<Sphere> as *mut c_void;
+        let data: Box<[Sphere]> = spheres.into();
+        let user = data.as_ptr() as *mut c_void;
         // SAFETY: `user` points to the boxed sphere list, kept alive by this builder
         // and then by the committed scene for as long as Embree can call back.
         unsafe {
@@ -239,7 +239,7 @@ impl CommittedScene {
 
     /// The spheres attached as user geometry (empty if none).
     pub fn spheres(&self) -> &[Sphere] {
-        self.spheres.as_deref().map_or(&[], |spheres| spheres.as_slice())
+        self.spheres.as_deref().unwrap_or(&[])
     }
 }
 
@@ -269,12 +269,11 @@ unsafe fn read_ray(base: *const f32, n: usize, lane: usize) -> Ray {
 
 /// Bounds callback: the sphere's box.
 unsafe extern "C" fn sphere_bounds(args: *const sys::RTCBoundsFunctionArguments) {
-    // SAFETY: Embree passes valid arguments; the user pointer is our sphere list and
+    // SAFETY: Embree passes valid arguments; the user pointer is our sphere array and
     // primID < its length (the user primitive count).
     unsafe {
         let args = &*args;
-        let spheres = &*(args.geometryUserPtr as *const Vec<Sphere>);
-        let sphere = spheres[args.primID as usize];
+        let sphere = *(args.geometryUserPtr as *const Sphere).add(args.primID as usize);
         let bounds = &mut *args.bounds_o;
         let low = sphere.center - Vec3::splat(sphere.radius);
         let high = sphere.center + Vec3::splat(sphere.radius);
@@ -294,8 +293,7 @@ unsafe extern "C" fn sphere_intersect(args: *const sys::RTCIntersectFunctionNArg
     unsafe {
         let args = &*args;
         let n = args.N as usize;
-        let spheres = &*(args.geometryUserPtr as *const Vec<Sphere>);
-        let sphere = spheres[args.primID as usize];
+        let sphere = *(args.geometryUserPtr as *const Sphere).add(args.primID as usize);
         let base = args.rayhit as *mut f32;
         for lane in 0..n {
             if *args.valid.add(lane) != -1 {
@@ -326,8 +324,7 @@ unsafe extern "C" fn sphere_occluded(args: *const sys::RTCOccludedFunctionNArgum
     unsafe {
         let args = &*args;
         let n = args.N as usize;
-        let spheres = &*(args.geometryUserPtr as *const Vec<Sphere>);
-        let sphere = spheres[args.primID as usize];
+        let sphere = *(args.geometryUserPtr as *const Sphere).add(args.primID as usize);
         let base = args.ray as *mut f32;
         for lane in 0..n {
             if *args.valid.add(lane) != -1 {
