@@ -14,6 +14,7 @@
 
 pub mod brute;
 pub mod bvh;
+pub mod crosscheck;
 pub mod embree;
 pub mod primitives;
 

@@ -29,7 +29,7 @@ use obvhs::aabb::Aabb;
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray as ObvhsRay, RayHit};
 use obvhs::BvhBuildParams;
-use validate::validate_geometry;
+use validate::{is_traceable, validate_geometry};
 
 /// Half-extent of the geometry in BVH space (see the module docs).
 pub const BVH_SPACE_RADIUS: f32 = 1e4;
@@ -155,7 +155,7 @@ impl Bvh {
     /// Occlusion of one segment (early exit on the first hit).
     #[inline]
     pub fn occluded1(&self, segment: &Ray) -> bool {
-        if !segment.is_valid() {
+        if !is_traceable(segment) {
             return false;
         }
         let (bvh_ray, _) = self.bvh_ray(segment);
@@ -175,7 +175,7 @@ impl Intersector for Bvh {
     }
 
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        if !ray.is_valid() {
+        if !is_traceable(ray) {
             return None;
         }
         let (bvh_ray, factor) = self.bvh_ray(ray);
@@ -263,7 +263,10 @@ mod tests {
 
     #[test]
     fn empty_and_infinite_geometry_are_input_errors() {
-        assert_eq!(Bvh::build(&Geometry::default()).err().unwrap().exit_code(), 2);
+        assert_eq!(
+            Bvh::build(&Geometry::default()).err().unwrap().exit_code(),
+            2
+        );
         let mut bad = quad_and_sphere(1.0);
         bad.positions[1].x = f32::INFINITY;
         assert_eq!(Bvh::build(&bad).err().unwrap().exit_code(), 2);

@@ -2,12 +2,23 @@
 //! vertices, Embree silently misbehaves on NaN): every failure is
 //! [`crate::Error::Input`] naming the primitive or vertex.
 
+use crate::geometry::Ray;
 use crate::scene::Geometry;
 use crate::{Error, Result};
 
 /// Largest coordinate magnitude accepted: beyond it, products in the traversal
 /// and in the triangle test overflow f32.
 pub const MAX_COORDINATE: f32 = 1e18;
+
+/// True when `ray` is valid ([`Ray::is_valid`]) and no origin or direction
+/// component exceeds [`MAX_COORDINATE`] in magnitude. Embree asserts (aborts) on
+/// components beyond 1.844e18, so Embree and the BVH answer any other ray "no hit".
+#[inline]
+pub fn is_traceable(ray: &Ray) -> bool {
+    ray.is_valid()
+        && ray.origin.abs().max_element() <= MAX_COORDINATE
+        && ray.direction.abs().max_element() <= MAX_COORDINATE
+}
 
 /// Check that `geometry` has at least one primitive, finite vertices of magnitude
 /// at most [`MAX_COORDINATE`], indices in range, and spheres with a finite centre and

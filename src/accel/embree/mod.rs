@@ -6,10 +6,14 @@
 //! [`scene::SceneBuilder`] and commits it with `RTC_SCENE_FLAG_ROBUST`
 //! (watertight). Only the committed scene can be queried.
 //!
-//! Ray conventions, for every query: `tnear = 0`, `tfar = ray.t_max`,
+//! Ray conventions, for every query: `tnear = f32::MIN_POSITIVE` (Embree counts
+//! `t = tnear` as a hit, and reports `t = −0.0` for a ray starting on a triangle with
+//! `tnear = 0`; the [`Intersector`] contract is `0 < t`), `tfar = ray.t_max`,
 //! `mask = u32::MAX` (Embree is compiled with ray masks: any other mask may miss
 //! everything), `time = 0`. A hit from `rtcOccluded*` sets `tfar = −∞`. Invalid rays
-//! ([`Ray::is_valid`]) are answered "no hit" / "not occluded" without being traced.
+//! ([`Ray::is_valid`]) and any ray with a component beyond 1e18 (Embree aborts on
+//! them, see [`crate::accel::bvh::validate::is_traceable`]) are answered "no hit" /
+//! "not occluded" without being traced.
 //! Primitive ids: triangles `0..n`, then spheres `n..` (geometry ids 0 and 1).
 //!
 //! Batches ([`Visibility::occluded`]) go through `rtcOccluded16` packets by
@@ -20,7 +24,7 @@ pub mod device;
 pub mod scene;
 pub mod sys;
 
-use crate::accel::bvh::validate::validate_geometry;
+use crate::accel::bvh::validate::{is_traceable, validate_geometry};
 use crate::accel::{Hit, Intersector};
 use crate::geometry::Ray;
 use crate::scene::Geometry;
@@ -152,7 +156,7 @@ impl Embree {
 
     /// One `rtcOccluded1` query.
     fn occluded1(&self, segment: &Ray) -> bool {
-        if !segment.is_valid() {
+        if !is_traceable(segment) {
             return false;
         }
         let mut ray = to_rtc_ray(segment);
@@ -170,7 +174,7 @@ impl Embree {
             let mut packet = P::default();
             let mut any = false;
             for (lane, segment) in chunk.iter().enumerate() {
-                if segment.is_valid() {
+                if is_traceable(segment) {
                     packet.set(lane, segment);
                     any = true;
                 }
@@ -192,7 +196,7 @@ impl Embree {
         let mut lanes: Vec<usize> = Vec::with_capacity(segments.len());
         for (index, segment) in segments.iter().enumerate() {
             occluded[index] = false;
-            if segment.is_valid() {
+            if is_traceable(segment) {
                 rays.push(to_rtc_ray(segment));
                 lanes.push(index);
             }
@@ -224,7 +228,7 @@ impl Intersector for Embree {
     }
 
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        if !ray.is_valid() {
+        if !is_traceable(ray) {
             return None;
         }
         let mut rayhit = sys::RTCRayHit {
@@ -281,13 +285,17 @@ fn new_context() -> sys::RTCIntersectContext {
     context
 }
 
-/// The RTCRay of `ray`: tnear 0, tfar t_max, every mask bit set.
+/// Smallest accepted hit distance: the smallest positive normal float, so that
+/// hits satisfy `0 < t` as the traits require.
+const TNEAR: f32 = f32::MIN_POSITIVE;
+
+/// The RTCRay of `ray`: tnear [`TNEAR`], tfar t_max, every mask bit set.
 fn to_rtc_ray(ray: &Ray) -> sys::RTCRay {
     sys::RTCRay {
         org_x: ray.origin.x,
         org_y: ray.origin.y,
         org_z: ray.origin.z,
-        tnear: 0.0,
+        tnear: TNEAR,
         dir_x: ray.direction.x,
         dir_y: ray.direction.y,
         dir_z: ray.direction.z,
@@ -330,7 +338,7 @@ macro_rules! packet_type {
                 rays.org_x[lane] = ray.origin.x;
                 rays.org_y[lane] = ray.origin.y;
                 rays.org_z[lane] = ray.origin.z;
-                rays.tnear[lane] = 0.0;
+                rays.tnear[lane] = TNEAR;
                 rays.dir_x[lane] = ray.direction.x;
                 rays.dir_y[lane] = ray.direction.y;
                 rays.dir_z[lane] = ray.direction.z;
@@ -427,7 +435,9 @@ mod tests {
         assert!((hit.t - 2.0).abs() < 1e-5);
         let inside = Ray::new(Vec3::new(0.0, 0.0, 5.0), Vec3::X);
         assert!((embree.intersect(&inside).unwrap().t - 1.0).abs() < 1e-5);
-        assert!(embree.intersect(&Ray::new(Vec3::new(3.0, 0.0, 2.0), Vec3::Z)).is_none());
+        assert!(embree
+            .intersect(&Ray::new(Vec3::new(3.0, 0.0, 2.0), Vec3::Z))
+            .is_none());
     }
 
     #[test]

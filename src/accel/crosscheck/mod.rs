@@ -1,0 +1,431 @@
+//! Embree against the BVH on the same rays (`rayvis crosscheck`), and the
+//! throughput measurements that `rayvis bench` and `benches/backends.rs` report.
+//!
+//! Rays: `rays` Algorithm-1 rays ([`crate::sampling::algorithm1::sample_ray`]), in
+//! blocks of [`BLOCK`] drawn from `rng::stream(seed, Domain::Crosscheck, block)`, are
+//! compared by occlusion; camera rays through pixel centres of the scene camera
+//! (at most `rays` of them, spread evenly over the image) are compared by closest
+//! hit (primitive and `t`).
+//!
+//! A *mismatch* is a different occlusion answer, a hit against a miss, a different
+//! primitive, or `t` values further apart than [`T_TOLERANCE`]`·(t + scale)`, with
+//! `scale` the half-diagonal of the geometry's box. Shared edges legitimately go
+//! either way (Embree's robust test and ours break ties differently), so each
+//! mismatch is classified by the distance from the hit point to the nearest edge of
+//! the triangle hit (for a sphere: to its silhouette, `|radius − distance(centre,
+//! ray line)|`). The *edge band* is `edge_band · scale` (default
+//! [`DEFAULT_EDGE_BAND`] = 1e-5, a few hundred f32 ulps of the scene's size); a
+//! mismatch farther than that from every edge is a bug. Two hits at the same `t` on
+//! different primitives (coincident faces) are *ties*, not outside the band.
+
+pub mod meshes;
+
+use crate::accel::bvh::Bvh;
+use crate::accel::embree::{Embree, EmbreeOptions, QueryPath};
+use crate::accel::{Hit, Intersector};
+use crate::geometry::Ray;
+use crate::render::camera::PinholeCamera;
+use crate::sampling::algorithm1::sample_ray;
+use crate::sampling::rng::{stream, Domain};
+use crate::scene::{Camera, Geometry, SamplingParams, Scene};
+use crate::visibility::Visibility;
+use crate::Result;
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Rays per random stream and per parallel work item.
+pub const BLOCK: usize = 4096;
+/// Default edge band, relative to the scene's half-diagonal.
+pub const DEFAULT_EDGE_BAND: f32 = 1e-5;
+/// Relative tolerance on closest-hit `t`.
+pub const T_TOLERANCE: f32 = 1e-4;
+/// Mismatches listed in the report.
+const LISTED_MISMATCHES: usize = 10;
+
+/// What to compare.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CrosscheckOptions {
+    /// Number of Algorithm-1 rays (and the cap on camera rays).
+    pub rays: usize,
+    /// Seed of the ray streams.
+    pub seed: u64,
+    /// Edge band relative to the scene's half-diagonal.
+    pub edge_band: f32,
+}
+
+impl Default for CrosscheckOptions {
+    fn default() -> Self {
+        CrosscheckOptions {
+            rays: 1_000_000,
+            seed: 0,
+            edge_band: DEFAULT_EDGE_BAND,
+        }
+    }
+}
+
+/// One disagreement, as listed in the report.
+#[derive(Clone, Debug, Serialize)]
+pub struct MismatchRecord {
+    /// `"occlusion"` or `"closest_hit"`.
+    pub query: &'static str,
+    /// Ray origin.
+    pub origin: [f32; 3],
+    /// Ray direction.
+    pub direction: [f32; 3],
+    /// Embree's answer (`t` and primitive, or null).
+    pub embree: Option<(f32, u32)>,
+    /// The BVH's answer.
+    pub bvh: Option<(f32, u32)>,
+    /// Distance of the hit point to the nearest edge (or silhouette).
+    pub edge_distance: f32,
+}
+
+/// Result of a cross-check (the `--json` summary).
+#[derive(Clone, Debug, Serialize)]
+pub struct CrosscheckReport {
+    /// Rays compared in all (Algorithm-1 + camera).
+    pub rays: usize,
+    /// Algorithm-1 rays compared by occlusion.
+    pub occlusion_rays: usize,
+    /// Camera rays compared by closest hit.
+    pub camera_rays: usize,
+    /// Fraction of Algorithm-1 rays Embree found occluded.
+    pub occluded_fraction: f64,
+    /// Disagreements of any kind.
+    pub mismatches: usize,
+    /// Disagreements farther than the edge band from every edge (bugs).
+    pub mismatches_outside_edge_band: usize,
+    /// Occlusion disagreements.
+    pub occlusion_mismatches: usize,
+    /// Closest-hit disagreements.
+    pub closest_hit_mismatches: usize,
+    /// Same `t`, different primitive (coincident faces).
+    pub ties: usize,
+    /// Largest `|t_embree − t_bvh| / (t + scale)` over rays both hit on the same primitive.
+    pub max_relative_t_difference: f32,
+    /// The edge band in scene units.
+    pub edge_band: f32,
+    /// Embree occlusion throughput (default query path), millions of rays per second.
+    pub embree_mrays_per_s: f64,
+    /// BVH occlusion throughput, millions of rays per second.
+    pub bvh_mrays_per_s: f64,
+    /// BVH time per ray over Embree's, measured in the same run.
+    pub bvh_over_embree_time: f64,
+    /// Up to ten mismatches, those outside the band first.
+    pub listed: Vec<MismatchRecord>,
+}
+
+/// `count` Algorithm-1 rays for `(seed, Domain::Crosscheck)`, the same on any thread count.
+pub fn algorithm1_rays(params: &SamplingParams, seed: u64, count: usize) -> Vec<Ray> {
+    let mut rays = vec![Ray::new(Vec3::ZERO, Vec3::Z); count];
+    rays.par_chunks_mut(BLOCK)
+        .enumerate()
+        .for_each(|(block, chunk)| {
+            let mut rng = stream(seed, Domain::Crosscheck, block as u64);
+            for ray in chunk {
+                *ray = sample_ray(params, &mut rng);
+            }
+        });
+    rays
+}
+
+/// Camera rays through the centres of at most `max` pixels, spread evenly.
+pub fn camera_rays(camera: &Camera, max: usize) -> Result<Vec<Ray>> {
+    let camera = PinholeCamera::new(camera)?;
+    let pixels = camera.width() as usize * camera.height() as usize;
+    let count = pixels.min(max);
+    Ok((0..count)
+        .map(|k| {
+            let pixel = k * pixels / count.max(1);
+            let (x, y) = (
+                pixel % camera.width() as usize,
+                pixel / camera.width() as usize,
+            );
+            camera.ray(x as u32, y as u32, 0.5, 0.5)
+        })
+        .collect())
+}
+
+/// Occlusion of `rays` by `backend` in parallel blocks; returns answers and seconds.
+pub fn timed_occlusion(backend: &dyn Visibility, rays: &[Ray]) -> (Vec<bool>, f64) {
+    let mut answers = vec![false; rays.len()];
+    let start = Instant::now();
+    answers
+        .par_chunks_mut(BLOCK)
+        .zip(rays.par_chunks(BLOCK))
+        .for_each(|(out, chunk)| backend.occluded(chunk, out));
+    (answers, start.elapsed().as_secs_f64())
+}
+
+/// Distance from `point` to the segment `a`–`b`.
+fn segment_distance(point: Vec3, a: Vec3, b: Vec3) -> f32 {
+    let edge = b - a;
+    let length_squared = edge.length_squared();
+    let s = if length_squared > 0.0 {
+        ((point - a).dot(edge) / length_squared).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (point - (a + s * edge)).length()
+}
+
+/// Distance of `hit` on `ray` to the nearest edge of its triangle, or for a sphere
+/// to its silhouette seen along the ray.
+pub fn edge_distance(geometry: &Geometry, ray: &Ray, hit: &Hit) -> f32 {
+    let primitive = hit.primitive as usize;
+    if primitive < geometry.triangles.len() {
+        let [a, b, c] = geometry.triangle(primitive);
+        let point = ray.at(hit.t);
+        segment_distance(point, a, b)
+            .min(segment_distance(point, b, c))
+            .min(segment_distance(point, c, a))
+    } else if let Some(sphere) = geometry.spheres.get(primitive - geometry.triangles.len()) {
+        let direction = ray.direction.normalize_or_zero();
+        let offset = sphere.center - ray.origin;
+        let perpendicular = (offset - offset.dot(direction) * direction).length();
+        (sphere.radius - perpendicular).abs()
+    } else {
+        f32::INFINITY
+    }
+}
+
+/// Accumulates mismatches.
+struct Tally {
+    band: f32,
+    mismatches: usize,
+    outside: usize,
+    ties: usize,
+    listed: Vec<(bool, MismatchRecord)>,
+}
+
+impl Tally {
+    fn record(
+        &mut self,
+        query: &'static str,
+        ray: &Ray,
+        embree: Option<Hit>,
+        bvh: Option<Hit>,
+        distance: f32,
+    ) {
+        self.mismatches += 1;
+        let outside = distance > self.band || distance.is_nan();
+        self.outside += outside as usize;
+        self.listed.push((
+            outside,
+            MismatchRecord {
+                query,
+                origin: ray.origin.to_array(),
+                direction: ray.direction.to_array(),
+                embree: embree.map(|h| (h.t, h.primitive)),
+                bvh: bvh.map(|h| (h.t, h.primitive)),
+                edge_distance: distance,
+            },
+        ));
+        // Keep the list short: those outside the band first.
+        if self.listed.len() > 4 * LISTED_MISMATCHES {
+            self.listed.sort_by_key(|(outside, _)| !outside);
+            self.listed.truncate(LISTED_MISMATCHES);
+        }
+    }
+}
+
+/// Cross-check `embree` against `bvh` over `geometry` with the scene's sampling
+/// parameters and (optionally) its camera.
+pub fn crosscheck_backends(
+    geometry: &Geometry,
+    embree: &Embree,
+    bvh: &Bvh,
+    sampling: &SamplingParams,
+    camera: Option<&Camera>,
+    options: &CrosscheckOptions,
+) -> Result<CrosscheckReport> {
+    let scale = geometry.bounds().half_diagonal().max(f32::MIN_POSITIVE);
+    let mut tally = Tally {
+        band: options.edge_band * scale,
+        mismatches: 0,
+        outside: 0,
+        ties: 0,
+        listed: Vec::new(),
+    };
+    // Occlusion of Algorithm-1 rays, each back end timed on the same rays.
+    let rays = algorithm1_rays(sampling, options.seed, options.rays);
+    let (embree_answers, embree_seconds) = timed_occlusion(embree, &rays);
+    let (bvh_answers, bvh_seconds) = timed_occlusion(bvh, &rays);
+    let mut occlusion_mismatches = 0;
+    for (index, ray) in rays.iter().enumerate() {
+        if embree_answers[index] == bvh_answers[index] {
+            continue;
+        }
+        occlusion_mismatches += 1;
+        let (embree_hit, bvh_hit) = (embree.intersect(ray), bvh.intersect(ray));
+        // The back end that says "occluded" found a hit: measure its distance to an edge.
+        let witness = if embree_answers[index] {
+            embree_hit
+        } else {
+            bvh_hit
+        };
+        let distance = witness.map_or(f32::INFINITY, |hit| edge_distance(geometry, ray, &hit));
+        tally.record("occlusion", ray, embree_hit, bvh_hit, distance);
+    }
+    let occluded = embree_answers.iter().filter(|&&a| a).count();
+
+    // Closest hits of camera rays.
+    let cameras = match camera {
+        Some(camera) => camera_rays(camera, options.rays)?,
+        None => Vec::new(),
+    };
+    let hits: Vec<(Option<Hit>, Option<Hit>)> = cameras
+        .par_iter()
+        .map(|ray| (embree.intersect(ray), bvh.intersect(ray)))
+        .collect();
+    let mut closest_hit_mismatches = 0;
+    let mut max_relative_t_difference = 0f32;
+    for (ray, &(a, b)) in cameras.iter().zip(&hits) {
+        let distance = match (a, b) {
+            (None, None) => continue,
+            (Some(a), Some(b)) => {
+                let relative = (a.t - b.t).abs() / (a.t.min(b.t) + scale);
+                if a.primitive == b.primitive && relative <= T_TOLERANCE {
+                    max_relative_t_difference = max_relative_t_difference.max(relative);
+                    continue;
+                }
+                if relative <= T_TOLERANCE {
+                    // Same point, different primitive: a shared edge or coincident faces.
+                    let near =
+                        edge_distance(geometry, ray, &a).min(edge_distance(geometry, ray, &b));
+                    if near > tally.band {
+                        tally.ties += 1;
+                        closest_hit_mismatches += 1;
+                        tally.mismatches += 1;
+                        continue;
+                    }
+                    near
+                } else {
+                    let nearer = if a.t < b.t { a } else { b };
+                    edge_distance(geometry, ray, &nearer)
+                }
+            }
+            (Some(hit), None) | (None, Some(hit)) => edge_distance(geometry, ray, &hit),
+        };
+        closest_hit_mismatches += 1;
+        tally.record("closest_hit", ray, a, b, distance);
+    }
+
+    tally.listed.sort_by_key(|(outside, _)| !outside);
+    tally.listed.truncate(LISTED_MISMATCHES);
+    let throughput = |seconds: f64| rays.len() as f64 / seconds.max(1e-12) / 1e6;
+    Ok(CrosscheckReport {
+        rays: rays.len() + cameras.len(),
+        occlusion_rays: rays.len(),
+        camera_rays: cameras.len(),
+        occluded_fraction: occluded as f64 / rays.len().max(1) as f64,
+        mismatches: tally.mismatches,
+        mismatches_outside_edge_band: tally.outside,
+        occlusion_mismatches,
+        closest_hit_mismatches,
+        ties: tally.ties,
+        max_relative_t_difference,
+        edge_band: tally.band,
+        embree_mrays_per_s: throughput(embree_seconds),
+        bvh_mrays_per_s: throughput(bvh_seconds),
+        bvh_over_embree_time: bvh_seconds / embree_seconds.max(1e-12),
+        listed: tally.listed.into_iter().map(|(_, record)| record).collect(),
+    })
+}
+
+/// Build both back ends over the scene's occluder and cross-check them.
+pub fn crosscheck_scene(scene: &Scene, options: &CrosscheckOptions) -> Result<CrosscheckReport> {
+    let embree = Embree::build(&scene.geometry)?;
+    let bvh = Bvh::build(&scene.geometry)?;
+    crosscheck_backends(
+        &scene.geometry,
+        &embree,
+        &bvh,
+        &scene.sampling,
+        Some(&scene.camera),
+        options,
+    )
+}
+
+/// Single-thread occlusion throughput of every query path on one fixed query set.
+#[derive(Clone, Debug, Serialize)]
+pub struct BackendThroughput {
+    /// Query set size.
+    pub rays: usize,
+    /// Fraction of the rays that are occluded.
+    pub occluded_fraction: f64,
+    /// Embree `rtcOccluded1`, millions of rays per second.
+    pub embree_single_mrays_per_s: f64,
+    /// Embree `rtcOccluded8` packets.
+    pub embree_packet8_mrays_per_s: f64,
+    /// Embree `rtcOccluded16` packets.
+    pub embree_packet16_mrays_per_s: f64,
+    /// Embree `rtcOccluded1M` streams (one per block).
+    pub embree_stream_mrays_per_s: f64,
+    /// Embree 16-packets with FTZ/DAZ set.
+    pub embree_packet16_ftz_daz_mrays_per_s: f64,
+    /// The BVH.
+    pub bvh_mrays_per_s: f64,
+    /// BVH time per ray over Embree's default path (16-packets).
+    pub bvh_over_embree_time: f64,
+    /// BVH time per ray over Embree single rays.
+    pub bvh_over_embree_single_time: f64,
+}
+
+/// Seconds for one pass of `backend` over `rays` on the calling thread, best of `repeats`.
+fn single_thread_seconds(backend: &dyn Visibility, rays: &[Ray], repeats: usize) -> f64 {
+    let mut answers = vec![false; BLOCK];
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let start = Instant::now();
+        for chunk in rays.chunks(BLOCK) {
+            backend.occluded(chunk, &mut answers[..chunk.len()]);
+        }
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    best
+}
+
+/// Measure every query path on the same `rays` Algorithm-1 rays (seeded), on the
+/// calling thread, best of `repeats`: what `rayvis bench` reports.
+pub fn measure_backends(
+    geometry: &Geometry,
+    sampling: &SamplingParams,
+    rays: usize,
+    seed: u64,
+    repeats: usize,
+) -> Result<BackendThroughput> {
+    let queries = algorithm1_rays(sampling, seed, rays);
+    let embree = Embree::build_with(geometry, EmbreeOptions::default())?;
+    let bvh = Bvh::build(geometry)?;
+    let mut answers = vec![false; queries.len()];
+    embree.occluded(&queries, &mut answers);
+    let occluded = answers.iter().filter(|&&a| a).count();
+    let timed = |embree: Embree, path: QueryPath, flush: bool| {
+        let embree = embree.with_query_path(path).with_flush_denormals(flush);
+        let seconds = single_thread_seconds(&embree, &queries, repeats);
+        (embree, seconds)
+    };
+    let (embree, single) = timed(embree, QueryPath::Single, false);
+    let (embree, packet8) = timed(embree, QueryPath::Packet8, false);
+    let (embree, packet16) = timed(embree, QueryPath::Packet16, false);
+    let (embree, stream_seconds) = timed(embree, QueryPath::Stream, false);
+    let (embree, packet16_ftz) = timed(embree, QueryPath::Packet16, true);
+    drop(embree);
+    let bvh_seconds = single_thread_seconds(&bvh, &queries, repeats);
+    let mrays = |seconds: f64| queries.len() as f64 / seconds.max(1e-12) / 1e6;
+    Ok(BackendThroughput {
+        rays: queries.len(),
+        occluded_fraction: occluded as f64 / queries.len().max(1) as f64,
+        embree_single_mrays_per_s: mrays(single),
+        embree_packet8_mrays_per_s: mrays(packet8),
+        embree_packet16_mrays_per_s: mrays(packet16),
+        embree_stream_mrays_per_s: mrays(stream_seconds),
+        embree_packet16_ftz_daz_mrays_per_s: mrays(packet16_ftz),
+        bvh_mrays_per_s: mrays(bvh_seconds),
+        bvh_over_embree_time: bvh_seconds / packet16.max(1e-12),
+        bvh_over_embree_single_time: bvh_seconds / single.max(1e-12),
+    })
+}
