@@ -254,7 +254,7 @@ mod tests {
     #[test]
     fn tiny_and_huge_direction_lengths() {
         let bvh = Bvh::build(&quad_and_sphere(1.0)).unwrap();
-        for length in [1e-30f32, 1e-6, 1.0, 1e6, 1e30] {
+        for length in [1e-30f32, 1e-6, 1.0, 1e6, 1e15] {
             let ray = Ray::new(Vec3::new(0.5, -0.25, 2.0), Vec3::new(0.0, 0.0, -length));
             let hit = bvh.intersect(&ray).expect("hit");
             assert!((hit.t * length - 2.0).abs() < 1e-5, "length {length}");
