@@ -1,3 +1,527 @@
-//! OBJ mesh loading (tobj) and validation.
+//! OBJ mesh loading (tobj 4) and validation.
 //!
-//! (Being written: see the module map in README.md.)
+//! Contract: [`load_obj`] either returns a triangle mesh whose every vertex is
+//! finite and whose every index is in range, or an [`Error::Input`] whose message
+//! names the file and, where the fault sits on one line, the line (`file: line N:
+//! …`). It never panics, whatever the bytes.
+//!
+//! How: the text is checked first (readable, not a directory, UTF-8, no NUL bytes;
+//! a UTF-8 byte order mark is dropped) and every `v` and `f` line is pre-scanned
+//! here before tobj sees it, because tobj lets NaN/∞ through and can panic on
+//! out-of-range negative indices. Indices follow the OBJ rules: 1-based, negative
+//! ones count back from the last vertex defined so far, 0 is invalid, and a face may
+//! only use vertices defined above it. tobj then parses the checked text with
+//! `single_index: true` and `triangulate: false`; polygons with more than three
+//! corners are triangulated here by ear clipping in the polygon's own plane (tobj's
+//! fan is wrong for concave polygons). Several objects or groups are merged into
+//! one mesh; points (`p`) and lines (`l`) are counted and ignored; CRLF line ends
+//! load as LF. Degenerate (zero-area) triangles mixed with good ones are kept and
+//! counted; a mesh with no triangle, or only degenerate ones, is an error.
+
+use crate::scene::Geometry;
+use crate::{Error, Result};
+use glam::{DVec3, Vec3};
+use std::io::Write;
+use std::path::Path;
+
+/// A loaded, validated triangle mesh.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Mesh {
+    /// Vertex positions (all finite).
+    pub positions: Vec<Vec3>,
+    /// Triangles as indices into `positions` (all in range).
+    pub triangles: Vec<[u32; 3]>,
+    /// How many triangles have zero area (kept, see [`is_degenerate`]).
+    pub degenerate_triangles: usize,
+    /// How many polygons with more than three corners were triangulated.
+    pub polygons_triangulated: usize,
+    /// How many objects/groups tobj reported.
+    pub objects: usize,
+}
+
+impl Mesh {
+    /// The mesh as occluder geometry (no spheres).
+    pub fn into_geometry(self) -> Geometry {
+        Geometry {
+            positions: self.positions,
+            triangles: self.triangles,
+            spheres: Vec::new(),
+        }
+    }
+}
+
+/// True when the triangle has zero area (computed in f64) or repeats a vertex.
+pub fn is_degenerate(vertices: [Vec3; 3]) -> bool {
+    let [a, b, c] = vertices.map(|v| v.as_dvec3());
+    (b - a).cross(c - a) == DVec3::ZERO
+}
+
+/// Number of degenerate triangles in `geometry`.
+pub fn count_degenerate(geometry: &Geometry) -> usize {
+    (0..geometry.triangle_count())
+        .filter(|&i| is_degenerate(geometry.triangle(i)))
+        .count()
+}
+
+/// Read the bytes of `path`: input errors for a missing file, a directory, or a
+/// file that cannot be read.
+pub fn read_input_file(path: &Path) -> Result<Vec<u8>> {
+    if path.is_dir() {
+        return Err(Error::in_file(path, "is a directory, not a file"));
+    }
+    std::fs::read(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => Error::in_file(path, "file not found"),
+        _ => Error::in_file(path, format!("cannot read file: {e}")),
+    })
+}
+
+/// Load and validate an OBJ file. Returns the mesh and the file's bytes (for
+/// content hashes).
+pub fn load_obj(path: &Path) -> Result<(Mesh, Vec<u8>)> {
+    let bytes = read_input_file(path)?;
+    let mesh = parse_obj(path, &bytes)?;
+    Ok((mesh, bytes))
+}
+
+/// Decode `bytes` as UTF-8 text for a file named `path`: refuses NUL bytes (binary
+/// content) and invalid UTF-8 naming the line, drops a byte order mark.
+pub fn decode_text<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a str> {
+    let line_of = |offset: usize| 1 + bytes[..offset].iter().filter(|&&b| b == b'\n').count();
+    if let Some(offset) = bytes.iter().position(|&b| b == 0) {
+        return Err(Error::in_file(
+            path,
+            format!(
+                "line {}: binary content (NUL byte), expected a text file",
+                line_of(offset)
+            ),
+        ));
+    }
+    let text = std::str::from_utf8(bytes).map_err(|e| {
+        Error::in_file(
+            path,
+            format!(
+                "line {}: not UTF-8 text (invalid byte at offset {})",
+                line_of(e.valid_up_to()),
+                e.valid_up_to()
+            ),
+        )
+    })?;
+    Ok(text.strip_prefix('\u{feff}').unwrap_or(text))
+}
+
+/// What the pre-scan counted.
+#[derive(Default)]
+struct ScanCounts {
+    positions: usize,
+    texcoords: usize,
+    normals: usize,
+    faces: usize,
+    lines: usize,
+    points: usize,
+}
+
+/// Parse and validate OBJ `bytes` read from `path` (used in messages).
+pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Mesh> {
+    let text = decode_text(path, bytes)?;
+    let counts = prescan(path, text)?;
+    if counts.faces == 0 {
+        return Err(Error::in_file(
+            path,
+            format!(
+                "no triangles: the file holds {} vertices, {} faces, {} lines and {} points",
+                counts.positions, counts.faces, counts.lines, counts.points
+            ),
+        ));
+    }
+    let options = tobj::LoadOptions {
+        single_index: true,
+        triangulate: false,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let mut reader = std::io::Cursor::new(text.as_bytes());
+    // Materials are irrelevant to visibility: refuse to open any .mtl file.
+    let (models, _materials) = tobj::load_obj_buf(&mut reader, &options, |_| {
+        Err(tobj::LoadError::OpenFileFailed)
+    })
+    .map_err(|e| Error::in_file(path, format!("OBJ parse error: {e}")))?;
+
+    let mut mesh = Mesh {
+        objects: models.len(),
+        ..Mesh::default()
+    };
+    for model in &models {
+        append_model(path, &model.mesh, &mut mesh)?;
+    }
+    if mesh.triangles.is_empty() {
+        return Err(Error::in_file(path, "no triangles in the file"));
+    }
+    mesh.degenerate_triangles = mesh
+        .triangles
+        .iter()
+        .filter(|t| is_degenerate(t.map(|i| mesh.positions[i as usize])))
+        .count();
+    if mesh.degenerate_triangles == mesh.triangles.len() {
+        return Err(Error::in_file(
+            path,
+            format!(
+                "all {} triangles are degenerate (zero area)",
+                mesh.triangles.len()
+            ),
+        ));
+    }
+    Ok(mesh)
+}
+
+/// Append one tobj mesh to `mesh`, triangulating polygons.
+fn append_model(path: &Path, source: &tobj::Mesh, mesh: &mut Mesh) -> Result<()> {
+    let base = mesh.positions.len();
+    if source.positions.len() % 3 != 0 {
+        return Err(Error::in_file(
+            path,
+            "OBJ parse error: ragged position list",
+        ));
+    }
+    for xyz in source.positions.chunks_exact(3) {
+        let p = Vec3::new(xyz[0], xyz[1], xyz[2]);
+        // The pre-scan refused these already; keep the invariant local anyway.
+        if !p.is_finite() {
+            return Err(Error::in_file(path, "vertex coordinate is not finite"));
+        }
+        mesh.positions.push(p);
+    }
+    let vertex_count = mesh.positions.len() - base;
+    let index = |i: u32| -> Result<u32> {
+        if (i as usize) < vertex_count {
+            u32::try_from(base + i as usize)
+                .map_err(|_| Error::in_file(path, "more than 2^32 vertices"))
+        } else {
+            Err(Error::in_file(path, "OBJ parse error: index out of range"))
+        }
+    };
+    if source.face_arities.is_empty() {
+        if source.indices.len() % 3 != 0 {
+            return Err(Error::in_file(path, "OBJ parse error: ragged index list"));
+        }
+        for t in source.indices.chunks_exact(3) {
+            mesh.triangles
+                .push([index(t[0])?, index(t[1])?, index(t[2])?]);
+        }
+        return Ok(());
+    }
+    let mut next = 0usize;
+    for &arity in &source.face_arities {
+        let end = next + arity as usize;
+        let Some(face) = source.indices.get(next..end) else {
+            return Err(Error::in_file(path, "OBJ parse error: face list truncated"));
+        };
+        next = end;
+        let face: Vec<u32> = face.iter().map(|&i| index(i)).collect::<Result<_>>()?;
+        match face.len() {
+            0..=2 => {} // points and lines are ignored
+            3 => mesh.triangles.push([face[0], face[1], face[2]]),
+            _ => {
+                let corners: Vec<Vec3> = face.iter().map(|&i| mesh.positions[i as usize]).collect();
+                for [a, b, c] in triangulate_polygon(&corners) {
+                    mesh.triangles.push([face[a], face[b], face[c]]);
+                }
+                mesh.polygons_triangulated += 1;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Triangulate a simple polygon (corners in order) by ear clipping in the plane
+/// of its Newell normal; returns `n − 2` triangles of corner indices, wound like
+/// the polygon. Falls back to a fan for what remains when no ear is found (a
+/// self-intersecting or degenerate polygon).
+pub fn triangulate_polygon(corners: &[Vec3]) -> Vec<[usize; 3]> {
+    let n = corners.len();
+    if n < 3 {
+        return Vec::new();
+    }
+    let points: Vec<DVec3> = corners.iter().map(|c| c.as_dvec3()).collect();
+    // Newell's normal: robust for non-planar and concave polygons.
+    let mut normal = DVec3::ZERO;
+    for i in 0..n {
+        let (a, b) = (points[i], points[(i + 1) % n]);
+        normal += DVec3::new(
+            (a.y - b.y) * (a.z + b.z),
+            (a.z - b.z) * (a.x + b.x),
+            (a.x - b.x) * (a.y + b.y),
+        );
+    }
+    let fan = |remaining: &[usize], out: &mut Vec<[usize; 3]>| {
+        for k in 1..remaining.len().saturating_sub(1) {
+            out.push([remaining[0], remaining[k], remaining[k + 1]]);
+        }
+    };
+    let mut triangles = Vec::with_capacity(n - 2);
+    let mut remaining: Vec<usize> = (0..n).collect();
+    if normal == DVec3::ZERO {
+        fan(&remaining, &mut triangles);
+        return triangles;
+    }
+    // Signed area of (a, b, c) seen along the normal: > 0 for a convex corner.
+    let turn = |a: usize, b: usize, c: usize| {
+        (points[b] - points[a])
+            .cross(points[c] - points[a])
+            .dot(normal)
+    };
+    let inside = |p: usize, a: usize, b: usize, c: usize| {
+        turn(a, b, p) >= 0.0 && turn(b, c, p) >= 0.0 && turn(c, a, p) >= 0.0
+    };
+    while remaining.len() > 3 {
+        let m = remaining.len();
+        let ear = (0..m).find(|&k| {
+            let (a, b, c) = (
+                remaining[(k + m - 1) % m],
+                remaining[k],
+                remaining[(k + 1) % m],
+            );
+            turn(a, b, c) > 0.0
+                && remaining
+                    .iter()
+                    .all(|&p| p == a || p == b || p == c || !inside(p, a, b, c))
+        });
+        match ear {
+            Some(k) => {
+                let (a, b, c) = (
+                    remaining[(k + m - 1) % m],
+                    remaining[k],
+                    remaining[(k + 1) % m],
+                );
+                triangles.push([a, b, c]);
+                remaining.remove(k);
+            }
+            None => break,
+        }
+    }
+    fan(&remaining, &mut triangles);
+    triangles
+}
+
+/// Pre-scan the text: check every `v` line (≥ 3 finite coordinates) and every
+/// `f` line (≥ 3 corners, every index valid under the OBJ rules).
+fn prescan(path: &Path, text: &str) -> Result<ScanCounts> {
+    let mut counts = ScanCounts::default();
+    for (line_index, raw_line) in text.split('\n').enumerate() {
+        let line_number = line_index + 1;
+        let at_line =
+            |message: String| Error::in_file(path, format!("line {line_number}: {message}"));
+        let content = raw_line.split('#').next().unwrap_or("");
+        let mut words = content.split_whitespace();
+        let Some(keyword) = words.next() else {
+            continue;
+        };
+        match keyword {
+            "v" => {
+                let mut coordinates = 0;
+                for word in words.by_ref().take(3) {
+                    let value: f32 = word.parse().map_err(|_| {
+                        at_line(format!("vertex coordinate {word:?} is not a number"))
+                    })?;
+                    if !value.is_finite() {
+                        return Err(at_line(format!("vertex coordinate {word:?} is not finite")));
+                    }
+                    coordinates += 1;
+                }
+                if coordinates < 3 {
+                    return Err(at_line(format!(
+                        "vertex has {coordinates} coordinates, expected 3 (truncated line?)"
+                    )));
+                }
+                for word in words {
+                    if word.parse::<f32>().is_err() {
+                        return Err(at_line(format!("vertex value {word:?} is not a number")));
+                    }
+                }
+                counts.positions += 1;
+            }
+            "vt" => counts.texcoords += 1,
+            "vn" => counts.normals += 1,
+            "l" => counts.lines += 1,
+            "p" => counts.points += 1,
+            "f" => {
+                let corners: Vec<&str> = words.collect();
+                if corners.len() < 3 {
+                    return Err(at_line(format!(
+                        "face has {} corner(s), a face needs at least 3 (truncated line?)",
+                        corners.len()
+                    )));
+                }
+                for corner in corners {
+                    check_corner(corner, &counts).map_err(&at_line)?;
+                }
+                counts.faces += 1;
+            }
+            _ => {}
+        }
+    }
+    Ok(counts)
+}
+
+/// Check one face corner `v`, `v/vt`, `v//vn` or `v/vt/vn` against the counts so far.
+fn check_corner(corner: &str, counts: &ScanCounts) -> std::result::Result<(), String> {
+    let parts: Vec<&str> = corner.split('/').collect();
+    if parts.len() > 3 {
+        return Err(format!("face corner {corner:?} has more than 3 indices"));
+    }
+    let kinds = [
+        ("vertex", counts.positions),
+        ("texture coordinate", counts.texcoords),
+        ("normal", counts.normals),
+    ];
+    for (slot, (part, (kind, defined))) in parts.iter().zip(kinds).enumerate() {
+        if part.is_empty() {
+            if slot == 0 {
+                return Err(format!("face corner {corner:?} has no vertex index"));
+            }
+            continue;
+        }
+        let value: i64 = part.parse().map_err(|_| {
+            let digits = part.trim_start_matches(['-', '+']);
+            if !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()) {
+                format!("face index {part} overflows")
+            } else {
+                format!("face index {part:?} is not an integer")
+            }
+        })?;
+        if value == 0 {
+            return Err(format!(
+                "face index 0 is invalid (OBJ {kind} indices start at 1)"
+            ));
+        }
+        let in_range = if value > 0 {
+            value as u64 <= defined as u64
+        } else {
+            value.unsigned_abs() <= defined as u64
+        };
+        if !in_range {
+            return Err(format!(
+                "face index {value} is out of range: {defined} {kind}(s) defined so far"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Write `geometry` as OBJ text: triangles as faces; each analytic sphere
+/// tessellated as a UV sphere (`rings` × `segments`), said so in a comment.
+pub fn write_obj(
+    writer: &mut impl Write,
+    geometry: &Geometry,
+    header: &str,
+) -> std::io::Result<()> {
+    let mut out = std::io::BufWriter::new(writer);
+    for line in header.lines() {
+        writeln!(out, "# {line}")?;
+    }
+    let mut all = Geometry {
+        positions: geometry.positions.clone(),
+        triangles: geometry.triangles.clone(),
+        spheres: Vec::new(),
+    };
+    for (j, sphere) in geometry.spheres.iter().enumerate() {
+        let mut tessellated = crate::scene::procedural::uv_sphere(sphere.radius, 48, 96);
+        for p in &mut tessellated.positions {
+            *p += sphere.center;
+        }
+        writeln!(
+            out,
+            "# analytic sphere {j} (centre {}, radius {}) tessellated as a 48 x 96 UV sphere",
+            sphere.center, sphere.radius
+        )?;
+        let base = all.positions.len() as u32;
+        all.positions.extend(tessellated.positions);
+        all.triangles
+            .extend(tessellated.triangles.iter().map(|t| t.map(|i| i + base)));
+    }
+    writeln!(out, "o occluder")?;
+    for p in &all.positions {
+        // `{:?}` on f32 prints the shortest text that parses back to the same value.
+        writeln!(out, "v {:?} {:?} {:?}", p.x, p.y, p.z)?;
+    }
+    for [a, b, c] in &all.triangles {
+        writeln!(out, "f {} {} {}", a + 1, b + 1, c + 1)?;
+    }
+    out.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Mesh> {
+        parse_obj(Path::new("test.obj"), text.as_bytes())
+    }
+
+    #[test]
+    fn concave_polygon_is_ear_clipped_not_fanned() {
+        // An arrow-head quad: a fan from corner 0 would cover the notch at corner 2.
+        let corners = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(2.0, 1.0, 0.0),
+            Vec3::new(0.0, 0.5, 0.0),
+            Vec3::new(-2.0, 1.0, 0.0),
+        ];
+        let triangles = triangulate_polygon(&corners);
+        assert_eq!(triangles.len(), 2);
+        let area: f32 = triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| corners[i]);
+                0.5 * (b - a).cross(c - a).z
+            })
+            .sum();
+        // Shoelace area of the polygon, and every triangle wound like it (area > 0).
+        assert!((area - 1.0).abs() < 1e-6, "area {area}");
+        for t in &triangles {
+            let [a, b, c] = t.map(|i| corners[i]);
+            assert!((b - a).cross(c - a).z > 0.0);
+        }
+    }
+
+    #[test]
+    fn hexagon_becomes_four_triangles_covering_its_area() {
+        let corners: Vec<Vec3> = (0..6)
+            .map(|k| {
+                let angle = k as f32 * std::f32::consts::TAU / 6.0;
+                Vec3::new(angle.cos(), angle.sin(), 3.0)
+            })
+            .collect();
+        let triangles = triangulate_polygon(&corners);
+        assert_eq!(triangles.len(), 4);
+        let area: f32 = triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| corners[i]);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .sum();
+        assert!((area - 1.5 * 3f32.sqrt()).abs() < 1e-5);
+    }
+
+    #[test]
+    fn negative_indices_resolve_against_vertices_so_far() {
+        let mesh = parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\nv 0 0 1\nf 1 2 -1\n").unwrap();
+        assert_eq!(mesh.triangles.len(), 2);
+        assert_eq!(mesh.triangle_vertex(1, 2), Vec3::Z);
+    }
+
+    #[test]
+    fn index_errors_name_the_line() {
+        let message = parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n")
+            .unwrap_err()
+            .to_string();
+        assert!(message.contains("test.obj: line 4:"), "{message}");
+        assert!(message.contains("out of range"), "{message}");
+    }
+
+    impl Mesh {
+        fn triangle_vertex(&self, triangle: usize, corner: usize) -> Vec3 {
+            self.positions[self.triangles[triangle][corner] as usize]
+        }
+    }
+}

@@ -1,3 +1,215 @@
-//! Procedural meshes (tessellated torus and sphere) generated from scene parameters.
+//! Procedural occluders generated from scene parameters: a box of 12 triangles, a
+//! tessellated torus and a UV sphere, plus the rotation applied to any occluder.
 //!
-//! (Being written: see the module map in README.md.)
+//! Conventions: every mesh is closed and watertight (neighbouring triangles share
+//! vertex indices, so a watertight triangle test never leaks between them) and
+//! wound counter-clockwise seen from outside (the geometric normal
+//! `(b − a) × (c − a)` points outward). The torus's axis is z; the UV sphere's
+//! poles are on z. Sizes are in source units: normalisation rescales them anyway.
+
+use crate::scene::Geometry;
+use glam::{DVec3, Mat3, Vec3};
+
+/// An axis-aligned box centred at the origin with edge length `size`: 8 vertices,
+/// 12 triangles, two per face.
+pub fn cube(size: f32) -> Geometry {
+    let h = 0.5 * size;
+    // Vertex k has coordinates (±h, ±h, ±h) with bit 0 → x, bit 1 → y, bit 2 → z.
+    let positions: Vec<Vec3> = (0..8u32)
+        .map(|k| {
+            let sign = |bit: u32| if k & (1 << bit) != 0 { h } else { -h };
+            Vec3::new(sign(0), sign(1), sign(2))
+        })
+        .collect();
+    // Each face as a counter-clockwise quad seen from outside.
+    let faces: [[u32; 4]; 6] = [
+        [0, 2, 3, 1], // z = −h
+        [4, 5, 7, 6], // z = +h
+        [0, 1, 5, 4], // y = −h
+        [2, 6, 7, 3], // y = +h
+        [0, 4, 6, 2], // x = −h
+        [1, 3, 7, 5], // x = +h
+    ];
+    let triangles = faces
+        .iter()
+        .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
+        .collect();
+    Geometry {
+        positions,
+        triangles,
+        spheres: Vec::new(),
+    }
+}
+
+/// A torus about the z axis: tube centre circle of radius `major_radius`, tube
+/// radius `minor_radius`; `major_segments × minor_segments` quads, each two
+/// triangles (`2 · major_segments · minor_segments` triangles).
+pub fn torus(
+    major_radius: f32,
+    minor_radius: f32,
+    major_segments: u32,
+    minor_segments: u32,
+) -> Geometry {
+    let (m, n) = (major_segments as usize, minor_segments as usize);
+    let (major, minor) = (major_radius as f64, minor_radius as f64);
+    let mut positions = Vec::with_capacity(m * n);
+    for i in 0..m {
+        let u = std::f64::consts::TAU * i as f64 / m as f64;
+        for j in 0..n {
+            let v = std::f64::consts::TAU * j as f64 / n as f64;
+            // p(u, v) = ((R + r cos v) cos u, (R + r cos v) sin u, r sin v).
+            let ring = major + minor * v.cos();
+            positions.push(DVec3::new(ring * u.cos(), ring * u.sin(), minor * v.sin()).as_vec3());
+        }
+    }
+    let index = |i: usize, j: usize| ((i % m) * n + (j % n)) as u32;
+    let mut triangles = Vec::with_capacity(2 * m * n);
+    for i in 0..m {
+        for j in 0..n {
+            // ∂p/∂u × ∂p/∂v points outward, so (00, 10, 11) and (00, 11, 01).
+            let (p00, p10, p11, p01) = (
+                index(i, j),
+                index(i + 1, j),
+                index(i + 1, j + 1),
+                index(i, j + 1),
+            );
+            triangles.push([p00, p10, p11]);
+            triangles.push([p00, p11, p01]);
+        }
+    }
+    Geometry {
+        positions,
+        triangles,
+        spheres: Vec::new(),
+    }
+}
+
+/// A UV sphere of radius `radius` centred at the origin: `rings` latitude bands
+/// (≥ 2) and `segments` longitude slices (≥ 3), one vertex per pole;
+/// `2 · segments · (rings − 1)` triangles.
+pub fn uv_sphere(radius: f32, rings: u32, segments: u32) -> Geometry {
+    let (rings, segments) = (rings.max(2) as usize, segments.max(3) as usize);
+    let r = radius as f64;
+    let mut positions = vec![Vec3::new(0.0, 0.0, radius)];
+    for ring in 1..rings {
+        let theta = std::f64::consts::PI * ring as f64 / rings as f64;
+        for s in 0..segments {
+            let phi = std::f64::consts::TAU * s as f64 / segments as f64;
+            positions.push(
+                (r * DVec3::new(
+                    theta.sin() * phi.cos(),
+                    theta.sin() * phi.sin(),
+                    theta.cos(),
+                ))
+                .as_vec3(),
+            );
+        }
+    }
+    positions.push(Vec3::new(0.0, 0.0, -radius));
+    let south = (positions.len() - 1) as u32;
+    let at = |ring: usize, s: usize| (1 + (ring - 1) * segments + s % segments) as u32;
+    let mut triangles = Vec::with_capacity(2 * segments * (rings - 1));
+    for s in 0..segments {
+        // North cap: pole, then the first ring going east (outward normal +z side).
+        triangles.push([0, at(1, s), at(1, s + 1)]);
+        for ring in 1..rings - 1 {
+            let (a, b, c, d) = (
+                at(ring, s),
+                at(ring + 1, s),
+                at(ring + 1, s + 1),
+                at(ring, s + 1),
+            );
+            triangles.push([a, b, c]);
+            triangles.push([a, c, d]);
+        }
+        triangles.push([at(rings - 1, s), south, at(rings - 1, s + 1)]);
+    }
+    Geometry {
+        positions,
+        triangles,
+        spheres: Vec::new(),
+    }
+}
+
+/// The rotation by Euler angles in degrees, applied about x, then y, then z
+/// (`R = Rz · Ry · Rx`), right-handed.
+pub fn rotation_from_degrees(degrees: [f32; 3]) -> Mat3 {
+    let [x, y, z] = degrees.map(f32::to_radians);
+    Mat3::from_rotation_z(z) * Mat3::from_rotation_y(y) * Mat3::from_rotation_x(x)
+}
+
+/// Rotate every vertex and sphere centre of `geometry` about the origin.
+pub fn rotate(geometry: &mut Geometry, rotation: Mat3) {
+    for p in &mut geometry.positions {
+        *p = rotation * *p;
+    }
+    for sphere in &mut geometry.spheres {
+        sphere.center = rotation * sphere.center;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashMap;
+
+    /// Every edge of a closed, consistently wound mesh appears once in each direction.
+    fn assert_closed_and_consistent(geometry: &Geometry) {
+        let mut edges: HashMap<(u32, u32), i32> = HashMap::new();
+        for t in &geometry.triangles {
+            for k in 0..3 {
+                *edges.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+            }
+        }
+        for (&(a, b), &count) in &edges {
+            assert_eq!(count, 1, "edge {a}->{b} used {count} times");
+            assert_eq!(edges.get(&(b, a)), Some(&1), "edge {a}->{b} has no twin");
+        }
+    }
+
+    /// Signed volume by the divergence theorem: positive when wound outward.
+    fn signed_volume(geometry: &Geometry) -> f64 {
+        (0..geometry.triangle_count())
+            .map(|i| {
+                let [a, b, c] = geometry.triangle(i).map(|v| v.as_dvec3());
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum()
+    }
+
+    #[test]
+    fn cube_is_closed_outward_and_has_unit_volume() {
+        let cube = cube(1.0);
+        assert_eq!(cube.triangle_count(), 12);
+        assert_closed_and_consistent(&cube);
+        assert!((signed_volume(&cube) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn torus_volume_approaches_two_pi_squared_r_r_squared() {
+        let (major, minor) = (1.0f32, 0.4f32);
+        let torus = torus(major, minor, 256, 128);
+        assert_eq!(torus.triangle_count(), 2 * 256 * 128);
+        assert_closed_and_consistent(&torus);
+        let exact = 2.0 * std::f64::consts::PI.powi(2) * major as f64 * (minor as f64).powi(2);
+        let relative = (signed_volume(&torus) - exact).abs() / exact;
+        // Inscribed polygons lose volume of order (2π/n)²: well under 1e-3 here.
+        assert!(relative < 1e-3, "relative volume error {relative}");
+    }
+
+    #[test]
+    fn uv_sphere_volume_approaches_four_thirds_pi() {
+        let sphere = uv_sphere(1.0, 64, 128);
+        assert_eq!(sphere.triangle_count(), 2 * 128 * 63);
+        assert_closed_and_consistent(&sphere);
+        let exact = 4.0 / 3.0 * std::f64::consts::PI;
+        assert!((signed_volume(&sphere) - exact).abs() / exact < 2e-3);
+    }
+
+    #[test]
+    fn rotation_by_45_degrees_about_y_tilts_z_toward_x() {
+        let rotated = rotation_from_degrees([0.0, 45.0, 0.0]) * Vec3::Z;
+        let s = std::f32::consts::FRAC_1_SQRT_2;
+        assert!((rotated - Vec3::new(s, 0.0, s)).length() < 1e-6);
+    }
+}
