@@ -393,6 +393,46 @@ pub fn load_scene_file(path: &Path) -> Result<Scene> {
     Ok(scene)
 }
 
+/// A scene around a bare OBJ mesh: the mesh as occluder, normalised with the
+/// default α, and every other table at its default (the thesis set-up).
+pub fn load_mesh_as_scene(path: &Path) -> Result<Scene> {
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| Error::in_file(path, "not a file name"))?;
+    let file = SceneFile {
+        version: FORMAT_VERSION,
+        description: None,
+        occluder: OccluderFile {
+            mesh: Some(PathBuf::from(file_name)),
+            ..OccluderFile::default()
+        },
+        sampling: SamplingFile::default(),
+        lights: None,
+        receivers: None,
+        camera: CameraFile::default(),
+        albedo: AlbedoFile::default(),
+    };
+    let mut hasher = blake3::Hasher::new();
+    let base = path.parent().unwrap_or(Path::new(""));
+    let mut scene = build_scene(path, base, &file, &mut hasher).map_err(|e| match e {
+        // The mesh's own message already names the file; drop the `occluder.mesh` prefix.
+        Error::Input(message) => Error::Input(
+            message
+                .strip_prefix(&format!("{}: occluder.mesh: ", path.display()))
+                .map(str::to_string)
+                .unwrap_or(message),
+        ),
+        other => other,
+    })?;
+    scene.name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    scene.source = path.to_path_buf();
+    scene.content_hash = hasher.finalize().to_hex().to_string();
+    Ok(scene)
+}
+
 /// Parse scene TOML `text` (read from `path`, used in messages): version first,
 /// then the typed record.
 pub fn parse_scene_text(path: &Path, text: &str) -> Result<SceneFile> {
