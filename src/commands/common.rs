@@ -10,10 +10,10 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Debug, Default, clap::Args)]
 pub struct SceneArgs {
     /// Move the light to X,Y,Z.
-    #[arg(long = "light-pos", value_name = "X,Y,Z", value_parser = parse_vec3)]
+    #[arg(long = "light-pos", value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
     pub light_pos: Option<Vec3>,
     /// Light radius; 0 makes it a point light, > 0 a sphere light of equal power.
-    #[arg(long = "light-radius", value_name = "R")]
+    #[arg(long = "light-radius", value_name = "R", allow_hyphen_values = true)]
     pub light_radius: Option<f32>,
 }
 

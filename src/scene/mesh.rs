@@ -128,7 +128,7 @@ pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         return Err(Error::in_file(
             path,
             format!(
-                "no triangles: the file holds {} vertices, {} faces, {} lines and {} points",
+                "no triangles: the file holds {} vertices, {} faces, {} line elements (l) and {} point elements (p)",
                 counts.positions, counts.faces, counts.lines, counts.points
             ),
         ));
@@ -368,12 +368,16 @@ fn check_corner(corner: &str, counts: &ScanCounts) -> std::result::Result<(), St
     if parts.len() > 3 {
         return Err(format!("face corner {corner:?} has more than 3 indices"));
     }
-    let kinds = [
-        ("vertex", counts.positions),
-        ("texture coordinate", counts.texcoords),
-        ("normal", counts.normals),
+    let slots = [
+        ("vertex", "vertices", counts.positions),
+        (
+            "texture coordinate",
+            "texture coordinates",
+            counts.texcoords,
+        ),
+        ("normal", "normals", counts.normals),
     ];
-    for (slot, (part, (kind, defined))) in parts.iter().zip(kinds).enumerate() {
+    for (slot, (part, (kind, kinds, defined))) in parts.iter().zip(slots).enumerate() {
         if part.is_empty() {
             if slot == 0 {
                 return Err(format!("face corner {corner:?} has no vertex index"));
@@ -400,7 +404,7 @@ fn check_corner(corner: &str, counts: &ScanCounts) -> std::result::Result<(), St
         };
         if !in_range {
             return Err(format!(
-                "face index {value} is out of range: {defined} {kind}(s) defined so far"
+                "face index {value} is out of range: {defined} {kinds} defined so far"
             ));
         }
     }
