@@ -1,7 +1,7 @@
 //! Pure-Rust BVH back end: an obvhs 0.4 compressed wide BVH (CWBVH, Ylitie et al.
 //! 2017) over primitive boxes, traversed with the shared watertight triangle test
-//! and the stable sphere test of [`crate::accel::primitives`] (obvhs's own triangle
-//! test is not watertight).
+//! (per-ray part hoisted out, bit-identical: [`watertight`]) and the stable sphere
+//! test of [`crate::accel::primitives`] (obvhs's own triangle test is not watertight).
 //!
 //! obvhs's node test clamps the entry distance to a fixed `1e-4` and inverts
 //! direction components with a `1/ε` fallback for small ones; neither is scale
@@ -17,8 +17,9 @@
 //! original world-space ray, so box numerics can only cost time, not answers.
 
 pub mod validate;
+pub mod watertight;
 
-use crate::accel::primitives::{intersect_sphere, intersect_triangle};
+use crate::accel::primitives::intersect_sphere;
 use crate::accel::{Hit, Intersector};
 use crate::geometry::Ray;
 use crate::scene::{Geometry, Sphere};
@@ -30,6 +31,7 @@ use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray as ObvhsRay, RayHit};
 use obvhs::BvhBuildParams;
 use validate::{is_traceable, validate_geometry};
+use watertight::ShearedRay;
 
 /// Half-extent of the geometry in BVH space (see the module docs).
 pub const BVH_SPACE_RADIUS: f32 = 1e4;
@@ -129,12 +131,12 @@ impl Bvh {
         (bvh_ray, factor)
     }
 
-    /// Does `ray` hit primitive slot `slot` in `(0, ray.t_max]`? Returns the hit.
+    /// Does `ray` (prepared as `sheared`) hit primitive slot `slot` in `(0, ray.t_max]`?
     #[inline(always)]
-    fn intersect_slot(&self, ray: &Ray, slot: usize) -> Option<Hit> {
+    fn intersect_slot(&self, ray: &Ray, sheared: &ShearedRay, slot: usize) -> Option<Hit> {
         match self.primitives[slot] {
             Primitive::Triangle([v0, v1, v2]) => {
-                intersect_triangle(ray, v0, v1, v2).map(|hit| Hit {
+                sheared.intersect(ray.t_max, v0, v1, v2).map(|hit| Hit {
                     t: hit.t,
                     primitive: self.ids[slot],
                     u: hit.u,
@@ -159,8 +161,9 @@ impl Bvh {
             return false;
         }
         let (bvh_ray, _) = self.bvh_ray(segment);
+        let sheared = ShearedRay::new(segment);
         !self.tree.ray_traverse_miss(bvh_ray, |_, slot| {
-            if self.intersect_slot(segment, slot).is_some() {
+            if self.intersect_slot(segment, &sheared, slot).is_some() {
                 f32::NEG_INFINITY
             } else {
                 f32::INFINITY
@@ -180,10 +183,11 @@ impl Intersector for Bvh {
         }
         let (bvh_ray, factor) = self.bvh_ray(ray);
         let mut query = *ray;
+        let sheared = ShearedRay::new(ray);
         let mut best: Option<Hit> = None;
         let mut record = RayHit::none();
         self.tree.ray_traverse(bvh_ray, &mut record, |_, slot| {
-            match self.intersect_slot(&query, slot) {
+            match self.intersect_slot(&query, &sheared, slot) {
                 Some(hit) => {
                     query.t_max = hit.t;
                     best = Some(hit);
