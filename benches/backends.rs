@@ -1,13 +1,13 @@
 //! Occlusion throughput of every back end and query path on one fixed, seeded set
 //! of Algorithm-1 rays, single-threaded: Embree `rtcOccluded1`, `rtcOccluded8`,
 //! `rtcOccluded16` (with and without FTZ/DAZ), `rtcOccluded1M` streams, and the
-//! obvhs BVH. Scenes: `scenes/bunny.toml` and `scenes/torus_1m.toml` (falling back
+//! obvhs BVH (medium and slow build parameters). Scenes: `scenes/bunny.toml` and `scenes/torus_1m.toml` (falling back
 //! to generated meshes of similar size when the files are missing).
 //!
 //! Run: `cargo bench --bench backends` (criterion prints rays/s as "elem/s").
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use rayvis::accel::bvh::Bvh;
+use rayvis::accel::bvh::{Bvh, BvhBuildParams};
 use rayvis::accel::crosscheck::meshes::{icosphere, torus};
 use rayvis::accel::crosscheck::{algorithm1_rays, BLOCK};
 use rayvis::accel::embree::{Embree, QueryPath};
@@ -67,10 +67,15 @@ fn bench_scene(c: &mut Criterion, name: &str, geometry: &Geometry, params: &Samp
         });
     }
     drop(embree);
-    let bvh = Bvh::build(geometry).expect("bvh builds");
-    group.bench_function(BenchmarkId::new("bvh", RAYS), |b| {
-        b.iter(|| run_batches(&bvh, &rays, &mut answers))
-    });
+    for (label, params) in [
+        ("bvh", BvhBuildParams::medium_build()),
+        ("bvh_slow_build", BvhBuildParams::slow_build()),
+    ] {
+        let bvh = Bvh::build_with(geometry, params).expect("bvh builds");
+        group.bench_function(BenchmarkId::new(label, RAYS), |b| {
+            b.iter(|| run_batches(&bvh, &rays, &mut answers))
+        });
+    }
     group.finish();
 }
 

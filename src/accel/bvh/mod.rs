@@ -29,7 +29,7 @@ use glam::{Vec3, Vec3A};
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray as ObvhsRay, RayHit};
-use obvhs::BvhBuildParams;
+pub use obvhs::BvhBuildParams;
 use validate::{is_traceable, validate_geometry};
 use watertight::ShearedRay;
 
@@ -64,6 +64,12 @@ impl Bvh {
     /// Build a BVH over `geometry` (obvhs `medium_build` parameters). Empty or
     /// invalid geometry is [`crate::Error::Input`].
     pub fn build(geometry: &Geometry) -> Result<Bvh> {
+        Bvh::build_with(geometry, BvhBuildParams::medium_build())
+    }
+
+    /// Build with explicit obvhs parameters (`pre_split` is ignored: primitives are
+    /// boxes, not triangles).
+    pub fn build_with(geometry: &Geometry, params: BvhBuildParams) -> Result<Bvh> {
         validate_geometry(geometry)?;
         let bounds = geometry.bounds();
         let center = bounds.center();
@@ -92,11 +98,7 @@ impl Bvh {
             all.push(Primitive::Sphere(*sphere));
         }
         let mut build_time = std::time::Duration::ZERO;
-        let tree = obvhs::cwbvh::builder::build_cwbvh(
-            &boxes,
-            BvhBuildParams::medium_build(),
-            &mut build_time,
-        );
+        let tree = obvhs::cwbvh::builder::build_cwbvh(&boxes, params, &mut build_time);
         let ids: Vec<u32> = tree.primitive_indices.clone();
         let primitives = ids.iter().map(|&id| all[id as usize]).collect();
         Ok(Bvh {
