@@ -61,10 +61,12 @@ pub struct Bvh {
 }
 
 impl Bvh {
-    /// Build a BVH over `geometry` (obvhs `medium_build` parameters). Empty or
-    /// invalid geometry is [`crate::Error::Input`].
+    /// Build a BVH over `geometry` with obvhs's `slow_build` parameters (wider PLOC
+    /// search, more reinsertion): in `benches/backends.rs` its traversal beat
+    /// `medium_build` by ~10 % on the bunny and ~40 % on the 1M-triangle torus.
+    /// Empty or invalid geometry is [`crate::Error::Input`].
     pub fn build(geometry: &Geometry) -> Result<Bvh> {
-        Bvh::build_with(geometry, BvhBuildParams::medium_build())
+        Bvh::build_with(geometry, BvhBuildParams::slow_build())
     }
 
     /// Build with explicit obvhs parameters (`pre_split` is ignored: primitives are

@@ -368,7 +368,7 @@ pub struct BackendThroughput {
     pub embree_packet16_ftz_daz_mrays_per_s: f64,
     /// The BVH.
     pub bvh_mrays_per_s: f64,
-    /// BVH time per ray over Embree's default path (16-packets).
+    /// BVH time per ray over Embree's default path (streams).
     pub bvh_over_embree_time: f64,
     /// BVH time per ray over Embree single rays.
     pub bvh_over_embree_single_time: f64,
@@ -425,7 +425,7 @@ pub fn measure_backends(
         embree_stream_mrays_per_s: mrays(stream_seconds),
         embree_packet16_ftz_daz_mrays_per_s: mrays(packet16_ftz),
         bvh_mrays_per_s: mrays(bvh_seconds),
-        bvh_over_embree_time: bvh_seconds / packet16.max(1e-12),
+        bvh_over_embree_time: bvh_seconds / stream_seconds.max(1e-12),
         bvh_over_embree_single_time: bvh_seconds / single.max(1e-12),
     })
 }

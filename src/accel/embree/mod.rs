@@ -16,9 +16,12 @@
 //! "not occluded" without being traced.
 //! Primitive ids: triangles `0..n`, then spheres `n..` (geometry ids 0 and 1).
 //!
-//! Batches ([`Visibility::occluded`]) go through `rtcOccluded16` packets by
-//! default (`benches/backends.rs` measures single rays, 8- and 16-packets and
-//! `rtcOccluded1M` streams side by side); [`EmbreeOptions::queries`] picks another path.
+//! Batches ([`Visibility::occluded`]) go through one `rtcOccluded1M` stream per
+//! batch by default: `benches/backends.rs` measures single rays, 8- and 16-packets
+//! and streams side by side on Algorithm-1 rays, and streams were fastest (bunny,
+//! one thread: 9.1 / 10.3 / 11.7 / 13.1 M rays/s; 1M-triangle torus:
+//! 2.1 / 2.2 / 2.3 / 2.9, on a loaded 2-core machine). [`EmbreeOptions::queries`]
+//! picks another path.
 
 pub mod device;
 pub mod scene;
@@ -65,7 +68,7 @@ impl Default for EmbreeOptions {
         EmbreeOptions {
             robust: true,
             high_quality: false,
-            queries: QueryPath::Packet16,
+            queries: QueryPath::Stream,
             flush_denormals: false,
         }
     }
