@@ -406,3 +406,21 @@ fn bad_overrides_are_input_errors() {
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("light-pos"), "{stderr}");
 }
+
+#[test]
+fn an_unreadable_file_is_an_input_error() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("locked.obj");
+    std::fs::copy(data("meshes/triangle.obj"), &path).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o000)).unwrap();
+    if std::fs::read(&path).is_ok() {
+        // Running as root: permissions do not stop reads, nothing to test here.
+        return;
+    }
+    let message = input_error(mesh::load_obj(&path));
+    assert!(
+        message.contains("locked.obj: cannot read file"),
+        "{message}"
+    );
+}

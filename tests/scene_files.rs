@@ -225,3 +225,95 @@ fn content_hash_covers_the_mesh_bytes() {
     assert_ne!(first.content_hash, second.content_hash);
     assert_eq!(first.geometry, second.geometry);
 }
+
+#[test]
+fn a_minimal_scene_gets_the_thesis_defaults() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("minimal.toml");
+    std::fs::write(&path, "version = 1\n[occluder]\nsphere_mesh = {}\n").unwrap();
+    let scene = Scene::load(&path, &SceneOverrides::default()).unwrap();
+    assert_eq!(scene.name, "minimal");
+    assert_eq!(scene.geometry.triangle_count(), 2 * 64 * 31);
+    assert_eq!(scene.sampling.alpha, 0.15);
+    assert_eq!(scene.sampling.r_max, 7.0);
+    assert_eq!(scene.sampling.radial, rayvis::scene::RadialLaw::Uniform);
+    assert_eq!(
+        scene.sampling.sampler,
+        rayvis::scene::DirectionSampler::Cone
+    );
+    assert_eq!(
+        scene.lights,
+        vec![Light::Point {
+            position: Vec3::new(1.5, 1.0, 2.0),
+            intensity: Vec3::splat(10.0)
+        }]
+    );
+    assert_eq!(scene.receivers.len(), 1);
+    assert_eq!(scene.albedo.occluder, Vec3::splat(0.8));
+    assert_eq!(scene.camera, load("cube.toml").camera);
+    // The hash of a procedural scene is the hash of its text alone.
+    let text = std::fs::read(&path).unwrap();
+    assert_eq!(scene.content_hash, blake3::hash(&text).to_hex().to_string());
+}
+
+#[test]
+fn empty_lists_colours_and_sphere_lights_by_radiance() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("variants.toml");
+    std::fs::write(
+        &path,
+        "version = 1\n[occluder]\ncube = {}\nreceivers = []\n\
+         [[lights]]\nposition = [0, 0, 4]\nradius = 0.25\nradiance = [1, 2, 3]\n\
+         [[lights]]\nposition = [0, 0, 5]\nintensity = [4, 5, 6]\n\
+         [albedo]\noccluder = [0.1, 0.2, 0.3]\nreceiver = 0\n",
+    )
+    .unwrap();
+    let error = Scene::load(&path, &SceneOverrides::default())
+        .unwrap_err()
+        .to_string();
+    // `receivers = []` after `[occluder]` belongs to the occluder table: refused.
+    assert!(error.contains("unknown field `receivers`"), "{error}");
+    std::fs::write(
+        &path,
+        "version = 1\nreceivers = []\n[occluder]\ncube = {}\n\
+         [[lights]]\nposition = [0, 0, 4]\nradius = 0.25\nradiance = [1, 2, 3]\n\
+         [[lights]]\nposition = [0, 0, 5]\nintensity = [4, 5, 6]\n\
+         [albedo]\noccluder = [0.1, 0.2, 0.3]\nreceiver = 0\n",
+    )
+    .unwrap();
+    let scene = Scene::load(&path, &SceneOverrides::default()).unwrap();
+    assert!(scene.receivers.is_empty());
+    assert_eq!(
+        scene.lights,
+        vec![
+            Light::Sphere {
+                center: Vec3::new(0.0, 0.0, 4.0),
+                radius: 0.25,
+                radiance: Vec3::new(1.0, 2.0, 3.0)
+            },
+            Light::Point {
+                position: Vec3::new(0.0, 0.0, 5.0),
+                intensity: Vec3::new(4.0, 5.0, 6.0)
+            }
+        ]
+    );
+    assert_eq!(scene.albedo.occluder, Vec3::new(0.1, 0.2, 0.3));
+    assert_eq!(scene.albedo.receiver, Vec3::ZERO);
+    std::fs::write(&path, "version = 1\nlights = []\n[occluder]\ncube = {}\n").unwrap();
+    assert!(Scene::load(&path, &SceneOverrides::default())
+        .unwrap()
+        .lights
+        .is_empty());
+}
+
+#[test]
+fn a_bare_obj_loads_through_scene_load() {
+    let scene = load("bunny.obj");
+    assert_eq!(scene.geometry.triangle_count(), 3674);
+    assert_fits_inside_r_min(&scene);
+    let bytes = std::fs::read(scene_path("bunny.obj")).unwrap();
+    assert_eq!(
+        scene.content_hash,
+        blake3::hash(&bytes).to_hex().to_string()
+    );
+}

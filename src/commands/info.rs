@@ -10,7 +10,7 @@
 
 use crate::commands::common::{check_output_path, print_json, write_atomically, SceneArgs};
 use crate::render::effects::EffectPlan;
-use crate::scene::{format, mesh, Bounds, Scene};
+use crate::scene::{mesh, Bounds, Scene};
 use crate::{Error, Result};
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -34,26 +34,12 @@ pub struct Args {
     pub scene: SceneArgs,
 }
 
-/// Load a `.toml` scene or a `.obj` mesh (by extension), then apply the overrides.
-pub fn load_scene_or_mesh(path: &Path, scene_args: &SceneArgs) -> Result<Scene> {
-    let is_obj = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
-    if is_obj {
-        let mut scene = format::load_mesh_as_scene(path)?;
-        scene.apply_overrides(&scene_args.overrides())?;
-        Ok(scene)
-    } else {
-        scene_args.load(path)
-    }
-}
-
 /// Run `rayvis info`.
 pub fn run(args: &Args) -> Result<()> {
     if let Some(out) = &args.export_obj {
         check_output_path(out, args.force)?;
     }
-    let scene = load_scene_or_mesh(&args.path, &args.scene)?;
+    let scene = args.scene.load(&args.path)?;
     let degenerate = mesh::count_degenerate(&scene.geometry);
     let effects = EffectPlan::for_scene(&scene).lines();
     if let Some(out) = &args.export_obj {

@@ -374,8 +374,15 @@ pub fn default_lights() -> Vec<Light> {
     }]
 }
 
-/// Load, validate and normalise the scene file at `path`.
+/// Load, validate and normalise the scene file at `path`. A path ending in `.obj`
+/// is a bare mesh, placed in the default set-up by [`load_mesh_as_scene`].
 pub fn load_scene_file(path: &Path) -> Result<Scene> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"))
+    {
+        return load_mesh_as_scene(path);
+    }
     let bytes = mesh::read_input_file(path)?;
     let text = mesh::decode_text(path, &bytes)?;
     let file = parse_scene_text(path, text)?;
