@@ -158,9 +158,9 @@ fn random_bytes_never_panic() {
 }
 
 #[test]
-fn byte_order_mark_and_crlf_load_like_plain_text() {
+fn byte_order_mark_crlf_and_inline_comments_load_like_plain_text() {
     let plain = load_mesh("triangle.obj").unwrap();
-    for name in ["bom.obj", "crlf.obj"] {
+    for name in ["bom.obj", "crlf.obj", "inline_comments.obj"] {
         let odd = load_mesh(name).unwrap();
         assert_eq!(odd.positions, plain.positions, "{name}");
         assert_eq!(odd.triangles, plain.triangles, "{name}");

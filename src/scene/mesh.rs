@@ -15,8 +15,9 @@
 //! corners are triangulated here by ear clipping in the polygon's own plane (tobj's
 //! fan is wrong for concave polygons). Several objects or groups are merged into
 //! one mesh; points (`p`) and lines (`l`) are counted and ignored; CRLF line ends
-//! load as LF. Degenerate (zero-area) triangles mixed with good ones are kept and
-//! counted; a mesh with no triangle, or only degenerate ones, is an error.
+//! load as LF; `#` starts a comment anywhere on a line. Degenerate (zero-area)
+//! triangles mixed with good ones are kept and counted; a mesh with no triangle,
+//! or only degenerate ones, is an error.
 
 use crate::scene::Geometry;
 use crate::{Error, Result};
@@ -138,6 +139,18 @@ pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         triangulate: false,
         ignore_points: true,
         ignore_lines: true,
+    };
+    // tobj reads `#` only at the start of a line: hand it the text without comments.
+    let stripped: String;
+    let text = if text.contains('#') {
+        stripped = text
+            .split('\n')
+            .map(|line| line.split('#').next().unwrap_or(""))
+            .collect::<Vec<_>>()
+            .join("\n");
+        &stripped
+    } else {
+        text
     };
     let mut reader = std::io::Cursor::new(text.as_bytes());
     // Materials are irrelevant to visibility: refuse to open any .mtl file.
