@@ -91,6 +91,17 @@ const BAD_MESHES: &[(&str, &[&str])] = &[
         &["line 3", "vertex has 2 coordinates", "truncated"],
     ),
     ("two_corner_face.obj", &["line 4", "face has 2 corner(s)"]),
+    ("zero_weight.obj", &["line 2", "w = 0"]),
+    ("tiny_weight.obj", &["line 2", "non-finite"]),
+    ("five_value_vertex.obj", &["line 2", "5 values"]),
+    (
+        "bad_texcoord_line.obj",
+        &["line 4", "texture coordinate \"x\" is not a number"],
+    ),
+    (
+        "line_index_out_of_range.obj",
+        &["line 5", "index 7 is out of range"],
+    ),
 ];
 
 #[test]
@@ -190,6 +201,19 @@ fn groups_materials_and_vertex_colours_are_accepted() {
         1
     );
     assert_eq!(load_mesh("vertex_colours.obj").unwrap().triangles.len(), 1);
+    // Colours on some vertices only (tobj alone would misalign them and fail).
+    let mixed = load_mesh("mixed_vertex_colours.obj").unwrap();
+    assert_eq!(
+        mixed.positions,
+        load_mesh("triangle.obj").unwrap().positions
+    );
+}
+
+#[test]
+fn homogeneous_weights_divide_the_coordinates() {
+    // `v x y z w` is the point (x/w, y/w, z/w).
+    let mesh = load_mesh("weighted_vertices.obj").unwrap();
+    assert_eq!(mesh.positions, load_mesh("triangle.obj").unwrap().positions);
 }
 
 /// Unsigned and signed (about +z) area of every triangle.

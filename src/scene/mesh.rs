@@ -6,18 +6,20 @@
 //! …`). It never panics, whatever the bytes.
 //!
 //! How: the text is checked first (readable, not a directory, UTF-8, no NUL bytes;
-//! a UTF-8 byte order mark is dropped) and every `v` and `f` line is pre-scanned
-//! here before tobj sees it, because tobj lets NaN/∞ through and can panic on
-//! out-of-range negative indices. Indices follow the OBJ rules: 1-based, negative
-//! ones count back from the last vertex defined so far, 0 is invalid, and a face may
-//! only use vertices defined above it. tobj then parses the checked text with
-//! `single_index: true` and `triangulate: false`; polygons with more than three
-//! corners are triangulated here by ear clipping in the polygon's own plane (tobj's
-//! fan is wrong for concave polygons). Several objects or groups are merged into
-//! one mesh; points (`p`) and lines (`l`) are counted and ignored; CRLF line ends
-//! load as LF; `#` starts a comment anywhere on a line. Degenerate (zero-area)
-//! triangles mixed with good ones are kept and counted; a mesh with no triangle,
-//! or only degenerate ones, is an error.
+//! a UTF-8 byte order mark is dropped) and every line is pre-scanned here before
+//! tobj sees it, because tobj lets NaN/∞ through, reports errors without a line,
+//! and can panic on out-of-range indices. Indices follow the OBJ rules: 1-based,
+//! negative ones count back from the last element defined so far, 0 is invalid,
+//! and a face may only use elements defined above it (texture-coordinate and
+//! normal indices are checked the same way, then dropped). tobj then parses the
+//! sanitised text (plain `v x y z` lines, faces of absolute position indices,
+//! `o`/`g` lines) with `single_index: true` and `triangulate: false`; polygons with
+//! more than three corners are triangulated here by ear clipping in the polygon's
+//! own plane (tobj's fan is wrong for concave polygons). Several objects or
+//! groups are merged into one mesh; points (`p`) and lines (`l`) are checked,
+//! counted and ignored; CRLF line ends load as LF; `#` starts a comment anywhere
+//! on a line. Degenerate (zero-area) triangles mixed with good ones are kept and
+//! counted; a mesh with no triangle, or only degenerate ones, is an error.
 
 use crate::scene::Geometry;
 use crate::{Error, Result};
@@ -124,7 +126,7 @@ struct ScanCounts {
 /// Parse and validate OBJ `bytes` read from `path` (used in messages).
 pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     let text = decode_text(path, bytes)?;
-    let counts = prescan(path, text)?;
+    let (counts, text) = prescan(path, text)?;
     if counts.faces == 0 {
         return Err(Error::in_file(
             path,
@@ -139,18 +141,6 @@ pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         triangulate: false,
         ignore_points: true,
         ignore_lines: true,
-    };
-    // tobj reads `#` only at the start of a line: hand it the text without comments.
-    let stripped: String;
-    let text = if text.contains('#') {
-        stripped = text
-            .split('\n')
-            .map(|line| line.split('#').next().unwrap_or(""))
-            .collect::<Vec<_>>()
-            .join("\n");
-        &stripped
-    } else {
-        text
     };
     let mut reader = std::io::Cursor::new(text.as_bytes());
     // Materials are irrelevant to visibility: refuse to open any .mtl file.
@@ -315,68 +305,128 @@ pub fn triangulate_polygon(corners: &[Vec3]) -> Vec<[usize; 3]> {
     triangles
 }
 
-/// Pre-scan the text: check every `v` line (≥ 3 finite coordinates) and every
-/// `f` line (≥ 3 corners, every index valid under the OBJ rules).
-fn prescan(path: &Path, text: &str) -> Result<ScanCounts> {
+/// Pre-scan the text: check every `v` line (3 finite coordinates, optionally a
+/// weight w or an RGB colour), `vt`/`vn` line (numbers) and `f`/`l` line (every
+/// index valid under the OBJ rules), and build the text tobj will read: vertex
+/// lines as plain `v x y z` (w already divided out, colours dropped), faces as
+/// absolute 1-based position indices, `o`/`g` lines kept, everything else blanked
+/// (one output line per input line). tobj then never sees a value or an index
+/// that could make it fail or panic.
+fn prescan(path: &Path, text: &str) -> Result<(ScanCounts, String)> {
     let mut counts = ScanCounts::default();
+    let mut sanitised = String::with_capacity(text.len());
     for (line_index, raw_line) in text.split('\n').enumerate() {
         let line_number = line_index + 1;
         let at_line =
             |message: String| Error::in_file(path, format!("line {line_number}: {message}"));
         let content = raw_line.split('#').next().unwrap_or("");
         let mut words = content.split_whitespace();
-        let Some(keyword) = words.next() else {
-            continue;
+        let keyword = words.next();
+        let numbers = |words: std::str::SplitWhitespace, what: &str| {
+            words
+                .map(|word| {
+                    word.parse::<f32>()
+                        .map_err(|_| at_line(format!("{what} {word:?} is not a number")))
+                })
+                .collect::<Result<Vec<f32>>>()
         };
         match keyword {
-            "v" => {
-                let mut coordinates = 0;
-                for word in words.by_ref().take(3) {
-                    let value: f32 = word.parse().map_err(|_| {
-                        at_line(format!("vertex coordinate {word:?} is not a number"))
-                    })?;
-                    if !value.is_finite() {
-                        return Err(at_line(format!("vertex coordinate {word:?} is not finite")));
-                    }
-                    coordinates += 1;
-                }
-                if coordinates < 3 {
-                    return Err(at_line(format!(
-                        "vertex has {coordinates} coordinates, expected 3 (truncated line?)"
-                    )));
-                }
-                for word in words {
-                    if word.parse::<f32>().is_err() {
-                        return Err(at_line(format!("vertex value {word:?} is not a number")));
-                    }
-                }
+            Some("v") => {
+                let texts: Vec<&str> = words.clone().collect();
+                let values = numbers(words, "vertex coordinate")?;
+                let position = vertex_position(&texts, &values).map_err(&at_line)?;
                 counts.positions += 1;
+                // `{:?}` prints the shortest text that parses back to the same f32.
+                sanitised += &format!("v {:?} {:?} {:?}", position.x, position.y, position.z);
             }
-            "vt" => counts.texcoords += 1,
-            "vn" => counts.normals += 1,
-            "l" => counts.lines += 1,
-            "p" => counts.points += 1,
-            "f" => {
+            Some("vt") => {
+                if numbers(words, "texture coordinate")?.is_empty() {
+                    return Err(at_line("texture coordinate has no values".into()));
+                }
+                counts.texcoords += 1;
+            }
+            Some("vn") => {
+                if numbers(words, "normal component")?.len() < 3 {
+                    return Err(at_line("normal has fewer than 3 components".into()));
+                }
+                counts.normals += 1;
+            }
+            Some(kind @ ("f" | "l")) => {
                 let corners: Vec<&str> = words.collect();
-                if corners.len() < 3 {
+                let least = if kind == "f" { 3 } else { 2 };
+                if corners.len() < least {
+                    let element = if kind == "f" { "face" } else { "line element" };
                     return Err(at_line(format!(
-                        "face has {} corner(s), a face needs at least 3 (truncated line?)",
+                        "{element} has {} corner(s), needs at least {least} (truncated line?)",
                         corners.len()
                     )));
                 }
+                let mut positions = Vec::with_capacity(corners.len());
                 for corner in corners {
+                    positions.push(check_corner(corner, &counts).map_err(&at_line)?);
+                }
+                if kind == "f" {
+                    counts.faces += 1;
+                    sanitised.push('f');
+                    for index in positions {
+                        sanitised += &format!(" {index}");
+                    }
+                } else {
+                    counts.lines += 1;
+                }
+            }
+            Some("p") => {
+                for corner in words {
                     check_corner(corner, &counts).map_err(&at_line)?;
                 }
-                counts.faces += 1;
+                counts.points += 1;
             }
+            Some("o" | "g") => sanitised += content.trim_end(),
             _ => {}
         }
+        sanitised.push('\n');
     }
-    Ok(counts)
+    Ok((counts, sanitised))
 }
 
-/// Check one face corner `v`, `v/vt`, `v//vn` or `v/vt/vn` against the counts so far.
-fn check_corner(corner: &str, counts: &ScanCounts) -> std::result::Result<(), String> {
+/// The position of a `v` line from its values: `x y z`, `x y z w` (divided by w)
+/// or `x y z r g b` (colour ignored). Must be finite.
+fn vertex_position(texts: &[&str], values: &[f32]) -> std::result::Result<Vec3, String> {
+    if values.len() < 3 {
+        return Err(format!(
+            "vertex has {} coordinates, expected 3 (truncated line?)",
+            values.len()
+        ));
+    }
+    for (text, value) in texts.iter().zip(&values[..3]) {
+        if !value.is_finite() {
+            return Err(format!("vertex coordinate {text:?} is not finite"));
+        }
+    }
+    let position = Vec3::new(values[0], values[1], values[2]);
+    match values.len() {
+        3 | 6 => Ok(position),
+        4 => {
+            let w = values[3];
+            let scaled = position / w;
+            if w == 0.0 || !scaled.is_finite() {
+                Err(format!(
+                    "vertex weight w = {w} gives non-finite coordinates {scaled}"
+                ))
+            } else {
+                Ok(scaled)
+            }
+        }
+        n => Err(format!(
+            "vertex has {n} values, expected 3 (x y z), 4 (x y z w) or 6 (x y z r g b)"
+        )),
+    }
+}
+
+/// Check one face corner `v`, `v/vt`, `v//vn` or `v/vt/vn` against the counts so
+/// far; returns the absolute 1-based position index.
+fn check_corner(corner: &str, counts: &ScanCounts) -> std::result::Result<u64, String> {
+    let mut position = 0u64;
     let parts: Vec<&str> = corner.split('/').collect();
     if parts.len() > 3 {
         return Err(format!("face corner {corner:?} has more than 3 indices"));
@@ -420,8 +470,16 @@ fn check_corner(corner: &str, counts: &ScanCounts) -> std::result::Result<(), St
                 "face index {value} is out of range: {defined} {kinds} defined so far"
             ));
         }
+        if slot == 0 {
+            // Resolve relative indices: -1 is the last vertex defined so far.
+            position = if value > 0 {
+                value as u64
+            } else {
+                defined as u64 + 1 - value.unsigned_abs()
+            };
+        }
     }
-    Ok(())
+    Ok(position)
 }
 
 /// Write `geometry` as OBJ text: triangles as faces; each analytic sphere
