@@ -317,3 +317,14 @@ fn a_bare_obj_loads_through_scene_load() {
         blake3::hash(&bytes).to_hex().to_string()
     );
 }
+
+#[test]
+fn a_scene_from_text_in_memory_matches_the_file() {
+    let text = std::fs::read_to_string(scene_path("torus.toml")).unwrap();
+    let from_text =
+        rayvis::scene::format::scene_from_toml_str("torus", &text, &scene_path("")).unwrap();
+    let from_file = load("torus.toml");
+    assert_eq!(from_text.geometry, from_file.geometry);
+    assert_eq!(from_text.content_hash, from_file.content_hash);
+    assert_eq!(from_text.camera, from_file.camera);
+}

@@ -400,6 +400,19 @@ pub fn load_scene_file(path: &Path) -> Result<Scene> {
     Ok(scene)
 }
 
+/// Build a scene from TOML text held in memory (tests, generated scenes): `name`
+/// labels messages and the scene; mesh paths are relative to `base`.
+pub fn scene_from_toml_str(name: &str, text: &str, base: &Path) -> Result<Scene> {
+    let label = Path::new(name);
+    let file = parse_scene_text(label, text)?;
+    let mut hasher = blake3::Hasher::new();
+    hasher.update(text.as_bytes());
+    let mut scene = build_scene(label, base, &file, &mut hasher)?;
+    scene.name = name.to_string();
+    scene.content_hash = hasher.finalize().to_hex().to_string();
+    Ok(scene)
+}
+
 /// A scene around a bare OBJ mesh: the mesh as occluder, normalised with the
 /// default α, and every other table at its default (the thesis set-up).
 pub fn load_mesh_as_scene(path: &Path) -> Result<Scene> {
