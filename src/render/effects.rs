@@ -1,23 +1,153 @@
 //! The effect plan: which light-transport effects a scene calls for, decided
-//! before rendering (being written; this stub lists nothing).
+//! before rendering, printed by `rayvis render` / `rayvis info` and put in
+//! `--json` as `effects`.
+//!
+//! Rules (each is enforced by the integrator and counted in
+//! [`super::RenderStats`]):
+//! - no light → black image, nothing traced (not even camera rays);
+//! - point light → hard shadows, exactly one shadow segment per shading point,
+//!   no light sampling;
+//! - sphere light → soft shadows, one direction per camera sample uniform in the
+//!   cone the light subtends (cosine-distributed from inside the light);
+//! - a light sample not in front of the shading point → no segment;
+//! - a segment missing the occluder's bounding sphere → visible, not traced;
+//! - a segment crossing a receiver plane (light behind a receiver) → occluded
+//!   analytically, not traced;
+//! - self-shadowing (segments leaving the occluder) only where the scene has an
+//!   occluder; no occluder → no segment traced at all.
 
-use crate::scene::Scene;
+use crate::scene::{Light, Receiver, Scene};
+
+/// What the plan does for one light.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct LightEffect {
+    /// `"point"` or `"sphere"`.
+    pub kind: &'static str,
+    /// `"hard"` (point light) or `"soft"` (sphere light).
+    pub shadows: &'static str,
+    /// `"none"` (one deterministic segment) or `"cone"` (uniform in the subtended cone).
+    pub sampling: &'static str,
+    /// Receivers (by index) that have this light (its centre) strictly behind them:
+    /// their segments toward it are occluded analytically.
+    pub behind_receivers: Vec<usize>,
+}
 
 /// What the renderer will simulate for a scene.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct EffectPlan {
-    /// One line per effect, human readable.
+    /// No light: the image is black and nothing is traced.
+    pub black: bool,
+    /// One entry per light, in scene order.
+    pub lights: Vec<LightEffect>,
+    /// The scene has an occluder: shadows from it are traced.
+    pub occluder: bool,
+    /// Segments leaving the occluder are traced (self-shadowing).
+    pub self_shadowing: bool,
+    /// Number of analytic receiver planes.
+    pub receivers: usize,
+    /// Radius of the bounding sphere (centre origin) outside which segments are
+    /// known visible without tracing; 0 without an occluder.
+    pub bounding_radius: f32,
+    /// One line per effect, human readable (the same as [`EffectPlan::lines`]).
     pub effects: Vec<String>,
 }
 
 impl EffectPlan {
     /// The plan for `scene`.
-    pub fn for_scene(_scene: &Scene) -> EffectPlan {
-        EffectPlan::default()
+    pub fn for_scene(scene: &Scene) -> EffectPlan {
+        let occluder = scene.geometry.primitive_count() > 0;
+        let lights: Vec<LightEffect> = scene
+            .lights
+            .iter()
+            .map(|light| {
+                let position = light.position();
+                let behind_receivers = scene
+                    .receivers
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, Receiver::Plane { point, normal })| {
+                        normal.dot(position - *point) < 0.0
+                    })
+                    .map(|(index, _)| index)
+                    .collect();
+                match light {
+                    Light::Point { .. } => LightEffect {
+                        kind: "point",
+                        shadows: "hard",
+                        sampling: "none",
+                        behind_receivers,
+                    },
+                    Light::Sphere { .. } => LightEffect {
+                        kind: "sphere",
+                        shadows: "soft",
+                        sampling: "cone",
+                        behind_receivers,
+                    },
+                }
+            })
+            .collect();
+        let mut plan = EffectPlan {
+            black: lights.is_empty(),
+            occluder,
+            self_shadowing: occluder && !lights.is_empty(),
+            receivers: scene.receivers.len(),
+            bounding_radius: if occluder {
+                scene.normalisation.r_min
+            } else {
+                0.0
+            },
+            lights,
+            effects: Vec::new(),
+        };
+        plan.effects = plan.describe();
+        plan
     }
 
     /// Human-readable lines, one per effect.
     pub fn lines(&self) -> Vec<String> {
         self.effects.clone()
+    }
+
+    fn describe(&self) -> Vec<String> {
+        if self.black {
+            return vec!["no light: black image, nothing traced".to_string()];
+        }
+        let mut lines = Vec::new();
+        for (index, light) in self.lights.iter().enumerate() {
+            let what = match light.kind {
+                "point" => format!(
+                    "light {index}: point light → hard shadows, one shadow segment per shading \
+                     point, no light sampling"
+                ),
+                _ => format!(
+                    "light {index}: sphere light → soft shadows, one sample per camera sample \
+                     uniform in the subtended cone"
+                ),
+            };
+            lines.push(what);
+            if !light.behind_receivers.is_empty() {
+                lines.push(format!(
+                    "light {index}: behind receiver(s) {:?} → segments crossing them occluded \
+                     analytically",
+                    light.behind_receivers
+                ));
+            }
+        }
+        lines.push("shading points facing away from a light → no shadow segment".to_string());
+        if self.occluder {
+            lines.push(format!(
+                "segments missing the occluder's bounding sphere (radius {:.3}) → visible, not \
+                 traced",
+                self.bounding_radius
+            ));
+            lines.push("self-shadowing on the occluder: ray traced".to_string());
+        } else {
+            lines.push("no occluder: no shadow segment traced".to_string());
+        }
+        lines.push(format!(
+            "{} analytic receiver plane(s); direct illumination only, Lambertian",
+            self.receivers
+        ));
+        lines
     }
 }
