@@ -1,12 +1,234 @@
-//! `rayvis render` (being written).
+//! `rayvis render SCENE -o OUT.exr`: render direct illumination with a chosen
+//! visibility back end; writes the linear EXR and an sRGB PNG beside it (same
+//! stem, exposure `--exposure` stops), optionally the visibility mask and the
+//! normals; with `--sweep-spp` runs the error-versus-time sweep instead (see
+//! [`crate::render::sweep`]) and writes `OUT.sweep.{csv,json,png}` plus the
+//! reference image as `OUT.exr`. Every output path is checked before any work.
 
+use super::common::{check_output_path, print_json, with_threads, SceneArgs};
+use crate::accel::{build_backend, Backend};
+use crate::render::film::{
+    is_exr, png_beside, write_data_png, write_exr, write_grey_png, write_png,
+};
+use crate::render::sweep::{parse_spp_list, sweep, write_csv, write_json, write_plot};
+use crate::render::{render, EffectPlan, RenderOptions, ShadowBackends};
 use crate::{Error, Result};
+use std::path::{Path, PathBuf};
 
 /// Arguments of `rayvis render`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Scene file (.toml).
+    pub scene: PathBuf,
+    /// Output image (.exr, linear RGB); an sRGB PNG is written beside it.
+    #[arg(short = 'o', long = "output", value_name = "OUT.exr")]
+    pub output: PathBuf,
+    /// Camera samples per pixel.
+    #[arg(long, default_value_t = 4)]
+    pub spp: u32,
+    /// Visibility back end for camera rays and shadow segments.
+    #[arg(long, value_enum, default_value_t = Backend::Embree)]
+    pub visibility: Backend,
+    /// Seed of every random stream.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Scene overrides.
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+    /// Also write the visibility mask (fraction of unoccluded shadow samples per
+    /// pixel) to this .exr or .png.
+    #[arg(long, value_name = "OUT")]
+    pub mask: Option<PathBuf>,
+    /// Also write the normals (.exr: raw; .png: 0.5 + 0.5·n).
+    #[arg(long, value_name = "OUT")]
+    pub normals: Option<PathBuf>,
+    /// PNG exposure in stops (scale 2^stops before the sRGB curve).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub exposure: f32,
+    /// Run the error-versus-time sweep at these sample counts (e.g. 1,4,16,64,256).
+    #[arg(long = "sweep-spp", value_name = "LIST")]
+    pub sweep_spp: Option<String>,
+    /// Samples per pixel of the sweep's reference (default 4 × the largest count).
+    #[arg(long = "reference-spp")]
+    pub reference_spp: Option<u32>,
+    /// Overwrite existing outputs.
+    #[arg(long)]
+    pub force: bool,
+    /// Print one JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+}
 
 /// Run `rayvis render`.
-pub fn run(_args: &Args) -> Result<()> {
-    Err(Error::runtime("`rayvis render` is not implemented yet"))
+pub fn run(args: &Args) -> Result<()> {
+    if !is_exr(&args.output) {
+        return Err(Error::in_file(
+            &args.output,
+            "-o: the output must end in .exr",
+        ));
+    }
+    if !args.exposure.is_finite() {
+        return Err(Error::input("--exposure: must be finite"));
+    }
+    let sweep_list = args.sweep_spp.as_deref().map(parse_spp_list).transpose()?;
+    // Every output path is checked before any work (no partial results).
+    let mut outputs = vec![args.output.clone(), png_beside(&args.output)];
+    if let Some(list) = &sweep_list {
+        outputs.extend(sweep_paths(&args.output));
+        let largest = *list.iter().max().unwrap_or(&1);
+        let reference = args.reference_spp.unwrap_or(largest.saturating_mul(4));
+        if reference == 0 || reference > crate::render::MAX_SPP {
+            return Err(Error::input(format!(
+                "--reference-spp: must be in 1..={}",
+                crate::render::MAX_SPP
+            )));
+        }
+    }
+    outputs.extend(args.mask.iter().cloned());
+    outputs.extend(args.normals.iter().cloned());
+    for path in &outputs {
+        check_output_path(path, args.force)?;
+    }
+    let scene = args.scene_args.load(&args.scene)?;
+    let plan = EffectPlan::for_scene(&scene);
+    for line in plan.lines() {
+        eprintln!("effect: {line}");
+    }
+    let tracer = build_backend(args.visibility, &scene.geometry)?;
+    let shadows = ShadowBackends::same(tracer.as_ref());
+    let options = RenderOptions {
+        spp: args.spp,
+        seed: args.seed,
+        threads: None,
+        want_mask: args.mask.is_some(),
+        want_normals: args.normals.is_some(),
+        progress: true,
+    };
+
+    if let Some(list) = sweep_list {
+        let largest = *list.iter().max().unwrap_or(&1);
+        let reference_spp = args.reference_spp.unwrap_or(largest.saturating_mul(4));
+        let (result, reference) = with_threads(args.threads, || {
+            sweep(
+                &scene,
+                tracer.as_ref(),
+                &shadows,
+                &list,
+                reference_spp,
+                &options,
+            )
+        })??;
+        let [csv, json, plot] = sweep_paths(&args.output);
+        write_exr(
+            &args.output,
+            reference.width,
+            reference.height,
+            &reference.rgb,
+        )?;
+        write_png(
+            &png_beside(&args.output),
+            reference.width,
+            reference.height,
+            &reference.rgb,
+            args.exposure,
+        )?;
+        write_csv(&csv, &result)?;
+        write_json(&json, &result)?;
+        write_plot(&plot, std::slice::from_ref(&result))?;
+        for row in &result.rows {
+            eprintln!(
+                "spp {:>6}  {:>9.3} s  RMSE {:.4e}  rel {:.4e}  {:.2} M samples/s",
+                row.spp,
+                row.seconds,
+                row.rmse,
+                row.relative_rmse,
+                row.samples_per_second * 1e-6
+            );
+        }
+        eprintln!(
+            "slope of RMSE: {:.3} vs time, {:.3} vs spp (−0.5 expected)",
+            result.slope_vs_time, result.slope_vs_spp
+        );
+        if args.json {
+            print_json(&serde_json::json!({
+                "out": args.output,
+                "csv": csv,
+                "json": json,
+                "plot": plot,
+                "reference_spp": result.reference_spp,
+                "rows": result.rows,
+                "slope_vs_time": result.slope_vs_time,
+                "slope_vs_spp": result.slope_vs_spp,
+                "visibility": args.visibility,
+                "effects": plan,
+            }));
+        }
+        return Ok(());
+    }
+
+    let output = with_threads(args.threads, || {
+        render(&scene, tracer.as_ref(), &shadows, &options)
+    })??;
+    let (width, height) = (output.width, output.height);
+    write_exr(&args.output, width, height, &output.rgb)?;
+    let png = png_beside(&args.output);
+    write_png(&png, width, height, &output.rgb, args.exposure)?;
+    if let (Some(path), Some(mask)) = (&args.mask, &output.visibility_mask) {
+        if is_exr(path) {
+            let grey: Vec<[f32; 3]> = mask.iter().map(|&m| [m; 3]).collect();
+            write_exr(path, width, height, &grey)?;
+        } else {
+            write_grey_png(path, width, height, mask)?;
+        }
+    }
+    if let (Some(path), Some(normals)) = (&args.normals, &output.normals) {
+        if is_exr(path) {
+            write_exr(path, width, height, normals)?;
+        } else {
+            let encoded: Vec<[f32; 3]> = normals
+                .iter()
+                .map(|n| n.map(|c| if n == &[0.0; 3] { 0.0 } else { 0.5 + 0.5 * c }))
+                .collect();
+            // Encoded normals are data, not radiance: no sRGB curve.
+            write_data_png(path, width, height, &encoded)?;
+        }
+    }
+    let stats = &output.stats;
+    eprintln!(
+        "rendered {width}×{height} at {} spp in {:.3} s: {} camera rays, {} shadow rays ({:.2} M \
+         samples/s)",
+        args.spp,
+        stats.seconds,
+        stats.camera_rays,
+        stats.shadow_rays,
+        stats.camera_rays as f64 / stats.seconds.max(1e-9) * 1e-6
+    );
+    if args.json {
+        print_json(&serde_json::json!({
+            "out": args.output,
+            "png": png,
+            "spp": args.spp,
+            "seconds": stats.seconds,
+            "camera_rays": stats.camera_rays,
+            "shadow_rays": stats.shadow_rays,
+            "samples_per_second": stats.camera_rays as f64 / stats.seconds.max(1e-9),
+            "visibility": args.visibility,
+            "threads": args.threads,
+            "width": width,
+            "height": height,
+            "stats": stats,
+            "effects": plan,
+            "mask": args.mask,
+            "normals": args.normals,
+        }));
+    }
+    Ok(())
+}
+
+/// `OUT.sweep.csv`, `OUT.sweep.json`, `OUT.sweep.png`.
+fn sweep_paths(output: &Path) -> [PathBuf; 3] {
+    ["sweep.csv", "sweep.json", "sweep.png"].map(|ext| output.with_extension(ext))
 }

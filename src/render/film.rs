@@ -114,6 +114,17 @@ pub fn write_grey_png(path: &Path, width: u32, height: u32, values: &[f32]) -> R
     write_png_bytes(path, width, height, bytes, image::ColorType::L8)
 }
 
+/// Write RGB values in [0, 1] as an 8-bit PNG without exposure or sRGB curve
+/// (for data such as encoded normals).
+pub fn write_data_png(path: &Path, width: u32, height: u32, rgb: &[[f32; 3]]) -> Result<()> {
+    check_size(path, width, height, rgb.len())?;
+    let bytes = rgb
+        .iter()
+        .flat_map(|p| p.map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8))
+        .collect();
+    write_png_bytes(path, width, height, bytes, image::ColorType::Rgb8)
+}
+
 fn write_png_bytes(
     path: &Path,
     width: u32,

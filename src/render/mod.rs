@@ -23,6 +23,7 @@ pub mod effects;
 pub mod film;
 pub mod integrator;
 pub mod lights;
+pub mod sweep;
 
 use crate::accel::Intersector;
 use crate::scene::Scene;

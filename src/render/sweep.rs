@@ -1,0 +1,367 @@
+//! What accuracy costs in time: render a scene at several sample counts, measure
+//! each image's error against a high-sample reference, and fit the log-log slope
+//! of error against time (and against spp).
+//!
+//! Conventions: the reference is rendered with `reference_spp` samples and a seed
+//! derived from (but different from) the sweep's, so its noise is independent of
+//! the images it judges; its own error (variance σ²/N_ref) adds to every row, so
+//! keep `reference_spp` well above the largest count (default 4×). Errors are
+//! [`super::film::root_mean_squared_error`] and
+//! [`super::film::relative_rmse`]; time is the wall-clock seconds of each render.
+//! Slopes are least-squares fits of `ln error` on `ln seconds` / `ln spp`; an
+//! unbiased Monte Carlo estimator gives ≈ −1/2.
+
+use super::film::{relative_rmse, root_mean_squared_error};
+use super::{render, RenderOptions, RenderOutput, ShadowBackends};
+use crate::accel::Intersector;
+use crate::commands::common::write_atomically;
+use crate::scene::Scene;
+use crate::{Error, Result};
+use std::io::Write;
+use std::path::Path;
+
+/// One row of the sweep table.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SweepRow {
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Wall-clock seconds of the render.
+    pub seconds: f64,
+    /// RMSE against the reference.
+    pub rmse: f64,
+    /// RMSE divided by the reference's mean.
+    pub relative_rmse: f64,
+    /// Camera samples per second.
+    pub samples_per_second: f64,
+    /// Shadow segments traced.
+    pub shadow_rays: u64,
+}
+
+/// The whole sweep.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct SweepResult {
+    /// Scene name.
+    pub scene: String,
+    /// One row per sample count, in the order asked.
+    pub rows: Vec<SweepRow>,
+    /// Samples per pixel of the reference.
+    pub reference_spp: u32,
+    /// Seconds the reference took.
+    pub reference_seconds: f64,
+    /// Least-squares slope of ln RMSE against ln seconds.
+    pub slope_vs_time: f64,
+    /// Least-squares slope of ln RMSE against ln spp.
+    pub slope_vs_spp: f64,
+}
+
+/// Parse `1,4,16` into sample counts (each ≥ 1, at least two distinct).
+pub fn parse_spp_list(text: &str) -> Result<Vec<u32>> {
+    let mut list = Vec::new();
+    for part in text.split(',') {
+        let value: u32 = part.trim().parse().map_err(|_| {
+            Error::input(format!("--sweep-spp: {part:?} is not a positive integer"))
+        })?;
+        if value == 0 || value > super::MAX_SPP {
+            return Err(Error::input(format!(
+                "--sweep-spp: {value} is not in 1..={}",
+                super::MAX_SPP
+            )));
+        }
+        list.push(value);
+    }
+    let mut distinct = list.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    if distinct.len() < 2 {
+        return Err(Error::input(
+            "--sweep-spp: needs at least two different sample counts to fit a slope",
+        ));
+    }
+    Ok(list)
+}
+
+/// Least-squares slope of `ln y` on `ln x` (points with non-positive values skipped).
+pub fn log_log_slope(points: &[(f64, f64)]) -> f64 {
+    let logs: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0)
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
+    let n = logs.len() as f64;
+    if logs.len() < 2 {
+        return f64::NAN;
+    }
+    let mean_x = logs.iter().map(|p| p.0).sum::<f64>() / n;
+    let mean_y = logs.iter().map(|p| p.1).sum::<f64>() / n;
+    let covariance: f64 = logs.iter().map(|p| (p.0 - mean_x) * (p.1 - mean_y)).sum();
+    let variance: f64 = logs.iter().map(|p| (p.0 - mean_x).powi(2)).sum();
+    covariance / variance
+}
+
+/// Run the sweep; `base` gives seed, threads, progress (its `spp` is ignored).
+/// Returns the table and the reference render.
+pub fn sweep(
+    scene: &Scene,
+    tracer: &dyn Intersector,
+    shadows: &ShadowBackends,
+    spp_list: &[u32],
+    reference_spp: u32,
+    base: &RenderOptions,
+) -> Result<(SweepResult, RenderOutput)> {
+    let reference_options = RenderOptions {
+        spp: reference_spp,
+        seed: crate::sampling::rng::mix64(base.seed ^ 0x5245_4645_5245_4E43),
+        want_mask: false,
+        want_normals: false,
+        ..base.clone()
+    };
+    let reference = render(scene, tracer, shadows, &reference_options)?;
+    let mut rows = Vec::with_capacity(spp_list.len());
+    for &spp in spp_list {
+        let options = RenderOptions {
+            spp,
+            want_mask: false,
+            want_normals: false,
+            ..base.clone()
+        };
+        let image = render(scene, tracer, shadows, &options)?;
+        rows.push(SweepRow {
+            spp,
+            seconds: image.stats.seconds,
+            rmse: root_mean_squared_error(&image.rgb, &reference.rgb),
+            relative_rmse: relative_rmse(&image.rgb, &reference.rgb),
+            samples_per_second: image.stats.camera_rays as f64 / image.stats.seconds.max(1e-9),
+            shadow_rays: image.stats.shadow_rays,
+        });
+    }
+    let slope_vs_time =
+        log_log_slope(&rows.iter().map(|r| (r.seconds, r.rmse)).collect::<Vec<_>>());
+    let slope_vs_spp = log_log_slope(
+        &rows
+            .iter()
+            .map(|r| (r.spp as f64, r.rmse))
+            .collect::<Vec<_>>(),
+    );
+    Ok((
+        SweepResult {
+            scene: scene.name.clone(),
+            rows,
+            reference_spp,
+            reference_seconds: reference.stats.seconds,
+            slope_vs_time,
+            slope_vs_spp,
+        },
+        reference,
+    ))
+}
+
+/// Write the table as CSV (header line, one row per count; atomic).
+pub fn write_csv(path: &Path, result: &SweepResult) -> Result<()> {
+    write_atomically(path, |file| {
+        let mut text =
+            String::from("spp,seconds,rmse,relative_rmse,samples_per_second,shadow_rays\n");
+        for r in &result.rows {
+            text.push_str(&format!(
+                "{},{:.6},{:.8e},{:.8e},{:.1},{}\n",
+                r.spp, r.seconds, r.rmse, r.relative_rmse, r.samples_per_second, r.shadow_rays
+            ));
+        }
+        file.write_all(text.as_bytes())
+            .map_err(|e| Error::runtime(format!("{}: {e}", path.display())))
+    })
+}
+
+/// Write the result as one JSON object (atomic).
+pub fn write_json(path: &Path, result: &SweepResult) -> Result<()> {
+    let text = serde_json::to_string_pretty(result)
+        .map_err(|e| Error::runtime(format!("cannot encode the sweep: {e}")))?;
+    write_atomically(path, |file| {
+        file.write_all(text.as_bytes())
+            .map_err(|e| Error::runtime(format!("{}: {e}", path.display())))
+    })
+}
+
+/// Register a TrueType font for plot text once; false when none is found (plots
+/// are then drawn without text). Looks at `RAYVIS_FONT`, then the usual DejaVu /
+/// Liberation paths, then any `.ttf` under `/usr/share/fonts`.
+pub fn register_plot_font() -> bool {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *REGISTERED.get_or_init(|| {
+        let mut candidates: Vec<std::path::PathBuf> = Vec::new();
+        if let Some(path) = std::env::var_os("RAYVIS_FONT") {
+            candidates.push(path.into());
+        }
+        for path in [
+            "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+            "/usr/share/fonts/TTF/DejaVuSans.ttf",
+            "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+            "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+        ] {
+            candidates.push(path.into());
+        }
+        candidates.extend(find_ttf(Path::new("/usr/share/fonts"), 3));
+        for path in candidates {
+            if let Ok(bytes) = std::fs::read(&path) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font(
+                    "sans-serif",
+                    plotters::style::FontStyle::Normal,
+                    bytes,
+                )
+                .is_ok()
+                {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+fn find_ttf(dir: &Path, depth: u32) -> Vec<std::path::PathBuf> {
+    let mut found = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if path.is_dir() && depth > 0 {
+                found.extend(find_ttf(&path, depth - 1));
+            } else if path
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("ttf"))
+            {
+                found.push(path);
+            }
+        }
+    }
+    found.sort();
+    found
+}
+
+/// Draw the log-log plot of RMSE against seconds, with a −1/2 guide line through
+/// the first point, as PNG (atomic).
+pub fn write_plot(path: &Path, results: &[SweepResult]) -> Result<()> {
+    use plotters::prelude::*;
+    let with_text = register_plot_font();
+    let (width, height) = (800u32, 560u32);
+    let mut buffer = vec![0u8; (width * height * 3) as usize];
+    let points: Vec<(f64, f64)> = results
+        .iter()
+        .flat_map(|r| {
+            r.rows
+                .iter()
+                .map(|row| (row.seconds.max(1e-6), row.rmse.max(1e-12)))
+        })
+        .collect();
+    if points.is_empty() {
+        return Err(Error::runtime("nothing to plot"));
+    }
+    let (min_x, max_x) = points
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+    let (min_y, max_y) = points
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    let draw = |buffer: &mut [u8]| -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::with_buffer(buffer, (width, height)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut builder = ChartBuilder::on(&root);
+        builder.margin(20);
+        if with_text {
+            builder
+                .caption("RMSE against render time (log-log)", ("sans-serif", 24))
+                .x_label_area_size(45)
+                .y_label_area_size(70);
+        }
+        let mut chart = builder.build_cartesian_2d(
+            (min_x / 1.5..max_x * 1.5).log_scale(),
+            (min_y / 1.5..max_y * 1.5).log_scale(),
+        )?;
+        if with_text {
+            chart
+                .configure_mesh()
+                .x_desc("seconds")
+                .y_desc("RMSE")
+                .draw()?;
+        } else {
+            chart
+                .configure_mesh()
+                .disable_x_mesh()
+                .disable_y_mesh()
+                .x_labels(0)
+                .y_labels(0)
+                .draw()?;
+        }
+        let palette = [RED, BLUE, GREEN, MAGENTA, CYAN, BLACK];
+        for (index, result) in results.iter().enumerate() {
+            let color = palette[index % palette.len()];
+            let series: Vec<(f64, f64)> = result
+                .rows
+                .iter()
+                .map(|r| (r.seconds.max(1e-6), r.rmse.max(1e-12)))
+                .collect();
+            let drawn =
+                chart.draw_series(LineSeries::new(series.clone(), color.stroke_width(2)))?;
+            if with_text {
+                drawn.label(format!(
+                    "{} (slope {:.2})",
+                    result.scene, result.slope_vs_time
+                ));
+                drawn.legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            }
+            chart.draw_series(series.iter().map(|p| Circle::new(*p, 4, color.filled())))?;
+            // Guide: slope −1/2 through the first point.
+            if let Some(&(x0, y0)) = series.first() {
+                let guide: Vec<(f64, f64)> = [x0, max_x]
+                    .iter()
+                    .map(|&x| (x, y0 * (x / x0).powf(-0.5)))
+                    .collect();
+                chart.draw_series(LineSeries::new(guide, color.mix(0.4).stroke_width(1)))?;
+            }
+        }
+        if with_text {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()?;
+        }
+        root.present()?;
+        Ok(())
+    };
+    draw(&mut buffer).map_err(|e| Error::runtime(format!("cannot draw the plot: {e}")))?;
+    write_atomically(path, |file| {
+        let encoder = image::codecs::png::PngEncoder::new(std::io::BufWriter::new(file));
+        image::ImageEncoder::write_image(
+            encoder,
+            &buffer,
+            width,
+            height,
+            image::ExtendedColorType::Rgb8,
+        )
+        .map_err(|e| Error::runtime(format!("{}: cannot write PNG: {e}", path.display())))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slope_of_an_exact_power_law_is_its_exponent() {
+        let points: Vec<(f64, f64)> = [1.0, 4.0, 16.0, 64.0]
+            .iter()
+            .map(|&x: &f64| (x, 3.0 * x.powf(-0.5)))
+            .collect();
+        assert!((log_log_slope(&points) + 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn spp_lists_are_validated() {
+        assert_eq!(parse_spp_list("1, 4,16").unwrap(), vec![1, 4, 16]);
+        for bad in ["", "0,4", "4", "4,4", "x,1", "-1,2"] {
+            assert!(matches!(parse_spp_list(bad), Err(Error::Input(_))), "{bad}");
+        }
+    }
+}
