@@ -2,27 +2,114 @@
 //!
 //! Row `i` of the dataset for `(seed, domain)` is a function of `i` alone: rows are
 //! grouped in blocks of [`BLOCK_ROWS`]; block `b` draws from
-//! `rng::stream(seed, domain, b)` and row `i` uses the uniforms of its position in
-//! its block. Any contiguous range of rows (a shard, a training batch) can therefore
-//! be produced on its own, on any number of threads, with the same bytes.
+//! `rng::stream(seed, domain, b)` and row `i` uses the five uniforms at offset
+//! `5 · (i mod BLOCK_ROWS)` of its block's stream (a range starting mid-block
+//! skips there with PCG's O(log n) `advance`). Any contiguous range of rows (a
+//! shard, a training batch) can therefore be produced on its own, on any number
+//! of threads, with the same bytes.
 //!
 //! Layout: `x` is row-major `len × 6` f32 (`p.x, p.y, p.z, ω.x, ω.y, ω.z`), `y` is
-//! `len` u8 labels, `1` = occluded (hits the object), `0` = escapes.
+//! `len` u8 labels, **`1` = occluded (the ray hits the object), `0` = escapes**.
+//! Rays are unbounded (`t_max = +∞`).
+//!
+//! Work is split into pieces of at most one block, run with rayon in the current
+//! pool; each piece is one batched [`Visibility::occluded`] call. Scratch buffers
+//! are thread-local and reused: no allocation per row or per call in steady state.
 
 use crate::geometry::Ray;
-use crate::sampling::algorithm1::sample_ray;
-use crate::sampling::rng::{stream, Domain};
+use crate::sampling::algorithm1::{sample_rays, UNIFORMS_PER_RAY};
+use crate::sampling::rng::{stream, Domain, Pcg32};
 use crate::scene::SamplingParams;
 use crate::visibility::Visibility;
-use rand::RngCore;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::cell::RefCell;
 
 /// Rows per random stream block.
 pub const BLOCK_ROWS: u64 = 4096;
 
-/// Uniforms consumed per row by [`sample_ray`].
-const UNIFORMS_PER_ROW: u64 = 5;
+/// The stream positioned at row `row` (first uniform of that row).
+fn stream_at(seed: u64, domain: Domain, row: u64) -> Pcg32 {
+    let mut rng = stream(seed, domain, row / BLOCK_ROWS);
+    rng.advance((row % BLOCK_ROWS) * UNIFORMS_PER_RAY as u64);
+    rng
+}
+
+/// Split `start .. start + count` at block boundaries: `(first_row, len)` pieces.
+fn pieces(start: u64, count: u64) -> impl Iterator<Item = (u64, usize)> {
+    let end = start + count;
+    let mut row = start;
+    std::iter::from_fn(move || {
+        if row >= end {
+            return None;
+        }
+        let block_end = ((row / BLOCK_ROWS + 1) * BLOCK_ROWS).min(end);
+        let piece = (row, (block_end - row) as usize);
+        row = block_end;
+        Some(piece)
+    })
+}
+
+/// The rays of rows `start .. start + rays.len()` (no labels). Single-threaded.
+pub fn generate_rays(
+    params: &SamplingParams,
+    seed: u64,
+    domain: Domain,
+    start: u64,
+    rays: &mut [Ray],
+) {
+    let mut offset = 0usize;
+    for (row, len) in pieces(start, rays.len() as u64) {
+        let mut rng = stream_at(seed, domain, row);
+        sample_rays(params, &mut rng, &mut rays[offset..offset + len]);
+        offset += len;
+    }
+}
+
+thread_local! {
+    static SCRATCH: RefCell<(Vec<Ray>, Vec<bool>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// One piece (inside one block): sample, trace in one batch, write `x` and `y`.
+fn generate_piece(
+    params: &SamplingParams,
+    visibility: &dyn Visibility,
+    seed: u64,
+    domain: Domain,
+    row: u64,
+    x: &mut [f32],
+    y: &mut [u8],
+) {
+    SCRATCH.with(|scratch| {
+        let mut scratch = scratch.borrow_mut();
+        let (rays, occluded) = &mut *scratch;
+        rays.resize(y.len(), Ray::new(Vec3::ZERO, Vec3::Z));
+        occluded.resize(y.len(), false);
+        let mut rng = stream_at(seed, domain, row);
+        sample_rays(params, &mut rng, rays);
+        visibility.occluded(rays, occluded);
+        for (((ray, hit), row_x), label) in rays
+            .iter()
+            .zip(occluded.iter())
+            .zip(x.chunks_exact_mut(6))
+            .zip(y.iter_mut())
+        {
+            row_x[0] = ray.origin.x;
+            row_x[1] = ray.origin.y;
+            row_x[2] = ray.origin.z;
+            row_x[3] = ray.direction.x;
+            row_x[4] = ray.direction.y;
+            row_x[5] = ray.direction.z;
+            *label = *hit as u8;
+        }
+    });
+}
 
 /// Fill rows `start .. start + y.len()`: `x.len()` must be `6 · y.len()`.
+///
+/// Deterministic: the bytes depend only on `(params, visibility's answers, seed,
+/// domain, start, len)`, never on the thread count. Runs in parallel on the
+/// current rayon pool (one task per block-aligned piece).
 pub fn generate_rows(
     params: &SamplingParams,
     visibility: &dyn Visibility,
@@ -33,27 +120,121 @@ pub fn generate_rows(
     y: &mut [u8],
 ) {
     assert_eq!(x.len(), 6 * y.len(), "x must hold 6 floats per row");
-    let count = y.len() as u64;
-    let mut rays: Vec<Ray> = Vec::with_capacity(y.len());
-    let mut row = start;
-    while row < start + count {
-        let block = row / BLOCK_ROWS;
-        let mut rng = stream(seed, domain, block);
-        // Skip the uniforms of the rows before `row` in this block.
-        for _ in 0..(row % BLOCK_ROWS) * UNIFORMS_PER_ROW {
-            rng.next_u32();
+    // Pair each piece with its disjoint output slices, then run them in parallel.
+    let mut work: Vec<(u64, &mut [f32], &mut [u8])> = Vec::new();
+    let (mut x_rest, mut y_rest) = (x, y);
+    for (row, len) in pieces(start, y_rest.len() as u64) {
+        let (x_piece, x_tail) = std::mem::take(&mut x_rest).split_at_mut(6 * len);
+        let (y_piece, y_tail) = std::mem::take(&mut y_rest).split_at_mut(len);
+        work.push((row, x_piece, y_piece));
+        x_rest = x_tail;
+        y_rest = y_tail;
+    }
+    if work.len() == 1 {
+        let (row, x_piece, y_piece) = work.pop().expect("one piece");
+        generate_piece(params, visibility, seed, domain, row, x_piece, y_piece);
+        return;
+    }
+    work.into_par_iter().for_each(|(row, x_piece, y_piece)| {
+        generate_piece(params, visibility, seed, domain, row, x_piece, y_piece)
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sampling::algorithm1::sample_ray;
+    use crate::scene::{DirectionSampler, RadialLaw};
+
+    /// Occluded when the ray's line passes within 0.5 of the origin, ahead of it:
+    /// an independent closed-form "object" (a sphere of radius 0.5).
+    struct HalfSphere;
+    impl Visibility for HalfSphere {
+        fn name(&self) -> &str {
+            "half-sphere"
         }
-        let block_end = ((block + 1) * BLOCK_ROWS).min(start + count);
-        while row < block_end {
-            rays.push(sample_ray(params, &mut rng));
-            row += 1;
+        fn occluded(&self, segments: &[Ray], occluded: &mut [bool]) {
+            for (ray, hit) in segments.iter().zip(occluded) {
+                let t = -ray.origin.dot(ray.direction);
+                *hit = t > 0.0 && (ray.origin + t * ray.direction).length_squared() <= 0.25;
+            }
         }
     }
-    let mut occluded = vec![false; rays.len()];
-    visibility.occluded(&rays, &mut occluded);
-    for (i, (ray, hit)) in rays.iter().zip(&occluded).enumerate() {
-        x[6 * i..6 * i + 3].copy_from_slice(&ray.origin.to_array());
-        x[6 * i + 3..6 * i + 6].copy_from_slice(&ray.direction.to_array());
-        y[i] = *hit as u8;
+
+    fn params() -> SamplingParams {
+        SamplingParams {
+            alpha: 0.15,
+            r_min: 1.0,
+            r_max: 7.0,
+            radial: RadialLaw::Uniform,
+            sampler: DirectionSampler::Cone,
+        }
+    }
+
+    #[test]
+    fn rows_match_a_plain_scalar_loop_over_block_streams() {
+        let n = 2 * BLOCK_ROWS as usize + 77;
+        let mut x = vec![0.0; 6 * n];
+        let mut y = vec![0; n];
+        generate_rows(
+            &params(),
+            &HalfSphere,
+            5,
+            Domain::Dataset,
+            0,
+            &mut x,
+            &mut y,
+        );
+        let mut expected = Vec::new();
+        for block in 0..3 {
+            let mut rng = stream(5, Domain::Dataset, block);
+            for _ in 0..BLOCK_ROWS {
+                expected.push(sample_ray(&params(), &mut rng));
+            }
+        }
+        for (i, ray) in expected.iter().take(n).enumerate() {
+            assert_eq!(&x[6 * i..6 * i + 3], &ray.origin.to_array());
+            assert_eq!(&x[6 * i + 3..6 * i + 6], &ray.direction.to_array());
+            let mut hit = [false];
+            HalfSphere.occluded(std::slice::from_ref(ray), &mut hit);
+            assert_eq!(y[i], hit[0] as u8);
+        }
+    }
+
+    #[test]
+    fn any_subrange_equals_the_slice_of_the_whole() {
+        let n = 3 * BLOCK_ROWS as usize;
+        let mut x = vec![0.0; 6 * n];
+        let mut y = vec![0; n];
+        generate_rows(
+            &params(),
+            &HalfSphere,
+            11,
+            Domain::Dataset,
+            0,
+            &mut x,
+            &mut y,
+        );
+        for (start, len) in [
+            (0usize, 1usize),
+            (4095, 2),
+            (1000, 5000),
+            (8191, 4097),
+            (12287, 1),
+        ] {
+            let mut xs = vec![0.0; 6 * len];
+            let mut ys = vec![0; len];
+            generate_rows(
+                &params(),
+                &HalfSphere,
+                11,
+                Domain::Dataset,
+                start as u64,
+                &mut xs,
+                &mut ys,
+            );
+            assert_eq!(xs, x[6 * start..6 * (start + len)]);
+            assert_eq!(ys, y[start..start + len]);
+        }
     }
 }

@@ -1,59 +1,171 @@
 //! Algorithm 1 of the thesis (SAMPLEVISIBILITY, §4.1.3) and the naive sampler
-//! (§4.1.2).
+//! (§4.1.2), scalar and batched.
 //!
 //! A sample is a ray `(p, ω)`: the position `p` has radius `R` drawn by the radial
-//! law between `r_min` and `r_max` and a uniform direction on the sphere; `ω` is
-//! uniform in the cone from `p` toward the object's bounding sphere of radius
-//! `r_min` centred at the origin (`sin θ_max = r_min / |p|`, no `acos`), or uniform
-//! on the sphere for the naive sampler. The label (computed elsewhere) is `y = 1`
-//! when the ray hits the object, `y = 0` when it escapes.
+//! law between `r_min` and `r_max` (thesis line 10: `R = R_min + ξ (R_max − R_min)`,
+//! or uniform in the shell's volume) and a uniform direction `s` on the sphere,
+//! `p = R s`; `ω` is uniform in the cone from `p` toward the object's bounding
+//! sphere of radius `r_min` centred at the origin (`sin θ_max = r_min / |p|`, no
+//! `acos`; `1 − cos θ_max = sin²θ_max / (1 + cos θ_max)` so tiny cones keep their
+//! spread; at `|p| = r_min` the cone is the hemisphere toward the centre), or
+//! uniform on the sphere for the naive sampler. The label (computed elsewhere) is
+//! `y = 1` when the ray hits the object (occluded), `y = 0` when it escapes.
 //!
-//! Random numbers: each sample consumes exactly four uniforms from its stream, in
-//! the order ξ_R, (u₁, u₂) for the position, (u₁, u₂) for the direction... see
-//! [`sample_ray`].
+//! Random numbers: each sample consumes exactly [`UNIFORMS_PER_RAY`] = 5 uniforms
+//! in this order: ξ for the radius, `(u₁, u₂)` for the position on the sphere,
+//! `(u₁, u₂)` for the direction. The scalar [`sample_ray`] and the batched
+//! [`sample_rays`] run the same arithmetic ([`ray_from_uniforms`]) and give
+//! bit-identical rays; the batched form is written branch-free (polynomial
+//! `sin`/`cos` of `2πu`, Newton `cbrt`, the branch-free Duff frame) so that the
+//! compiler vectorises it, and it allocates nothing.
 
 use crate::geometry::Ray;
 use crate::sampling::rng::uniform_f32;
-use crate::sampling::warps::{uniform_sphere, SphereCone};
 use crate::scene::{DirectionSampler, RadialLaw, SamplingParams};
 use glam::Vec3;
 use rand::RngCore;
 
-/// Radius for the uniform `ξ` under `law`.
-#[inline]
+/// Uniforms consumed by one sample.
+pub const UNIFORMS_PER_RAY: usize = 5;
+
+/// `(sin 2πu, cos 2πu)` for any finite `u`, branch-free, absolute error < 2e-7.
+///
+/// The turn `u` is reduced to the nearest quarter turn `q/4` and a remainder
+/// `r ∈ [−1/8, 1/8]`; `sin`/`cos` of `2πr ∈ [−π/4, π/4]` come from Taylor
+/// polynomials of degree 9 and 10 (truncation error below 4e-9), then the quadrant
+/// `q mod 4` rotates them.
+#[inline(always)]
+pub fn sin_cos_turns(u: f32) -> (f32, f32) {
+    let q = (4.0 * u).round();
+    let r = u - 0.25 * q;
+    let a = r * std::f32::consts::TAU;
+    let a2 = a * a;
+    let sin = a
+        * (1.0
+            + a2 * (-1.0 / 6.0
+                + a2 * (1.0 / 120.0 + a2 * (-1.0 / 5040.0 + a2 * (1.0 / 362_880.0)))));
+    let cos = 1.0
+        + a2 * (-0.5
+            + a2 * (1.0 / 24.0
+                + a2 * (-1.0 / 720.0 + a2 * (1.0 / 40_320.0 + a2 * (-1.0 / 3_628_800.0)))));
+    let quadrant = (q as i32) & 3;
+    // Rotate (sin, cos) by quadrant · 90°.
+    let swap = quadrant & 1 == 1;
+    let (s, c) = if swap { (cos, sin) } else { (sin, cos) };
+    let sin_sign = if quadrant >= 2 { -1.0 } else { 1.0 };
+    let cos_sign = if quadrant == 1 || quadrant == 2 {
+        -1.0
+    } else {
+        1.0
+    };
+    (sin_sign * s, cos_sign * c)
+}
+
+/// Cube root of a finite `x > 0` (normal range), branch-free: a bit-level first
+/// guess refined by three Newton steps; relative error ≈ 1 ulp.
+#[inline(always)]
+pub fn cbrt_positive(x: f32) -> f32 {
+    let mut y = f32::from_bits(x.to_bits() / 3 + 0x2A51_37A0);
+    for _ in 0..3 {
+        y = y - (y * y * y - x) / (3.0 * y * y);
+    }
+    y
+}
+
+/// Radius for the uniform `ξ ∈ [0, 1)` under the radial law, never below `r_min`.
+#[inline(always)]
 pub fn sample_radius(params: &SamplingParams, xi: f32) -> f32 {
-    match params.radial {
+    let radius = match params.radial {
         // Thesis line 10: R = R_min + ξ (R_max − R_min).
         RadialLaw::Uniform => params.r_min + xi * (params.r_max - params.r_min),
         // Inverse CDF of r² on [R_min, R_max]: R³ = R_min³ + ξ (R_max³ − R_min³).
         RadialLaw::Volume => {
-            let lo = params.r_min.powi(3);
-            let hi = params.r_max.powi(3);
-            (lo + xi * (hi - lo)).cbrt()
+            let lo = params.r_min * params.r_min * params.r_min;
+            let hi = params.r_max * params.r_max * params.r_max;
+            cbrt_positive(lo + xi * (hi - lo))
         }
-    }
+    };
+    radius.max(params.r_min)
 }
 
-/// Direction at `position` for uniforms `(u1, u2)`.
+/// Uniform direction on the unit sphere for `(u1, u2)`; pdf `1 / 4π`.
+/// `z = 1 − 2u₁`, `√(1 − z²) = 2√(u₁(1 − u₁))` without cancellation near the poles.
+#[inline(always)]
+pub fn uniform_sphere_fast(u1: f32, u2: f32) -> Vec3 {
+    let z = 1.0 - 2.0 * u1;
+    let r = 2.0 * (u1 * (1.0 - u1)).max(0.0).sqrt();
+    let (sin_phi, cos_phi) = sin_cos_turns(u2);
+    Vec3::new(r * cos_phi, r * sin_phi, z)
+}
+
+/// Direction uniform in the cone of half-angle `θ_max` around the unit `axis`,
+/// given `1 − cos θ_max` (in `(0, 1]` for Algorithm 1), for uniforms `(u1, u2)`:
+/// `1 − cos θ = u₁ (1 − cos θ_max)`, i.e. `cos θ = (1 − u₁) + u₁ cos θ_max`.
+#[inline(always)]
+pub fn uniform_cone_fast(axis: Vec3, one_minus_cos_theta_max: f32, u1: f32, u2: f32) -> Vec3 {
+    let one_minus_cos = u1 * one_minus_cos_theta_max;
+    let cos_theta = 1.0 - one_minus_cos;
+    // sin²θ = (1 − cos θ)(1 + cos θ), exact for tiny angles.
+    let sin_theta = (one_minus_cos * (2.0 - one_minus_cos)).max(0.0).sqrt();
+    let (sin_phi, cos_phi) = sin_cos_turns(u2);
+    // Duff et al. 2017 frame around `axis`, inlined (branch-free).
+    let sign = 1.0f32.copysign(axis.z);
+    let a = -1.0 / (sign + axis.z);
+    let b = axis.x * axis.y * a;
+    let tangent = Vec3::new(1.0 + sign * axis.x * axis.x * a, sign * b, -sign * axis.x);
+    let bitangent = Vec3::new(b, sign + axis.y * axis.y * a, -axis.y);
+    let world =
+        (cos_phi * sin_theta) * tangent + (sin_phi * sin_theta) * bitangent + cos_theta * axis;
+    world * (1.0 / world.length())
+}
+
+/// `1 − cos θ_max` of the cone from a point at distance `distance ≥ r_min` from the
+/// centre toward the sphere of radius `r_min`: `sin²θ_max / (1 + cos θ_max)` with
+/// `sin θ_max = r_min / distance` (no `acos`); 1 (the hemisphere) at `distance = r_min`.
+#[inline(always)]
+pub fn cone_one_minus_cos(r_min: f32, distance: f32) -> f32 {
+    let ratio = r_min / distance;
+    let sin2 = (ratio * ratio).min(1.0);
+    let cos_theta_max = (1.0 - sin2).max(0.0).sqrt();
+    sin2 / (1.0 + cos_theta_max)
+}
+
+/// One Algorithm-1 ray from its five uniforms `[ξ_R, u₁, u₂, v₁, v₂]`.
+#[inline(always)]
+pub fn ray_from_uniforms(params: &SamplingParams, u: [f32; UNIFORMS_PER_RAY]) -> Ray {
+    let radius = sample_radius(params, u[0]);
+    let unit = uniform_sphere_fast(u[1], u[2]);
+    let position = radius * unit;
+    let direction = match params.sampler {
+        DirectionSampler::Naive => uniform_sphere_fast(u[3], u[4]),
+        // Axis toward the centre is −s exactly (|s| = 1 to rounding), distance R.
+        DirectionSampler::Cone => {
+            uniform_cone_fast(-unit, cone_one_minus_cos(params.r_min, radius), u[3], u[4])
+        }
+    };
+    Ray::new(position, direction)
+}
+
+/// Direction at `position` for uniforms `(u1, u2)` under the parameters' sampler
+/// (the cone's axis is `−position / |position|`).
 #[inline]
 pub fn sample_direction(params: &SamplingParams, position: Vec3, u1: f32, u2: f32) -> Vec3 {
     match params.sampler {
-        DirectionSampler::Naive => uniform_sphere(u1, u2),
-        DirectionSampler::Cone => match SphereCone::new(position, Vec3::ZERO, params.r_min) {
-            Some(cone) => cone.sample(u1, u2),
-            // |p| ≤ r_min (only at |p| = r_min exactly): the cone is the hemisphere
-            // toward the centre, θ_max = 90°.
-            None => {
-                let axis = -position.normalize_or(Vec3::Z);
-                let cone = SphereCone {
-                    axis,
-                    cos_theta_max: 0.0,
-                    one_minus_cos_theta_max: 1.0,
-                    distance: position.length(),
-                };
-                cone.sample(u1, u2)
-            }
-        },
+        DirectionSampler::Naive => uniform_sphere_fast(u1, u2),
+        DirectionSampler::Cone => {
+            let distance = position.length();
+            let axis = if distance > 0.0 {
+                -position / distance
+            } else {
+                Vec3::Z
+            };
+            uniform_cone_fast(
+                axis,
+                cone_one_minus_cos(params.r_min, distance.max(params.r_min)),
+                u1,
+                u2,
+            )
+        }
     }
 }
 
@@ -61,9 +173,135 @@ pub fn sample_direction(params: &SamplingParams, position: Vec3, u1: f32, u2: f3
 /// the radius, two for the position on the sphere, two for the direction.
 #[inline]
 pub fn sample_ray(params: &SamplingParams, rng: &mut impl RngCore) -> Ray {
-    let xi = uniform_f32(rng);
-    let radius = sample_radius(params, xi);
-    let position = radius * uniform_sphere(uniform_f32(rng), uniform_f32(rng));
-    let direction = sample_direction(params, position, uniform_f32(rng), uniform_f32(rng));
-    Ray::new(position, direction)
+    let mut u = [0.0f32; UNIFORMS_PER_RAY];
+    for value in &mut u {
+        *value = uniform_f32(rng);
+    }
+    ray_from_uniforms(params, u)
+}
+
+/// Fill `rays` with consecutive samples from `rng` (the same rays, bit for bit, as
+/// calling [`sample_ray`] once per element). Uniforms are drawn in chunks into a
+/// stack buffer and the warps run over the chunk in a loop the compiler
+/// vectorises; nothing is allocated.
+pub fn sample_rays(params: &SamplingParams, rng: &mut impl RngCore, rays: &mut [Ray]) {
+    const CHUNK: usize = 256;
+    let mut uniforms = [[0.0f32; UNIFORMS_PER_RAY]; CHUNK];
+    for chunk in rays.chunks_mut(CHUNK) {
+        let uniforms = &mut uniforms[..chunk.len()];
+        for row in uniforms.iter_mut() {
+            for value in row.iter_mut() {
+                *value = uniform_f32(rng);
+            }
+        }
+        // One monomorphised loop per (law, sampler) so the match is hoisted.
+        let p = *params;
+        match (p.radial, p.sampler) {
+            (RadialLaw::Uniform, DirectionSampler::Cone) => warp_chunk::<0, 0>(&p, uniforms, chunk),
+            (RadialLaw::Uniform, DirectionSampler::Naive) => {
+                warp_chunk::<0, 1>(&p, uniforms, chunk)
+            }
+            (RadialLaw::Volume, DirectionSampler::Cone) => warp_chunk::<1, 0>(&p, uniforms, chunk),
+            (RadialLaw::Volume, DirectionSampler::Naive) => warp_chunk::<1, 1>(&p, uniforms, chunk),
+        }
+    }
+}
+
+#[inline(always)]
+fn warp_chunk<const LAW: u8, const SAMPLER: u8>(
+    params: &SamplingParams,
+    uniforms: &[[f32; UNIFORMS_PER_RAY]],
+    rays: &mut [Ray],
+) {
+    let fixed = SamplingParams {
+        radial: if LAW == 0 {
+            RadialLaw::Uniform
+        } else {
+            RadialLaw::Volume
+        },
+        sampler: if SAMPLER == 0 {
+            DirectionSampler::Cone
+        } else {
+            DirectionSampler::Naive
+        },
+        ..*params
+    };
+    for (ray, u) in rays.iter_mut().zip(uniforms) {
+        *ray = ray_from_uniforms(&fixed, *u);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sampling::rng::{stream, Domain};
+
+    fn params(radial: RadialLaw, sampler: DirectionSampler) -> SamplingParams {
+        SamplingParams {
+            alpha: 0.15,
+            r_min: 1.0,
+            r_max: 7.0,
+            radial,
+            sampler,
+        }
+    }
+
+    #[test]
+    fn sin_cos_turns_matches_std_over_the_turn() {
+        for i in 0..=100_000 {
+            let u = i as f32 / 100_000.0;
+            let (s, c) = sin_cos_turns(u);
+            let (sd, cd) = (u as f64 * std::f64::consts::TAU).sin_cos();
+            assert!((s as f64 - sd).abs() < 3e-7, "sin at {u}: {s} vs {sd}");
+            assert!((c as f64 - cd).abs() < 3e-7, "cos at {u}: {c} vs {cd}");
+        }
+    }
+
+    #[test]
+    fn cbrt_matches_std_on_the_shell_range() {
+        for i in 0..=10_000 {
+            let x = 1.0 + 342.0 * i as f32 / 10_000.0;
+            let ours = cbrt_positive(x);
+            let reference = (x as f64).cbrt();
+            assert!(((ours as f64 - reference) / reference).abs() < 3e-7, "{x}");
+        }
+        assert!((cbrt_positive(1e-3) - 0.1).abs() < 1e-7);
+    }
+
+    #[test]
+    fn batched_rays_equal_scalar_rays_bit_for_bit() {
+        for radial in [RadialLaw::Uniform, RadialLaw::Volume] {
+            for sampler in [DirectionSampler::Cone, DirectionSampler::Naive] {
+                let p = params(radial, sampler);
+                let mut a = stream(9, Domain::Dataset, 3);
+                let mut b = a.clone();
+                let mut batch = vec![Ray::new(Vec3::ZERO, Vec3::Z); 1000];
+                sample_rays(&p, &mut a, &mut batch);
+                for ray in &batch {
+                    assert_eq!(*ray, sample_ray(&p, &mut b));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn directions_are_unit_and_cone_rays_aim_at_the_bounding_sphere() {
+        let p = params(RadialLaw::Uniform, DirectionSampler::Cone);
+        let mut rng = stream(1, Domain::Dataset, 0);
+        let mut rays = vec![Ray::new(Vec3::ZERO, Vec3::Z); 20_000];
+        sample_rays(&p, &mut rng, &mut rays);
+        for ray in &rays {
+            let r = ray.origin.length();
+            assert!((1.0 - 1e-5..=7.0 + 1e-5).contains(&r), "{r}");
+            assert!((ray.direction.length() - 1.0).abs() < 1e-5);
+            // Distance from the centre to the ray's line ≤ r_min (to rounding).
+            let t = -ray.origin.dot(ray.direction);
+            assert!(t >= -1e-4, "cone points away from the centre");
+            let closest = (ray.origin + t * ray.direction).length();
+            assert!(
+                closest <= 1.0 + 1e-4,
+                "misses the bounding sphere: {closest}"
+            );
+        }
+    }
 }
