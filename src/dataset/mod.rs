@@ -1,9 +1,11 @@
-//! Visibility datasets: Algorithm-1 rows generated deterministically by index,
-//! and (being written) the streaming `.npz` writer and shards.
+//! Visibility datasets: Algorithm-1 rows generated deterministically by index
+//! ([`generate`]), a streaming `.npz` writer ([`npz`]) and the sharded, streaming
+//! pipeline behind `rayvis sample` ([`write`]).
 //!
-//! Label convention: `y = 1` means the ray hits the object (occluded), `y = 0`
-//! means it escapes.
+//! Label convention: **`y = 1` means the ray hits the object (occluded), `y = 0`
+//! means it escapes.** It is recorded in every file's metadata.
 
 pub mod generate;
+pub mod npz;
 
-pub use generate::{generate_rows, BLOCK_ROWS};
+pub use generate::{generate_rays, generate_rows, BLOCK_ROWS};
