@@ -9,3 +9,5 @@ pub mod generate;
 pub mod npz;
 
 pub use generate::{generate_rays, generate_rows, BLOCK_ROWS};
+pub mod job;
+pub mod write;

@@ -1,0 +1,348 @@
+//! The streaming, sharded dataset pipeline behind `rayvis sample`.
+//!
+//! Shards: `--shard I/K` (0 ≤ I < K) is rows `[⌊I·N/K⌋, ⌊(I+1)·N/K⌋)` of the
+//! unsharded dataset of `N` rows (products in 128-bit integers, so no overflow):
+//! the K slices are contiguous, disjoint, cover `0..N` and differ in length by at
+//! most one row, and their `x`/`y` arrays concatenate to the unsharded arrays byte
+//! for byte (rows are functions of their index, [`crate::dataset::generate`]).
+//!
+//! Pipeline: the calling thread generates chunks of [`CHUNK_ROWS`] rows in the
+//! current rayon pool while one writer thread appends the previous chunk to the
+//! archive ([`NpzStream`]) and counts the class balance; three chunk buffers
+//! circulate, so memory is bounded by `3 · CHUNK_ROWS · 25` bytes (≈ 20 MB) plus
+//! two 1 MiB write buffers, whatever the row count. The file is written under a
+//! temporary name and renamed when complete.
+
+use crate::commands::common::write_atomically;
+use crate::dataset::generate::generate_rows;
+use crate::dataset::npz::NpzStream;
+use crate::geometry::Ray;
+use crate::sampling::rng::Domain;
+use crate::scene::SamplingParams;
+use crate::visibility::Visibility;
+use crate::{Error, Result};
+use rayon::prelude::*;
+use std::ops::Range;
+use std::path::Path;
+use std::time::Instant;
+
+/// Rows per pipeline chunk (64 blocks).
+pub const CHUNK_ROWS: usize = 1 << 18;
+
+/// Which slice of the dataset a run writes: shard `index` of `count`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct Shard {
+    /// Zero-based shard index, `< count`.
+    pub index: u64,
+    /// Number of shards, ≥ 1.
+    pub count: u64,
+}
+
+impl Shard {
+    /// The whole dataset.
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// Parse `I/K` with `0 ≤ I < K`; errors name the flag.
+    pub fn parse(text: &str) -> Result<Shard> {
+        let bad = |why: &str| Error::input(format!("--shard {text:?}: {why}"));
+        let (index, count) = text
+            .split_once('/')
+            .ok_or_else(|| bad("expected I/K, e.g. 0/8"))?;
+        let index: u64 = index
+            .trim()
+            .parse()
+            .map_err(|_| bad("I is not a non-negative integer"))?;
+        let count: u64 = count
+            .trim()
+            .parse()
+            .map_err(|_| bad("K is not a non-negative integer"))?;
+        if count == 0 {
+            return Err(bad("K must be at least 1"));
+        }
+        if index >= count {
+            return Err(bad(
+                "I must be smaller than K (shards are numbered 0 … K−1)",
+            ));
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// Rows `[⌊I·N/K⌋, ⌊(I+1)·N/K⌋)` of a dataset of `total` rows.
+    pub fn rows(&self, total: u64) -> Range<u64> {
+        let bound = |i: u64| (i as u128 * total as u128 / self.count as u128) as u64;
+        bound(self.index)..bound(self.index + 1)
+    }
+}
+
+/// Occluded counts by radius band `[lo, hi)` (the last band includes `r_max`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RadiusBand {
+    /// Inner radius.
+    pub lo: f32,
+    /// Outer radius.
+    pub hi: f32,
+    /// Rows whose `|p|` falls in the band.
+    pub samples: u64,
+    /// Of which occluded (`y = 1`).
+    pub occluded: u64,
+}
+
+/// Class balance of written rows: overall and by radius band.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ClassBalance {
+    /// Rows counted.
+    pub samples: u64,
+    /// Rows with `y = 1`.
+    pub occluded: u64,
+    /// Bands of unit width from `⌊r_min⌋` to `⌈r_max⌉` (1–2, 2–3, … 6–7 for the
+    /// thesis), or 16 equal bands when that would be more than 64.
+    pub bands: Vec<RadiusBand>,
+}
+
+impl ClassBalance {
+    /// Empty counts with the bands for `params`.
+    pub fn new(params: &SamplingParams) -> Self {
+        let lo = params.r_min.floor();
+        let hi = params.r_max.ceil().max(lo + 1.0);
+        let unit_bands = (hi - lo) as usize;
+        let (count, width) = if unit_bands <= 64 {
+            (unit_bands, 1.0)
+        } else {
+            (16, (params.r_max - params.r_min) / 16.0)
+        };
+        let start = if unit_bands <= 64 { lo } else { params.r_min };
+        let bands = (0..count)
+            .map(|i| RadiusBand {
+                lo: start + i as f32 * width,
+                hi: start + (i + 1) as f32 * width,
+                samples: 0,
+                occluded: 0,
+            })
+            .collect();
+        ClassBalance {
+            samples: 0,
+            occluded: 0,
+            bands,
+        }
+    }
+
+    /// Count rows (`x` is `6 · y.len()` floats).
+    pub fn add(&mut self, x: &[f32], y: &[u8]) {
+        let start = self.bands[0].lo;
+        let width = self.bands[0].hi - start;
+        let last = self.bands.len() - 1;
+        for (row, &label) in x.chunks_exact(6).zip(y) {
+            let radius = (row[0] * row[0] + row[1] * row[1] + row[2] * row[2]).sqrt();
+            let band = (((radius - start) / width).max(0.0) as usize).min(last);
+            self.bands[band].samples += 1;
+            self.bands[band].occluded += label as u64;
+            self.occluded += label as u64;
+        }
+        self.samples += y.len() as u64;
+    }
+
+    /// Fraction of rows with `y = 1` (0 for no rows).
+    pub fn occluded_fraction(&self) -> f64 {
+        fraction(self.occluded, self.samples)
+    }
+}
+
+fn fraction(part: u64, whole: u64) -> f64 {
+    if whole == 0 {
+        0.0
+    } else {
+        part as f64 / whole as f64
+    }
+}
+
+/// What a dataset run wrote.
+#[derive(Clone, Debug)]
+pub struct WriteReport {
+    /// Rows written.
+    pub rows: Range<u64>,
+    /// Class balance of those rows.
+    pub balance: ClassBalance,
+    /// Wall time of generation and writing (seconds).
+    pub seconds: f64,
+}
+
+/// One chunk buffer circulating between the generator and the writer.
+struct Chunk {
+    x: Vec<f32>,
+    y: Vec<u8>,
+}
+
+/// Generate rows `rows` of the dataset `(params, seed)` labelled by `visibility`
+/// and write them to `path` as an `.npz` (atomically). `meta` is the metadata
+/// object; the class balance and row range are added to it. `on_rows` is called
+/// from the writer thread with each chunk's row count (progress).
+pub fn write_dataset(
+    path: &Path,
+    params: &SamplingParams,
+    visibility: &dyn Visibility,
+    seed: u64,
+    rows: Range<u64>,
+    mut meta: serde_json::Map<String, serde_json::Value>,
+    on_rows: &(dyn Fn(u64) + Sync),
+) -> Result<WriteReport> {
+    let started = Instant::now();
+    let spill_dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let count = rows.end - rows.start;
+    let mut balance_out = None;
+    write_atomically(path, |file| {
+        let npz = NpzStream::new(&mut *file, count, &spill_dir)?;
+        let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<Chunk>(1);
+        let (free_tx, free_rx) = std::sync::mpsc::channel::<Chunk>();
+        for _ in 0..3 {
+            let _ = free_tx.send(Chunk {
+                x: Vec::with_capacity(6 * CHUNK_ROWS),
+                y: Vec::with_capacity(CHUNK_ROWS),
+            });
+        }
+        let (npz, balance) = std::thread::scope(|scope| {
+            let writer = scope.spawn(move || -> Result<_> {
+                let mut npz = npz;
+                let mut balance = ClassBalance::new(params);
+                for chunk in full_rx {
+                    balance.add(&chunk.x, &chunk.y);
+                    npz.write_rows(&chunk.x, &chunk.y)?;
+                    on_rows(chunk.y.len() as u64);
+                    let _ = free_tx.send(chunk);
+                }
+                Ok((npz, balance))
+            });
+            let mut row = rows.start;
+            while row < rows.end {
+                // Err: the writer stopped (its error is reported by join below).
+                let Ok(mut chunk) = free_rx.recv() else { break };
+                let len = (CHUNK_ROWS as u64).min(rows.end - row) as usize;
+                chunk.x.resize(6 * len, 0.0);
+                chunk.y.resize(len, 0);
+                generate_rows(
+                    params,
+                    visibility,
+                    seed,
+                    Domain::Dataset,
+                    row,
+                    &mut chunk.x,
+                    &mut chunk.y,
+                );
+                if full_tx.send(chunk).is_err() {
+                    break;
+                }
+                row += len as u64;
+            }
+            drop(full_tx);
+            writer
+                .join()
+                .map_err(|_| Error::runtime("the dataset writer thread panicked"))?
+        })?;
+        meta.insert("rows".into(), serde_json::json!(count));
+        meta.insert(
+            "occluded_fraction".into(),
+            serde_json::json!(balance.occluded_fraction()),
+        );
+        meta.insert("class_balance".into(), serde_json::json!(balance));
+        npz.finish(&serde_json::Value::Object(meta))?;
+        balance_out = Some(balance);
+        Ok(())
+    })?;
+    Ok(WriteReport {
+        rows,
+        balance: balance_out.expect("set when the write succeeded"),
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// Rays per second of `visibility.occluded` over `rays`, in batches of 4096 on
+/// the current rayon pool: the best of `passes` passes (the most favourable
+/// figure for the tracer, so ratios against it are conservative).
+pub fn measure_occlusion_rate(visibility: &dyn Visibility, rays: &[Ray], passes: usize) -> f64 {
+    if rays.is_empty() {
+        return 0.0;
+    }
+    let mut best = f64::INFINITY;
+    for _ in 0..passes.max(1) {
+        let started = Instant::now();
+        let hits: usize = rays
+            .par_chunks(4096)
+            .map_init(
+                || vec![false; 4096],
+                |answers, batch| {
+                    let answers = &mut answers[..batch.len()];
+                    visibility.occluded(batch, answers);
+                    answers.iter().filter(|&&hit| hit).count()
+                },
+            )
+            .sum();
+        std::hint::black_box(hits);
+        best = best.min(started.elapsed().as_secs_f64());
+    }
+    rays.len() as f64 / best.max(1e-9)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{DirectionSampler, RadialLaw};
+
+    #[test]
+    fn shard_parsing_accepts_i_of_k_and_rejects_the_rest() {
+        assert_eq!(Shard::parse("2/5").unwrap(), Shard { index: 2, count: 5 });
+        assert_eq!(Shard::parse("0/1").unwrap(), Shard::WHOLE);
+        for bad in ["3/2", "0/0", "2/2", "-1/3", "a/3", "1", "1/b", ""] {
+            let error = Shard::parse(bad).unwrap_err();
+            assert_eq!(error.exit_code(), 2, "{bad}");
+            assert!(error.to_string().contains("--shard"), "{bad}");
+        }
+    }
+
+    #[test]
+    fn shards_tile_the_rows_exactly_with_floor_rounding() {
+        for total in [0u64, 1, 7, 10, 1_000_003, u64::MAX] {
+            for count in [1u64, 2, 3, 7, 1000] {
+                let mut next = 0;
+                for index in 0..count {
+                    let rows = Shard { index, count }.rows(total);
+                    assert_eq!(rows.start, next);
+                    let len = rows.end - rows.start;
+                    assert!(len == total / count || len == total / count + 1);
+                    next = rows.end;
+                }
+                assert_eq!(next, total);
+            }
+        }
+        // Hand-computed: N = 10, K = 3 → 0..3, 3..6, 6..10.
+        assert_eq!(Shard { index: 2, count: 3 }.rows(10), 6..10);
+    }
+
+    #[test]
+    fn class_balance_uses_unit_bands_for_the_thesis_shell() {
+        let params = SamplingParams {
+            alpha: 0.15,
+            r_min: 1.0,
+            r_max: 7.0,
+            radial: RadialLaw::Uniform,
+            sampler: DirectionSampler::Cone,
+        };
+        let mut balance = ClassBalance::new(&params);
+        assert_eq!(balance.bands.len(), 6);
+        assert_eq!((balance.bands[0].lo, balance.bands[5].hi), (1.0, 7.0));
+        let x = [
+            1.0, 0.0, 0.0, 0.0, 0.0, 1.0, // r = 1 → band 0
+            0.0, 2.5, 0.0, 0.0, 0.0, 1.0, // r = 2.5 → band 1
+            0.0, 0.0, 7.0, 0.0, 0.0, 1.0, // r = 7 → last band
+        ];
+        balance.add(&x, &[1, 0, 1]);
+        let counts: Vec<(u64, u64)> = balance
+            .bands
+            .iter()
+            .map(|b| (b.samples, b.occluded))
+            .collect();
+        assert_eq!(counts, [(1, 1), (1, 0), (0, 0), (0, 0), (0, 0), (1, 1)]);
+        assert!((balance.occluded_fraction() - 2.0 / 3.0).abs() < 1e-12);
+    }
+}
