@@ -1,1 +1,25 @@
-//! The visibility classifier: layers, batch norm, loss, Adam, encodings, model files.
+//! The visibility classifier of the thesis (§4.2, Table 4.1), hand-written.
+//!
+//! Parts, each configured by a small typed record (after tiny-cuda-nn):
+//! - [`encoding`]: how a raw ray `(p, ω)` becomes the network input (raw 6-D, 5-D spherical);
+//! - [`spec`]: the architecture record and the one flat parameter layout derived from it;
+//! - [`matmul`]: the GEMM wrapper (the `gemm` crate) every layer uses;
+//! - [`batch_norm`], [`loss`], [`adam`]: the numeric pieces, each with its backward pass;
+//! - [`network`]: training-time forward/backward over one flat parameter buffer;
+//! - [`model`]: the inference model (batch norm folded into the weights);
+//! - [`file`]: the safetensors model/checkpoint file (PyTorch-style tensor names).
+//!
+//! Conventions: activations are row-major `batch × width`; a dense layer's weight is
+//! `out × in` row-major (PyTorch's `Linear.weight` layout), so `z = a · Wᵀ`. The
+//! network outputs a logit `z`; `σ(z)` is the probability that the ray is occluded
+//! (label `y = 1`).
+
+pub mod adam;
+pub mod batch_norm;
+pub mod encoding;
+pub mod file;
+pub mod loss;
+pub mod matmul;
+pub mod model;
+pub mod network;
+pub mod spec;

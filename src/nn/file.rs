@@ -1,0 +1,301 @@
+//! The model file: safetensors (loadable by PyTorch's `safetensors.torch.load_file`).
+//!
+//! Tensors, all little-endian f32, PyTorch `nn.Sequential`-style names per dense layer `i`:
+//! `layers.{i}.weight` `[out, in]`; `layers.{i}.bias` `[out]` (layers without batch
+//! norm); `layers.{i}.bn.weight` (γ), `layers.{i}.bn.bias` (β), `layers.{i}.bn.running_mean`,
+//! `layers.{i}.bn.running_var` `[out]`. Order inside a hidden layer: dense → batch norm
+//! (ε = 1e-5) → ReLU; the output layer is dense → logit (apply a sigmoid for a
+//! probability). A training checkpoint adds more tensors (e.g. Adam's moments), which
+//! [`read`] returns as `extra_tensors`.
+//!
+//! Metadata (string → string): `format = "rayvis-visibility-mlp"`, `version = "1"`,
+//! `architecture` (JSON of [`Architecture`]), `encoding`, `scene_hash`, `scene_name`,
+//! `normalisation` and `sampling` (JSON, may be `null`), `epoch`,
+//! `validation_accuracy`, `batch_norm_epsilon`, `layer_order`; a checkpoint adds its
+//! own keys, returned as `extra_metadata`.
+
+use super::encoding::Encoding;
+use super::network::Network;
+use super::spec::{Architecture, ParameterLayout};
+use crate::scene::{Normalisation, SamplingParams};
+use crate::{Error, Result};
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::path::Path;
+
+/// The value of the `format` metadata key.
+pub const FORMAT: &str = "rayvis-visibility-mlp";
+/// The file version this code writes and reads.
+pub const VERSION: &str = "1";
+
+/// What a model file says about itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelMetadata {
+    /// Network shape.
+    pub architecture: Architecture,
+    /// Input encoding.
+    pub encoding: Encoding,
+    /// BLAKE3 content hash of the scene the model was trained on.
+    pub scene_hash: String,
+    /// Name of that scene.
+    pub scene_name: String,
+    /// How the scene's object was normalised (positions are in that frame).
+    pub normalisation: Option<Normalisation>,
+    /// Algorithm-1 parameters of the training data.
+    pub sampling: Option<SamplingParams>,
+    /// Epoch the weights are from (1-based; 0 = untrained).
+    pub epoch: u64,
+    /// Validation accuracy at that epoch, when measured.
+    pub validation_accuracy: Option<f64>,
+}
+
+/// Everything [`read`] found in a file.
+#[derive(Clone, Debug)]
+pub struct NetworkFile {
+    /// The network (parameters and running statistics).
+    pub network: Network,
+    /// Its metadata.
+    pub metadata: ModelMetadata,
+    /// Metadata keys beyond the model's own.
+    pub extra_metadata: HashMap<String, String>,
+    /// f32 tensors beyond the model's own, flattened.
+    pub extra_tensors: HashMap<String, Vec<f32>>,
+}
+
+const MODEL_KEYS: [&str; 12] = [
+    "format",
+    "version",
+    "architecture",
+    "encoding",
+    "scene_hash",
+    "scene_name",
+    "normalisation",
+    "sampling",
+    "epoch",
+    "validation_accuracy",
+    "batch_norm_epsilon",
+    "layer_order",
+];
+
+/// Every model tensor: (name, range in its buffer, is-statistic, shape).
+fn model_tensors(
+    layout: &ParameterLayout,
+) -> Vec<(String, std::ops::Range<usize>, bool, Vec<usize>)> {
+    let mut tensors = Vec::new();
+    for (i, layer) in layout.layers.iter().enumerate() {
+        tensors.push((
+            format!("layers.{i}.weight"),
+            layer.weight.clone(),
+            false,
+            vec![layer.outputs, layer.inputs],
+        ));
+        let vector = vec![layer.outputs];
+        let named = [
+            ("bias", &layer.bias, false),
+            ("bn.weight", &layer.gamma, false),
+            ("bn.bias", &layer.beta, false),
+            ("bn.running_mean", &layer.running_mean, true),
+            ("bn.running_var", &layer.running_variance, true),
+        ];
+        for (suffix, range, statistic) in named {
+            if let Some(range) = range {
+                tensors.push((
+                    format!("layers.{i}.{suffix}"),
+                    range.clone(),
+                    statistic,
+                    vector.clone(),
+                ));
+            }
+        }
+    }
+    tensors
+}
+
+/// Write `network` with `metadata` (and a checkpoint's extras) to `path`, atomically.
+pub fn write(
+    path: &Path,
+    network: &Network,
+    metadata: &ModelMetadata,
+    extra_metadata: &[(String, String)],
+    extra_tensors: &[(&str, &[f32])],
+) -> Result<()> {
+    let json = |value: &dyn erased::Json| value.to_json();
+    let mut info: HashMap<String, String> = HashMap::new();
+    info.insert("format".into(), FORMAT.into());
+    info.insert("version".into(), VERSION.into());
+    info.insert("architecture".into(), json(&metadata.architecture));
+    info.insert("encoding".into(), metadata.encoding.name().into());
+    info.insert("scene_hash".into(), metadata.scene_hash.clone());
+    info.insert("scene_name".into(), metadata.scene_name.clone());
+    info.insert("normalisation".into(), json(&metadata.normalisation));
+    info.insert("sampling".into(), json(&metadata.sampling));
+    info.insert("epoch".into(), metadata.epoch.to_string());
+    info.insert(
+        "validation_accuracy".into(),
+        json(&metadata.validation_accuracy),
+    );
+    info.insert(
+        "batch_norm_epsilon".into(),
+        super::batch_norm::EPSILON.to_string(),
+    );
+    info.insert(
+        "layer_order".into(),
+        "hidden: dense(no bias) -> batchnorm -> relu; output: dense -> logit".into(),
+    );
+    for (key, value) in extra_metadata {
+        info.insert(key.clone(), value.clone());
+    }
+    let mut views: Vec<(String, TensorView<'_>)> = Vec::new();
+    for (name, range, statistic, shape) in model_tensors(&network.layout) {
+        let buffer = if statistic {
+            &network.statistics
+        } else {
+            &network.parameters
+        };
+        views.push((name, view(&buffer[range], shape)?));
+    }
+    for &(name, data) in extra_tensors {
+        views.push((name.to_string(), view(data, vec![data.len()])?));
+    }
+    let bytes = safetensors::tensor::serialize(views, &Some(info))
+        .map_err(|e| Error::runtime(format!("{}: cannot serialise: {e}", path.display())))?;
+    crate::commands::common::write_atomically(path, |file| {
+        use std::io::Write;
+        file.write_all(&bytes)
+            .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))
+    })
+}
+
+fn view(data: &[f32], shape: Vec<usize>) -> Result<TensorView<'_>> {
+    TensorView::new(Dtype::F32, shape, bytemuck::cast_slice(data))
+        .map_err(|e| Error::runtime(format!("cannot lay out a tensor: {e}")))
+}
+
+/// Small helper so the metadata writer can serialise any field the same way.
+mod erased {
+    /// Serialise to a JSON string.
+    pub trait Json {
+        fn to_json(&self) -> String;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn to_json(&self) -> String {
+            serde_json::to_string(self).unwrap_or_else(|_| "null".into())
+        }
+    }
+}
+
+/// Read a model or checkpoint file. Errors name the file and what is wrong (not a
+/// safetensors file, not a rayvis model, another version, a missing or misshapen tensor).
+pub fn read(path: &Path) -> Result<NetworkFile> {
+    let bytes =
+        std::fs::read(path).map_err(|e| Error::in_file(path, format!("cannot read: {e}")))?;
+    let not_model = |why: String| Error::in_file(path, format!("not a rayvis model: {why}"));
+    let tensors = SafeTensors::deserialize(&bytes)
+        .map_err(|e| not_model(format!("not a safetensors file ({e})")))?;
+    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| not_model(format!("{e}")))?;
+    let info = header.metadata().clone().unwrap_or_default();
+    let get = |key: &str| {
+        info.get(key)
+            .ok_or_else(|| not_model(format!("metadata key `{key}` is missing")))
+    };
+    if get("format")? != FORMAT {
+        return Err(not_model(format!(
+            "format is {:?}, expected {FORMAT:?}",
+            info["format"]
+        )));
+    }
+    if get("version")? != VERSION {
+        return Err(Error::in_file(
+            path,
+            format!("model file version {} but this rayvis reads version {VERSION}: retrain or use a matching rayvis", info["version"]),
+        ));
+    }
+    let parse = |key: &str| -> Result<serde_json::Value> {
+        serde_json::from_str(get(key)?)
+            .map_err(|e| not_model(format!("metadata `{key}` is not JSON ({e})")))
+    };
+    let field = |key: &str| -> Result<serde_json::Value> { parse(key) };
+    let architecture: Architecture = serde_json::from_value(field("architecture")?)
+        .map_err(|e| not_model(format!("metadata `architecture`: {e}")))?;
+    let encoding = Encoding::from_name(get("encoding")?)
+        .ok_or_else(|| not_model(format!("unknown encoding {:?}", info["encoding"])))?;
+    architecture
+        .validate()
+        .map_err(|e| not_model(e.to_string()))?;
+    if architecture.input != encoding.input_size() {
+        return Err(Error::in_file(
+            path,
+            format!(
+                "wrong input size: the network takes {} inputs but the {} encoding gives {}",
+                architecture.input,
+                encoding.name(),
+                encoding.input_size()
+            ),
+        ));
+    }
+    let metadata = ModelMetadata {
+        architecture: architecture.clone(),
+        encoding,
+        scene_hash: get("scene_hash")?.clone(),
+        scene_name: get("scene_name")?.clone(),
+        normalisation: serde_json::from_value(field("normalisation")?)
+            .map_err(|e| not_model(format!("metadata `normalisation`: {e}")))?,
+        sampling: serde_json::from_value(field("sampling")?)
+            .map_err(|e| not_model(format!("metadata `sampling`: {e}")))?,
+        epoch: get("epoch")?
+            .parse()
+            .map_err(|e| not_model(format!("metadata `epoch`: {e}")))?,
+        validation_accuracy: serde_json::from_value(field("validation_accuracy")?)
+            .map_err(|e| not_model(format!("metadata `validation_accuracy`: {e}")))?,
+    };
+    let mut network =
+        Network::new(architecture, encoding, 0).map_err(|e| not_model(e.to_string()))?;
+    let known = model_tensors(&network.layout);
+    for (name, range, statistic, shape) in &known {
+        let view = tensors
+            .tensor(name)
+            .map_err(|_| not_model(format!("tensor `{name}` is missing")))?;
+        if view.dtype() != Dtype::F32 || view.shape() != shape.as_slice() {
+            return Err(not_model(format!(
+                "tensor `{name}` is {:?} {:?}, expected F32 {shape:?}",
+                view.dtype(),
+                view.shape()
+            )));
+        }
+        let buffer = if *statistic {
+            &mut network.statistics
+        } else {
+            &mut network.parameters
+        };
+        for (value, chunk) in buffer[range.clone()]
+            .iter_mut()
+            .zip(view.data().chunks_exact(4))
+        {
+            *value = f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
+        }
+    }
+    let mut extra_tensors = HashMap::new();
+    for (name, view) in tensors.tensors() {
+        if known.iter().any(|(k, ..)| *k == name) || view.dtype() != Dtype::F32 {
+            continue;
+        }
+        let values = view
+            .data()
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        extra_tensors.insert(name, values);
+    }
+    let extra_metadata = info
+        .iter()
+        .filter(|(k, _)| !MODEL_KEYS.contains(&k.as_str()))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    Ok(NetworkFile {
+        network,
+        metadata,
+        extra_metadata,
+        extra_tensors,
+    })
+}

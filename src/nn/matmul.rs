@@ -1,0 +1,179 @@
+//! Matrix products for the network, on the `gemm` crate (runtime-dispatched AVX2/FMA
+//! kernels).
+//!
+//! All matrices are row-major slices. The three products a dense layer needs:
+//! - [`forward`]: `c (m×n) = a (m×k) · bᵀ` with `b` stored `n × k` (activations times
+//!   the transposed weight);
+//! - [`weight_gradient`]: `c (n×k) = gᵀ · a` with `g` `m × n`, `a` `m × k`;
+//! - [`input_gradient`]: `c (m×k) = g (m×n) · b (n×k)`.
+//!
+//! `threads` > 1 lets `gemm` split the output over the current rayon pool; results do
+//! not depend on it (`gemm` never splits the reduction dimension).
+
+use gemm::Parallelism;
+
+fn parallelism(threads: usize) -> Parallelism {
+    if threads > 1 {
+        Parallelism::Rayon(threads)
+    } else {
+        Parallelism::None
+    }
+}
+
+/// `c = a · bᵀ`; `a` is `m × k`, `b` is `n × k`, `c` is `m × n` (overwritten).
+pub fn forward(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32], threads: usize) {
+    assert!(a.len() >= m * k && b.len() >= n * k && c.len() >= m * n);
+    // SAFETY: the asserts bound every index gemm touches: dst m×n (rs n, cs 1),
+    // lhs m×k (rs k, cs 1), rhs = bᵀ is k×n read from b with rs 1, cs k.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            false,
+            a.as_ptr(),
+            1,
+            k as isize,
+            b.as_ptr(),
+            k as isize,
+            1,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism(threads),
+        );
+    }
+}
+
+/// `c = gᵀ · a`; `g` is `m × n`, `a` is `m × k`, `c` is `n × k` (overwritten).
+pub fn weight_gradient(
+    m: usize,
+    n: usize,
+    k: usize,
+    g: &[f32],
+    a: &[f32],
+    c: &mut [f32],
+    threads: usize,
+) {
+    assert!(g.len() >= m * n && a.len() >= m * k && c.len() >= n * k);
+    // SAFETY: dst n×k (rs k, cs 1); lhs = gᵀ is n×m read from g with rs 1, cs n;
+    // rhs = a is m×k with rs k, cs 1. All within the asserted lengths.
+    unsafe {
+        gemm::gemm(
+            n,
+            k,
+            m,
+            c.as_mut_ptr(),
+            1,
+            k as isize,
+            false,
+            g.as_ptr(),
+            n as isize,
+            1,
+            a.as_ptr(),
+            1,
+            k as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism(threads),
+        );
+    }
+}
+
+/// `c = g · b`; `g` is `m × n`, `b` is `n × k`, `c` is `m × k` (overwritten).
+pub fn input_gradient(
+    m: usize,
+    n: usize,
+    k: usize,
+    g: &[f32],
+    b: &[f32],
+    c: &mut [f32],
+    threads: usize,
+) {
+    assert!(g.len() >= m * n && b.len() >= n * k && c.len() >= m * k);
+    // SAFETY: dst m×k (rs k, cs 1); lhs g m×n (rs n, cs 1); rhs b n×k (rs k, cs 1).
+    unsafe {
+        gemm::gemm(
+            m,
+            k,
+            n,
+            c.as_mut_ptr(),
+            1,
+            k as isize,
+            false,
+            g.as_ptr(),
+            1,
+            n as isize,
+            b.as_ptr(),
+            1,
+            k as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism(threads),
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(
+        m: usize,
+        n: usize,
+        k: usize,
+        at: impl Fn(usize, usize) -> f32,
+        bt: impl Fn(usize, usize) -> f32,
+    ) -> Vec<f32> {
+        let mut c = vec![0.0f32; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                c[i * n + j] = (0..k).map(|p| at(i, p) * bt(p, j)).sum();
+            }
+        }
+        c
+    }
+
+    fn filled(len: usize, salt: u32) -> Vec<f32> {
+        (0..len as u32)
+            .map(|i| ((i.wrapping_mul(2654435761) ^ salt) % 1000) as f32 / 500.0 - 1.0)
+            .collect()
+    }
+
+    #[test]
+    fn the_three_products_match_triple_loops() {
+        let (m, n, k) = (13, 7, 5);
+        let a = filled(m * k, 1);
+        let b = filled(n * k, 2);
+        let g = filled(m * n, 3);
+        let mut c = vec![0.0; m * n];
+        forward(m, n, k, &a, &b, &mut c, 1);
+        let expected = naive(m, n, k, |i, p| a[i * k + p], |p, j| b[j * k + p]);
+        for (x, y) in c.iter().zip(&expected) {
+            assert!((x - y).abs() < 1e-5);
+        }
+        let mut c = vec![0.0; n * k];
+        weight_gradient(m, n, k, &g, &a, &mut c, 1);
+        let expected = naive(n, k, m, |i, p| g[p * n + i], |p, j| a[p * k + j]);
+        for (x, y) in c.iter().zip(&expected) {
+            assert!((x - y).abs() < 1e-5);
+        }
+        let mut c = vec![0.0; m * k];
+        input_gradient(m, n, k, &g, &b, &mut c, 1);
+        let expected = naive(m, k, n, |i, p| g[i * n + p], |p, j| b[p * k + j]);
+        for (x, y) in c.iter().zip(&expected) {
+            assert!((x - y).abs() < 1e-5);
+        }
+    }
+}

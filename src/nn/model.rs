@@ -1,0 +1,182 @@
+//! The inference model: the trained network with batch norm folded into its weights.
+//!
+//! Folding (per hidden unit j of a batch-norm layer): `s = γⱼ/√(σ²ⱼ + ε)` from the
+//! running variance, `W'ⱼ = s·Wⱼ` (row j), `b'ⱼ = βⱼ − s·μⱼ`; inference is then
+//! `a ← ReLU(a·W'ᵀ + b')` per hidden layer and `logit = a·Wᵀ + b` at the output:
+//! one GEMM per layer per batch.
+//!
+//! [`Model::logits_batch`] takes raw rows `(p, ω)` (`n × 6`, the dataset layout, in
+//! the normalised scene frame of [`ModelMetadata::normalisation`]) whatever the
+//! encoding, runs single-threaded (callers parallelise over batches) and writes one
+//! logit per row; `σ(logit)` is the probability that the ray is occluded (`y = 1`).
+
+use super::encoding::{Encoding, RAW_ROW};
+use super::file::{self, ModelMetadata};
+use super::matmul;
+use super::network::Network;
+use crate::{Error, Result};
+use std::cell::RefCell;
+use std::path::Path;
+
+/// Rows per internal block of [`Model::logits_batch`] (activations stay in L2).
+const BLOCK_ROWS: usize = 256;
+
+/// One dense layer after folding.
+#[derive(Clone, Debug, PartialEq)]
+struct FoldedLayer {
+    inputs: usize,
+    outputs: usize,
+    /// `outputs × inputs`, row-major.
+    weight: Vec<f32>,
+    bias: Vec<f32>,
+    relu: bool,
+}
+
+/// A loaded, ready-to-query visibility network.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Model {
+    metadata: ModelMetadata,
+    layers: Vec<FoldedLayer>,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<(Vec<f32>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+}
+
+impl Model {
+    /// Load a model (or a training checkpoint) written by `rayvis train`.
+    /// Errors (input errors naming the file): not a model file, a missing tensor,
+    /// an input size that does not match the encoding.
+    pub fn load(path: &Path) -> Result<Model> {
+        let file = file::read(path)?;
+        Ok(Model::from_network(&file.network, file.metadata))
+    }
+
+    /// Fold `network`'s batch norms into its weights.
+    pub fn from_network(network: &Network, metadata: ModelMetadata) -> Model {
+        let p = &network.parameters;
+        let s = &network.statistics;
+        let layers = network
+            .layout
+            .layers
+            .iter()
+            .map(|layer| {
+                let mut weight = p[layer.weight.clone()].to_vec();
+                let mut bias = match &layer.bias {
+                    Some(range) => p[range.clone()].to_vec(),
+                    None => vec![0.0; layer.outputs],
+                };
+                if let (Some(gamma), Some(beta), Some(mean), Some(variance)) = (
+                    &layer.gamma,
+                    &layer.beta,
+                    &layer.running_mean,
+                    &layer.running_variance,
+                ) {
+                    for j in 0..layer.outputs {
+                        let scale = p[gamma.start + j]
+                            / (s[variance.start + j] + super::batch_norm::EPSILON).sqrt();
+                        weight[j * layer.inputs..(j + 1) * layer.inputs]
+                            .iter_mut()
+                            .for_each(|w| *w *= scale);
+                        bias[j] = p[beta.start + j] + scale * (bias[j] - s[mean.start + j]);
+                    }
+                }
+                FoldedLayer {
+                    inputs: layer.inputs,
+                    outputs: layer.outputs,
+                    weight,
+                    bias,
+                    relu: layer.relu,
+                }
+            })
+            .collect();
+        Model { metadata, layers }
+    }
+
+    /// Width of the network's (encoded) input: 6 for raw `(p, ω)`, 5 for spherical.
+    pub fn input_size(&self) -> usize {
+        self.metadata.architecture.input
+    }
+
+    /// The input encoding.
+    pub fn encoding(&self) -> Encoding {
+        self.metadata.encoding
+    }
+
+    /// Scene hash, architecture, normalisation, epoch.
+    pub fn metadata(&self) -> &ModelMetadata {
+        &self.metadata
+    }
+
+    /// Check the network takes `expected` inputs (an input error naming both otherwise).
+    pub fn expect_input_size(&self, expected: usize) -> Result<()> {
+        if self.input_size() != expected {
+            return Err(Error::input(format!(
+                "wrong input size: the model takes {} inputs ({} encoding), expected {expected}",
+                self.input_size(),
+                self.encoding().name()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Logits for `out.len()` raw rows `x` (`n × 6`: `p`, then `ω`). Single-threaded.
+    ///
+    /// # Panics
+    /// If `x.len() != 6 · out.len()` (a caller bug, not bad input).
+    pub fn logits_batch(&self, x: &[f32], out: &mut [f32]) {
+        assert_eq!(
+            x.len(),
+            RAW_ROW * out.len(),
+            "logits_batch: x must hold 6 floats per output"
+        );
+        let widest = self
+            .layers
+            .iter()
+            .map(|l| l.inputs.max(l.outputs))
+            .max()
+            .unwrap_or(1);
+        SCRATCH.with(|scratch| {
+            let (ping, pong) = &mut *scratch.borrow_mut();
+            ping.resize(BLOCK_ROWS * widest, 0.0);
+            pong.resize(BLOCK_ROWS * widest, 0.0);
+            for (raw, logits) in x
+                .chunks(BLOCK_ROWS * RAW_ROW)
+                .zip(out.chunks_mut(BLOCK_ROWS))
+            {
+                let rows = logits.len();
+                let width = self.input_size();
+                self.encoding().encode(raw, &mut ping[..rows * width]);
+                for layer in &self.layers {
+                    let output = &mut pong[..rows * layer.outputs];
+                    matmul::forward(
+                        rows,
+                        layer.outputs,
+                        layer.inputs,
+                        &ping[..rows * layer.inputs],
+                        &layer.weight,
+                        output,
+                        1,
+                    );
+                    for row in output.chunks_exact_mut(layer.outputs) {
+                        if layer.relu {
+                            row.iter_mut()
+                                .zip(&layer.bias)
+                                .for_each(|(o, b)| *o = (*o + b).max(0.0));
+                        } else {
+                            row.iter_mut().zip(&layer.bias).for_each(|(o, b)| *o += b);
+                        }
+                    }
+                    std::mem::swap(ping, pong);
+                }
+                logits.copy_from_slice(&ping[..rows]);
+            }
+        });
+    }
+
+    /// Probabilities `σ(logit)` of occlusion for raw rows `x`.
+    pub fn probabilities_batch(&self, x: &[f32], out: &mut [f32]) {
+        self.logits_batch(x, out);
+        out.iter_mut().for_each(|z| *z = super::loss::sigmoid(*z));
+    }
+}

@@ -1,0 +1,100 @@
+//! The model file: round trip with bit-identical predictions, clear errors on files
+//! that are not models or whose input size does not match their encoding.
+
+use rayvis::nn::encoding::Encoding;
+use rayvis::nn::file::{self, ModelMetadata};
+use rayvis::nn::model::Model;
+use rayvis::nn::network::{Network, Workspace};
+use rayvis::nn::spec::Architecture;
+use rayvis::Error;
+
+fn metadata(network: &Network) -> ModelMetadata {
+    ModelMetadata {
+        architecture: network.architecture.clone(),
+        encoding: network.encoding,
+        scene_hash: "0123abcd".into(),
+        scene_name: "unit-test".into(),
+        normalisation: None,
+        sampling: None,
+        epoch: 3,
+        validation_accuracy: Some(0.5),
+    }
+}
+
+fn trained_network() -> Network {
+    let mut network = Network::new(Architecture::thesis(6), Encoding::Raw, 4).unwrap();
+    let mut workspace = Workspace::default();
+    let mut gradients = vec![0.0; network.layout.parameters];
+    let x: Vec<f32> = (0..64 * 6)
+        .map(|i| ((i * 37 % 101) as f32) / 25.0 - 2.0)
+        .collect();
+    let y: Vec<u8> = (0..64).map(|i| (i % 3 == 0) as u8).collect();
+    let mut adam = rayvis::nn::adam::Adam::new(Default::default(), network.layout.parameters);
+    for _ in 0..5 {
+        network.train_step(&mut workspace, &x, &y, &mut gradients, true, 1);
+        adam.update(&mut network.parameters, &gradients);
+    }
+    network
+}
+
+#[test]
+fn saved_model_loads_back_with_bit_identical_predictions() {
+    let directory = tempfile::tempdir().unwrap();
+    let path = directory.path().join("model.safetensors");
+    let network = trained_network();
+    file::write(&path, &network, &metadata(&network), &[], &[]).unwrap();
+    let loaded = Model::load(&path).unwrap();
+    let in_memory = Model::from_network(&network, metadata(&network));
+    assert_eq!(loaded.input_size(), 6);
+    assert_eq!(loaded.encoding(), Encoding::Raw);
+    assert_eq!(loaded.metadata().scene_hash, "0123abcd");
+    assert_eq!(loaded.metadata().architecture.hidden, vec![128, 128]);
+    let x: Vec<f32> = (0..1000 * 6)
+        .map(|i| ((i * 13 % 97) as f32) / 10.0 - 4.8)
+        .collect();
+    let (mut a, mut b) = (vec![0.0f32; 1000], vec![0.0f32; 1000]);
+    loaded.logits_batch(&x, &mut a);
+    in_memory.logits_batch(&x, &mut b);
+    assert_eq!(
+        a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        b.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    // The unfolded parameters survive exactly too.
+    let read = file::read(&path).unwrap();
+    assert_eq!(read.network, network);
+}
+
+#[test]
+fn a_file_that_is_not_a_model_is_an_input_error_naming_it() {
+    let directory = tempfile::tempdir().unwrap();
+    let path = directory.path().join("notes.safetensors");
+    std::fs::write(&path, b"this is not a model").unwrap();
+    match Model::load(&path) {
+        Err(Error::Input(message)) => {
+            assert!(
+                message.contains("notes.safetensors") && message.contains("not a rayvis model"),
+                "{message}"
+            );
+        }
+        other => panic!("expected an input error, got {other:?}"),
+    }
+    let missing = directory.path().join("absent.safetensors");
+    assert!(matches!(Model::load(&missing), Err(Error::Input(_))));
+}
+
+#[test]
+fn a_model_whose_input_size_does_not_match_its_encoding_is_refused() {
+    let directory = tempfile::tempdir().unwrap();
+    let path = directory.path().join("mismatch.safetensors");
+    let network = trained_network();
+    let mut wrong = metadata(&network);
+    wrong.encoding = Encoding::Spherical; // 5 inputs, but the weights take 6
+    file::write(&path, &network, &wrong, &[], &[]).unwrap();
+    match Model::load(&path) {
+        Err(Error::Input(message)) => assert!(message.contains("wrong input size"), "{message}"),
+        other => panic!("expected an input error, got {other:?}"),
+    }
+    let good = Model::from_network(&network, metadata(&network));
+    assert!(good.expect_input_size(6).is_ok());
+    assert!(matches!(good.expect_input_size(5), Err(Error::Input(_))));
+}
