@@ -22,3 +22,6 @@ pub trait Visibility: Send + Sync {
     /// Fill `occluded[i]` for `segments[i]`; the slices have equal lengths.
     fn occluded(&self, segments: &[Ray], occluded: &mut [bool]);
 }
+
+pub mod hybrid;
+pub mod neural;
