@@ -1,1 +1,7 @@
-//! Evaluation: light sweep, box projection, metrics (MSE, IoU, FLIP, confusion), report.
+//! Evaluation of learned visibility against ray tracing (thesis Chapter 5, plus
+//! image metrics from later work): metrics, FLIP, images, the box projection, the
+//! light sweep, per-ray accuracy, timing, and the HTML report.
+
+pub mod flip;
+pub mod image;
+pub mod metrics;
