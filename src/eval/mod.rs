@@ -5,3 +5,5 @@
 pub mod flip;
 pub mod image;
 pub mod metrics;
+pub mod box_projection;
+pub mod per_ray;
