@@ -7,3 +7,6 @@ pub mod image;
 pub mod metrics;
 pub mod box_projection;
 pub mod per_ray;
+pub mod plot;
+pub mod ground;
+pub mod timing;

@@ -1,0 +1,212 @@
+//! Shadow masks on the receiver plane and their IoU against ray tracing, by light
+//! distance (beyond the thesis: where does the learned shadow vanish?).
+//!
+//! Conventions. The plane is the scene's first receiver (thesis: z = −1). It is
+//! sampled at `n × n` points on a square of half size `extent` centred at the
+//! foot of the origin on the plane, in the frame of the plane's normal. For each
+//! distance `d` the light is placed at `d · direction` for every direction of
+//! [`GroundSettings::directions`] (elevation and azimuth about the plane normal);
+//! a mask pixel is "in shadow" when its segment to the light is occluded. The IoU
+//! per distance is the mean over directions. A distance at or inside the bounding
+//! sphere is moved just outside it (`r_min · (1 + 10⁻³)`), where the network still
+//! answers (Algorithm-1 radii start at `r_min`).
+
+use super::metrics::iou;
+use crate::geometry::spawn::SHADOW_SEGMENT_SHRINK;
+use crate::geometry::{Frame, Ray};
+use crate::visibility::Visibility;
+use glam::Vec3;
+use rayon::prelude::*;
+
+/// Where the masks are taken and which lights are used.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct GroundSettings {
+    /// A point of the receiver plane.
+    pub plane_point: Vec3,
+    /// Unit normal of the receiver plane (the lit side).
+    pub plane_normal: Vec3,
+    /// Half size of the sampled square.
+    pub extent: f32,
+    /// Samples along each side.
+    pub resolution: u32,
+    /// Light distances from the object's centre.
+    pub distances: Vec<f32>,
+    /// Light directions as (elevation, azimuth) in degrees about the plane normal.
+    pub directions: Vec<(f32, f32)>,
+}
+
+impl GroundSettings {
+    /// The thesis's ground plane z = −1, distances 1…7, six directions.
+    pub fn thesis(plane_point: Vec3, plane_normal: Vec3) -> Self {
+        GroundSettings {
+            plane_point,
+            plane_normal,
+            extent: 4.0,
+            resolution: 96,
+            distances: (1..=7).map(|d| d as f32).collect(),
+            directions: vec![
+                (45.0, 30.0),
+                (45.0, 150.0),
+                (45.0, 270.0),
+                (70.0, 90.0),
+                (70.0, 210.0),
+                (70.0, 330.0),
+            ],
+        }
+    }
+
+    /// Unit direction of `(elevation, azimuth)` in degrees.
+    pub fn direction(&self, elevation: f32, azimuth: f32) -> Vec3 {
+        let frame = Frame::from_z(self.plane_normal);
+        let (se, ce) = elevation.to_radians().sin_cos();
+        let (sa, ca) = azimuth.to_radians().sin_cos();
+        frame.to_world(Vec3::new(ce * ca, ce * sa, se)).normalize()
+    }
+
+    /// The sample points of the plane, row-major.
+    pub fn points(&self) -> Vec<Vec3> {
+        let normal = self.plane_normal.normalize();
+        let frame = Frame::from_z(normal);
+        // Foot of the origin on the plane.
+        let centre = normal * self.plane_point.dot(normal);
+        let n = self.resolution;
+        let pixel = 2.0 * self.extent / n as f32;
+        (0..n * n)
+            .map(|k| {
+                let u = -self.extent + ((k % n) as f32 + 0.5) * pixel;
+                let v = self.extent - ((k / n) as f32 + 0.5) * pixel;
+                centre + frame.to_world(Vec3::new(u, v, 0.0))
+            })
+            .collect()
+    }
+}
+
+/// Segments from `points` to `light`, shortened toward the light.
+pub fn segments_to(points: &[Vec3], light: Vec3) -> Vec<Ray> {
+    points
+        .iter()
+        .map(|&point| {
+            let to_light = light - point;
+            let distance = to_light.length();
+            Ray::with_t_max(point, to_light / distance, distance * SHADOW_SEGMENT_SHRINK)
+        })
+        .collect()
+}
+
+/// IoU of the learned mask at one distance.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DistanceIou {
+    /// Nominal distance.
+    pub distance: f32,
+    /// Distance actually used (moved outside the bounding sphere if needed).
+    pub effective_distance: f32,
+    /// IoU per direction.
+    pub per_direction: Vec<f64>,
+    /// Mean over directions.
+    pub iou: f64,
+    /// Shadow pixels of the ray-traced masks (summed over directions).
+    pub traced_shadow_pixels: u64,
+    /// Shadow pixels of the learned masks.
+    pub learned_shadow_pixels: u64,
+}
+
+/// IoU of `learned` against `truth` at every distance of `settings`.
+pub fn iou_by_distance(
+    settings: &GroundSettings,
+    r_min: f32,
+    truth: &dyn Visibility,
+    learned: &dyn Visibility,
+) -> Vec<DistanceIou> {
+    let points = settings.points();
+    settings
+        .distances
+        .iter()
+        .map(|&distance| {
+            let effective = distance.max(r_min * (1.0 + 1e-3));
+            let results: Vec<(f64, u64, u64)> = settings
+                .directions
+                .par_iter()
+                .map(|&(elevation, azimuth)| {
+                    let light = effective * settings.direction(elevation, azimuth);
+                    let segments = segments_to(&points, light);
+                    let mut a = vec![false; segments.len()];
+                    let mut b = vec![false; segments.len()];
+                    truth.occluded(&segments, &mut a);
+                    learned.occluded(&segments, &mut b);
+                    let count = |m: &[bool]| m.iter().filter(|&&o| o).count() as u64;
+                    (iou(&a, &b), count(&a), count(&b))
+                })
+                .collect();
+            let per_direction: Vec<f64> = results.iter().map(|r| r.0).collect();
+            DistanceIou {
+                distance,
+                effective_distance: effective,
+                iou: per_direction.iter().sum::<f64>() / per_direction.len().max(1) as f64,
+                per_direction,
+                traced_shadow_pixels: results.iter().map(|r| r.1).sum(),
+                learned_shadow_pixels: results.iter().map(|r| r.2).sum(),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::brute::BruteForce;
+    use crate::scene::{Geometry, Sphere};
+    use crate::visibility::neural::classifiers::{Constant, SphereOracle};
+    use crate::visibility::neural::NeuralVisibility;
+    use std::sync::Arc;
+
+    fn small() -> GroundSettings {
+        let mut settings = GroundSettings::thesis(Vec3::new(0.0, 0.0, -1.0), Vec3::Z);
+        settings.resolution = 32;
+        settings.distances = vec![1.0, 3.0, 7.0];
+        settings
+    }
+
+    #[test]
+    fn directions_are_unit_and_above_the_plane() {
+        let settings = small();
+        for &(e, a) in &settings.directions {
+            let d = settings.direction(e, a);
+            assert!((d.length() - 1.0).abs() < 1e-6);
+            assert!((d.z - e.to_radians().sin()).abs() < 1e-6);
+        }
+        let points = settings.points();
+        assert!(points.iter().all(|p| (p.z + 1.0).abs() < 1e-6));
+    }
+
+    #[test]
+    fn exact_oracle_has_iou_one_and_always_visible_has_iou_zero() {
+        let geometry = Geometry {
+            spheres: vec![Sphere {
+                center: Vec3::ZERO,
+                radius: 0.5,
+            }],
+            ..Geometry::default()
+        };
+        let tracer: Arc<dyn Visibility> = Arc::new(BruteForce::new(&geometry));
+        let oracle = NeuralVisibility::new(
+            Arc::new(SphereOracle {
+                center: Vec3::ZERO,
+                radius: 0.5,
+                sharpness: 50.0,
+            }),
+            tracer.clone(),
+            1.0,
+            7.0,
+        );
+        let settings = small();
+        for row in iou_by_distance(&settings, 1.0, tracer.as_ref(), &oracle) {
+            assert_eq!(row.iou, 1.0, "distance {}", row.distance);
+            assert!(row.traced_shadow_pixels > 0);
+        }
+        let visible = NeuralVisibility::new(Arc::new(Constant(-1.0)), tracer.clone(), 1.0, 7.0);
+        for row in iou_by_distance(&settings, 1.0, tracer.as_ref(), &visible) {
+            assert_eq!(row.iou, 0.0);
+            assert_eq!(row.learned_shadow_pixels, 0);
+        }
+    }
+}
