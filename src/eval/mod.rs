@@ -10,3 +10,6 @@ pub mod per_ray;
 pub mod plot;
 pub mod ground;
 pub mod timing;
+pub mod report;
+pub mod direct;
+pub mod fixtures;
