@@ -13,3 +13,6 @@ pub mod timing;
 pub mod report;
 pub mod direct;
 pub mod fixtures;
+pub mod sweep;
+pub mod evaluate;
+pub mod report_text;
