@@ -54,6 +54,12 @@ pub struct Args {
     /// Samples per pixel of the sweep's reference (default 4 × the largest count).
     #[arg(long = "reference-spp")]
     pub reference_spp: Option<u32>,
+    /// Override the camera's image width (pixels).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Override the camera's image height (pixels).
+    #[arg(long)]
+    pub height: Option<u32>,
     /// Overwrite existing outputs.
     #[arg(long)]
     pub force: bool,
@@ -92,7 +98,13 @@ pub fn run(args: &Args) -> Result<()> {
     for path in &outputs {
         check_output_path(path, args.force)?;
     }
-    let scene = args.scene_args.load(&args.scene)?;
+    let mut scene = args.scene_args.load(&args.scene)?;
+    if let Some(width) = args.width {
+        scene.camera.width = width;
+    }
+    if let Some(height) = args.height {
+        scene.camera.height = height;
+    }
     let plan = EffectPlan::for_scene(&scene);
     for line in plan.lines() {
         eprintln!("effect: {line}");
