@@ -46,7 +46,8 @@ pub struct EffectPlan {
     /// Number of analytic receiver planes.
     pub receivers: usize,
     /// Radius of the bounding sphere (centre origin) outside which segments are
-    /// known visible without tracing; 0 without an occluder.
+    /// known visible without tracing: the larger of `normalisation.r_min` and the
+    /// geometry's own extent, plus a relative margin of 1e-3; 0 without an occluder.
     pub bounding_radius: f32,
     /// One line per effect, human readable (the same as [`EffectPlan::lines`]).
     pub effects: Vec<String>,
@@ -92,7 +93,7 @@ impl EffectPlan {
             self_shadowing: occluder && !lights.is_empty(),
             receivers: scene.receivers.len(),
             bounding_radius: if occluder {
-                scene.normalisation.r_min
+                occluder_radius(scene) * (1.0 + 1e-3)
             } else {
                 0.0
             },
@@ -150,4 +151,18 @@ impl EffectPlan {
         ));
         lines
     }
+}
+
+/// Radius of a sphere about the origin that holds every primitive (at least `r_min`).
+fn occluder_radius(scene: &Scene) -> f32 {
+    let geometry = &scene.geometry;
+    let mut radius_squared = 0.0f32;
+    for p in &geometry.positions {
+        radius_squared = radius_squared.max(p.length_squared());
+    }
+    let mut radius = radius_squared.sqrt();
+    for sphere in &geometry.spheres {
+        radius = radius.max(sphere.center.length() + sphere.radius);
+    }
+    radius.max(scene.normalisation.r_min)
 }

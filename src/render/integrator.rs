@@ -9,9 +9,8 @@
 //! occluder hit). A shadow segment is, in this order: not spawned when the light
 //! sample is not in front of the surface; occluded without tracing when it crosses
 //! a receiver plane other than its own (e.g. a light below the ground); visible
-//! without tracing when it misses the occluder's bounding sphere (centre origin,
-//! radius the larger of `normalisation.r_min` and the geometry's own extent, plus
-//! a relative margin of 1e-3); otherwise queued for a [`Visibility`] back end.
+//! without tracing when it misses the occluder's bounding sphere
+//! ([`EffectPlan::bounding_radius`]); otherwise queued for a [`Visibility`] back end.
 
 use super::camera::PinholeCamera;
 use super::effects::EffectPlan;
@@ -185,20 +184,6 @@ fn validate(scene: &Scene, options: &RenderOptions) -> Result<PinholeCamera> {
     Ok(camera)
 }
 
-/// Radius of a sphere about the origin that holds every primitive.
-fn occluder_radius(scene: &Scene) -> f32 {
-    let geometry = &scene.geometry;
-    let mut radius_squared = 0.0f32;
-    for p in &geometry.positions {
-        radius_squared = radius_squared.max(p.length_squared());
-    }
-    let mut radius = radius_squared.sqrt();
-    for sphere in &geometry.spheres {
-        radius = radius.max(sphere.center.length() + sphere.radius);
-    }
-    radius.max(scene.normalisation.r_min)
-}
-
 /// [`super::render`] inside the current rayon pool.
 pub(super) fn render_in_pool(
     scene: &Scene,
@@ -224,7 +209,7 @@ pub(super) fn render_in_pool(
         output.stats.seconds = start.elapsed().as_secs_f64();
         return Ok(output);
     }
-    let cull_radius = occluder_radius(scene) * (1.0 + 1e-3);
+    let cull_radius = plan.bounding_radius;
     let context = Context {
         scene,
         camera,
