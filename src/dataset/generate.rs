@@ -1,10 +1,10 @@
 //! Deterministic generation of Algorithm-1 rows by index.
 //!
 //! Row `i` of the dataset for `(seed, domain)` is a function of `i` alone: rows are
-//! grouped in blocks of [`BLOCK_ROWS`]; block `b` draws from
-//! `rng::stream(seed, domain, b)` and row `i` uses the five uniforms at offset
-//! `5 · (i mod BLOCK_ROWS)` of its block's stream (a range starting mid-block
-//! skips there with PCG's O(log n) `advance`). Any contiguous range of rows (a
+//! grouped in blocks of [`BLOCK_ROWS`]; block `b` draws from the five streams
+//! `Lanes::new(seed, domain, b)` (lane `k` = `rng::stream(seed, domain, 8b + k)`)
+//! and row `i` uses the uniforms at position `i mod BLOCK_ROWS` of each lane (a
+//! range starting mid-block skips there with PCG's O(log n) `advance`). Any contiguous range of rows (a
 //! shard, a training batch) can therefore be produced on its own, on any number
 //! of threads, with the same bytes.
 //!
@@ -17,8 +17,8 @@
 //! are thread-local and reused: no allocation per row or per call in steady state.
 
 use crate::geometry::Ray;
-use crate::sampling::algorithm1::{sample_rays, UNIFORMS_PER_RAY};
-use crate::sampling::rng::{stream, Domain, Pcg32};
+use crate::sampling::algorithm1::{sample_rays, Lanes};
+use crate::sampling::rng::Domain;
 use crate::scene::SamplingParams;
 use crate::visibility::Visibility;
 use glam::Vec3;
@@ -28,11 +28,11 @@ use std::cell::RefCell;
 /// Rows per random stream block.
 pub const BLOCK_ROWS: u64 = 4096;
 
-/// The stream positioned at row `row` (first uniform of that row).
-fn stream_at(seed: u64, domain: Domain, row: u64) -> Pcg32 {
-    let mut rng = stream(seed, domain, row / BLOCK_ROWS);
-    rng.advance((row % BLOCK_ROWS) * UNIFORMS_PER_RAY as u64);
-    rng
+/// The lanes positioned at row `row`.
+pub fn lanes_at(seed: u64, domain: Domain, row: u64) -> Lanes {
+    let mut lanes = Lanes::new(seed, domain, row / BLOCK_ROWS);
+    lanes.skip(row % BLOCK_ROWS);
+    lanes
 }
 
 /// Split `start .. start + count` at block boundaries: `(first_row, len)` pieces.
@@ -60,8 +60,8 @@ pub fn generate_rays(
 ) {
     let mut offset = 0usize;
     for (row, len) in pieces(start, rays.len() as u64) {
-        let mut rng = stream_at(seed, domain, row);
-        sample_rays(params, &mut rng, &mut rays[offset..offset + len]);
+        let mut lanes = lanes_at(seed, domain, row);
+        sample_rays(params, &mut lanes, &mut rays[offset..offset + len]);
         offset += len;
     }
 }
@@ -85,8 +85,8 @@ fn generate_piece(
         let (rays, occluded) = &mut *scratch;
         rays.resize(y.len(), Ray::new(Vec3::ZERO, Vec3::Z));
         occluded.resize(y.len(), false);
-        let mut rng = stream_at(seed, domain, row);
-        sample_rays(params, &mut rng, rays);
+        let mut lanes = lanes_at(seed, domain, row);
+        sample_rays(params, &mut lanes, rays);
         visibility.occluded(rays, occluded);
         for (((ray, hit), row_x), label) in rays
             .iter()
@@ -143,7 +143,7 @@ pub fn generate_rows(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sampling::algorithm1::sample_ray;
+    use crate::sampling::algorithm1::ray_from_uniforms;
     use crate::scene::{DirectionSampler, RadialLaw};
 
     /// Occluded when the ray's line passes within 0.5 of the origin, ahead of it:
@@ -172,7 +172,7 @@ mod tests {
     }
 
     #[test]
-    fn rows_match_a_plain_scalar_loop_over_block_streams() {
+    fn rows_match_a_plain_scalar_loop_over_block_lanes() {
         let n = 2 * BLOCK_ROWS as usize + 77;
         let mut x = vec![0.0; 6 * n];
         let mut y = vec![0; n];
@@ -187,9 +187,14 @@ mod tests {
         );
         let mut expected = Vec::new();
         for block in 0..3 {
-            let mut rng = stream(5, Domain::Dataset, block);
+            // Lane k of block b is stream(seed, domain, 8b + k), spelled out.
+            let mut lanes: Vec<_> = (0..5)
+                .map(|k| crate::sampling::rng::stream(5, Domain::Dataset, 8 * block + k))
+                .collect();
             for _ in 0..BLOCK_ROWS {
-                expected.push(sample_ray(&params(), &mut rng));
+                let u: [f32; 5] =
+                    std::array::from_fn(|k| crate::sampling::rng::uniform_f32(&mut lanes[k]));
+                expected.push(ray_from_uniforms(&params(), u));
             }
         }
         for (i, ray) in expected.iter().take(n).enumerate() {

@@ -12,15 +12,19 @@
 //! `y = 1` when the ray hits the object (occluded), `y = 0` when it escapes.
 //!
 //! Random numbers: each sample consumes exactly [`UNIFORMS_PER_RAY`] = 5 uniforms
-//! in this order: ξ for the radius, `(u₁, u₂)` for the position on the sphere,
-//! `(u₁, u₂)` for the direction. The scalar [`sample_ray`] and the batched
-//! [`sample_rays`] run the same arithmetic ([`ray_from_uniforms`]) and give
-//! bit-identical rays; the batched form is written branch-free (polynomial
-//! `sin`/`cos` of `2πu`, Newton `cbrt`, the branch-free Duff frame) so that the
-//! compiler vectorises it, and it allocates nothing.
+//! `[ξ_R, u₁, u₂, v₁, v₂]`: ξ for the radius, `(u₁, u₂)` for the position on the
+//! sphere, `(v₁, v₂)` for the direction ([`ray_from_uniforms`]). [`sample_ray`]
+//! draws all five from one stream, in that order. The batched [`sample_rays`]
+//! draws uniform `k` of every ray from its own stream, lane `k` of [`Lanes`]: five
+//! independent PCG32 chains that the CPU advances in parallel (one chain is
+//! latency-bound), which makes the random numbers ~3× cheaper. Its warps are
+//! written branch-free (polynomial `sin`/`cos` of `2πu`, Newton `cbrt`, the
+//! branch-free Duff frame) over structure-of-arrays chunks so that the compiler
+//! vectorises them, and it allocates nothing. Both forms run the same arithmetic
+//! on the same uniforms, bit for bit.
 
 use crate::geometry::Ray;
-use crate::sampling::rng::uniform_f32;
+use crate::sampling::rng::{stream, uniform_f32, Domain, Pcg32};
 use crate::scene::{DirectionSampler, RadialLaw, SamplingParams};
 use glam::Vec3;
 use rand::RngCore;
@@ -28,16 +32,18 @@ use rand::RngCore;
 /// Uniforms consumed by one sample.
 pub const UNIFORMS_PER_RAY: usize = 5;
 
-/// `(sin 2πu, cos 2πu)` for any finite `u`, branch-free, absolute error < 2e-7.
+/// `(sin 2πu, cos 2πu)` for `u ∈ [0, 1]`, branch-free, absolute error < 3e-7.
 ///
 /// The turn `u` is reduced to the nearest quarter turn `q/4` and a remainder
 /// `r ∈ [−1/8, 1/8]`; `sin`/`cos` of `2πr ∈ [−π/4, π/4]` come from Taylor
 /// polynomials of degree 9 and 10 (truncation error below 4e-9), then the quadrant
-/// `q mod 4` rotates them.
+/// `q mod 4` rotates them. Only SSE2 operations (truncating conversion, selects),
+/// so loops over it vectorise on any x86-64.
 #[inline(always)]
 pub fn sin_cos_turns(u: f32) -> (f32, f32) {
-    let q = (4.0 * u).round();
-    let r = u - 0.25 * q;
+    // Nearest quarter turn; truncation is floor for the non-negative argument.
+    let q = (4.0 * u + 0.5) as i32;
+    let r = u - 0.25 * q as f32;
     let a = r * std::f32::consts::TAU;
     let a2 = a * a;
     let sin = a
@@ -48,10 +54,11 @@ pub fn sin_cos_turns(u: f32) -> (f32, f32) {
         + a2 * (-0.5
             + a2 * (1.0 / 24.0
                 + a2 * (-1.0 / 720.0 + a2 * (1.0 / 40_320.0 + a2 * (-1.0 / 3_628_800.0)))));
-    let quadrant = (q as i32) & 3;
+    let quadrant = q & 3;
     // Rotate (sin, cos) by quadrant · 90°.
     let swap = quadrant & 1 == 1;
-    let (s, c) = if swap { (cos, sin) } else { (sin, cos) };
+    let s = if swap { cos } else { sin };
+    let c = if swap { sin } else { cos };
     let sin_sign = if quadrant >= 2 { -1.0 } else { 1.0 };
     let cos_sign = if quadrant == 1 || quadrant == 2 {
         -1.0
@@ -180,38 +187,122 @@ pub fn sample_ray(params: &SamplingParams, rng: &mut impl RngCore) -> Ray {
     ray_from_uniforms(params, u)
 }
 
-/// Fill `rays` with consecutive samples from `rng` (the same rays, bit for bit, as
-/// calling [`sample_ray`] once per element). Uniforms are drawn in chunks into a
-/// stack buffer and the warps run over the chunk in a loop the compiler
-/// vectorises; nothing is allocated.
-pub fn sample_rays(params: &SamplingParams, rng: &mut impl RngCore, rays: &mut [Ray]) {
-    const CHUNK: usize = 256;
-    let mut uniforms = [[0.0f32; UNIFORMS_PER_RAY]; CHUNK];
+/// Five independent streams, one per uniform of a ray (see the module docs).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Lanes(pub [Pcg32; UNIFORMS_PER_RAY]);
+
+impl Lanes {
+    /// The lanes of `(seed, domain, index)`: lane `k` is
+    /// `rng::stream(seed, domain, 8 · index + k)`.
+    pub fn new(seed: u64, domain: Domain, index: u64) -> Lanes {
+        Lanes(std::array::from_fn(|k| {
+            stream(seed, domain, index.wrapping_mul(8).wrapping_add(k as u64))
+        }))
+    }
+
+    /// Skip `rays` rays (O(log n): PCG's jump-ahead on every lane).
+    pub fn skip(&mut self, rays: u64) {
+        for lane in &mut self.0 {
+            lane.advance(rays);
+        }
+    }
+
+    /// The next ray's five uniforms.
+    #[inline(always)]
+    pub fn next_uniforms(&mut self) -> [f32; UNIFORMS_PER_RAY] {
+        let [a, b, c, d, e] = &mut self.0;
+        [
+            uniform_f32(a),
+            uniform_f32(b),
+            uniform_f32(c),
+            uniform_f32(d),
+            uniform_f32(e),
+        ]
+    }
+}
+
+/// Rays per chunk of [`sample_rays`] (stack buffers, structure of arrays).
+const CHUNK: usize = 128;
+
+/// Fill `rays` with consecutive samples from `lanes` (ray `i` is
+/// [`ray_from_uniforms`] of the `i`-th [`Lanes::next_uniforms`], bit for bit). Uniforms are
+/// drawn in chunks into stack buffers laid out as structures of arrays, and the
+/// warps run over a chunk in one fixed-length loop the compiler vectorises;
+/// nothing is allocated.
+pub fn sample_rays(params: &SamplingParams, lanes: &mut Lanes, rays: &mut [Ray]) {
+    let mut uniforms = [[0.0f32; CHUNK]; UNIFORMS_PER_RAY];
+    let mut out = [[0.0f32; CHUNK]; 6];
     for chunk in rays.chunks_mut(CHUNK) {
-        let uniforms = &mut uniforms[..chunk.len()];
-        for row in uniforms.iter_mut() {
-            for value in row.iter_mut() {
-                *value = uniform_f32(rng);
+        for i in 0..chunk.len() {
+            let u = lanes.next_uniforms();
+            for (lane, value) in uniforms.iter_mut().zip(u) {
+                lane[i] = value;
             }
         }
-        // One monomorphised loop per (law, sampler) so the match is hoisted.
-        let p = *params;
-        match (p.radial, p.sampler) {
-            (RadialLaw::Uniform, DirectionSampler::Cone) => warp_chunk::<0, 0>(&p, uniforms, chunk),
-            (RadialLaw::Uniform, DirectionSampler::Naive) => {
-                warp_chunk::<0, 1>(&p, uniforms, chunk)
-            }
-            (RadialLaw::Volume, DirectionSampler::Cone) => warp_chunk::<1, 0>(&p, uniforms, chunk),
-            (RadialLaw::Volume, DirectionSampler::Naive) => warp_chunk::<1, 1>(&p, uniforms, chunk),
+        warp_chunk_dispatch(params, &uniforms, &mut out);
+        for (i, ray) in chunk.iter_mut().enumerate() {
+            *ray = Ray::new(
+                Vec3::new(out[0][i], out[1][i], out[2][i]),
+                Vec3::new(out[3][i], out[4][i], out[5][i]),
+            );
         }
     }
 }
 
+/// One monomorphised loop per (law, sampler) so the match is hoisted.
+#[inline(always)]
+fn warp_chunk_by_params(
+    p: &SamplingParams,
+    uniforms: &[[f32; CHUNK]; UNIFORMS_PER_RAY],
+    out: &mut [[f32; CHUNK]; 6],
+) {
+    match (p.radial, p.sampler) {
+        (RadialLaw::Uniform, DirectionSampler::Cone) => warp_chunk::<0, 0>(p, uniforms, out),
+        (RadialLaw::Uniform, DirectionSampler::Naive) => warp_chunk::<0, 1>(p, uniforms, out),
+        (RadialLaw::Volume, DirectionSampler::Cone) => warp_chunk::<1, 0>(p, uniforms, out),
+        (RadialLaw::Volume, DirectionSampler::Naive) => warp_chunk::<1, 1>(p, uniforms, out),
+    }
+}
+
+/// The same loop compiled for AVX2 (8 lanes instead of SSE2's 4). Only AVX2 is
+/// enabled, not FMA, so no multiply-add is fused and the results stay bit-identical
+/// to the scalar [`ray_from_uniforms`].
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn warp_chunk_avx2(
+    p: &SamplingParams,
+    uniforms: &[[f32; CHUNK]; UNIFORMS_PER_RAY],
+    out: &mut [[f32; CHUNK]; 6],
+) {
+    warp_chunk_by_params(p, uniforms, out)
+}
+
+/// Run the chunk's warps with the widest vector unit available.
+#[inline]
+fn warp_chunk_dispatch(
+    p: &SamplingParams,
+    uniforms: &[[f32; CHUNK]; UNIFORMS_PER_RAY],
+    out: &mut [[f32; CHUNK]; 6],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 support was just detected.
+        unsafe { warp_chunk_avx2(p, uniforms, out) };
+        return;
+    }
+    warp_chunk_by_params(p, uniforms, out)
+}
+
+/// The warps over a whole chunk (lanes past the rays in use compute on stale
+/// uniforms in `[0, 1)` and are ignored).
 #[inline(always)]
 fn warp_chunk<const LAW: u8, const SAMPLER: u8>(
     params: &SamplingParams,
-    uniforms: &[[f32; UNIFORMS_PER_RAY]],
-    rays: &mut [Ray],
+    uniforms: &[[f32; CHUNK]; UNIFORMS_PER_RAY],
+    out: &mut [[f32; CHUNK]; 6],
 ) {
     let fixed = SamplingParams {
         radial: if LAW == 0 {
@@ -226,15 +317,27 @@ fn warp_chunk<const LAW: u8, const SAMPLER: u8>(
         },
         ..*params
     };
-    for (ray, u) in rays.iter_mut().zip(uniforms) {
-        *ray = ray_from_uniforms(&fixed, *u);
+    for i in 0..CHUNK {
+        let u = [
+            uniforms[0][i],
+            uniforms[1][i],
+            uniforms[2][i],
+            uniforms[3][i],
+            uniforms[4][i],
+        ];
+        let ray = ray_from_uniforms(&fixed, u);
+        out[0][i] = ray.origin.x;
+        out[1][i] = ray.origin.y;
+        out[2][i] = ray.origin.z;
+        out[3][i] = ray.direction.x;
+        out[4][i] = ray.direction.y;
+        out[5][i] = ray.direction.z;
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sampling::rng::{stream, Domain};
 
     fn params(radial: RadialLaw, sampler: DirectionSampler) -> SamplingParams {
         SamplingParams {
@@ -273,13 +376,18 @@ mod tests {
         for radial in [RadialLaw::Uniform, RadialLaw::Volume] {
             for sampler in [DirectionSampler::Cone, DirectionSampler::Naive] {
                 let p = params(radial, sampler);
-                let mut a = stream(9, Domain::Dataset, 3);
+                let mut a = Lanes::new(9, Domain::Dataset, 3);
                 let mut b = a.clone();
                 let mut batch = vec![Ray::new(Vec3::ZERO, Vec3::Z); 1000];
                 sample_rays(&p, &mut a, &mut batch);
                 for ray in &batch {
-                    assert_eq!(*ray, sample_ray(&p, &mut b));
+                    assert_eq!(*ray, ray_from_uniforms(&p, b.next_uniforms()));
                 }
+                // The scalar form on one stream runs the same arithmetic.
+                let mut one = stream(9, Domain::Dataset, 3);
+                let mut copy = one.clone();
+                let u: [f32; UNIFORMS_PER_RAY] = std::array::from_fn(|_| uniform_f32(&mut copy));
+                assert_eq!(sample_ray(&p, &mut one), ray_from_uniforms(&p, u));
             }
         }
     }
@@ -287,9 +395,9 @@ mod tests {
     #[test]
     fn directions_are_unit_and_cone_rays_aim_at_the_bounding_sphere() {
         let p = params(RadialLaw::Uniform, DirectionSampler::Cone);
-        let mut rng = stream(1, Domain::Dataset, 0);
+        let mut lanes = Lanes::new(1, Domain::Dataset, 0);
         let mut rays = vec![Ray::new(Vec3::ZERO, Vec3::Z); 20_000];
-        sample_rays(&p, &mut rng, &mut rays);
+        sample_rays(&p, &mut lanes, &mut rays);
         for ray in &rays {
             let r = ray.origin.length();
             assert!((1.0 - 1e-5..=7.0 + 1e-5).contains(&r), "{r}");
