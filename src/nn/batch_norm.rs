@@ -26,6 +26,7 @@ pub struct BatchStatistics {
     pub inverse_deviation: Vec<f32>,
 }
 
+#[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
 /// Training-mode forward: fills `normalised` (x̂) and `output` (`γ x̂ + β`), both
 /// `rows × columns`, and `statistics`.
 pub fn forward_train(
@@ -101,6 +102,7 @@ pub fn update_running(
     }
 }
 
+#[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
 /// Backward pass: from `d_output` (∂L/∂y) fill `d_input` (∂L/∂z) and accumulate
 /// nothing — `d_gamma`, `d_beta` are overwritten.
 ///

@@ -74,6 +74,6 @@ mod tests {
         assert!(binary_cross_entropy(100.0, 1.0) < 1e-30);
         assert!((binary_cross_entropy(100.0, 0.0) - 100.0).abs() < 1e-4);
         assert!((binary_cross_entropy(-100.0, 1.0) - 100.0).abs() < 1e-4);
-        assert_eq!(sigmoid(-100.0) > 0.0, true);
+        assert!(sigmoid(-100.0) > 0.0);
     }
 }

@@ -306,8 +306,8 @@ impl Network {
                 1,
             );
             for row in output.chunks_exact_mut(layer.outputs) {
-                for j in 0..layer.outputs {
-                    let mut value = row[j];
+                for (j, slot) in row.iter_mut().enumerate() {
+                    let mut value = *slot;
                     if let Some(bias) = &layer.bias {
                         value += self.parameters[bias.start + j];
                     }
@@ -322,7 +322,7 @@ impl Network {
                         value = self.parameters[gamma.start + j] * normal
                             + self.parameters[beta.start + j];
                     }
-                    row[j] = if layer.relu { value.max(0.0) } else { value };
+                    *slot = if layer.relu { value.max(0.0) } else { value };
                 }
             }
             activation = output;
@@ -350,6 +350,7 @@ mod tests {
         (x, y)
     }
 
+    #[allow(clippy::needless_range_loop)] // perturbs parameter `index` in place
     fn check_gradients(architecture: Architecture, encoding: Encoding) {
         let mut network = Network::new(architecture, encoding, 7).unwrap();
         // Non-trivial γ, β, biases so every term of the backward pass matters.

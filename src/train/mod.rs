@@ -1,1 +1,703 @@
-//! Training loop: fresh Algorithm-1 data per epoch, validation, checkpoints, metrics.
+//! Training the visibility classifier (thesis §4.2): the epoch loop, validation,
+//! checkpoints, metrics and plots.
+//!
+//! Contract of [`train`] / [`train_from`]: with the same options and seed the run
+//! produces the same bytes on any thread count, and a run resumed from its epoch-`e`
+//! checkpoint ends with the same weights as one never stopped. Every epoch writes
+//! into the run directory:
+//! - `checkpoints/epoch-NNN.safetensors` (model + Adam moments + bookkeeping),
+//! - `best.safetensors` (the model with the best validation accuracy so far),
+//! - `metrics.jsonl` (one [`metrics::EpochMetrics`] per line),
+//! - `training_curves.png`; at the end `confusion_matrix.png` / `.json` of the best model.
+//!
+//! A non-finite loss or gradient stops the run with an error naming the epoch and
+//! step; checkpoints already written (the last good one) are kept.
+//!
+//! Batch size: batches of at least two rows (batch norm's unbiased running variance
+//! needs two); a final remainder of one row is skipped. Small batches use one
+//! thread for the network's GEMMs, leaving the other threads to data generation;
+//! batches of 512 rows or more split GEMMs over the pool.
+
+pub mod checkpoint;
+pub mod data;
+pub mod metrics;
+pub mod plots;
+
+use crate::nn::adam::{Adam, AdamConfig};
+use crate::nn::encoding::{Encoding, RAW_ROW};
+use crate::nn::file::{self, ModelMetadata};
+use crate::nn::loss::binary_cross_entropy;
+use crate::nn::model::Model;
+use crate::nn::network::{Network, Workspace};
+use crate::nn::spec::Architecture;
+use crate::sampling::rng::Domain;
+use crate::scene::{Normalisation, SamplingParams, Scene};
+use crate::{Error, Result};
+use checkpoint::CheckpointRecord;
+use data::{Generator, Rows};
+use metrics::{Confusion, EpochMetrics};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Rows per generated chunk sent to the trainer (rounded to whole batches).
+const CHUNK_ROWS: usize = 65_536;
+/// Rows per validation task.
+const VALIDATION_TASK_ROWS: usize = 4096;
+/// Batches at least this large split their GEMMs over the pool.
+const PARALLEL_GEMM_ROWS: usize = 512;
+
+/// Training data read from files instead of generated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DataFiles {
+    /// Training `.npz` (`x` N×6 f32, `y` N u8).
+    pub train: PathBuf,
+    /// Validation `.npz`.
+    pub validation: PathBuf,
+}
+
+/// Every knob of a run; [`Default`] gives the thesis's values (Table 4.1, §4.2).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainOptions {
+    /// Epochs (30).
+    pub epochs: u64,
+    /// Training samples per epoch (8 × 10⁶).
+    pub train_samples: u64,
+    /// Validation samples (2 × 10⁶).
+    pub val_samples: u64,
+    /// Rows per batch (128).
+    pub batch: usize,
+    /// Adam (η = 0.001, β₁ = 0.9, β₂ = 0.999, ε = 1e-8).
+    pub adam: AdamConfig,
+    /// Hidden widths ([128, 128]).
+    pub hidden: Vec<usize>,
+    /// Batch normalisation after each hidden dense layer (on).
+    pub batch_norm: bool,
+    /// Input encoding (raw `(p, ω)`).
+    pub encoding: Encoding,
+    /// Seed of every random stream (0).
+    pub seed: u64,
+    /// Worker threads (0 = all cores).
+    pub threads: usize,
+    /// Train on one fixed set, shuffled each epoch, instead of fresh samples.
+    pub fixed_set: bool,
+    /// Ground-truth back end for generated labels (Embree).
+    pub backend: crate::accel::Backend,
+    /// Train on these files instead of generated data (sample counts then come from the files).
+    pub data: Option<DataFiles>,
+    /// Continue from the newest checkpoint in this run directory.
+    pub resume: Option<PathBuf>,
+    /// Show progress bars on stderr.
+    pub progress: bool,
+    /// Test hook: make the loss of this (1-based, global) step non-finite.
+    #[doc(hidden)]
+    pub inject_nan_at_step: Option<u64>,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions {
+            epochs: 30,
+            train_samples: 8_000_000,
+            val_samples: 2_000_000,
+            batch: 128,
+            adam: AdamConfig::default(),
+            hidden: vec![128, 128],
+            batch_norm: true,
+            encoding: Encoding::Raw,
+            seed: 0,
+            threads: 0,
+            fixed_set: false,
+            backend: crate::accel::Backend::Embree,
+            data: None,
+            resume: None,
+            progress: false,
+            inject_nan_at_step: None,
+        }
+    }
+}
+
+impl TrainOptions {
+    /// Reject values no run can use (input errors naming the option).
+    pub fn validate(&self) -> Result<()> {
+        if self.batch < 2 {
+            return Err(Error::input(format!(
+                "--batch must be at least 2 (batch normalisation needs two rows), got {}",
+                self.batch
+            )));
+        }
+        let rate = self.adam.learning_rate;
+        if !rate.is_finite() || rate <= 0.0 {
+            return Err(Error::input(format!(
+                "--lr must be a finite number > 0, got {rate}"
+            )));
+        }
+        if self.epochs == 0 {
+            return Err(Error::input("--epochs must be at least 1"));
+        }
+        if self.data.is_none() {
+            if self.train_samples < 2 {
+                return Err(Error::input(format!(
+                    "--train-samples must be at least 2, got {}",
+                    self.train_samples
+                )));
+            }
+            if self.val_samples == 0 {
+                return Err(Error::input("--val-samples must be at least 1"));
+            }
+            data::check_fits_in_memory(self.val_samples, "--val-samples")?;
+            if self.fixed_set {
+                data::check_fits_in_memory(
+                    self.train_samples + self.val_samples,
+                    "--train-samples with --fixed-set",
+                )?;
+            }
+        }
+        self.architecture().validate()
+    }
+
+    /// The network shape these options describe.
+    pub fn architecture(&self) -> Architecture {
+        Architecture {
+            input: self.encoding.input_size(),
+            hidden: self.hidden.clone(),
+            batch_norm: self.batch_norm,
+        }
+    }
+
+    /// What decides the result (everything but epochs, threads, progress, paths).
+    fn fingerprint(&self, scene_hash: &str) -> serde_json::Value {
+        serde_json::json!({
+            "seed": self.seed,
+            "batch": self.batch,
+            // Floats as their exact f32 text: a JSON round trip through f64 must not change them.
+            "adam": format!("{:?}", self.adam),
+            "architecture": self.architecture(),
+            "encoding": self.encoding.name(),
+            "train_samples": if self.data.is_some() { None } else { Some(self.train_samples) },
+            "val_samples": if self.data.is_some() { None } else { Some(self.val_samples) },
+            "fixed_set": self.fixed_set || self.data.is_some(),
+            "backend": self.backend,
+            "data": self.data.as_ref().map(|d| [d.train.display().to_string(), d.validation.display().to_string()]),
+            "scene_hash": scene_hash,
+        })
+    }
+}
+
+/// Where the training data comes from.
+#[derive(Clone)]
+pub enum DataSource {
+    /// Algorithm-1 rows labelled by a back end.
+    Generated(Generator),
+    /// Fixed arrays (from `--data` / `--val` files).
+    Arrays {
+        /// Training rows.
+        train: Rows,
+        /// Validation rows.
+        validation: Rows,
+    },
+}
+
+/// What the model records about the scene it learned.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Provenance {
+    /// Scene content hash.
+    pub scene_hash: String,
+    /// Scene name.
+    pub scene_name: String,
+    /// Object normalisation.
+    pub normalisation: Option<Normalisation>,
+    /// Algorithm-1 parameters.
+    pub sampling: Option<SamplingParams>,
+}
+
+/// The result of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainSummary {
+    /// Every epoch's metrics (including epochs of a resumed-from run).
+    pub history: Vec<EpochMetrics>,
+    /// Best epoch by validation accuracy (1-based).
+    pub best_epoch: u64,
+    /// `RUN_DIR/best.safetensors`.
+    pub best_model: PathBuf,
+    /// Training rows per second over the epochs trained in this call (0 if none).
+    pub train_samples_per_s: f64,
+    /// The run directory.
+    pub run_dir: PathBuf,
+}
+
+impl TrainSummary {
+    /// The `--json` object of `rayvis train`.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "epochs": self.history.len(),
+            "val_accuracy": self.history.iter().map(|m| m.val_accuracy).collect::<Vec<_>>(),
+            "val_loss": self.history.iter().map(|m| m.val_loss).collect::<Vec<_>>(),
+            "train_accuracy": self.history.iter().map(|m| m.train_accuracy).collect::<Vec<_>>(),
+            "train_loss": self.history.iter().map(|m| m.train_loss).collect::<Vec<_>>(),
+            "best_epoch": self.best_epoch,
+            "train_samples_per_s": self.train_samples_per_s,
+            "model": self.best_model.display().to_string(),
+            "run_dir": self.run_dir.display().to_string(),
+        })
+    }
+}
+
+/// Train on `scene` (labels from `options.backend`, or `options.data` files) into `run_dir`.
+pub fn train(scene: &Scene, options: &TrainOptions, run_dir: &Path) -> Result<TrainSummary> {
+    options.validate()?;
+    let source = match &options.data {
+        Some(files) => DataSource::Arrays {
+            train: data::read_npz(&files.train)?,
+            validation: data::read_npz(&files.validation)?,
+        },
+        None => DataSource::Generated(Generator {
+            sampling: scene.sampling,
+            visibility: {
+                let tracer = crate::accel::build_backend(options.backend, &scene.geometry)?;
+                tracer as std::sync::Arc<dyn crate::visibility::Visibility>
+            },
+            seed: options.seed,
+        }),
+    };
+    let provenance = Provenance {
+        scene_hash: scene.content_hash.clone(),
+        scene_name: scene.name.clone(),
+        normalisation: Some(scene.normalisation),
+        sampling: Some(scene.sampling),
+    };
+    train_from(&source, &provenance, options, run_dir)
+}
+
+/// The state carried from epoch to epoch.
+struct RunState {
+    network: Network,
+    adam: Adam,
+    history: Vec<EpochMetrics>,
+    best_epoch: u64,
+}
+
+/// Train from an explicit data source (what [`train`] calls; tests use it directly).
+pub fn train_from(
+    source: &DataSource,
+    provenance: &Provenance,
+    options: &TrainOptions,
+    run_dir: &Path,
+) -> Result<TrainSummary> {
+    options.validate()?;
+    if let DataSource::Arrays { train, validation } = source {
+        if train.len() < 2 || validation.is_empty() {
+            return Err(Error::input(format!(
+                "--data needs at least 2 training rows and --val at least 1 (got {} and {})",
+                train.len(),
+                validation.len()
+            )));
+        }
+    }
+    std::fs::create_dir_all(run_dir.join(checkpoint::DIRECTORY))
+        .map_err(|e| Error::in_file(run_dir, format!("cannot create the run directory: {e}")))?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.threads)
+        .build()
+        .map_err(|e| Error::runtime(format!("could not start {} threads: {e}", options.threads)))?;
+    let fingerprint = options.fingerprint(&provenance.scene_hash);
+    let mut state = match &options.resume {
+        Some(from) => resume_state(from, run_dir, &fingerprint)?,
+        None => RunState {
+            network: Network::new(options.architecture(), options.encoding, options.seed)?,
+            adam: Adam::new(
+                options.adam,
+                crate::nn::spec::ParameterLayout::new(&options.architecture()).parameters,
+            ),
+            history: Vec::new(),
+            best_epoch: 0,
+        },
+    };
+    let metadata_for = |epoch: u64, accuracy: Option<f64>| ModelMetadata {
+        architecture: options.architecture(),
+        encoding: options.encoding,
+        scene_hash: provenance.scene_hash.clone(),
+        scene_name: provenance.scene_name.clone(),
+        normalisation: provenance.normalisation,
+        sampling: provenance.sampling,
+        epoch,
+        validation_accuracy: accuracy,
+    };
+    let first_epoch = state.history.len() as u64 + 1;
+    let (mut trained_rows, mut trained_seconds) = (0u64, 0f64);
+    pool.install(|| -> Result<()> {
+        // The fixed sets: validation always, training rows in fixed-set mode.
+        let generated_validation;
+        let generated_train;
+        let (validation, fixed_train): (&Rows, Option<&Rows>) = match source {
+            DataSource::Arrays { train, validation } => (validation, Some(train)),
+            DataSource::Generated(generator) => {
+                generated_validation = generator.rows(Domain::Validation, 0, options.val_samples as usize);
+                generated_train = options
+                    .fixed_set
+                    .then(|| generator.rows(Domain::Dataset, 0, options.train_samples as usize));
+                (&generated_validation, generated_train.as_ref())
+            }
+        };
+        let epoch_rows = fixed_train.map_or(options.train_samples, |t| t.len() as u64);
+        for epoch in first_epoch..=options.epochs {
+            let started = Instant::now();
+            let epoch_result = match (fixed_train, source) {
+                (Some(rows), _) => train_epoch_fixed(&mut state, rows, epoch, options, run_dir)?,
+                (None, DataSource::Generated(generator)) => train_epoch_generated(&mut state, generator, epoch, epoch_rows, options, run_dir)?,
+                (None, DataSource::Arrays { .. }) => unreachable!("arrays always give a fixed set"),
+            };
+            let train_seconds = started.elapsed().as_secs_f64();
+            trained_rows += epoch_result.rows;
+            trained_seconds += train_seconds;
+            let model = Model::from_network(&state.network, metadata_for(epoch, None));
+            let (val_loss, confusion) = validate(&model, validation);
+            let record = EpochMetrics {
+                epoch,
+                steps: state.adam.step,
+                train_loss: epoch_result.loss_sum / epoch_result.rows.max(1) as f64,
+                train_accuracy: epoch_result.correct as f64 / epoch_result.rows.max(1) as f64,
+                val_loss,
+                val_accuracy: confusion.accuracy(),
+                train_occluded_fraction: epoch_result.occluded as f64 / epoch_result.rows.max(1) as f64,
+                val_occluded_fraction: validation.positive_fraction(),
+                val_confusion: confusion,
+                train_seconds,
+                train_samples_per_s: epoch_result.rows as f64 / train_seconds.max(1e-9),
+            };
+            if options.progress {
+                eprintln!(
+                    "epoch {epoch}/{}: train loss {:.4} acc {:.4} | val loss {:.4} acc {:.4} | {:.0} samples/s",
+                    options.epochs, record.train_loss, record.train_accuracy, record.val_loss, record.val_accuracy, record.train_samples_per_s
+                );
+            }
+            let improved = state.best_epoch == 0
+                || record.val_accuracy > state.history[state.best_epoch as usize - 1].val_accuracy;
+            let accuracy = record.val_accuracy;
+            state.history.push(record);
+            if improved {
+                state.best_epoch = epoch;
+                file::write(&run_dir.join("best.safetensors"), &state.network, &metadata_for(epoch, Some(accuracy)), &[], &[])?;
+            }
+            let checkpoint_record = CheckpointRecord {
+                epoch,
+                step: state.adam.step,
+                adam: state.adam.config,
+                best_epoch: state.best_epoch,
+                history: state.history.clone(),
+                fingerprint: fingerprint.clone(),
+            };
+            checkpoint::save(&checkpoint::path(run_dir, epoch), &state.network, &state.adam, &checkpoint_record, &metadata_for(epoch, Some(accuracy)))?;
+            write_reports(run_dir, &state.history, false, state.best_epoch)?;
+        }
+        Ok(())
+    })?;
+    if state.history.is_empty() {
+        return Err(Error::runtime("no epoch was trained"));
+    }
+    write_reports(run_dir, &state.history, true, state.best_epoch)?;
+    Ok(TrainSummary {
+        history: state.history,
+        best_epoch: state.best_epoch,
+        best_model: run_dir.join("best.safetensors"),
+        train_samples_per_s: if trained_seconds > 0.0 {
+            trained_rows as f64 / trained_seconds
+        } else {
+            0.0
+        },
+        run_dir: run_dir.to_path_buf(),
+    })
+}
+
+fn resume_state(from: &Path, run_dir: &Path, fingerprint: &serde_json::Value) -> Result<RunState> {
+    let latest = checkpoint::latest(from)?.ok_or_else(|| {
+        Error::in_file(
+            from,
+            "no checkpoint to resume from (expected checkpoints/epoch-NNN.safetensors)",
+        )
+    })?;
+    let loaded = checkpoint::load(&latest)?;
+    if &loaded.record.fingerprint != fingerprint {
+        let differing: Vec<String> = match (&loaded.record.fingerprint, fingerprint) {
+            (serde_json::Value::Object(old), serde_json::Value::Object(new)) => new
+                .iter()
+                .filter(|(k, v)| old.get(*k) != Some(*v))
+                .map(|(k, v)| {
+                    format!(
+                        "{k} (checkpoint {}, now {v})",
+                        old.get(k).cloned().unwrap_or_default()
+                    )
+                })
+                .collect(),
+            _ => vec!["everything".into()],
+        };
+        return Err(Error::in_file(
+            &latest,
+            format!(
+                "cannot resume: the options differ: {}",
+                differing.join(", ")
+            ),
+        ));
+    }
+    if from != run_dir {
+        let best = from.join("best.safetensors");
+        if best.exists() {
+            std::fs::copy(&best, run_dir.join("best.safetensors"))?;
+        }
+    }
+    Ok(RunState {
+        network: loaded.network,
+        adam: loaded.adam,
+        history: loaded.record.history,
+        best_epoch: loaded.record.best_epoch,
+    })
+}
+
+/// Sums over one epoch's batches.
+#[derive(Default)]
+struct EpochTally {
+    rows: u64,
+    loss_sum: f64,
+    correct: u64,
+    occluded: u64,
+}
+
+#[allow(clippy::too_many_arguments)] // the loop's state, passed explicitly
+/// One optimiser step on `x`/`y`, with the divergence check.
+fn step(
+    state: &mut RunState,
+    workspace: &mut Workspace,
+    gradients: &mut [f32],
+    x: &[f32],
+    y: &[u8],
+    epoch: u64,
+    options: &TrainOptions,
+    run_dir: &Path,
+    tally: &mut EpochTally,
+) -> Result<()> {
+    let rows = y.len();
+    if rows < 2 {
+        return Ok(()); // batch norm cannot use a batch of one (module docs)
+    }
+    let threads = if rows >= PARALLEL_GEMM_ROWS {
+        rayon::current_num_threads()
+    } else {
+        1
+    };
+    let mut result = state
+        .network
+        .train_step(workspace, x, y, gradients, true, threads);
+    let step_number = state.adam.step + 1;
+    if options.inject_nan_at_step == Some(step_number) {
+        result.loss = f64::NAN;
+    }
+    if !result.loss.is_finite() || gradients.iter().any(|g| !g.is_finite()) {
+        let last_good = if epoch > 1 {
+            checkpoint::path(run_dir, epoch - 1).display().to_string()
+        } else {
+            "none (diverged in the first epoch)".into()
+        };
+        let step_in_epoch = tally.rows / options.batch as u64 + 1;
+        return Err(Error::runtime(format!(
+            "training diverged: non-finite loss or gradient at epoch {epoch}, step {step_in_epoch} of the epoch (global step {step_number}); last good checkpoint: {last_good}"
+        )));
+    }
+    state.adam.update(&mut state.network.parameters, gradients);
+    tally.rows += rows as u64;
+    tally.loss_sum += result.loss * rows as f64;
+    tally.correct += result.correct as u64;
+    tally.occluded += data::count_positive(y) as u64;
+    Ok(())
+}
+
+fn progress_bar(options: &TrainOptions, epoch: u64, rows: u64) -> indicatif::ProgressBar {
+    if !options.progress {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(rows);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "epoch {msg} [{bar:40}] {pos}/{len} rows ({per_sec}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message(format!("{epoch}/{}", options.epochs));
+    bar
+}
+
+/// An epoch of fresh rows `(e−1)·N … e·N − 1`, generated on a producer thread.
+fn train_epoch_generated(
+    state: &mut RunState,
+    generator: &Generator,
+    epoch: u64,
+    rows: u64,
+    options: &TrainOptions,
+    run_dir: &Path,
+) -> Result<EpochTally> {
+    let chunk = CHUNK_ROWS.div_ceil(options.batch) * options.batch;
+    let first_row = (epoch - 1) * rows;
+    let bar = progress_bar(options, epoch, rows);
+    let mut tally = EpochTally::default();
+    let mut workspace = Workspace::default();
+    let mut gradients = vec![0.0f32; state.network.layout.parameters];
+    let pool_threads = rayon::current_num_threads();
+    let result = std::thread::scope(|scope| -> Result<()> {
+        let (sender, receiver) = std::sync::mpsc::sync_channel::<Rows>(2);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(pool_threads)
+            .build();
+        let pool =
+            pool.map_err(|e| Error::runtime(format!("could not start generation threads: {e}")))?;
+        scope.spawn(move || {
+            let mut offset = 0u64;
+            while offset < rows {
+                let count = (rows - offset).min(chunk as u64) as usize;
+                let rows =
+                    pool.install(|| generator.rows(Domain::Dataset, first_row + offset, count));
+                if sender.send(rows).is_err() {
+                    return; // the trainer stopped (error): stop generating
+                }
+                offset += count as u64;
+            }
+        });
+        for rows in receiver {
+            for (x, y) in rows
+                .x
+                .chunks(options.batch * RAW_ROW)
+                .zip(rows.y.chunks(options.batch))
+            {
+                step(
+                    state,
+                    &mut workspace,
+                    &mut gradients,
+                    x,
+                    y,
+                    epoch,
+                    options,
+                    run_dir,
+                    &mut tally,
+                )?;
+            }
+            bar.inc(rows.len() as u64);
+        }
+        Ok(())
+    });
+    bar.finish_and_clear();
+    result.map(|_| tally)
+}
+
+/// An epoch over a fixed set in the order of `permutation(seed, epoch)`.
+fn train_epoch_fixed(
+    state: &mut RunState,
+    rows: &Rows,
+    epoch: u64,
+    options: &TrainOptions,
+    run_dir: &Path,
+) -> Result<EpochTally> {
+    let order = data::permutation(rows.len(), options.seed, epoch);
+    let bar = progress_bar(options, epoch, rows.len() as u64);
+    let mut tally = EpochTally::default();
+    let mut workspace = Workspace::default();
+    let mut gradients = vec![0.0f32; state.network.layout.parameters];
+    let (mut x, mut y) = (
+        Vec::with_capacity(options.batch * RAW_ROW),
+        Vec::with_capacity(options.batch),
+    );
+    for (index, batch) in order.chunks(options.batch).enumerate() {
+        x.clear();
+        y.clear();
+        for &row in batch {
+            let row = row as usize;
+            x.extend_from_slice(&rows.x[row * RAW_ROW..(row + 1) * RAW_ROW]);
+            y.push(rows.y[row]);
+        }
+        step(
+            state,
+            &mut workspace,
+            &mut gradients,
+            &x,
+            &y,
+            epoch,
+            options,
+            run_dir,
+            &mut tally,
+        )?;
+        if index % 64 == 0 {
+            bar.set_position(tally.rows);
+        }
+    }
+    bar.finish_and_clear();
+    Ok(tally)
+}
+
+/// Mean loss and confusion of `model` on `rows`, in parallel, summed in a fixed order.
+pub fn validate(model: &Model, rows: &Rows) -> (f64, Confusion) {
+    let parts: Vec<(f64, Confusion)> = rows
+        .x
+        .par_chunks(VALIDATION_TASK_ROWS * RAW_ROW)
+        .zip(rows.y.par_chunks(VALIDATION_TASK_ROWS))
+        .map(|(x, y)| {
+            let mut logits = vec![0.0f32; y.len()];
+            model.logits_batch(x, &mut logits);
+            let mut confusion = Confusion::default();
+            let mut loss = 0.0f64;
+            for (&z, &label) in logits.iter().zip(y) {
+                loss += binary_cross_entropy(z, label as f32) as f64;
+                confusion.add(z > 0.0, label == 1);
+            }
+            (loss, confusion)
+        })
+        .collect();
+    let (loss, confusion) = parts
+        .into_iter()
+        .fold((0.0, Confusion::default()), |(l, c), (pl, pc)| {
+            (l + pl, c.merge(pc))
+        });
+    (loss / rows.len().max(1) as f64, confusion)
+}
+
+/// `metrics.jsonl` and the curves every epoch; the confusion matrix at the end.
+fn write_reports(
+    run_dir: &Path,
+    history: &[EpochMetrics],
+    finished: bool,
+    best_epoch: u64,
+) -> Result<()> {
+    let jsonl = metrics::to_jsonl(history);
+    let path = run_dir.join("metrics.jsonl");
+    crate::commands::common::write_atomically(&path, |file| {
+        use std::io::Write;
+        file.write_all(jsonl.as_bytes())
+            .map_err(|e| Error::runtime(format!("{}: {e}", path.display())))
+    })?;
+    plots::training_curves(&run_dir.join("training_curves.png"), history)?;
+    if finished && best_epoch > 0 {
+        let best = &history[best_epoch as usize - 1];
+        let confusion = best.val_confusion;
+        let json = serde_json::json!({
+            "epoch": best_epoch,
+            "counts": confusion,
+            "normalised": confusion.normalised(),
+            "rows": ["true escapes (y = 0)", "true occluded (y = 1)"],
+            "columns": ["predicted escapes", "predicted occluded"],
+            "accuracy": confusion.accuracy(),
+        });
+        let path = run_dir.join("confusion_matrix.json");
+        crate::commands::common::write_atomically(&path, |file| {
+            use std::io::Write;
+            file.write_all(
+                serde_json::to_string_pretty(&json)
+                    .unwrap_or_default()
+                    .as_bytes(),
+            )
+            .map_err(|e| Error::runtime(format!("{}: {e}", path.display())))
+        })?;
+        plots::confusion_matrix(
+            &run_dir.join("confusion_matrix.png"),
+            &confusion,
+            &format!("best model (epoch {best_epoch}), validation, row-normalised"),
+        )?;
+    }
+    Ok(())
+}

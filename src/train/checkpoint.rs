@@ -1,0 +1,147 @@
+//! Per-epoch checkpoints: everything needed to continue a run exactly.
+//!
+//! `RUN_DIR/checkpoints/epoch-NNN.safetensors` is a model file ([`crate::nn::file`])
+//! plus Adam's moments (`optimizer.first_moment`, `optimizer.second_moment`) and the
+//! metadata key `checkpoint` (JSON of [`CheckpointRecord`]: step count, the epoch,
+//! the best epoch so far, the metrics history and the run's fingerprint). Because
+//! every random stream is keyed by (seed, epoch), that is the whole state: resuming
+//! from epoch `e` gives the same bytes as never stopping. Files are written to a
+//! temporary name and renamed, so a checkpoint on disk is always complete.
+
+use super::metrics::EpochMetrics;
+use crate::nn::adam::{Adam, AdamConfig};
+use crate::nn::file::{self, ModelMetadata};
+use crate::nn::network::Network;
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Sub-directory of the run directory that holds checkpoints.
+pub const DIRECTORY: &str = "checkpoints";
+
+/// The non-tensor part of a checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointRecord {
+    /// Epochs completed (1-based index of the last one).
+    pub epoch: u64,
+    /// Adam steps taken.
+    pub step: u64,
+    /// Adam hyper-parameters.
+    pub adam: AdamConfig,
+    /// Best epoch by validation accuracy so far.
+    pub best_epoch: u64,
+    /// Every epoch's metrics so far.
+    pub history: Vec<EpochMetrics>,
+    /// The options that determine the result (must match to resume).
+    pub fingerprint: serde_json::Value,
+}
+
+/// A loaded checkpoint.
+#[derive(Clone, Debug)]
+pub struct Checkpoint {
+    /// Network state.
+    pub network: Network,
+    /// Optimiser state.
+    pub adam: Adam,
+    /// Bookkeeping.
+    pub record: CheckpointRecord,
+    /// Model metadata (scene hash …).
+    pub metadata: ModelMetadata,
+}
+
+/// Path of epoch `epoch`'s checkpoint.
+pub fn path(run_dir: &Path, epoch: u64) -> PathBuf {
+    run_dir
+        .join(DIRECTORY)
+        .join(format!("epoch-{epoch:03}.safetensors"))
+}
+
+/// Write a checkpoint atomically.
+pub fn save(
+    path: &Path,
+    network: &Network,
+    adam: &Adam,
+    record: &CheckpointRecord,
+    metadata: &ModelMetadata,
+) -> Result<()> {
+    let record_json = serde_json::to_string(record)
+        .map_err(|e| Error::runtime(format!("cannot encode checkpoint: {e}")))?;
+    file::write(
+        path,
+        network,
+        metadata,
+        &[("checkpoint".to_string(), record_json)],
+        &[
+            ("optimizer.first_moment", &adam.first_moment),
+            ("optimizer.second_moment", &adam.second_moment),
+        ],
+    )
+}
+
+/// The newest checkpoint in `run_dir` (highest epoch), if any.
+pub fn latest(run_dir: &Path) -> Result<Option<PathBuf>> {
+    let directory = run_dir.join(DIRECTORY);
+    let Ok(entries) = std::fs::read_dir(&directory) else {
+        return Ok(None);
+    };
+    let mut best: Option<(u64, PathBuf)> = None;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().to_string();
+        let Some(number) = name
+            .strip_prefix("epoch-")
+            .and_then(|n| n.strip_suffix(".safetensors"))
+        else {
+            continue;
+        };
+        if let Ok(epoch) = number.parse::<u64>() {
+            if best.as_ref().is_none_or(|(e, _)| epoch > *e) {
+                best = Some((epoch, entry.path()));
+            }
+        }
+    }
+    Ok(best.map(|(_, p)| p))
+}
+
+/// Read a checkpoint written by [`save`].
+pub fn load(path: &Path) -> Result<Checkpoint> {
+    let contents = file::read(path)?;
+    let record: CheckpointRecord = contents
+        .extra_metadata
+        .get("checkpoint")
+        .ok_or_else(|| {
+            Error::in_file(
+                path,
+                "a model but not a training checkpoint (no `checkpoint` metadata)",
+            )
+        })
+        .and_then(|json| {
+            serde_json::from_str(json)
+                .map_err(|e| Error::in_file(path, format!("bad `checkpoint` metadata: {e}")))
+        })?;
+    let moment = |name: &str| -> Result<Vec<f32>> {
+        let values = contents
+            .extra_tensors
+            .get(name)
+            .cloned()
+            .ok_or_else(|| Error::in_file(path, format!("tensor `{name}` is missing")))?;
+        if values.len() != contents.network.layout.parameters {
+            return Err(Error::in_file(
+                path,
+                format!("tensor `{name}` has the wrong length"),
+            ));
+        }
+        Ok(values)
+    };
+    let adam = Adam {
+        config: record.adam,
+        first_moment: moment("optimizer.first_moment")?,
+        second_moment: moment("optimizer.second_moment")?,
+        step: record.step,
+    };
+    Ok(Checkpoint {
+        network: contents.network,
+        adam,
+        record,
+        metadata: contents.metadata,
+    })
+}

@@ -1,0 +1,123 @@
+//! What each epoch measured, the confusion matrix, and `metrics.jsonl`.
+//!
+//! Accuracy and the confusion matrix use the threshold `σ(z) > 0.5` ⇔ `z > 0`;
+//! "positive" is the occluded class (`y = 1`). The normalised confusion matrix
+//! divides each row (true class) by its count, as in the thesis's Fig. 5.x.
+
+use serde::{Deserialize, Serialize};
+
+/// Counts of a binary classifier against its labels.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Confusion {
+    /// Escapes predicted as escapes.
+    pub true_negative: u64,
+    /// Escapes predicted occluded.
+    pub false_positive: u64,
+    /// Occluded predicted as escapes.
+    pub false_negative: u64,
+    /// Occluded predicted occluded.
+    pub true_positive: u64,
+}
+
+impl Confusion {
+    /// Add one prediction.
+    #[inline]
+    pub fn add(&mut self, predicted_occluded: bool, occluded: bool) {
+        match (occluded, predicted_occluded) {
+            (false, false) => self.true_negative += 1,
+            (false, true) => self.false_positive += 1,
+            (true, false) => self.false_negative += 1,
+            (true, true) => self.true_positive += 1,
+        }
+    }
+
+    /// Sum of two tallies.
+    pub fn merge(self, other: Confusion) -> Confusion {
+        Confusion {
+            true_negative: self.true_negative + other.true_negative,
+            false_positive: self.false_positive + other.false_positive,
+            false_negative: self.false_negative + other.false_negative,
+            true_positive: self.true_positive + other.true_positive,
+        }
+    }
+
+    /// All predictions.
+    pub fn total(&self) -> u64 {
+        self.true_negative + self.false_positive + self.false_negative + self.true_positive
+    }
+
+    /// Fraction right.
+    pub fn accuracy(&self) -> f64 {
+        (self.true_negative + self.true_positive) as f64 / self.total().max(1) as f64
+    }
+
+    /// Row-normalised matrix `[[TN, FP], [FN, TP]]` (rows: true escape, true occluded).
+    pub fn normalised(&self) -> [[f64; 2]; 2] {
+        let negatives = (self.true_negative + self.false_positive).max(1) as f64;
+        let positives = (self.false_negative + self.true_positive).max(1) as f64;
+        [
+            [
+                self.true_negative as f64 / negatives,
+                self.false_positive as f64 / negatives,
+            ],
+            [
+                self.false_negative as f64 / positives,
+                self.true_positive as f64 / positives,
+            ],
+        ]
+    }
+}
+
+/// One line of `metrics.jsonl`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochMetrics {
+    /// 1-based epoch.
+    pub epoch: u64,
+    /// Optimiser steps taken so far.
+    pub steps: u64,
+    /// Mean training loss over the epoch's batches (weighted by rows).
+    pub train_loss: f64,
+    /// Training accuracy (batch-statistics mode, as the batches were seen).
+    pub train_accuracy: f64,
+    /// Validation loss (inference mode).
+    pub val_loss: f64,
+    /// Validation accuracy (inference mode).
+    pub val_accuracy: f64,
+    /// Fraction of this epoch's training rows that are occluded (class distribution).
+    pub train_occluded_fraction: f64,
+    /// Fraction of validation rows that are occluded.
+    pub val_occluded_fraction: f64,
+    /// Validation confusion counts.
+    pub val_confusion: Confusion,
+    /// Seconds spent training this epoch (excluding validation).
+    pub train_seconds: f64,
+    /// Training rows per second this epoch.
+    pub train_samples_per_s: f64,
+}
+
+/// `metrics.jsonl`: one JSON object per epoch.
+pub fn to_jsonl(history: &[EpochMetrics]) -> String {
+    history
+        .iter()
+        .map(|m| serde_json::to_string(m).unwrap_or_default() + "\n")
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn confusion_normalises_rows() {
+        let mut confusion = Confusion::default();
+        for _ in 0..3 {
+            confusion.add(false, false);
+        }
+        confusion.add(true, false);
+        confusion.add(true, true);
+        confusion.add(false, true);
+        assert_eq!(confusion.total(), 6);
+        assert!((confusion.accuracy() - 4.0 / 6.0).abs() < 1e-12);
+        assert_eq!(confusion.normalised(), [[0.75, 0.25], [0.5, 0.5]]);
+    }
+}
