@@ -1,1 +1,18 @@
-//! Evaluation: light sweep, box projection, metrics (MSE, IoU, FLIP, confusion), report.
+//! Evaluation of learned visibility against ray tracing (thesis Chapter 5, plus
+//! image metrics from later work): metrics, FLIP, images, the box projection, the
+//! light sweep, per-ray accuracy, timing, and the HTML report.
+
+pub mod flip;
+pub mod image;
+pub mod metrics;
+pub mod box_projection;
+pub mod per_ray;
+pub mod plot;
+pub mod ground;
+pub mod timing;
+pub mod report;
+pub mod direct;
+pub mod fixtures;
+pub mod sweep;
+pub mod evaluate;
+pub mod report_text;
