@@ -3,7 +3,6 @@
 //! light sweep, per-ray accuracy, timing, and the HTML report.
 
 pub mod box_projection;
-pub mod direct;
 pub mod evaluate;
 pub mod fixtures;
 pub mod flip;

@@ -10,11 +10,11 @@
 //! `p_x = 0`), MSE maps per pixel (mean over RGB, linear radiance) in magma over
 //! `[0, max]` of the sweep, FLIP maps in magma over `[0, 1]`.
 
-use super::direct::{render_direct, LinearImage, ShadowSlots};
 use super::flip::flip;
 use super::image::{grid, linear_to_srgb8, Rgb8Image, MAGMA};
 use super::metrics::{mse, squared_error_map};
 use crate::accel::Tracer;
+use crate::render::{render, RenderOptions, RenderOutput, ShadowBackends};
 use crate::scene::{with_radius, Light, Scene};
 use crate::visibility::Visibility;
 use crate::Result;
@@ -79,7 +79,11 @@ impl Default for SweepSettings {
     }
 }
 
-fn exposure_for(image: &LinearImage) -> f32 {
+fn flat(image: &RenderOutput) -> Vec<f32> {
+    image.rgb.iter().flat_map(|p| p.iter().copied()).collect()
+}
+
+fn exposure_for(image: &RenderOutput) -> f32 {
     let mut values: Vec<f32> = image
         .rgb
         .iter()
@@ -131,26 +135,18 @@ pub fn light_sweep(
                 },
                 radius,
             )];
-            let truth = render_direct(
-                &lit,
-                tracer,
-                ShadowSlots {
-                    receiver: tracer,
-                    occluder: tracer,
-                },
-                settings.spp,
-                settings.seed,
-            )?;
-            let test = render_direct(
-                &lit,
-                tracer,
-                ShadowSlots {
-                    receiver: learned,
-                    occluder: tracer,
-                },
-                settings.spp,
-                settings.seed,
-            )?;
+            let options = RenderOptions {
+                spp: settings.spp,
+                seed: settings.seed,
+                ..RenderOptions::default()
+            };
+            let truth = render(&lit, tracer, &ShadowBackends::same(tracer), &options)?;
+            // Learned shadows on the receiver; self-shadowing stays ray traced.
+            let shadows = ShadowBackends {
+                receiver: learned,
+                occluder: tracer,
+            };
+            let test = render(&lit, tracer, &shadows, &options)?;
             pairs.push((position, truth, test));
         }
         // One exposure per light type, from the centre light's ground truth.
@@ -161,7 +157,7 @@ pub fn light_sweep(
             .unwrap_or(1.0);
         let maps: Vec<Vec<f32>> = pairs
             .iter()
-            .map(|(_, a, b)| squared_error_map(&a.flat(), &b.flat(), 3))
+            .map(|(_, a, b)| squared_error_map(&flat(a), &flat(b), 3))
             .collect();
         let map_max = maps
             .iter()
@@ -180,7 +176,7 @@ pub fn light_sweep(
             rows.push(SweepRow {
                 light: position.to_array(),
                 radius,
-                mse: mse(&truth.flat(), &test.flat()),
+                mse: mse(&flat(truth), &flat(test)),
                 flip: f.mean,
             });
             mse_row.push(MAGMA.apply(w, h, map, 0.0, map_max));
