@@ -91,6 +91,17 @@ const BAD_MESHES: &[(&str, &[&str])] = &[
         &["line 3", "vertex has 2 coordinates", "truncated"],
     ),
     ("two_corner_face.obj", &["line 4", "face has 2 corner(s)"]),
+    ("zero_weight.obj", &["line 2", "w = 0"]),
+    ("tiny_weight.obj", &["line 2", "non-finite"]),
+    ("five_value_vertex.obj", &["line 2", "5 values"]),
+    (
+        "bad_texcoord_line.obj",
+        &["line 4", "texture coordinate \"x\" is not a number"],
+    ),
+    (
+        "line_index_out_of_range.obj",
+        &["line 5", "index 7 is out of range"],
+    ),
 ];
 
 #[test]
@@ -158,9 +169,9 @@ fn random_bytes_never_panic() {
 }
 
 #[test]
-fn byte_order_mark_and_crlf_load_like_plain_text() {
+fn byte_order_mark_crlf_and_inline_comments_load_like_plain_text() {
     let plain = load_mesh("triangle.obj").unwrap();
-    for name in ["bom.obj", "crlf.obj"] {
+    for name in ["bom.obj", "crlf.obj", "inline_comments.obj"] {
         let odd = load_mesh(name).unwrap();
         assert_eq!(odd.positions, plain.positions, "{name}");
         assert_eq!(odd.triangles, plain.triangles, "{name}");
@@ -190,6 +201,19 @@ fn groups_materials_and_vertex_colours_are_accepted() {
         1
     );
     assert_eq!(load_mesh("vertex_colours.obj").unwrap().triangles.len(), 1);
+    // Colours on some vertices only (tobj alone would misalign them and fail).
+    let mixed = load_mesh("mixed_vertex_colours.obj").unwrap();
+    assert_eq!(
+        mixed.positions,
+        load_mesh("triangle.obj").unwrap().positions
+    );
+}
+
+#[test]
+fn homogeneous_weights_divide_the_coordinates() {
+    // `v x y z w` is the point (x/w, y/w, z/w).
+    let mesh = load_mesh("weighted_vertices.obj").unwrap();
+    assert_eq!(mesh.positions, load_mesh("triangle.obj").unwrap().positions);
 }
 
 /// Unsigned and signed (about +z) area of every triangle.
@@ -405,4 +429,22 @@ fn bad_overrides_are_input_errors() {
     let (code, _, stderr) = rayvis(&["info", scene, "--light-pos", "1,nan,2"]);
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("light-pos"), "{stderr}");
+}
+
+#[test]
+fn an_unreadable_file_is_an_input_error() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("locked.obj");
+    std::fs::copy(data("meshes/triangle.obj"), &path).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o000)).unwrap();
+    if std::fs::read(&path).is_ok() {
+        // Running as root: permissions do not stop reads, nothing to test here.
+        return;
+    }
+    let message = input_error(mesh::load_obj(&path));
+    assert!(
+        message.contains("locked.obj: cannot read file"),
+        "{message}"
+    );
 }
