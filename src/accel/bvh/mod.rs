@@ -62,8 +62,9 @@ pub struct Bvh {
 
 impl Bvh {
     /// Build a BVH over `geometry` with obvhs's `slow_build` parameters (wider PLOC
-    /// search, more reinsertion): in `benches/backends.rs` its traversal beat
-    /// `medium_build` by ~10 % on the bunny and ~40 % on the 1M-triangle torus.
+    /// search, more reinsertion): in `benches/backends.rs` its traversal matched
+    /// `medium_build` on the bunny (within noise) and beat it by ~40 % on the
+    /// 1M-triangle torus (1.80 vs 1.27 M rays/s, one thread, loaded machine).
     /// Empty or invalid geometry is [`crate::Error::Input`].
     pub fn build(geometry: &Geometry) -> Result<Bvh> {
         Bvh::build_with(geometry, BvhBuildParams::slow_build())
