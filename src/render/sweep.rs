@@ -40,7 +40,7 @@ pub struct SweepRow {
 /// The whole sweep.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct SweepResult {
-    /// Scene name.
+    /// Scene name, with `(hard)` / `(soft)` for a point / sphere first light.
     pub scene: String,
     /// One row per sample count, in the order asked.
     pub rows: Vec<SweepRow>,
@@ -144,7 +144,11 @@ pub fn sweep(
     );
     Ok((
         SweepResult {
-            scene: scene.name.clone(),
+            scene: match scene.lights.first() {
+                Some(crate::scene::Light::Point { .. }) => format!("{} (hard)", scene.name),
+                Some(crate::scene::Light::Sphere { .. }) => format!("{} (soft)", scene.name),
+                None => scene.name.clone(),
+            },
             rows,
             reference_spp,
             reference_seconds: reference.stats.seconds,
@@ -281,6 +285,8 @@ pub fn write_plot(path: &Path, results: &[SweepResult]) -> Result<()> {
                 .configure_mesh()
                 .x_desc("seconds")
                 .y_desc("RMSE")
+                .x_label_formatter(&|v| format!("{v:.3}"))
+                .y_label_formatter(&|v| format!("{v:.1e}"))
                 .draw()?;
         } else {
             chart
