@@ -1,1 +1,17 @@
-//! Evaluation: light sweep, box projection, metrics (MSE, IoU, FLIP, confusion), report.
+//! Evaluation of learned visibility against ray tracing (thesis Chapter 5, plus
+//! image metrics from later work): metrics, FLIP, images, the box projection, the
+//! light sweep, per-ray accuracy, timing, and the HTML report.
+
+pub mod box_projection;
+pub mod evaluate;
+pub mod fixtures;
+pub mod flip;
+pub mod ground;
+pub mod image;
+pub mod metrics;
+pub mod per_ray;
+pub mod plot;
+pub mod report;
+pub mod report_text;
+pub mod sweep;
+pub mod timing;

@@ -374,8 +374,15 @@ pub fn default_lights() -> Vec<Light> {
     }]
 }
 
-/// Load, validate and normalise the scene file at `path`.
+/// Load, validate and normalise the scene file at `path`. A path ending in `.obj`
+/// is a bare mesh, placed in the default set-up by [`load_mesh_as_scene`].
 pub fn load_scene_file(path: &Path) -> Result<Scene> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"))
+    {
+        return load_mesh_as_scene(path);
+    }
     let bytes = mesh::read_input_file(path)?;
     let text = mesh::decode_text(path, &bytes)?;
     let file = parse_scene_text(path, text)?;
@@ -389,6 +396,19 @@ pub fn load_scene_file(path: &Path) -> Result<Scene> {
     let mut scene = build_scene(path, base, &file, &mut hasher)?;
     scene.name = name;
     scene.source = path.to_path_buf();
+    scene.content_hash = hasher.finalize().to_hex().to_string();
+    Ok(scene)
+}
+
+/// Build a scene from TOML text held in memory (tests, generated scenes): `name`
+/// labels messages and the scene; mesh paths are relative to `base`.
+pub fn scene_from_toml_str(name: &str, text: &str, base: &Path) -> Result<Scene> {
+    let label = Path::new(name);
+    let file = parse_scene_text(label, text)?;
+    let mut hasher = blake3::Hasher::new();
+    hasher.update(text.as_bytes());
+    let mut scene = build_scene(label, base, &file, &mut hasher)?;
+    scene.name = name.to_string();
     scene.content_hash = hasher.finalize().to_hex().to_string();
     Ok(scene)
 }
