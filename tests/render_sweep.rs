@@ -40,7 +40,7 @@ fn rmse_falls_as_the_inverse_square_root_of_spp() {
     let dir = tempfile::tempdir().unwrap();
     write_csv(&dir.path().join("s.csv"), &result).unwrap();
     write_json(&dir.path().join("s.json"), &result).unwrap();
-    write_plot(&dir.path().join("s.png"), &[result.clone()]).unwrap();
+    write_plot(&dir.path().join("s.png"), std::slice::from_ref(&result)).unwrap();
     let csv = std::fs::read_to_string(dir.path().join("s.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + result.rows.len());
     let png = image::open(dir.path().join("s.png")).unwrap();
