@@ -15,3 +15,4 @@ pub mod report;
 pub mod report_text;
 pub mod sweep;
 pub mod timing;
+pub mod model_info;

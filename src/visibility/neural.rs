@@ -316,6 +316,13 @@ pub fn sigmoid(z: f32) -> f32 {
     }
 }
 
+/// The trained network: raw `(p, ω)` rows, batch norm folded, one GEMM per layer.
+impl RayClassifier for crate::nn::model::Model {
+    fn logits(&self, x: &[f32], out: &mut [f32]) {
+        self.logits_batch(x, out);
+    }
+}
+
 /// Classifiers for tests and checks: constants and an analytic-sphere oracle.
 pub mod classifiers {
     use super::{RayClassifier, INPUT_SIZE};

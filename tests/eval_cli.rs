@@ -1,0 +1,119 @@
+//! `rayvis eval` end to end on the analytic sphere scene with an (untrained) model
+//! file, and its bad input: τ outside [0, 0.5], a corrupt model, a model whose
+//! network takes another input size, a model for another scene (refused without
+//! `--force`, warned with it) — all exit 2 with a message, before any report.
+
+use rayvis::nn::encoding::Encoding;
+use rayvis::nn::file::{write, ModelMetadata};
+use rayvis::nn::network::Network;
+use rayvis::nn::spec::Architecture;
+use rayvis::scene::{Scene, SceneOverrides};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn scene_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/sphere.toml")
+}
+
+fn write_model(path: &Path, encoding: Encoding, scene_hash: &str) {
+    let scene = Scene::load(&scene_path(), &SceneOverrides::default()).unwrap();
+    let architecture = Architecture::thesis(encoding.input_size());
+    let network = Network::new(architecture.clone(), encoding, 7).unwrap();
+    let metadata = ModelMetadata {
+        architecture,
+        encoding,
+        scene_hash: scene_hash.to_string(),
+        scene_name: scene.name.clone(),
+        normalisation: Some(scene.normalisation),
+        sampling: Some(scene.sampling),
+        epoch: 0,
+        validation_accuracy: None,
+    };
+    write(path, &network, &metadata, &[], &[]).unwrap();
+}
+
+fn eval(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rayvis"))
+        .arg("eval")
+        .arg(scene_path())
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+#[test]
+fn bad_input_exits_2_with_a_message_and_writes_no_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("m.safetensors");
+    let scene = Scene::load(&scene_path(), &SceneOverrides::default()).unwrap();
+    write_model(&model, Encoding::Raw, &scene.content_hash);
+    let out = dir.path().join("report");
+    let model_arg = model.to_str().unwrap();
+    let out_arg = out.to_str().unwrap();
+
+    for tau in ["0.6", "-0.1", "nan"] {
+        let o = eval(&["--model", model_arg, "-o", out_arg, "--quick", "--confidence", tau]);
+        assert_eq!(o.status.code(), Some(2), "τ = {tau}: {}", stderr(&o));
+        assert!(stderr(&o).contains("confidence"), "{}", stderr(&o));
+    }
+
+    let corrupt = dir.path().join("corrupt.safetensors");
+    std::fs::write(&corrupt, b"this is not a model").unwrap();
+    let o = eval(&["--model", corrupt.to_str().unwrap(), "-o", out_arg, "--quick"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("corrupt.safetensors"), "{}", stderr(&o));
+
+    // A spherical-encoding network (5 inputs) whose header claims 6 inputs.
+    let wrong = dir.path().join("wrong.safetensors");
+    write_model(&wrong, Encoding::Spherical, &scene.content_hash);
+    let mut bytes = std::fs::read(&wrong).unwrap();
+    let needle = b"\\\"input\\\":5";
+    let at = bytes.windows(needle.len()).position(|w| w == needle).expect("input size in header");
+    bytes[at + needle.len() - 1] = b'6';
+    std::fs::write(&wrong, bytes).unwrap();
+    let o = eval(&["--model", wrong.to_str().unwrap(), "-o", out_arg, "--quick"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("input size"), "{}", stderr(&o));
+
+    let other = dir.path().join("other.safetensors");
+    write_model(&other, Encoding::Raw, "0123456789abcdef-another-scene");
+    let o = eval(&["--model", other.to_str().unwrap(), "-o", out_arg, "--quick"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+
+    assert!(!out.join("index.html").exists(), "no report from bad input");
+}
+
+#[test]
+fn quick_eval_of_a_model_for_another_scene_with_force_writes_the_report_and_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("m.safetensors");
+    write_model(&model, Encoding::Raw, "another-scene-hash");
+    let out = dir.path().join("report");
+    let o = eval(&[
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--quick",
+        "--force",
+        "--json",
+        "--threads",
+        "2",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).contains("warning"), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let last = stdout.lines().last().unwrap();
+    let summary: serde_json::Value = serde_json::from_str(last).unwrap();
+    for key in ["embree", "bvh", "neural", "hybrid"] {
+        assert!(summary["query_ns"][key].as_f64().unwrap() > 0.0, "query_ns.{key}");
+    }
+    assert_eq!(summary["iou_by_distance"].as_object().unwrap().len(), 3);
+    assert!(out.join("index.html").is_file());
+    assert!(out.join("summary.json").is_file());
+}
