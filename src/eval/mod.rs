@@ -16,3 +16,4 @@ pub mod report_text;
 pub mod sweep;
 pub mod timing;
 pub mod model_info;
+pub mod demo;

@@ -1,0 +1,135 @@
+//! `rayvis demo` as a library call: sample → short training run → evaluation →
+//! report, for the Stanford bunny, sized for a few minutes on 2 cores.
+//!
+//! Steps (each announced through `say`): (1) write a small Algorithm-1 dataset
+//! (`sample.npz`, labels from Embree) to show the sampler; (2) train the thesis's
+//! network for a few epochs on fresh Embree-labelled data per epoch (the trainer
+//! samples in-process; the dataset of step 1 is not needed for it); (3) evaluate
+//! the best model against Embree and the BVH with the full set of measurements;
+//! (4) print where the report is. Everything goes into `dir`.
+
+use super::evaluate::{evaluate, Backends, EvalSettings};
+use super::model_info::load_model;
+use crate::accel::{build_backend, Backend};
+use crate::dataset::job::{run_sample_job, SampleJob};
+use crate::dataset::write::Shard;
+use crate::scene::Scene;
+use crate::train::{train, TrainOptions};
+use crate::Result;
+use serde_json::{json, Value};
+use std::path::Path;
+
+/// How much work the demo does.
+#[derive(Clone, Debug)]
+pub struct DemoOptions {
+    /// Rows of the example dataset.
+    pub sample_rows: u64,
+    /// Training epochs.
+    pub epochs: u64,
+    /// Fresh training samples per epoch.
+    pub train_samples: u64,
+    /// Validation samples.
+    pub val_samples: u64,
+    /// Mini-batch size.
+    pub batch: usize,
+    /// Seed of everything.
+    pub seed: u64,
+    /// Evaluation settings.
+    pub eval: EvalSettings,
+}
+
+impl Default for DemoOptions {
+    fn default() -> Self {
+        let mut eval = EvalSettings::standard();
+        eval.per_ray_count = 100_000;
+        DemoOptions {
+            sample_rows: 100_000,
+            epochs: 4,
+            train_samples: 2_000_000,
+            val_samples: 200_000,
+            batch: 128,
+            seed: 1,
+            eval,
+        }
+    }
+}
+
+/// Run the demo on `scene` into `dir` (created); returns the evaluation summary.
+pub fn run_demo(scene: &Scene, options: &DemoOptions, dir: &Path, say: &dyn Fn(&str)) -> Result<Value> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| crate::Error::in_file(dir, format!("cannot create the folder: {e}")))?;
+    say(&format!(
+        "step 1/4 — sampling {} Algorithm-1 rays around {} (Embree labels) → {}",
+        options.sample_rows,
+        scene.name,
+        dir.join("sample.npz").display()
+    ));
+    let sample = run_sample_job(
+        &SampleJob {
+            scene_name: scene.name.clone(),
+            scene_hash: scene.content_hash.clone(),
+            params: scene.sampling,
+            total_samples: options.sample_rows,
+            seed: options.seed,
+            shard: Shard::WHOLE,
+            backend: Backend::Embree,
+            measure_raw: false,
+            out: dir.join("sample.npz"),
+        },
+        &scene.geometry,
+        &|_| {},
+    )?;
+    say(&format!(
+        "        {} rays at {:.0} rays/s",
+        sample.samples, sample.samples_per_s
+    ));
+    say(&format!(
+        "step 2/4 — training the thesis network (6 → 128 → 128 → 1, batch norm, Adam) for {} epochs of {} fresh samples → {}",
+        options.epochs,
+        options.train_samples,
+        dir.join("run").display()
+    ));
+    let training = train(
+        scene,
+        &TrainOptions {
+            epochs: options.epochs,
+            train_samples: options.train_samples,
+            val_samples: options.val_samples,
+            batch: options.batch,
+            seed: options.seed,
+            progress: true,
+            ..TrainOptions::default()
+        },
+        &dir.join("run"),
+    )?;
+    let best = training
+        .history
+        .iter()
+        .map(|m| m.val_accuracy)
+        .fold(f64::NAN, f64::max);
+    say(&format!(
+        "        best validation accuracy {best:.4} (epoch {}), {:.0} training samples/s",
+        training.best_epoch, training.train_samples_per_s
+    ));
+    say("step 3/4 — evaluating the learned shadows against Embree (light sweep, box projection, IoU by distance, per-ray accuracy, timing)");
+    let model = load_model(&training.best_model, scene, false, &|m| say(m))?;
+    let backends = Backends {
+        truth: build_backend(Backend::Embree, &scene.geometry)?,
+        others: vec![build_backend(Backend::Bvh, &scene.geometry)?],
+    };
+    let report_dir = dir.join("report");
+    std::fs::create_dir_all(&report_dir)
+        .map_err(|e| crate::Error::in_file(&report_dir, format!("cannot create the folder: {e}")))?;
+    let summary = evaluate(scene, &model, &backends, &options.eval, &report_dir, &|stage| {
+        say(&format!("        {stage}"))
+    })?;
+    say(&format!(
+        "step 4/4 — report written: {}",
+        summary["report"].as_str().unwrap_or_default()
+    ));
+    Ok(json!({
+        "training": training.to_json(),
+        "evaluation": summary,
+        "report": summary["report"],
+    }))
+}
