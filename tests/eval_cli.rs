@@ -56,14 +56,28 @@ fn bad_input_exits_2_with_a_message_and_writes_no_report() {
     let out_arg = out.to_str().unwrap();
 
     for tau in ["0.6", "-0.1", "nan"] {
-        let o = eval(&["--model", model_arg, "-o", out_arg, "--quick", "--confidence", tau]);
+        let o = eval(&[
+            "--model",
+            model_arg,
+            "-o",
+            out_arg,
+            "--quick",
+            "--confidence",
+            tau,
+        ]);
         assert_eq!(o.status.code(), Some(2), "τ = {tau}: {}", stderr(&o));
         assert!(stderr(&o).contains("confidence"), "{}", stderr(&o));
     }
 
     let corrupt = dir.path().join("corrupt.safetensors");
     std::fs::write(&corrupt, b"this is not a model").unwrap();
-    let o = eval(&["--model", corrupt.to_str().unwrap(), "-o", out_arg, "--quick"]);
+    let o = eval(&[
+        "--model",
+        corrupt.to_str().unwrap(),
+        "-o",
+        out_arg,
+        "--quick",
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("corrupt.safetensors"), "{}", stderr(&o));
 
@@ -72,7 +86,10 @@ fn bad_input_exits_2_with_a_message_and_writes_no_report() {
     write_model(&wrong, Encoding::Spherical, &scene.content_hash);
     let mut bytes = std::fs::read(&wrong).unwrap();
     let needle = b"\\\"input\\\":5";
-    let at = bytes.windows(needle.len()).position(|w| w == needle).expect("input size in header");
+    let at = bytes
+        .windows(needle.len())
+        .position(|w| w == needle)
+        .expect("input size in header");
     bytes[at + needle.len() - 1] = b'6';
     std::fs::write(&wrong, bytes).unwrap();
     let o = eval(&["--model", wrong.to_str().unwrap(), "-o", out_arg, "--quick"]);
@@ -111,7 +128,10 @@ fn quick_eval_of_a_model_for_another_scene_with_force_writes_the_report_and_json
     let last = stdout.lines().last().unwrap();
     let summary: serde_json::Value = serde_json::from_str(last).unwrap();
     for key in ["embree", "bvh", "neural", "hybrid"] {
-        assert!(summary["query_ns"][key].as_f64().unwrap() > 0.0, "query_ns.{key}");
+        assert!(
+            summary["query_ns"][key].as_f64().unwrap() > 0.0,
+            "query_ns.{key}"
+        );
     }
     assert_eq!(summary["iou_by_distance"].as_object().unwrap().len(), 3);
     assert!(out.join("index.html").is_file());

@@ -10,7 +10,12 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Output folder (created if missing).
-    #[arg(short = 'o', long = "output", value_name = "DIR", default_value = "demo-out")]
+    #[arg(
+        short = 'o',
+        long = "output",
+        value_name = "DIR",
+        default_value = "demo-out"
+    )]
     pub output: PathBuf,
     /// Scene (default: the bunny shipped in scenes/).
     #[arg(long)]
@@ -35,10 +40,15 @@ pub struct Args {
 /// Run `rayvis demo`.
 pub fn run(args: &Args) -> Result<()> {
     if args.output.exists() && !args.output.is_dir() {
-        return Err(Error::in_file(&args.output, "-o: exists and is not a folder"));
+        return Err(Error::in_file(
+            &args.output,
+            "-o: exists and is not a folder",
+        ));
     }
     if args.epochs == 0 || args.train_samples == 0 {
-        return Err(Error::input("--epochs and --train-samples must be at least 1"));
+        return Err(Error::input(
+            "--epochs and --train-samples must be at least 1",
+        ));
     }
     let scene_path = match &args.scene {
         Some(path) => path.clone(),
@@ -60,7 +70,9 @@ pub fn run(args: &Args) -> Result<()> {
     options.eval.command_line = std::env::args().collect::<Vec<_>>().join(" ");
     let start = std::time::Instant::now();
     let say = |line: &str| eprintln!("[{:6.1} s] {line}", start.elapsed().as_secs_f64());
-    let summary = with_threads(args.threads, || run_demo(&scene, &options, &args.output, &say))??;
+    let summary = with_threads(args.threads, || {
+        run_demo(&scene, &options, &args.output, &say)
+    })??;
     let report = summary["report"].as_str().unwrap_or_default().to_string();
     if args.json {
         print_json(&summary);

@@ -59,8 +59,14 @@ pub fn parse_size(text: &str) -> std::result::Result<(u32, u32), String> {
     let (w, h) = text
         .split_once(['x', 'X'])
         .ok_or_else(|| format!("expected WxH, got {text:?}"))?;
-    let w: u32 = w.trim().parse().map_err(|_| format!("{w:?} is not a width"))?;
-    let h: u32 = h.trim().parse().map_err(|_| format!("{h:?} is not a height"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .map_err(|_| format!("{w:?} is not a width"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .map_err(|_| format!("{h:?} is not a height"))?;
     if w == 0 || h == 0 || w > 4096 || h > 4096 {
         return Err(format!("size must be within 1x1 … 4096x4096, got {text}"));
     }
@@ -76,7 +82,10 @@ pub fn run(args: &Args) -> Result<()> {
         return Err(Error::input("--confidence: give at least one τ"));
     }
     if args.output.exists() && !args.output.is_dir() {
-        return Err(Error::in_file(&args.output, "-o: exists and is not a folder"));
+        return Err(Error::in_file(
+            &args.output,
+            "-o: exists and is not a folder",
+        ));
     }
     let scene = args.scene_args.load(&args.scene)?;
     let model = load_model(&args.model, &scene, args.force, &|m| eprintln!("{m}"))?;
@@ -107,7 +116,14 @@ pub fn run(args: &Args) -> Result<()> {
             bar.println(format!("[{:6.1} s] {stage}", start.elapsed().as_secs_f64()));
             bar.set_message(stage.to_string());
         };
-        let result = evaluate(&scene, &model, &backends, &settings, &args.output, &progress);
+        let result = evaluate(
+            &scene,
+            &model,
+            &backends,
+            &settings,
+            &args.output,
+            &progress,
+        );
         bar.finish_and_clear();
         result
     })??;

@@ -55,7 +55,12 @@ impl Default for DemoOptions {
 }
 
 /// Run the demo on `scene` into `dir` (created); returns the evaluation summary.
-pub fn run_demo(scene: &Scene, options: &DemoOptions, dir: &Path, say: &dyn Fn(&str)) -> Result<Value> {
+pub fn run_demo(
+    scene: &Scene,
+    options: &DemoOptions,
+    dir: &Path,
+    say: &dyn Fn(&str),
+) -> Result<Value> {
     std::fs::create_dir_all(dir)
         .map_err(|e| crate::Error::in_file(dir, format!("cannot create the folder: {e}")))?;
     say(&format!(
@@ -118,11 +123,17 @@ pub fn run_demo(scene: &Scene, options: &DemoOptions, dir: &Path, say: &dyn Fn(&
         others: vec![build_backend(Backend::Bvh, &scene.geometry)?],
     };
     let report_dir = dir.join("report");
-    std::fs::create_dir_all(&report_dir)
-        .map_err(|e| crate::Error::in_file(&report_dir, format!("cannot create the folder: {e}")))?;
-    let summary = evaluate(scene, &model, &backends, &options.eval, &report_dir, &|stage| {
-        say(&format!("        {stage}"))
+    std::fs::create_dir_all(&report_dir).map_err(|e| {
+        crate::Error::in_file(&report_dir, format!("cannot create the folder: {e}"))
     })?;
+    let summary = evaluate(
+        scene,
+        &model,
+        &backends,
+        &options.eval,
+        &report_dir,
+        &|stage| say(&format!("        {stage}")),
+    )?;
     say(&format!(
         "step 4/4 — report written: {}",
         summary["report"].as_str().unwrap_or_default()

@@ -3,17 +3,17 @@
 //! light sweep, per-ray accuracy, timing, and the HTML report.
 
 pub mod box_projection;
+pub mod demo;
 pub mod evaluate;
 pub mod fixtures;
 pub mod flip;
 pub mod ground;
 pub mod image;
 pub mod metrics;
+pub mod model_info;
 pub mod per_ray;
 pub mod plot;
 pub mod report;
 pub mod report_text;
 pub mod sweep;
 pub mod timing;
-pub mod model_info;
-pub mod demo;

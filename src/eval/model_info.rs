@@ -12,7 +12,12 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// Load `path` for evaluation on `scene`. `warn` receives the scene-hash warning.
-pub fn load_model(path: &Path, scene: &Scene, force: bool, warn: &dyn Fn(&str)) -> Result<ModelInfo> {
+pub fn load_model(
+    path: &Path,
+    scene: &Scene,
+    force: bool,
+    warn: &dyn Fn(&str),
+) -> Result<ModelInfo> {
     if !path.is_file() {
         return Err(Error::in_file(path, "--model: no such file"));
     }
@@ -28,12 +33,18 @@ pub fn load_model(path: &Path, scene: &Scene, force: bool, warn: &dyn Fn(&str)) 
             short(&scene.content_hash)
         );
         if !force {
-            return Err(Error::in_file(path, format!("{message}; pass --force to evaluate it anyway")));
+            return Err(Error::in_file(
+                path,
+                format!("{message}; pass --force to evaluate it anyway"),
+            ));
         }
         warn(&format!("warning: {message} (evaluating anyway: --force)"));
     }
     let mut lines = vec![
-        ("architecture".to_string(), format!("{:?}", metadata.architecture)),
+        (
+            "architecture".to_string(),
+            format!("{:?}", metadata.architecture),
+        ),
         ("encoding".to_string(), metadata.encoding.name().to_string()),
         ("trained on scene".to_string(), metadata.scene_name.clone()),
         ("scene hash".to_string(), metadata.scene_hash.clone()),
