@@ -94,7 +94,12 @@ fn exact_oracle_network_reproduces_the_traced_umbra_and_raw_output_is_a_probabil
         sharpness: 40.0,
     });
     let neural = NeuralVisibility::new(oracle, tracer.clone(), 1.0, 7.0);
-    let projections = box_projection(&geometry.bounds(), &settings(), tracer.as_ref(), Some(&neural));
+    let projections = box_projection(
+        &geometry.bounds(),
+        &settings(),
+        tracer.as_ref(),
+        Some(&neural),
+    );
     for projection in &projections {
         let learned = projection.learned.as_ref().unwrap();
         let raw = projection.raw.as_ref().unwrap();
@@ -115,8 +120,18 @@ fn constant_networks_give_no_shadow_or_the_bounding_sphere_chord_set() {
     let settings = settings();
     let visible = NeuralVisibility::new(Arc::new(Constant(-5.0)), tracer.clone(), 1.0, 7.0);
     let occluded = NeuralVisibility::new(Arc::new(Constant(5.0)), tracer.clone(), 1.0, 7.0);
-    let none = box_projection(&geometry.bounds(), &settings, tracer.as_ref(), Some(&visible));
-    let all = box_projection(&geometry.bounds(), &settings, tracer.as_ref(), Some(&occluded));
+    let none = box_projection(
+        &geometry.bounds(),
+        &settings,
+        tracer.as_ref(),
+        Some(&visible),
+    );
+    let all = box_projection(
+        &geometry.bounds(),
+        &settings,
+        tracer.as_ref(),
+        Some(&occluded),
+    );
     for (a, b) in none.iter().zip(&all) {
         assert!(a.learned.as_ref().unwrap().iter().all(|&o| !o));
         // "Always occluded": exactly the segments whose line crosses the bounding

@@ -103,7 +103,11 @@ fn unshadowed_plane_pixels_match_the_point_light_closed_form() {
     let mut checked = 0;
     for y in 0..24u32 {
         for x in 0..32u32 {
-            let mut rng = rayvis::sampling::rng::stream(9, rayvis::sampling::rng::Domain::Render, (y * 32 + x) as u64);
+            let mut rng = rayvis::sampling::rng::stream(
+                9,
+                rayvis::sampling::rng::Domain::Render,
+                (y * 32 + x) as u64,
+            );
             let u = rayvis::sampling::rng::uniform_f32(&mut rng);
             let v = rayvis::sampling::rng::uniform_f32(&mut rng);
             let ray = camera.ray(x, y, u, v);
@@ -120,9 +124,13 @@ fn unshadowed_plane_pixels_match_the_point_light_closed_form() {
                 continue;
             }
             let d = light - p;
-            let expected = 0.8 / std::f32::consts::PI * 10.0 * (d.z / d.length()) / d.length_squared();
+            let expected =
+                0.8 / std::f32::consts::PI * 10.0 * (d.z / d.length()) / d.length_squared();
             let got = image.rgb[(y * 32 + x) as usize][0];
-            assert!((got - expected).abs() <= 1e-4 * expected, "({x}, {y}): {got} vs {expected}");
+            assert!(
+                (got - expected).abs() <= 1e-4 * expected,
+                "({x}, {y}): {got} vs {expected}"
+            );
             checked += 1;
         }
     }
@@ -167,8 +175,16 @@ fn exact_oracle_network_reproduces_the_ray_traced_render() {
     )
     .unwrap();
     let dark = traced.rgb.iter().filter(|p| p[0] == 0.0).count();
-    assert!(dark > 20, "the ray-traced render has a shadow ({dark} dark pixels)");
-    let shadowed = traced.rgb.iter().zip(&learned.rgb).filter(|(a, b)| a != b).count();
+    assert!(
+        dark > 20,
+        "the ray-traced render has a shadow ({dark} dark pixels)"
+    );
+    let shadowed = traced
+        .rgb
+        .iter()
+        .zip(&learned.rgb)
+        .filter(|(a, b)| a != b)
+        .count();
     // Exact oracle: identical up to segments grazing the silhouette (none expected).
     assert!(shadowed <= 2, "{shadowed} pixels differ");
 }

@@ -16,10 +16,14 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 fn chromium() -> Option<PathBuf> {
-    ["/usr/bin/chromium", "/usr/bin/chromium-browser", "/usr/bin/google-chrome"]
-        .iter()
-        .map(PathBuf::from)
-        .find(|p| p.is_file())
+    [
+        "/usr/bin/chromium",
+        "/usr/bin/chromium-browser",
+        "/usr/bin/google-chrome",
+    ]
+    .iter()
+    .map(PathBuf::from)
+    .find(|p| p.is_file())
 }
 
 fn tiny_report(dir: &Path) -> serde_json::Value {
@@ -145,12 +149,22 @@ fn report_opens_in_headless_chromium_with_every_image_decoded_and_no_console_err
         .unwrap_or_else(|| panic!("the load script did not run; DOM:\n{dom}\nlog:\n{log}"))
         .parse()
         .unwrap();
-    let decoded: usize = attribute(&dom, "data-images-decoded").unwrap().parse().unwrap();
+    let decoded: usize = attribute(&dom, "data-images-decoded")
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!(total >= 8, "{total} images");
-    assert_eq!(decoded, total, "failed: {:?}", attribute(&dom, "data-images-failed"));
+    assert_eq!(
+        decoded,
+        total,
+        "failed: {:?}",
+        attribute(&dom, "data-images-failed")
+    );
     for line in log.lines() {
         assert!(
-            !(line.contains("CONSOLE") || line.contains("Uncaught") || line.contains("Failed to load resource")),
+            !(line.contains("CONSOLE")
+                || line.contains("Uncaught")
+                || line.contains("Failed to load resource")),
             "console message: {line}"
         );
     }

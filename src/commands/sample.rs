@@ -159,6 +159,7 @@ fn report(args: &Args, job: &SampleJob, summary: &SampleSummary) {
             "samples_per_s": summary.samples_per_s,
             "raw_embree_rays_per_s": summary.raw_embree_rays_per_s,
             "ratio_to_raw_embree": summary.raw_embree_rays_per_s.map(|raw| summary.samples_per_s / raw),
+            "raw_embree_packet16_rays_per_s": summary.raw_embree_packet16_rays_per_s,
             "threads": summary.threads,
             "backend": job.backend,
             "seed": job.seed,

@@ -8,11 +8,14 @@
 //! α)`, `r_min` stays 1, and the file's metadata records the α used. Receivers,
 //! lights and the camera do not enter a dataset and are left alone.
 //!
-//! The reference rate `raw_embree_rays_per_s` is Embree's plain batched occlusion
-//! ([`Visibility::occluded`], batches of 4096 on the same rayon pool) on the
-//! first ≤ 2²¹ rays of the same rows, measured after the write in the same run;
+//! The reference rate `raw_embree_rays_per_s` is Embree's plain occlusion, one
+//! `rtcOccluded1` per ray ([`QueryPath::Single`]), in batches of 4096 on the same
+//! rayon pool, on the first ≤ 2²¹ rays of the same rows, measured after the write
+//! in the same run (best of 3 passes); `raw_embree_packet16_rays_per_s` is the
+//! same for `rtcOccluded16` packets, the path the generator's labels use.
 //! `samples_per_s` counts the whole pipeline (sampling, tracing, writing, rename).
 
+use crate::accel::embree::{Embree, EmbreeOptions, QueryPath};
 use crate::accel::{build_backend, Backend};
 use crate::dataset::generate::{generate_rays, BLOCK_ROWS};
 use crate::dataset::write::{measure_occlusion_rate, write_dataset, ClassBalance, Shard};
@@ -139,6 +142,9 @@ pub struct SampleSummary {
     /// Embree's plain occlusion rate on the same rays (None when not measured or
     /// Embree is unavailable).
     pub raw_embree_rays_per_s: Option<f64>,
+    /// Embree's `rtcOccluded16` packet rate on the same rays (the path the
+    /// generator itself uses).
+    pub raw_embree_packet16_rays_per_s: Option<f64>,
     /// Threads of the pool the job ran on.
     pub threads: usize,
 }
@@ -222,22 +228,22 @@ pub fn run_sample_job(
         on_rows,
     )?;
     let samples = rows.end - rows.start;
-    let raw = if job.measure_raw && samples > 0 {
-        let embree: Option<std::sync::Arc<dyn crate::accel::Tracer>> =
-            if job.backend == Backend::Embree {
-                Some(tracer.clone())
-            } else {
-                build_backend(Backend::Embree, geometry).ok()
+    let (raw, raw_packet16) = if job.measure_raw && samples > 0 {
+        let count = samples.min(1 << 21) as usize;
+        let mut rays = vec![Ray::new(Vec3::ZERO, Vec3::Z); count];
+        rays_of_rows(&job.params, job.seed, rows.start, &mut rays);
+        let rate = |queries: QueryPath| {
+            let options = EmbreeOptions {
+                queries,
+                ..EmbreeOptions::default()
             };
-        embree.map(|embree| {
-            let count = samples.min(1 << 21) as usize;
-            let mut rays = vec![Ray::new(Vec3::ZERO, Vec3::Z); count];
-            rays_of_rows(&job.params, job.seed, rows.start, &mut rays);
-            let visibility: &dyn Visibility = embree.as_ref();
-            measure_occlusion_rate(visibility, &rays, 3)
-        })
+            Embree::build_with(geometry, options)
+                .ok()
+                .map(|embree| measure_occlusion_rate(&embree as &dyn Visibility, &rays, 3))
+        };
+        (rate(QueryPath::Single), rate(QueryPath::Packet16))
     } else {
-        None
+        (None, None)
     };
     Ok(SampleSummary {
         first_row: rows.start,
@@ -245,6 +251,7 @@ pub fn run_sample_job(
         balance: report.balance,
         samples_per_s: samples as f64 / report.seconds.max(1e-9),
         raw_embree_rays_per_s: raw,
+        raw_embree_packet16_rays_per_s: raw_packet16,
         threads: rayon::current_num_threads(),
     })
 }

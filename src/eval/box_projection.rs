@@ -152,11 +152,7 @@ pub fn wall_segments(wall: Wall, light: Vec3, settings: &BoxProjectionSettings) 
             let point = wall.point(settings.half_size, n, k % n, k / n);
             let to_light = light - point;
             let distance = to_light.length();
-            Ray::with_t_max(
-                point,
-                to_light / distance,
-                distance * SHADOW_SEGMENT_SHRINK,
-            )
+            Ray::with_t_max(point, to_light / distance, distance * SHADOW_SEGMENT_SHRINK)
         })
         .collect()
 }
@@ -232,10 +228,22 @@ mod tests {
             min: Vec3::new(-0.3, -0.4, -0.5),
             max: Vec3::new(0.3, 0.4, 0.5),
         };
-        assert_eq!(Wall::NegativeZ.light(&bounds, 2.0), Vec3::new(0.0, 0.0, 2.5));
-        assert_eq!(Wall::PositiveZ.light(&bounds, 2.0), Vec3::new(0.0, 0.0, -2.5));
-        assert_eq!(Wall::NegativeX.light(&bounds, 1.0), Vec3::new(1.3, 0.0, 0.0));
-        assert_eq!(Wall::PositiveY.light(&bounds, 3.0), Vec3::new(0.0, -3.4, 0.0));
+        assert_eq!(
+            Wall::NegativeZ.light(&bounds, 2.0),
+            Vec3::new(0.0, 0.0, 2.5)
+        );
+        assert_eq!(
+            Wall::PositiveZ.light(&bounds, 2.0),
+            Vec3::new(0.0, 0.0, -2.5)
+        );
+        assert_eq!(
+            Wall::NegativeX.light(&bounds, 1.0),
+            Vec3::new(1.3, 0.0, 0.0)
+        );
+        assert_eq!(
+            Wall::PositiveY.light(&bounds, 3.0),
+            Vec3::new(0.0, -3.4, 0.0)
+        );
         // δ of eq. 4.6: |p| − (distance to the box along p/|p|).
         let p = Wall::NegativeY.light(&bounds, 1.5);
         assert!((p.length() - 0.4 - 1.5).abs() < 1e-6);

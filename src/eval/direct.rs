@@ -87,7 +87,8 @@ pub fn render_direct(
                     let (u, v) = (uniform_f32(&mut rng), uniform_f32(&mut rng));
                     let (l1, l2) = (uniform_f32(&mut rng), uniform_f32(&mut rng));
                     let ray = camera.ray(x, y as u32, u, v);
-                    let Some((point, albedo, on_receiver)) = shade_point(scene, tracer, &ray) else {
+                    let Some((point, albedo, on_receiver)) = shade_point(scene, tracer, &ray)
+                    else {
                         continue;
                     };
                     let Some((target, value)) = light_sample(&light, &point, l1, l2) else {
@@ -128,7 +129,11 @@ pub fn render_direct(
 }
 
 /// The closest surface along `ray`: its point, albedo, and whether it is a receiver.
-fn shade_point(scene: &Scene, tracer: &dyn Intersector, ray: &Ray) -> Option<(SurfacePoint, Vec3, bool)> {
+fn shade_point(
+    scene: &Scene,
+    tracer: &dyn Intersector,
+    ray: &Ray,
+) -> Option<(SurfacePoint, Vec3, bool)> {
     let hit = tracer.intersect(ray);
     let mut best_t = hit.map_or(f32::INFINITY, |h| h.t);
     let mut best_plane = None;
@@ -149,7 +154,11 @@ fn shade_point(scene: &Scene, tracer: &dyn Intersector, ray: &Ray) -> Option<(Su
         // Reproject onto the plane; bound the error relative to the magnitudes.
         let position = raw - normal * (raw - point).dot(normal);
         let error = gamma(6) * (position.abs() + point.abs() + Vec3::ONE);
-        let facing = if normal.dot(ray.direction) > 0.0 { -normal } else { normal };
+        let facing = if normal.dot(ray.direction) > 0.0 {
+            -normal
+        } else {
+            normal
+        };
         return Some((
             SurfacePoint {
                 position,
@@ -161,7 +170,11 @@ fn shade_point(scene: &Scene, tracer: &dyn Intersector, ray: &Ray) -> Option<(Su
         ));
     }
     let hit = hit?;
-    Some((surface_point(&scene.geometry, ray, &hit), scene.albedo.occluder, false))
+    Some((
+        surface_point(&scene.geometry, ray, &hit),
+        scene.albedo.occluder,
+        false,
+    ))
 }
 
 /// A light point and its unshadowed irradiance contribution `E` (before ρ/π).

@@ -192,7 +192,13 @@ pub fn evaluate(
 
     progress("light sweep: ray traced vs learned renders (point light, then sphere light)");
     neural.reset_counts();
-    let sweep = light_sweep(&scene, backends.truth.as_ref(), &neural, &settings.sweep, dir)?;
+    let sweep = light_sweep(
+        &scene,
+        backends.truth.as_ref(),
+        &neural,
+        &settings.sweep,
+        dir,
+    )?;
     let sweep_counts = neural.counts();
 
     progress("timing every back end on the same shadow segments");
@@ -231,9 +237,20 @@ pub fn evaluate(
     let copied = copy_model_figures(model, dir)?;
 
     // The summary (the `--json` object).
-    let hard: Vec<f64> = sweep.rows.iter().filter(|r| r.radius == 0.0).map(|r| r.mse).collect();
+    let hard: Vec<f64> = sweep
+        .rows
+        .iter()
+        .filter(|r| r.radius == 0.0)
+        .map(|r| r.mse)
+        .collect();
     let soft: Vec<&super::sweep::SweepRow> = sweep.rows.iter().filter(|r| r.radius > 0.0).collect();
-    let mean = |v: &[f64]| if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
+            0.0
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
     let soft_mse: Vec<f64> = soft.iter().map(|r| r.mse).collect();
     let flip_soft = mean(&soft.iter().map(|r| r.flip as f64).collect::<Vec<_>>());
     let mut query_ns = serde_json::Map::new();
@@ -303,7 +320,11 @@ fn ground_plane(scene: &Scene) -> (Vec3, Vec3) {
 
 /// Per depth: one panel of two rows (raw σ in viridis; traced umbra grey with the
 /// learned umbra outlined red), six walls each.
-fn box_figures(walls: &[WallProjection], settings: &BoxProjectionSettings, dir: &Path) -> Result<Vec<(f32, String)>> {
+fn box_figures(
+    walls: &[WallProjection],
+    settings: &BoxProjectionSettings,
+    dir: &Path,
+) -> Result<Vec<(f32, String)>> {
     let n = settings.resolution;
     let factor = (192 / n.max(1)).max(1);
     let mut figures = Vec::new();
@@ -311,10 +332,26 @@ fn box_figures(walls: &[WallProjection], settings: &BoxProjectionSettings, dir: 
         let of_depth: Vec<&WallProjection> = walls.iter().filter(|w| w.depth == depth).collect();
         let mut tiles: Vec<Rgb8Image> = of_depth
             .iter()
-            .map(|w| upscale(&VIRIDIS.apply(n, n, w.raw.as_deref().unwrap_or(&vec![f32::NAN; (n * n) as usize]), 0.0, 1.0), factor))
+            .map(|w| {
+                upscale(
+                    &VIRIDIS.apply(
+                        n,
+                        n,
+                        w.raw
+                            .as_deref()
+                            .unwrap_or(&vec![f32::NAN; (n * n) as usize]),
+                        0.0,
+                        1.0,
+                    ),
+                    factor,
+                )
+            })
             .collect();
         for w in &of_depth {
-            let learned = w.learned.clone().unwrap_or_else(|| vec![false; w.traced.len()]);
+            let learned = w
+                .learned
+                .clone()
+                .unwrap_or_else(|| vec![false; w.traced.len()]);
             tiles.push(upscale(&outline_over(n, n, &w.traced, &learned), factor));
         }
         let name = format!("box_projection_delta{depth}.png");
@@ -329,7 +366,11 @@ fn confusion_figure(confusion: &Confusion, path: &Path) -> Result<()> {
     let mut image = Rgb8Image::filled(2, 2, [0; 3]);
     for (row, values) in normalised.iter().enumerate() {
         for (column, &value) in values.iter().enumerate() {
-            image.set(column as u32, row as u32, MAGMA.colour(value as f32, 0.0, 1.0));
+            image.set(
+                column as u32,
+                row as u32,
+                MAGMA.colour(value as f32, 0.0, 1.0),
+            );
         }
     }
     upscale(&image, 120).write_png(path)
@@ -391,7 +432,8 @@ fn timing_table(
     confidences.retain(|&t| t != first);
     confidences.insert(0, first);
     for tau in confidences {
-        let hybrid = HybridVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max, tau)?;
+        let hybrid =
+            HybridVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max, tau)?;
         let (ns, answers) = time_queries(&hybrid, &segments, repeats);
         let counts = hybrid.counts();
         rows.push(TimingRow {
@@ -425,11 +467,20 @@ fn copy_model_figures(model: &ModelInfo, dir: &Path) -> Result<Vec<(String, Stri
         };
         let clean: String = stem
             .chars()
-            .map(|c| if c.is_ascii_alphanumeric() || c == '_' || c == '-' { c } else { '_' })
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
+                    c
+                } else {
+                    '_'
+                }
+            })
             .collect();
         let name = format!("model_{clean}.png");
         if std::fs::copy(&path, dir.join(&name)).is_ok() && image::open(dir.join(&name)).is_ok() {
-            copied.push((name, format!("From the model's training run: {}", path.display())));
+            copied.push((
+                name,
+                format!("From the model's training run: {}", path.display()),
+            ));
         } else {
             let _ = std::fs::remove_file(dir.join(&name));
         }

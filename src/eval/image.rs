@@ -104,7 +104,11 @@ pub fn srgb_encode(linear: f32) -> f32 {
 
 /// A linear RGB film as 8-bit sRGB with `exposure` applied.
 pub fn linear_to_srgb8(width: u32, height: u32, rgb: &[[f32; 3]], exposure: f32) -> Rgb8Image {
-    assert_eq!(rgb.len(), (width * height) as usize, "one pixel per position");
+    assert_eq!(
+        rgb.len(),
+        (width * height) as usize,
+        "one pixel per position"
+    );
     let mut data = Vec::with_capacity(rgb.len() * 3);
     for pixel in rgb {
         for &channel in pixel {

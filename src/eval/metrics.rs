@@ -113,12 +113,18 @@ impl Confusion {
 
     /// FN / (FN + TP): the fraction of occluded rays answered visible.
     pub fn false_negative_rate(&self) -> f64 {
-        ratio(self.false_negative, self.false_negative + self.true_positive)
+        ratio(
+            self.false_negative,
+            self.false_negative + self.true_positive,
+        )
     }
 
     /// FP / (FP + TN): the fraction of visible rays answered occluded.
     pub fn false_positive_rate(&self) -> f64 {
-        ratio(self.false_positive, self.false_positive + self.true_negative)
+        ratio(
+            self.false_positive,
+            self.false_positive + self.true_negative,
+        )
     }
 
     /// Row-normalised matrix `[[TN, FP], [FN, TP]] / row sums` (rows = truth).

@@ -2,17 +2,17 @@
 //! image metrics from later work): metrics, FLIP, images, the box projection, the
 //! light sweep, per-ray accuracy, timing, and the HTML report.
 
+pub mod box_projection;
+pub mod direct;
+pub mod evaluate;
+pub mod fixtures;
 pub mod flip;
+pub mod ground;
 pub mod image;
 pub mod metrics;
-pub mod box_projection;
 pub mod per_ray;
 pub mod plot;
-pub mod ground;
-pub mod timing;
 pub mod report;
-pub mod direct;
-pub mod fixtures;
-pub mod sweep;
-pub mod evaluate;
 pub mod report_text;
+pub mod sweep;
+pub mod timing;

@@ -175,7 +175,11 @@ mod tests {
         let result = per_ray_accuracy(&params(), &truth, &oracle, 3, 5000, 0.01);
         assert_eq!(result.rays, 5000);
         assert_eq!(result.confusion.total(), 5000);
-        assert!(result.confusion.accuracy() > 0.999, "{:?}", result.confusion);
+        assert!(
+            result.confusion.accuracy() > 0.999,
+            "{:?}",
+            result.confusion
+        );
         assert!(result.band_rays > 0 && result.band_rays < 5000);
         let visible = per_ray_accuracy(&params(), &truth, &Constant(-1.0), 3, 5000, 0.01);
         // "Always visible": every occluded ray is a false negative, no false positive.

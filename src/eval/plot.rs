@@ -89,12 +89,25 @@ fn padded_range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
 }
 
 /// Draw `series` and write the PNG to `path` (`width × height` pixels).
-pub fn plot(path: &Path, spec: &PlotSpec, series: &[Series], width: u32, height: u32) -> Result<()> {
+pub fn plot(
+    path: &Path,
+    spec: &PlotSpec,
+    series: &[Series],
+    width: u32,
+    height: u32,
+) -> Result<()> {
     let text = fonts_available();
-    let (x0, x1) = padded_range(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)), spec.log_x);
-    let (y0, y1) = padded_range(series.iter().flat_map(|s| s.points.iter().map(|p| p.1)), spec.log_y);
+    let (x0, x1) = padded_range(
+        series.iter().flat_map(|s| s.points.iter().map(|p| p.0)),
+        spec.log_x,
+    );
+    let (y0, y1) = padded_range(
+        series.iter().flat_map(|s| s.points.iter().map(|p| p.1)),
+        spec.log_y,
+    );
     let mut buffer = vec![255u8; (width * height * 3) as usize];
-    let failure = |e: &dyn std::fmt::Display| Error::runtime(format!("plot {}: {e}", path.display()));
+    let failure =
+        |e: &dyn std::fmt::Display| Error::runtime(format!("plot {}: {e}", path.display()));
     {
         let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| failure(&e))?;
@@ -142,9 +155,9 @@ pub fn plot(path: &Path, spec: &PlotSpec, series: &[Series], width: u32, height:
                         .draw_series(points.iter().map(|&p| Circle::new(p, 4, colour.filled())))
                         .map_err(|e| failure(&e))?;
                     if text {
-                        drawn.label(s.name.clone()).legend(move |(x, y)| {
-                            Circle::new((x + 8, y), 4, colour.filled())
-                        });
+                        drawn
+                            .label(s.name.clone())
+                            .legend(move |(x, y)| Circle::new((x + 8, y), 4, colour.filled()));
                     }
                 }
                 if text {

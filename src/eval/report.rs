@@ -135,7 +135,11 @@ impl Report {
         }
         html.push_str("</ul></nav>\n");
         for (index, section) in self.sections.iter().enumerate() {
-            let _ = writeln!(html, "<section id=\"s{index}\">\n<h2>{}</h2>", escape(&section.title));
+            let _ = writeln!(
+                html,
+                "<section id=\"s{index}\">\n<h2>{}</h2>",
+                escape(&section.title)
+            );
             for block in &section.blocks {
                 match block {
                     Block::Paragraph(text) => {

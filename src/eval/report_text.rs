@@ -56,18 +56,41 @@ pub fn fill(report: &mut Report, m: &Measurements) {
         m.model.path.display(),
         m.timing.first().map_or("embree", |r| r.backend.as_str()),
     )));
-    let get = |key: &str| m.summary.get(key).and_then(Value::as_f64).unwrap_or(f64::NAN);
+    let get = |key: &str| {
+        m.summary
+            .get(key)
+            .and_then(Value::as_f64)
+            .unwrap_or(f64::NAN)
+    };
     s.push(Block::Table {
         caption: "Headline numbers".into(),
         header: vec!["measure".into(), "value".into()],
         rows: vec![
-            vec!["per-ray accuracy (all)".into(), percent(m.per_ray.confusion.accuracy())],
-            vec!["silhouette-band accuracy".into(), percent(get("silhouette_accuracy"))],
+            vec![
+                "per-ray accuracy (all)".into(),
+                percent(m.per_ray.confusion.accuracy()),
+            ],
+            vec![
+                "silhouette-band accuracy".into(),
+                percent(get("silhouette_accuracy")),
+            ],
             vec!["accuracy elsewhere".into(), percent(get("other_accuracy"))],
-            vec!["false-negative rate (light leaks)".into(), percent(get("false_negative_rate"))],
-            vec!["false-positive rate (phantom shadow)".into(), percent(get("false_positive_rate"))],
-            vec!["MSE of the renders (mean of hard and soft)".into(), number(get("mse"))],
-            vec!["FLIP of the soft-shadow renders".into(), number(get("flip_soft"))],
+            vec![
+                "false-negative rate (light leaks)".into(),
+                percent(get("false_negative_rate")),
+            ],
+            vec![
+                "false-positive rate (phantom shadow)".into(),
+                percent(get("false_positive_rate")),
+            ],
+            vec![
+                "MSE of the renders (mean of hard and soft)".into(),
+                number(get("mse")),
+            ],
+            vec![
+                "FLIP of the soft-shadow renders".into(),
+                number(get("flip_soft")),
+            ],
         ],
     });
 
@@ -131,8 +154,16 @@ pub fn fill(report: &mut Report, m: &Measurements) {
         });
     }
     s.push(Block::Table {
-        caption: "Per wall: IoU of the learned umbra, MSE of the raw output against the traced umbra".into(),
-        header: vec!["δ".into(), "wall".into(), "light".into(), "IoU".into(), "MSE(raw)".into()],
+        caption:
+            "Per wall: IoU of the learned umbra, MSE of the raw output against the traced umbra"
+                .into(),
+        header: vec![
+            "δ".into(),
+            "wall".into(),
+            "light".into(),
+            "IoU".into(),
+            "MSE(raw)".into(),
+        ],
         rows: m
             .walls
             .iter()
@@ -143,8 +174,14 @@ pub fn fill(report: &mut Report, m: &Measurements) {
                     format!("{}", w.depth),
                     w.wall.label().into(),
                     format!("({:.2}, {:.2}, {:.2})", w.light.x, w.light.y, w.light.z),
-                    if learned.len() == w.traced.len() { number(iou(&w.traced, &learned)) } else { "–".into() },
-                    w.raw.as_ref().map_or("–".into(), |raw| number(mse(&truth, raw))),
+                    if learned.len() == w.traced.len() {
+                        number(iou(&w.traced, &learned))
+                    } else {
+                        "–".into()
+                    },
+                    w.raw
+                        .as_ref()
+                        .map_or("–".into(), |raw| number(mse(&truth, raw))),
                 ]
             })
             .collect(),
@@ -163,7 +200,13 @@ pub fn fill(report: &mut Report, m: &Measurements) {
     });
     s.push(Block::Table {
         caption: "IoU by distance".into(),
-        header: vec!["distance".into(), "mean IoU".into(), "per direction".into(), "traced shadow px".into(), "learned shadow px".into()],
+        header: vec![
+            "distance".into(),
+            "mean IoU".into(),
+            "per direction".into(),
+            "traced shadow px".into(),
+            "learned shadow px".into(),
+        ],
         rows: m
             .ious
             .iter()
@@ -171,7 +214,11 @@ pub fn fill(report: &mut Report, m: &Measurements) {
                 vec![
                     format!("{}", r.distance),
                     number(r.iou),
-                    r.per_direction.iter().map(|v| number(*v)).collect::<Vec<_>>().join(" "),
+                    r.per_direction
+                        .iter()
+                        .map(|v| number(*v))
+                        .collect::<Vec<_>>()
+                        .join(" "),
                     format!("{}", r.traced_shadow_pixels),
                     format!("{}", r.learned_shadow_pixels),
                 ]
@@ -179,7 +226,9 @@ pub fn fill(report: &mut Report, m: &Measurements) {
             .collect(),
     });
 
-    let s = report.section("Per-ray accuracy, confusion matrix and class distribution (thesis Fig. 6.1, 6.2)");
+    let s = report.section(
+        "Per-ray accuracy, confusion matrix and class distribution (thesis Fig. 6.1, 6.2)",
+    );
     let c = &m.per_ray.confusion;
     let n = c.normalised();
     s.push(Block::Paragraph(format!(
@@ -193,23 +242,37 @@ pub fn fill(report: &mut Report, m: &Measurements) {
     )));
     s.push(Block::Table {
         caption: "Accuracy by region".into(),
-        header: vec!["rays".into(), "count".into(), "accuracy".into(), "false-negative rate".into(), "false-positive rate".into()],
-        rows: [("silhouette band", &m.per_ray.band), ("elsewhere", &m.per_ray.other), ("all", c)]
-            .iter()
-            .map(|(name, k)| {
-                vec![
-                    name.to_string(),
-                    format!("{}", k.total()),
-                    percent(k.accuracy()),
-                    percent(k.false_negative_rate()),
-                    percent(k.false_positive_rate()),
-                ]
-            })
-            .collect(),
+        header: vec![
+            "rays".into(),
+            "count".into(),
+            "accuracy".into(),
+            "false-negative rate".into(),
+            "false-positive rate".into(),
+        ],
+        rows: [
+            ("silhouette band", &m.per_ray.band),
+            ("elsewhere", &m.per_ray.other),
+            ("all", c),
+        ]
+        .iter()
+        .map(|(name, k)| {
+            vec![
+                name.to_string(),
+                format!("{}", k.total()),
+                percent(k.accuracy()),
+                percent(k.false_negative_rate()),
+                percent(k.false_positive_rate()),
+            ]
+        })
+        .collect(),
     });
     s.push(Block::Table {
         caption: "Normalised confusion matrix (rows: truth; columns: prediction)".into(),
-        header: vec!["truth \\ predicted".into(), "visible".into(), "occluded".into()],
+        header: vec![
+            "truth \\ predicted".into(),
+            "visible".into(),
+            "occluded".into(),
+        ],
         rows: vec![
             vec!["visible".into(), number(n[0][0]), number(n[0][1])],
             vec!["occluded".into(), number(n[1][0]), number(n[1][1])],
@@ -242,7 +305,13 @@ pub fn fill(report: &mut Report, m: &Measurements) {
     )));
     s.push(Block::Table {
         caption: "ns per query and error, measured in the same run".into(),
-        header: vec!["back end".into(), "τ".into(), "ns / query".into(), "mask MSE".into(), "traced fraction".into()],
+        header: vec![
+            "back end".into(),
+            "τ".into(),
+            "ns / query".into(),
+            "mask MSE".into(),
+            "traced fraction".into(),
+        ],
         rows: m
             .timing
             .iter()
@@ -259,12 +328,19 @@ pub fn fill(report: &mut Report, m: &Measurements) {
     });
     s.push(Block::Figure {
         source: "error_vs_time.png".into(),
-        caption: "Shadow-mask error against ns per query (log scale); the hybrid's points run over τ.".into(),
+        caption:
+            "Shadow-mask error against ns per query (log scale); the hybrid's points run over τ."
+                .into(),
     });
 
     let s = report.section("The model");
     let mut rows = vec![vec!["file".into(), m.model.path.display().to_string()]];
-    rows.extend(m.model.metadata.iter().map(|(k, v)| vec![k.clone(), v.clone()]));
+    rows.extend(
+        m.model
+            .metadata
+            .iter()
+            .map(|(k, v)| vec![k.clone(), v.clone()]),
+    );
     s.push(Block::Table {
         caption: "Model metadata".into(),
         header: vec!["key".into(), "value".into()],

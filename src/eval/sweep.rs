@@ -116,7 +116,10 @@ pub fn light_sweep(
     let mut rows = Vec::new();
     let mut figures = Vec::new();
     let mut exposures = Vec::new();
-    for (radius, name) in [(0.0f32, "sweep_hard.png"), (settings.soft_radius, "sweep_soft.png")] {
+    for (radius, name) in [
+        (0.0f32, "sweep_hard.png"),
+        (settings.soft_radius, "sweep_soft.png"),
+    ] {
         let mut pairs = Vec::new();
         for &x in &settings.x_positions {
             let position = Vec3::new(x, settings.y, settings.z);

@@ -33,7 +33,11 @@ pub struct TimingRow {
 }
 
 /// Time `backend` over `segments`; returns ns per query and the answers.
-pub fn time_queries(backend: &dyn Visibility, segments: &[Ray], repeats: usize) -> (f64, Vec<bool>) {
+pub fn time_queries(
+    backend: &dyn Visibility,
+    segments: &[Ray],
+    repeats: usize,
+) -> (f64, Vec<bool>) {
     let mut answers = vec![false; segments.len()];
     let mut best = f64::INFINITY;
     for _ in 0..repeats.max(1) {

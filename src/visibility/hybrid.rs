@@ -108,12 +108,7 @@ impl Visibility for HybridVisibility {
                 batch.trace_index.push(index);
             }
         }
-        trace_subset(
-            self.tracer.as_ref(),
-            segments,
-            &batch.trace_index,
-            occluded,
-        );
+        trace_subset(self.tracer.as_ref(), segments, &batch.trace_index, occluded);
         self.counters.add(QueryCounts {
             queried,
             skipped: batch.skipped,
@@ -199,7 +194,10 @@ mod tests {
         hybrid.occluded(&segments, &mut answers);
         let counts = hybrid.counts();
         assert_eq!(counts.traced, 0);
-        assert_eq!(answers.iter().filter(|&&o| o).count() as u64, counts.queried);
+        assert_eq!(
+            answers.iter().filter(|&&o| o).count() as u64,
+            counts.queried
+        );
     }
 
     #[test]

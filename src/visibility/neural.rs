@@ -179,7 +179,9 @@ pub(crate) fn prepare_batch(segments: &[Ray], r_min: f32, r_max: f32) -> Prepare
         match segment_query(segment, r_min, r_max) {
             SegmentQuery::Visible => batch.skipped += 1,
             SegmentQuery::Network { p, omega } => {
-                batch.inputs.extend_from_slice(&[p.x, p.y, p.z, omega.x, omega.y, omega.z]);
+                batch
+                    .inputs
+                    .extend_from_slice(&[p.x, p.y, p.z, omega.x, omega.y, omega.z]);
                 batch.network_index.push(index);
             }
             SegmentQuery::Trace => batch.trace_index.push(index),

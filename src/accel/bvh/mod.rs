@@ -263,7 +263,10 @@ mod tests {
 
     #[test]
     fn empty_and_infinite_geometry_are_input_errors() {
-        assert_eq!(Bvh::build(&Geometry::default()).err().unwrap().exit_code(), 2);
+        assert_eq!(
+            Bvh::build(&Geometry::default()).err().unwrap().exit_code(),
+            2
+        );
         let mut bad = quad_and_sphere(1.0);
         bad.positions[1].x = f32::INFINITY;
         assert_eq!(Bvh::build(&bad).err().unwrap().exit_code(), 2);

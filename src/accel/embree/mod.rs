@@ -427,7 +427,9 @@ mod tests {
         assert!((hit.t - 2.0).abs() < 1e-5);
         let inside = Ray::new(Vec3::new(0.0, 0.0, 5.0), Vec3::X);
         assert!((embree.intersect(&inside).unwrap().t - 1.0).abs() < 1e-5);
-        assert!(embree.intersect(&Ray::new(Vec3::new(3.0, 0.0, 2.0), Vec3::Z)).is_none());
+        assert!(embree
+            .intersect(&Ray::new(Vec3::new(3.0, 0.0, 2.0), Vec3::Z))
+            .is_none());
     }
 
     #[test]
