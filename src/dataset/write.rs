@@ -193,6 +193,12 @@ pub fn write_dataset(
     let count = rows.end - rows.start;
     let mut balance_out = None;
     write_atomically(path, |file| {
+        // The temporary file is created 0600; a dataset is meant to be shared.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            file.set_permissions(std::fs::Permissions::from_mode(0o644))?;
+        }
         let npz = NpzStream::new(&mut *file, count, &spill_dir)?;
         let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<Chunk>(1);
         let (free_tx, free_rx) = std::sync::mpsc::channel::<Chunk>();
