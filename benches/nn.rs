@@ -15,14 +15,19 @@ use rayvis::nn::spec::Architecture;
 use std::time::Duration;
 
 fn rays(rows: usize) -> (Vec<f32>, Vec<u8>) {
-    let x = (0..rows * 6).map(|i| ((i * 2_654_435_761usize) % 1000) as f32 / 150.0 - 3.3).collect();
+    let x = (0..rows * 6)
+        .map(|i| ((i * 2_654_435_761usize) % 1000) as f32 / 150.0 - 3.3)
+        .collect();
     let y = (0..rows).map(|i| (i % 5 == 0) as u8).collect();
     (x, y)
 }
 
 fn training(c: &mut Criterion) {
     let mut group = c.benchmark_group("train_step");
-    group.measurement_time(Duration::from_secs(4)).warm_up_time(Duration::from_secs(1)).sample_size(20);
+    group
+        .measurement_time(Duration::from_secs(4))
+        .warm_up_time(Duration::from_secs(1))
+        .sample_size(20);
     let threads = rayon::current_num_threads();
     for batch in [128usize, 4096] {
         let (x, y) = rays(batch);
@@ -45,7 +50,10 @@ fn training(c: &mut Criterion) {
 
 fn inference(c: &mut Criterion) {
     let mut group = c.benchmark_group("inference");
-    group.measurement_time(Duration::from_secs(4)).warm_up_time(Duration::from_secs(1)).sample_size(20);
+    group
+        .measurement_time(Duration::from_secs(4))
+        .warm_up_time(Duration::from_secs(1))
+        .sample_size(20);
     let network = Network::new(Architecture::thesis(6), Encoding::Raw, 1).unwrap();
     let metadata = ModelMetadata {
         architecture: network.architecture.clone(),
@@ -72,7 +80,9 @@ fn inference(c: &mut Criterion) {
     });
     group.bench_function("logits_batch_4096_one_thread", |b| {
         b.iter(|| {
-            x.chunks(4096 * 6).zip(out.chunks_mut(4096)).for_each(|(x, o)| model.logits_batch(x, o));
+            x.chunks(4096 * 6)
+                .zip(out.chunks_mut(4096))
+                .for_each(|(x, o)| model.logits_batch(x, o));
         })
     });
     group.finish();
@@ -81,7 +91,10 @@ fn inference(c: &mut Criterion) {
 /// `c (m×128) = a (m×128) · bᵀ` on gemm and on matrixmultiply, single-threaded.
 fn gemm_back_ends(c: &mut Criterion) {
     let mut group = c.benchmark_group("gemm_m_x_128_x_128");
-    group.measurement_time(Duration::from_secs(3)).warm_up_time(Duration::from_secs(1)).sample_size(20);
+    group
+        .measurement_time(Duration::from_secs(3))
+        .warm_up_time(Duration::from_secs(1))
+        .sample_size(20);
     for m in [128usize, 4096] {
         let (n, k) = (128usize, 128usize);
         let a: Vec<f32> = (0..m * k).map(|i| (i % 17) as f32 * 0.1).collect();
@@ -94,7 +107,22 @@ fn gemm_back_ends(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new("matrixmultiply", m), |bench| {
             bench.iter(|| unsafe {
                 // c = a · bᵀ: b is n×k row-major, read as k×n with row stride 1, column stride k.
-                matrixmultiply::sgemm(m, k, n, 1.0, a.as_ptr(), k as isize, 1, b.as_ptr(), 1, k as isize, 0.0, out.as_mut_ptr(), n as isize, 1)
+                matrixmultiply::sgemm(
+                    m,
+                    k,
+                    n,
+                    1.0,
+                    a.as_ptr(),
+                    k as isize,
+                    1,
+                    b.as_ptr(),
+                    1,
+                    k as isize,
+                    0.0,
+                    out.as_mut_ptr(),
+                    n as isize,
+                    1,
+                )
             })
         });
     }
