@@ -1,12 +1,243 @@
-//! `rayvis bench` (being written).
+//! `rayvis bench [SCENE...]`: throughput of every stage on fixed, seeded query
+//! sets, measured side by side in one run so that the ratios are meaningful on a
+//! noisy machine (absolute numbers are not: compare only within one run).
+//!
+//! Sections, per scene: the geometric back ends on one thread (Embree single rays,
+//! 8- and 16-wide packets, streams, the BVH); the dataset generator against Embree's
+//! plain occlusion rate on the same rays and threads; the renderer's camera samples
+//! per second with the scene's light made soft (radius 0.5) at 4 spp; and the
+//! thesis network's batched inference (untrained weights: the cost does not depend
+//! on their values) against Embree per query.
 
+use crate::accel::bvh::Bvh;
+use crate::accel::crosscheck::{algorithm1_rays, measure_backends};
+use crate::accel::embree::Embree;
+use crate::commands::common::{print_json, with_threads, SceneArgs};
+use crate::dataset::generate_rows;
+use crate::dataset::write::measure_occlusion_rate;
+use crate::nn::encoding::Encoding;
+use crate::nn::file::ModelMetadata;
+use crate::nn::model::Model;
+use crate::nn::network::Network;
+use crate::nn::spec::Architecture;
+use crate::render::{render, RenderOptions, ShadowBackends};
+use crate::sampling::rng::Domain;
+use crate::scene::{with_radius, Scene};
+use crate::visibility::Visibility;
 use crate::{Error, Result};
+use rayon::prelude::*;
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
 
 /// Arguments of `rayvis bench`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Scenes to measure (default: scenes/bunny.toml).
+    pub scenes: Vec<PathBuf>,
+    /// Algorithm-1 rays per measurement.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub rays: usize,
+    /// Threads for the multi-threaded sections (0 = all cores).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Repetitions per measurement (the best is kept).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Skip the render section.
+    #[arg(long)]
+    pub no_render: bool,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Scene overrides.
+    #[command(flatten)]
+    pub scene: SceneArgs,
+}
 
 /// Run `rayvis bench`.
-pub fn run(_args: &Args) -> Result<()> {
-    Err(Error::runtime("`rayvis bench` is not implemented yet"))
+pub fn run(args: &Args) -> Result<()> {
+    if args.rays == 0 {
+        return Err(Error::input("--rays: must be at least 1"));
+    }
+    let scenes = if args.scenes.is_empty() {
+        vec![PathBuf::from("scenes/bunny.toml")]
+    } else {
+        args.scenes.clone()
+    };
+    let mut reports = Vec::new();
+    for path in &scenes {
+        let scene = args.scene.load(path)?;
+        eprintln!(
+            "bench: {} ({} triangles, {} rays, {} threads)",
+            path.display(),
+            scene.geometry.triangle_count(),
+            args.rays,
+            args.threads
+        );
+        reports.push(bench_scene(&scene, path, args)?);
+    }
+    let summary = json!({ "threads": args.threads, "rays": args.rays, "scenes": reports });
+    if args.json {
+        print_json(&summary);
+    }
+    Ok(())
+}
+
+/// Queries per second of `classify` over `rays` batches on the current pool.
+fn inference_rate(model: &Model, inputs: &[f32], repeats: usize) -> f64 {
+    const BATCH: usize = 4096;
+    let rows = inputs.len() / 6;
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let started = Instant::now();
+        let checksum: f32 = inputs
+            .par_chunks(6 * BATCH)
+            .map_init(
+                || vec![0.0f32; BATCH],
+                |out, chunk| {
+                    let out = &mut out[..chunk.len() / 6];
+                    model.logits_batch(chunk, out);
+                    out.iter().sum::<f32>()
+                },
+            )
+            .sum();
+        std::hint::black_box(checksum);
+        best = best.min(started.elapsed().as_secs_f64());
+    }
+    rows as f64 / best.max(1e-9)
+}
+
+fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<serde_json::Value> {
+    // 1. Back ends, one thread, the same rays.
+    let backends = measure_backends(&scene.geometry, &scene.sampling, args.rays, 7, args.repeats)?;
+    eprintln!(
+        "  back ends (1 thread, Mrays/s): embree single {:.2}, packet8 {:.2}, packet16 {:.2}, stream {:.2}, bvh {:.2}; bvh/embree time {:.2}× (vs single rays {:.2}×)",
+        backends.embree_single_mrays_per_s,
+        backends.embree_packet8_mrays_per_s,
+        backends.embree_packet16_mrays_per_s,
+        backends.embree_stream_mrays_per_s,
+        backends.bvh_mrays_per_s,
+        backends.bvh_over_embree_time,
+        backends.bvh_over_embree_single_time
+    );
+
+    let embree = Embree::build(&scene.geometry)?;
+    let bvh = Bvh::build(&scene.geometry)?;
+    let threads = args.threads;
+    let repeats = args.repeats;
+    let rays = args.rays;
+    let section = with_threads(threads, || -> Result<serde_json::Value> {
+        // 2. Dataset generation (sampling + labels) against raw Embree on the same rays.
+        let queries = algorithm1_rays(&scene.sampling, 11, rays);
+        let raw_rate = measure_occlusion_rate(&embree, &queries, repeats);
+        let mut generation_best = f64::INFINITY;
+        const CHUNK: usize = 1 << 16;
+        for _ in 0..repeats.max(1) {
+            let started = Instant::now();
+            let occluded: usize = (0..rays.div_ceil(CHUNK))
+                .into_par_iter()
+                .map_init(
+                    || (vec![0.0f32; 6 * CHUNK], vec![0u8; CHUNK]),
+                    |(x, y), chunk| {
+                        let start = chunk * CHUNK;
+                        let len = CHUNK.min(rays - start);
+                        generate_rows(
+                            &scene.sampling,
+                            &embree,
+                            3,
+                            Domain::Dataset,
+                            start as u64,
+                            &mut x[..6 * len],
+                            &mut y[..len],
+                        );
+                        y[..len].iter().map(|&v| v as usize).sum::<usize>()
+                    },
+                )
+                .sum();
+            std::hint::black_box(occluded);
+            generation_best = generation_best.min(started.elapsed().as_secs_f64());
+        }
+        let samples_rate = rays as f64 / generation_best.max(1e-9);
+        eprintln!(
+            "  dataset ({threads} threads): {:.2} M samples/s vs raw Embree {:.2} M rays/s = {:.2}×",
+            samples_rate / 1e6,
+            raw_rate / 1e6,
+            samples_rate / raw_rate
+        );
+
+        // 3. Neural inference against Embree, per query, same rays and threads.
+        let model = Model::from_network(
+            &Network::new(Architecture::thesis(6), Encoding::Raw, 1)?,
+            ModelMetadata {
+                architecture: Architecture::thesis(6),
+                encoding: Encoding::Raw,
+                scene_hash: scene.content_hash.clone(),
+                scene_name: scene.name.clone(),
+                normalisation: Some(scene.normalisation),
+                sampling: Some(scene.sampling),
+                epoch: 0,
+                validation_accuracy: None,
+            },
+        );
+        let inputs: Vec<f32> = queries
+            .iter()
+            .flat_map(|r| {
+                r.origin
+                    .to_array()
+                    .into_iter()
+                    .chain(r.direction.to_array())
+            })
+            .collect();
+        let neural_rate = inference_rate(&model, &inputs, repeats);
+        let bvh_rate = measure_occlusion_rate(&bvh, &queries, repeats);
+        eprintln!(
+            "  per query ({threads} threads, ns): embree {:.1}, bvh {:.1}, network {:.1} (network/embree {:.2}×)",
+            1e9 / raw_rate,
+            1e9 / bvh_rate,
+            1e9 / neural_rate,
+            raw_rate / neural_rate
+        );
+
+        // 4. Rendering throughput with a soft light at 4 spp.
+        let mut render_json = serde_json::Value::Null;
+        if !args.no_render {
+            let mut soft = scene.clone();
+            if let Some(light) = soft.lights.first_mut() {
+                *light = with_radius(*light, 0.5);
+            }
+            let mut entries = Vec::new();
+            for (name, backend) in [("embree", &embree as &dyn Visibility), ("bvh", &bvh)] {
+                let tracer: &dyn crate::accel::Intersector =
+                    if name == "embree" { &embree } else { &bvh };
+                let options = RenderOptions {
+                    spp: 4,
+                    seed: 1,
+                    ..RenderOptions::default()
+                };
+                let output = render(&soft, tracer, &ShadowBackends::same(backend), &options)?;
+                let samples = output.stats.camera_rays as f64;
+                let rate = samples / output.stats.seconds.max(1e-9);
+                eprintln!(
+                    "  render soft light, 4 spp, {name}: {:.2} M camera samples/s",
+                    rate / 1e6
+                );
+                entries.push(json!({"visibility": name, "spp": 4, "camera_samples_per_s": rate}));
+            }
+            render_json = json!(entries);
+        }
+        Ok(json!({
+            "samples_per_s": samples_rate,
+            "raw_embree_rays_per_s": raw_rate,
+            "samples_over_raw": samples_rate / raw_rate,
+            "query_ns": {"embree": 1e9 / raw_rate, "bvh": 1e9 / bvh_rate, "neural": 1e9 / neural_rate},
+            "render": render_json,
+        }))
+    })??;
+    Ok(json!({
+        "scene": path.display().to_string(),
+        "triangles": scene.geometry.triangle_count(),
+        "backends_one_thread": serde_json::to_value(&backends).unwrap_or_default(),
+        "threaded": section,
+    }))
 }
