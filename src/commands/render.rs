@@ -6,12 +6,13 @@
 //! reference image as `OUT.exr`. Every output path is checked before any work.
 
 use super::common::{check_output_path, print_json, with_threads, SceneArgs};
-use crate::accel::{build_backend, Backend};
 use crate::render::film::{
     is_exr, png_beside, write_data_png, write_exr, write_grey_png, write_png,
 };
 use crate::render::sweep::{parse_spp_list, sweep, write_csv, write_json, write_plot};
 use crate::render::{render, EffectPlan, RenderOptions, ShadowBackends};
+use crate::visibility::choice::{ChosenVisibility, VisibilityChoice};
+use crate::visibility::Visibility;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -26,9 +27,16 @@ pub struct Args {
     /// Camera samples per pixel.
     #[arg(long, default_value_t = 4)]
     pub spp: u32,
-    /// Visibility back end for camera rays and shadow segments.
-    #[arg(long, value_enum, default_value_t = Backend::Embree)]
-    pub visibility: Backend,
+    /// Visibility back end for shadow segments (neural/hybrid: camera rays and
+    /// self-shadowing are ray traced by Embree).
+    #[arg(long, value_enum, default_value_t = VisibilityChoice::Embree)]
+    pub visibility: VisibilityChoice,
+    /// Trained model (.safetensors) for `--visibility neural|hybrid`.
+    #[arg(long, value_name = "MODEL")]
+    pub model: Option<PathBuf>,
+    /// Hybrid confidence τ ∈ [0, 0.5]: use the network where |σ(z) − 0.5| ≥ τ.
+    #[arg(long, default_value_t = 0.1)]
+    pub confidence: f32,
     /// Seed of every random stream.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -60,7 +68,7 @@ pub struct Args {
     /// Override the camera's image height (pixels).
     #[arg(long)]
     pub height: Option<u32>,
-    /// Overwrite existing outputs.
+    /// Overwrite existing outputs (and accept a model trained on another scene).
     #[arg(long)]
     pub force: bool,
     /// Print one JSON summary as the last line of stdout.
@@ -109,8 +117,21 @@ pub fn run(args: &Args) -> Result<()> {
     for line in plan.lines() {
         eprintln!("effect: {line}");
     }
-    let tracer = build_backend(args.visibility, &scene.geometry)?;
-    let shadows = ShadowBackends::same(tracer.as_ref());
+    let chosen = ChosenVisibility::build(
+        args.visibility,
+        &scene,
+        args.model.as_deref(),
+        args.confidence,
+        args.force,
+    )?;
+    if chosen.learned_counts().is_some() {
+        eprintln!("effect: self-shadowing segments (leaving the occluder) are ray traced by Embree (thesis §6.2.1); receiver segments go to the {:?} back end", args.visibility);
+    }
+    let tracer = chosen.tracer.clone();
+    let shadows = ShadowBackends {
+        receiver: chosen.receiver.as_ref(),
+        occluder: tracer.as_ref() as &dyn Visibility,
+    };
     let options = RenderOptions {
         spp: args.spp,
         seed: args.seed,
@@ -228,6 +249,7 @@ pub fn run(args: &Args) -> Result<()> {
             "shadow_rays": stats.shadow_rays,
             "samples_per_second": stats.camera_rays as f64 / stats.seconds.max(1e-9),
             "visibility": args.visibility,
+            "learned_queries": chosen.learned_counts(),
             "threads": args.threads,
             "width": width,
             "height": height,

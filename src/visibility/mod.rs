@@ -23,5 +23,6 @@ pub trait Visibility: Send + Sync {
     fn occluded(&self, segments: &[Ray], occluded: &mut [bool]);
 }
 
+pub mod choice;
 pub mod hybrid;
 pub mod neural;

@@ -1,0 +1,154 @@
+//! `rayvis render --visibility neural|hybrid --model M`: the learned back ends
+//! wired into the renderer. With τ = 0.5 the hybrid ray traces every segment, so
+//! its image must equal Embree's exactly (same seed, same streams); the neural
+//! back end must report how it answered its segments; a missing model or a τ
+//! outside [0, 0.5] is bad input (exit 2) and leaves no file.
+
+use rayvis::nn::encoding::Encoding;
+use rayvis::nn::file::{write, ModelMetadata};
+use rayvis::nn::network::Network;
+use rayvis::nn::spec::Architecture;
+use rayvis::scene::{Scene, SceneOverrides};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn scene_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/sphere.toml")
+}
+
+fn write_model(path: &Path) {
+    let scene = Scene::load(&scene_path(), &SceneOverrides::default()).unwrap();
+    let architecture = Architecture::thesis(6);
+    let network = Network::new(architecture.clone(), Encoding::Raw, 3).unwrap();
+    let metadata = ModelMetadata {
+        architecture,
+        encoding: Encoding::Raw,
+        scene_hash: scene.content_hash.clone(),
+        scene_name: scene.name.clone(),
+        normalisation: Some(scene.normalisation),
+        sampling: Some(scene.sampling),
+        epoch: 0,
+        validation_accuracy: None,
+    };
+    write(path, &network, &metadata, &[], &[]).unwrap();
+}
+
+fn render(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rayvis"))
+        .arg("render")
+        .arg(scene_path())
+        .args([
+            "--width",
+            "48",
+            "--height",
+            "36",
+            "--spp",
+            "2",
+            "--threads",
+            "2",
+        ])
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn last_json(output: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    serde_json::from_str(stdout.lines().last().expect("a JSON line")).unwrap()
+}
+
+#[test]
+fn hybrid_with_full_confidence_equals_embree_and_neural_reports_its_queries() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("m.safetensors");
+    write_model(&model);
+    let model = model.to_str().unwrap();
+    let out = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+
+    let embree = render(&["-o", &out("e.exr"), "--visibility", "embree"]);
+    assert!(
+        embree.status.success(),
+        "{}",
+        String::from_utf8_lossy(&embree.stderr)
+    );
+    let hybrid = render(&[
+        "-o",
+        &out("h.exr"),
+        "--visibility",
+        "hybrid",
+        "--model",
+        model,
+        "--confidence",
+        "0.5",
+        "--json",
+    ]);
+    assert!(
+        hybrid.status.success(),
+        "{}",
+        String::from_utf8_lossy(&hybrid.stderr)
+    );
+    let e = std::fs::read(out("e.exr")).unwrap();
+    let h = std::fs::read(out("h.exr")).unwrap();
+    assert_eq!(
+        e, h,
+        "τ = 0.5 traces every segment: the image must equal Embree's"
+    );
+    let counts = &last_json(&hybrid)["learned_queries"];
+    assert_eq!(counts["queried"], 0, "{counts}");
+
+    let neural = render(&[
+        "-o",
+        &out("n.exr"),
+        "--visibility",
+        "neural",
+        "--model",
+        model,
+        "--json",
+    ]);
+    assert!(
+        neural.status.success(),
+        "{}",
+        String::from_utf8_lossy(&neural.stderr)
+    );
+    let json = last_json(&neural);
+    let counts = &json["learned_queries"];
+    let total = counts["queried"].as_u64().unwrap()
+        + counts["skipped"].as_u64().unwrap()
+        + counts["traced"].as_u64().unwrap();
+    assert!(counts["queried"].as_u64().unwrap() > 0, "{counts}");
+    assert!(total <= json["shadow_rays"].as_u64().unwrap() + 1, "{json}");
+    assert!(String::from_utf8_lossy(&neural.stderr).contains("self-shadowing"));
+}
+
+#[test]
+fn learned_back_ends_refuse_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("m.safetensors");
+    write_model(&model);
+    let exr = dir.path().join("x.exr");
+    let exr = exr.to_str().unwrap();
+    let no_model = render(&["-o", exr, "--visibility", "neural"]);
+    assert_eq!(no_model.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&no_model.stderr).contains("--model"));
+    let bad_tau = render(&[
+        "-o",
+        exr,
+        "--visibility",
+        "hybrid",
+        "--model",
+        model.to_str().unwrap(),
+        "--confidence",
+        "0.7",
+    ]);
+    assert_eq!(bad_tau.status.code(), Some(2));
+    let missing = render(&[
+        "-o",
+        exr,
+        "--visibility",
+        "neural",
+        "--model",
+        "/nonexistent.st",
+    ]);
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(!Path::new(exr).exists(), "no partial output");
+}
