@@ -58,7 +58,7 @@ pub fn iou(reference: &[bool], test: &[bool]) -> f64 {
 }
 
 /// Counts of a binary classification (class 1 = occluded).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct Confusion {
     /// Truth visible, predicted visible.
     pub true_negative: u64,

@@ -6,67 +6,9 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Counts of a binary classifier against its labels.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Confusion {
-    /// Escapes predicted as escapes.
-    pub true_negative: u64,
-    /// Escapes predicted occluded.
-    pub false_positive: u64,
-    /// Occluded predicted as escapes.
-    pub false_negative: u64,
-    /// Occluded predicted occluded.
-    pub true_positive: u64,
-}
-
-impl Confusion {
-    /// Add one prediction.
-    #[inline]
-    pub fn add(&mut self, predicted_occluded: bool, occluded: bool) {
-        match (occluded, predicted_occluded) {
-            (false, false) => self.true_negative += 1,
-            (false, true) => self.false_positive += 1,
-            (true, false) => self.false_negative += 1,
-            (true, true) => self.true_positive += 1,
-        }
-    }
-
-    /// Sum of two tallies.
-    pub fn merge(self, other: Confusion) -> Confusion {
-        Confusion {
-            true_negative: self.true_negative + other.true_negative,
-            false_positive: self.false_positive + other.false_positive,
-            false_negative: self.false_negative + other.false_negative,
-            true_positive: self.true_positive + other.true_positive,
-        }
-    }
-
-    /// All predictions.
-    pub fn total(&self) -> u64 {
-        self.true_negative + self.false_positive + self.false_negative + self.true_positive
-    }
-
-    /// Fraction right.
-    pub fn accuracy(&self) -> f64 {
-        (self.true_negative + self.true_positive) as f64 / self.total().max(1) as f64
-    }
-
-    /// Row-normalised matrix `[[TN, FP], [FN, TP]]` (rows: true escape, true occluded).
-    pub fn normalised(&self) -> [[f64; 2]; 2] {
-        let negatives = (self.true_negative + self.false_positive).max(1) as f64;
-        let positives = (self.false_negative + self.true_positive).max(1) as f64;
-        [
-            [
-                self.true_negative as f64 / negatives,
-                self.false_positive as f64 / negatives,
-            ],
-            [
-                self.false_negative as f64 / positives,
-                self.true_positive as f64 / positives,
-            ],
-        ]
-    }
-}
+/// The confusion matrix is the evaluation's ([`crate::eval::metrics::Confusion`]):
+/// one type, one argument order (`add(truth, predicted)`).
+pub use crate::eval::metrics::Confusion;
 
 /// One line of `metrics.jsonl`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -113,9 +55,9 @@ mod tests {
         for _ in 0..3 {
             confusion.add(false, false);
         }
-        confusion.add(true, false);
-        confusion.add(true, true);
         confusion.add(false, true);
+        confusion.add(true, true);
+        confusion.add(true, false);
         assert_eq!(confusion.total(), 6);
         assert!((confusion.accuracy() - 4.0 / 6.0).abs() < 1e-12);
         assert_eq!(confusion.normalised(), [[0.75, 0.25], [0.5, 0.5]]);

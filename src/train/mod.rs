@@ -644,7 +644,7 @@ pub fn validate(model: &Model, rows: &Rows) -> (f64, Confusion) {
             let mut loss = 0.0f64;
             for (&z, &label) in logits.iter().zip(y) {
                 loss += binary_cross_entropy(z, label as f32) as f64;
-                confusion.add(z > 0.0, label == 1);
+                confusion.add(label == 1, z > 0.0);
             }
             (loss, confusion)
         })
@@ -652,7 +652,7 @@ pub fn validate(model: &Model, rows: &Rows) -> (f64, Confusion) {
     let (loss, confusion) = parts
         .into_iter()
         .fold((0.0, Confusion::default()), |(l, c), (pl, pc)| {
-            (l + pl, c.merge(pc))
+            (l + pl, c.merged(pc))
         });
     (loss / rows.len().max(1) as f64, confusion)
 }

@@ -4,7 +4,7 @@
 //! two triangles) and wound counter-clockwise seen from outside.
 
 use crate::scene::Geometry;
-use glam::{Quat, Vec3};
+use glam::Vec3;
 use std::collections::HashMap;
 
 /// The cube `[−half, half]³`: 8 vertices, 12 triangles.
@@ -119,36 +119,13 @@ pub fn icosphere(radius: f32, subdivisions: u32) -> Geometry {
 /// `segments × sides` quads (2 triangles each), rotated by `tilt_deg` about y
 /// (the thesis's torus is tilted 45°).
 pub fn torus(major: f32, minor: f32, segments: u32, sides: u32, tilt_deg: f32) -> Geometry {
-    let rotation = Quat::from_rotation_y(tilt_deg.to_radians());
-    let mut positions = Vec::with_capacity((segments * sides) as usize);
-    for i in 0..segments {
-        let phi = std::f32::consts::TAU * i as f32 / segments as f32;
-        for j in 0..sides {
-            let theta = std::f32::consts::TAU * j as f32 / sides as f32;
-            let ring = major + minor * theta.cos();
-            let p = Vec3::new(ring * phi.cos(), ring * phi.sin(), minor * theta.sin());
-            positions.push(rotation * p);
-        }
-    }
-    let index = |i: u32, j: u32| (i % segments) * sides + (j % sides);
-    let mut triangles = Vec::with_capacity((2 * segments * sides) as usize);
-    for i in 0..segments {
-        for j in 0..sides {
-            let (a, b, c, d) = (
-                index(i, j),
-                index(i + 1, j),
-                index(i + 1, j + 1),
-                index(i, j + 1),
-            );
-            triangles.push([a, b, c]);
-            triangles.push([a, c, d]);
-        }
-    }
-    Geometry {
-        positions,
-        triangles,
-        spheres: Vec::new(),
-    }
+    // The scene's own procedural torus, so tests and scenes share one generator.
+    let mut geometry = crate::scene::procedural::torus(major, minor, segments, sides);
+    crate::scene::procedural::rotate(
+        &mut geometry,
+        glam::Mat3::from_rotation_y(tilt_deg.to_radians()),
+    );
+    geometry
 }
 
 /// `geometry` scaled by `factor` about the origin (vertices and spheres).
