@@ -4,7 +4,9 @@
 //! * [`intersect_triangle`]: the watertight test of Woop, Benthin and Wald (JCGT
 //!   2013): no ray aimed at a shared edge or vertex of a closed mesh slips between
 //!   its triangles. Edge functions that round to zero are recomputed in f64.
-//!   Barycentrics follow Embree: `p = (1 − u − v)·v0 + u·v1 + v·v2`.
+//!   Barycentrics follow Embree: `p = (1 − u − v)·v0 + u·v1 + v·v2`. The per-ray
+//!   part (axis permutation, shear) is [`ShearedRay`], which the BVH computes once
+//!   per ray and reuses for every triangle it visits.
 //! * [`intersect_sphere`]: the quadratic in the numerically stable form of
 //!   pbrt-v4 §6.2 / Ray Tracing Gems ch. 7 (discriminant from the closest-approach
 //!   vector, roots through `q`), hit accepted for `0 < t ≤ t_max`; a ray starting
@@ -24,84 +26,110 @@ pub struct TriangleHit {
     pub v: f32,
 }
 
-#[inline(always)]
-fn max_axis(v: Vec3) -> usize {
-    if v.x > v.y {
-        if v.x > v.z {
-            0
-        } else {
-            2
-        }
-    } else if v.y > v.z {
-        1
-    } else {
-        2
-    }
-}
-
 /// Watertight ray–triangle intersection; `None` for a miss, for `t ∉ (0, t_max]`
 /// and for degenerate (zero-area) triangles.
 #[inline]
 pub fn intersect_triangle(ray: &Ray, v0: Vec3, v1: Vec3, v2: Vec3) -> Option<TriangleHit> {
-    let dir = ray.direction;
-    // Permute axes so that the largest direction component becomes z.
-    let kz = max_axis(dir.abs());
-    let mut kx = (kz + 1) % 3;
-    let mut ky = (kx + 1) % 3;
-    if dir[kz] < 0.0 {
-        std::mem::swap(&mut kx, &mut ky);
+    ShearedRay::new(ray).intersect(ray.t_max, v0, v1, v2)
+}
+
+/// A ray prepared for many watertight triangle tests.
+#[derive(Clone, Copy, Debug)]
+pub struct ShearedRay {
+    origin: Vec3,
+    kx: usize,
+    ky: usize,
+    kz: usize,
+    sx: f32,
+    sy: f32,
+    sz: f32,
+}
+
+impl ShearedRay {
+    /// Precompute the permutation (largest direction component becomes z) and shear.
+    #[inline]
+    pub fn new(ray: &Ray) -> ShearedRay {
+        let dir = ray.direction;
+        let abs = dir.abs();
+        let kz = if abs.x > abs.y {
+            if abs.x > abs.z {
+                0
+            } else {
+                2
+            }
+        } else if abs.y > abs.z {
+            1
+        } else {
+            2
+        };
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        if dir[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        ShearedRay {
+            origin: ray.origin,
+            kx,
+            ky,
+            kz,
+            sx: dir[kx] / dir[kz],
+            sy: dir[ky] / dir[kz],
+            sz: 1.0 / dir[kz],
+        }
     }
-    // Shear constants that map the ray onto +z.
-    let sx = dir[kx] / dir[kz];
-    let sy = dir[ky] / dir[kz];
-    let sz = 1.0 / dir[kz];
-    let a = v0 - ray.origin;
-    let b = v1 - ray.origin;
-    let c = v2 - ray.origin;
-    let ax = a[kx] - sx * a[kz];
-    let ay = a[ky] - sy * a[kz];
-    let bx = b[kx] - sx * b[kz];
-    let by = b[ky] - sy * b[kz];
-    let cx = c[kx] - sx * c[kz];
-    let cy = c[ky] - sy * c[kz];
-    // Scaled barycentrics: 2D edge functions of the sheared vertices.
-    let mut e0 = cx * by - cy * bx;
-    let mut e1 = ax * cy - ay * cx;
-    let mut e2 = bx * ay - by * ax;
-    // Exactly zero in f32 may be a rounding tie: settle it in f64 (Woop et al. §4).
-    if e0 == 0.0 || e1 == 0.0 || e2 == 0.0 {
-        e0 = (cx as f64 * by as f64 - cy as f64 * bx as f64) as f32;
-        e1 = (ax as f64 * cy as f64 - ay as f64 * cx as f64) as f32;
-        e2 = (bx as f64 * ay as f64 - by as f64 * ax as f64) as f32;
+
+    /// Watertight hit of the triangle `v0 v1 v2` with `0 < t ≤ t_max`.
+    #[inline(always)]
+    pub fn intersect(&self, t_max: f32, v0: Vec3, v1: Vec3, v2: Vec3) -> Option<TriangleHit> {
+        let (kx, ky, kz) = (self.kx, self.ky, self.kz);
+        let (sx, sy) = (self.sx, self.sy);
+        let a = v0 - self.origin;
+        let b = v1 - self.origin;
+        let c = v2 - self.origin;
+        let ax = a[kx] - sx * a[kz];
+        let ay = a[ky] - sy * a[kz];
+        let bx = b[kx] - sx * b[kz];
+        let by = b[ky] - sy * b[kz];
+        let cx = c[kx] - sx * c[kz];
+        let cy = c[ky] - sy * c[kz];
+        // Scaled barycentrics; exact zeros are settled in f64 (Woop et al. §4).
+        let mut e0 = cx * by - cy * bx;
+        let mut e1 = ax * cy - ay * cx;
+        let mut e2 = bx * ay - by * ax;
+        if e0 == 0.0 || e1 == 0.0 || e2 == 0.0 {
+            e0 = (cx as f64 * by as f64 - cy as f64 * bx as f64) as f32;
+            e1 = (ax as f64 * cy as f64 - ay as f64 * cx as f64) as f32;
+            e2 = (bx as f64 * ay as f64 - by as f64 * ax as f64) as f32;
+        }
+        if (e0 < 0.0 || e1 < 0.0 || e2 < 0.0) && (e0 > 0.0 || e1 > 0.0 || e2 > 0.0) {
+            return None;
+        }
+        let det = e0 + e1 + e2;
+        if det == 0.0 || !det.is_finite() {
+            return None;
+        }
+        // Scaled distance compared against t_max·det before dividing.
+        let az = self.sz * a[kz];
+        let bz = self.sz * b[kz];
+        let cz = self.sz * c[kz];
+        let t_scaled = e0 * az + e1 * bz + e2 * cz;
+        if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
+            return None;
+        }
+        if det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det) {
+            return None;
+        }
+        let inv_det = 1.0 / det;
+        let t = t_scaled * inv_det;
+        if !(t > 0.0 && t <= t_max) {
+            return None;
+        }
+        Some(TriangleHit {
+            t,
+            u: e1 * inv_det,
+            v: e2 * inv_det,
+        })
     }
-    if (e0 < 0.0 || e1 < 0.0 || e2 < 0.0) && (e0 > 0.0 || e1 > 0.0 || e2 > 0.0) {
-        return None;
-    }
-    let det = e0 + e1 + e2;
-    if det == 0.0 || !det.is_finite() {
-        return None;
-    }
-    // Scaled hit distance, compared against t_max·det to avoid a division on misses.
-    let az = sz * a[kz];
-    let bz = sz * b[kz];
-    let cz = sz * c[kz];
-    let t_scaled = e0 * az + e1 * bz + e2 * cz;
-    if det < 0.0 && (t_scaled >= 0.0 || t_scaled < ray.t_max * det) {
-        return None;
-    }
-    if det > 0.0 && (t_scaled <= 0.0 || t_scaled > ray.t_max * det) {
-        return None;
-    }
-    let inv_det = 1.0 / det;
-    let t = t_scaled * inv_det;
-    if !(t > 0.0 && t <= ray.t_max) {
-        return None;
-    }
-    Some(TriangleHit {
-        t,
-        u: e1 * inv_det,
-        v: e2 * inv_det,
-    })
 }
 
 /// Ray–sphere intersection: the smallest root in `(0, t_max]`, if any.

@@ -1,6 +1,6 @@
 //! Pure-Rust BVH back end: an obvhs 0.4 compressed wide BVH (CWBVH, Ylitie et al.
 //! 2017) over primitive boxes, traversed with the shared watertight triangle test
-//! (per-ray part hoisted out, bit-identical: [`watertight`]) and the stable sphere
+//! (its per-ray part, [`crate::accel::primitives::ShearedRay`], computed once per ray) and the stable sphere
 //! test of [`crate::accel::primitives`] (obvhs's own triangle test is not watertight).
 //!
 //! obvhs's node test clamps the entry distance to a fixed `1e-4` and inverts
@@ -17,9 +17,9 @@
 //! original world-space ray, so box numerics can only cost time, not answers.
 
 pub mod validate;
-pub mod watertight;
 
 use crate::accel::primitives::intersect_sphere;
+use crate::accel::primitives::ShearedRay;
 use crate::accel::{Hit, Intersector};
 use crate::geometry::Ray;
 use crate::scene::{Geometry, Sphere};
@@ -31,7 +31,6 @@ use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray as ObvhsRay, RayHit};
 pub use obvhs::BvhBuildParams;
 use validate::{is_traceable, validate_geometry};
-use watertight::ShearedRay;
 
 /// Half-extent of the geometry in BVH space (see the module docs).
 pub const BVH_SPACE_RADIUS: f32 = 1e4;
