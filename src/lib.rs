@@ -17,6 +17,7 @@ pub mod error;
 pub mod eval;
 pub mod geometry;
 pub mod nn;
+pub mod plot_font;
 pub mod render;
 pub mod sampling;
 pub mod scene;

@@ -19,16 +19,8 @@ fn write_model(path: &Path, encoding: Encoding, scene_hash: &str) {
     let scene = Scene::load(&scene_path(), &SceneOverrides::default()).unwrap();
     let architecture = Architecture::thesis(encoding.input_size());
     let network = Network::new(architecture.clone(), encoding, 7).unwrap();
-    let metadata = ModelMetadata {
-        architecture,
-        encoding,
-        scene_hash: scene_hash.to_string(),
-        scene_name: scene.name.clone(),
-        normalisation: Some(scene.normalisation),
-        sampling: Some(scene.sampling),
-        epoch: 0,
-        validation_accuracy: None,
-    };
+    let mut metadata = ModelMetadata::untrained_for_scene(&network, &scene);
+    metadata.scene_hash = scene_hash.to_string();
     write(path, &network, &metadata, &[], &[]).unwrap();
 }
 

@@ -20,16 +20,7 @@ fn write_model(path: &Path) {
     let scene = Scene::load(&scene_path(), &SceneOverrides::default()).unwrap();
     let architecture = Architecture::thesis(6);
     let network = Network::new(architecture.clone(), Encoding::Raw, 3).unwrap();
-    let metadata = ModelMetadata {
-        architecture,
-        encoding: Encoding::Raw,
-        scene_hash: scene.content_hash.clone(),
-        scene_name: scene.name.clone(),
-        normalisation: Some(scene.normalisation),
-        sampling: Some(scene.sampling),
-        epoch: 0,
-        validation_accuracy: None,
-    };
+    let metadata = ModelMetadata::untrained_for_scene(&network, &scene);
     write(path, &network, &metadata, &[], &[]).unwrap();
 }
 

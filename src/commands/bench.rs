@@ -167,18 +167,10 @@ fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<ser
         );
 
         // 3. Neural inference against Embree, per query, same rays and threads.
+        let network = Network::new(Architecture::thesis(6), Encoding::Raw, 1)?;
         let model = Model::from_network(
-            &Network::new(Architecture::thesis(6), Encoding::Raw, 1)?,
-            ModelMetadata {
-                architecture: Architecture::thesis(6),
-                encoding: Encoding::Raw,
-                scene_hash: scene.content_hash.clone(),
-                scene_name: scene.name.clone(),
-                normalisation: Some(scene.normalisation),
-                sampling: Some(scene.sampling),
-                epoch: 0,
-                validation_accuracy: None,
-            },
+            &network,
+            ModelMetadata::untrained_for_scene(&network, scene),
         );
         let inputs: Vec<f32> = queries
             .iter()

@@ -50,6 +50,23 @@ pub struct ModelMetadata {
     pub validation_accuracy: Option<f64>,
 }
 
+impl ModelMetadata {
+    /// Metadata of an untrained `network` (epoch 0) for `scene`: its shape and
+    /// encoding, the scene's hash, name, normalisation and sampling parameters.
+    pub fn untrained_for_scene(network: &Network, scene: &crate::scene::Scene) -> ModelMetadata {
+        ModelMetadata {
+            architecture: network.architecture.clone(),
+            encoding: network.encoding,
+            scene_hash: scene.content_hash.clone(),
+            scene_name: scene.name.clone(),
+            normalisation: Some(scene.normalisation),
+            sampling: Some(scene.sampling),
+            epoch: 0,
+            validation_accuracy: None,
+        }
+    }
+}
+
 /// Everything [`read`] found in a file.
 #[derive(Clone, Debug)]
 pub struct NetworkFile {

@@ -1,29 +1,19 @@
 //! Training curves (loss and accuracy, train and validation, like the thesis's
 //! Fig. 5.1, plus the occluded fraction per epoch) and the confusion-matrix image.
 //!
-//! Text uses DejaVu Sans from `/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf`,
+//! Text uses the font of [`crate::plot_font`] (DejaVu Sans where installed),
 //! registered at run time; without that file the charts are drawn without text.
 
 use super::metrics::{Confusion, EpochMetrics};
 use crate::{Error, Result};
 use plotters::prelude::*;
 use std::path::Path;
-use std::sync::OnceLock;
 
 const WIDE: (u32, u32) = (1500, 450);
 const SQUARE: (u32, u32) = (520, 480);
-const FONT_PATH: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
-
-/// Register the font once; `true` when text can be drawn.
+/// Register the font once; `true` when text can be drawn (see [`crate::plot_font`]).
 fn font_available() -> bool {
-    static AVAILABLE: OnceLock<bool> = OnceLock::new();
-    *AVAILABLE.get_or_init(|| match std::fs::read(FONT_PATH) {
-        Ok(bytes) => {
-            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-            plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok()
-        }
-        Err(_) => false,
-    })
+    crate::plot_font::register_plot_font()
 }
 
 fn plot_error(path: &Path, error: impl std::fmt::Display) -> Error {
