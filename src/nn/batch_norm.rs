@@ -26,6 +26,89 @@ pub struct BatchStatistics {
     pub inverse_deviation: Vec<f32>,
 }
 
+/// Add the column sums `Σᵢ z[i][j]` of a row-major block to `sums` (`columns` long).
+pub fn add_column_sums(columns: usize, z: &[f32], sums: &mut [f32]) {
+    for row in z.chunks_exact(columns) {
+        for (sum, &value) in sums.iter_mut().zip(row) {
+            *sum += value;
+        }
+    }
+}
+
+/// Add the column sums of squared deviations `Σᵢ (z[i][j] − μⱼ)²` to `sums`.
+pub fn add_squared_deviations(columns: usize, z: &[f32], mean: &[f32], sums: &mut [f32]) {
+    for row in z.chunks_exact(columns) {
+        for ((sum, &value), &mean) in sums.iter_mut().zip(row).zip(mean) {
+            let deviation = value - mean;
+            *sum += deviation * deviation;
+        }
+    }
+}
+
+/// Turn summed statistics of `rows` rows (`mean` and `variance` hold the sums of
+/// [`add_column_sums`] and [`add_squared_deviations`]) into means, biased
+/// variances and `1/√(σ² + ε)`. The mean must be finalised (by [`finish_mean`])
+/// before the squared deviations are summed.
+pub fn finish_variance(rows: usize, statistics: &mut BatchStatistics) {
+    let inverse_rows = 1.0 / rows as f32;
+    statistics
+        .variance
+        .iter_mut()
+        .for_each(|v| *v *= inverse_rows);
+    statistics.inverse_deviation.clear();
+    statistics.inverse_deviation.extend(
+        statistics
+            .variance
+            .iter()
+            .map(|&v| 1.0 / (v + EPSILON).sqrt()),
+    );
+}
+
+/// Divide summed column values by `rows` (the mean of [`add_column_sums`]).
+pub fn finish_mean(rows: usize, mean: &mut [f32]) {
+    let inverse_rows = 1.0 / rows as f32;
+    mean.iter_mut().for_each(|m| *m *= inverse_rows);
+}
+
+#[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
+/// Normalise, scale and shift a block: `x̂ = (z − μ)/σ`, `y = γ x̂ + β`, then
+/// `max(y, 0)` when `relu`.
+pub fn normalise(
+    columns: usize,
+    z: &[f32],
+    statistics: &BatchStatistics,
+    gamma: &[f32],
+    beta: &[f32],
+    normalised: &mut [f32],
+    output: &mut [f32],
+    relu: bool,
+) {
+    // Slices of exactly `columns` values: the inner loops carry no bounds checks
+    // and vectorise.
+    let mean = &statistics.mean[..columns];
+    let inverse_deviation = &statistics.inverse_deviation[..columns];
+    let (gamma, beta) = (&gamma[..columns], &beta[..columns]);
+    for ((row, x_hat), y) in z
+        .chunks_exact(columns)
+        .zip(normalised.chunks_exact_mut(columns))
+        .zip(output.chunks_exact_mut(columns))
+    {
+        for (((((value, x_hat), y), mean), inverse), (gamma, beta)) in row
+            .iter()
+            .zip(x_hat.iter_mut())
+            .zip(y.iter_mut())
+            .zip(mean)
+            .zip(inverse_deviation)
+            .zip(gamma.iter().zip(beta))
+        {
+            let normal = (value - mean) * inverse;
+            *x_hat = normal;
+            let scaled = gamma * normal + beta;
+            *y = if relu { scaled.max(0.0) } else { scaled };
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
 /// Training-mode forward: fills `normalised` (x̂) and `output` (`γ x̂ + β`), both
 /// `rows × columns`, and `statistics`.
@@ -39,53 +122,18 @@ pub fn forward_train(
     output: &mut [f32],
     statistics: &mut BatchStatistics,
 ) {
-    let inverse_rows = 1.0 / rows as f32;
+    let z = &z[..rows * columns];
     statistics.mean.clear();
     statistics.mean.resize(columns, 0.0);
     statistics.variance.clear();
     statistics.variance.resize(columns, 0.0);
-    // Pass 1: column means.
-    for row in z[..rows * columns].chunks_exact(columns) {
-        for (sum, &value) in statistics.mean.iter_mut().zip(row) {
-            *sum += value;
-        }
-    }
-    statistics.mean.iter_mut().for_each(|m| *m *= inverse_rows);
-    // Pass 2: squared deviations from the mean (no cancellation).
-    for row in z[..rows * columns].chunks_exact(columns) {
-        for ((sum, &value), &mean) in statistics
-            .variance
-            .iter_mut()
-            .zip(row)
-            .zip(&statistics.mean)
-        {
-            let deviation = value - mean;
-            *sum += deviation * deviation;
-        }
-    }
-    statistics
-        .variance
-        .iter_mut()
-        .for_each(|v| *v *= inverse_rows);
-    statistics.inverse_deviation.clear();
-    statistics.inverse_deviation.extend(
-        statistics
-            .variance
-            .iter()
-            .map(|&v| 1.0 / (v + EPSILON).sqrt()),
+    add_column_sums(columns, z, &mut statistics.mean);
+    finish_mean(rows, &mut statistics.mean);
+    add_squared_deviations(columns, z, &statistics.mean, &mut statistics.variance);
+    finish_variance(rows, statistics);
+    normalise(
+        columns, z, statistics, gamma, beta, normalised, output, false,
     );
-    // Normalise, scale and shift.
-    for ((row, x_hat), y) in z[..rows * columns]
-        .chunks_exact(columns)
-        .zip(normalised.chunks_exact_mut(columns))
-        .zip(output.chunks_exact_mut(columns))
-    {
-        for j in 0..columns {
-            let normal = (row[j] - statistics.mean[j]) * statistics.inverse_deviation[j];
-            x_hat[j] = normal;
-            y[j] = gamma[j] * normal + beta[j];
-        }
-    }
 }
 
 /// Move the running statistics toward this batch's (`rows ≥ 2`).
@@ -99,6 +147,78 @@ pub fn update_running(
     for j in 0..running_mean.len() {
         running_mean[j] += MOMENTUM * (statistics.mean[j] - running_mean[j]);
         running_variance[j] += MOMENTUM * (statistics.variance[j] * unbias - running_variance[j]);
+    }
+}
+
+/// Add a block's `Σdy` to `d_beta` and `Σ dy·x̂` to `d_gamma` (the column sums the
+/// backward pass needs).
+pub fn add_backward_sums(
+    columns: usize,
+    d_output: &[f32],
+    normalised: &[f32],
+    d_gamma: &mut [f32],
+    d_beta: &mut [f32],
+) {
+    let (d_gamma, d_beta) = (&mut d_gamma[..columns], &mut d_beta[..columns]);
+    for (dy, x_hat) in d_output
+        .chunks_exact(columns)
+        .zip(normalised.chunks_exact(columns))
+    {
+        for (((dy, x_hat), d_gamma), d_beta) in dy
+            .iter()
+            .zip(x_hat)
+            .zip(d_gamma.iter_mut())
+            .zip(d_beta.iter_mut())
+        {
+            *d_beta += dy;
+            *d_gamma += dy * x_hat;
+        }
+    }
+}
+
+/// ReLU's backward: `d = 0` where the ReLU's output `a ≤ 0`.
+pub fn mask_relu(d_output: &mut [f32], activation: &[f32]) {
+    for (d, &a) in d_output.iter_mut().zip(activation) {
+        if a <= 0.0 {
+            *d = 0.0;
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
+/// `∂L/∂z` of a block from the batch's column sums `d_gamma`, `d_beta` over
+/// `rows` rows: `(γ/σ) · (dy − (Σdy + x̂·Σ(dy·x̂))/B)`.
+pub fn backward_input(
+    rows: usize,
+    columns: usize,
+    d_output: &[f32],
+    normalised: &[f32],
+    gamma: &[f32],
+    statistics: &BatchStatistics,
+    d_gamma: &[f32],
+    d_beta: &[f32],
+    d_input: &mut [f32],
+) {
+    let inverse_rows = 1.0 / rows as f32;
+    let scale: Vec<f32> = (0..columns)
+        .map(|j| gamma[j] * statistics.inverse_deviation[j])
+        .collect();
+    let (d_gamma, d_beta) = (&d_gamma[..columns], &d_beta[..columns]);
+    for ((dy, x_hat), dz) in d_output
+        .chunks_exact(columns)
+        .zip(normalised.chunks_exact(columns))
+        .zip(d_input.chunks_exact_mut(columns))
+    {
+        for (((((dz, dy), x_hat), scale), d_gamma), d_beta) in dz
+            .iter_mut()
+            .zip(dy)
+            .zip(x_hat)
+            .zip(&scale)
+            .zip(d_gamma)
+            .zip(d_beta)
+        {
+            *dz = scale * (dy - (d_beta + x_hat * d_gamma) * inverse_rows);
+        }
     }
 }
 
@@ -120,28 +240,25 @@ pub fn backward(
 ) {
     d_gamma[..columns].iter_mut().for_each(|g| *g = 0.0);
     d_beta[..columns].iter_mut().for_each(|b| *b = 0.0);
-    for (dy, x_hat) in d_output[..rows * columns]
-        .chunks_exact(columns)
-        .zip(normalised.chunks_exact(columns))
-    {
-        for j in 0..columns {
-            d_beta[j] += dy[j];
-            d_gamma[j] += dy[j] * x_hat[j];
-        }
-    }
-    let inverse_rows = 1.0 / rows as f32;
-    let scale: Vec<f32> = (0..columns)
-        .map(|j| gamma[j] * statistics.inverse_deviation[j])
-        .collect();
-    for ((dy, x_hat), dz) in d_output[..rows * columns]
-        .chunks_exact(columns)
-        .zip(normalised.chunks_exact(columns))
-        .zip(d_input.chunks_exact_mut(columns))
-    {
-        for j in 0..columns {
-            dz[j] = scale[j] * (dy[j] - (d_beta[j] + x_hat[j] * d_gamma[j]) * inverse_rows);
-        }
-    }
+    let d_output = &d_output[..rows * columns];
+    add_backward_sums(
+        columns,
+        d_output,
+        normalised,
+        &mut d_gamma[..columns],
+        &mut d_beta[..columns],
+    );
+    backward_input(
+        rows,
+        columns,
+        d_output,
+        normalised,
+        gamma,
+        statistics,
+        &d_gamma[..columns],
+        &d_beta[..columns],
+        d_input,
+    );
 }
 
 #[cfg(test)]

@@ -25,12 +25,23 @@ pub fn binary_cross_entropy(z: f32, y: f32) -> f32 {
 /// the gradient of that mean.
 pub fn mean_loss_and_gradient(logits: &[f32], labels: &[f32], gradient: &mut [f32]) -> f64 {
     let scale = 1.0 / logits.len() as f32;
+    loss_sum_and_gradient(logits, labels, gradient, scale) / logits.len() as f64
+}
+
+/// Summed loss of these rows (accumulated in f64) and `gradient[i] = (σ(zᵢ) − yᵢ)·scale`:
+/// with `scale = 1/B`, a block's share of the gradient of a `B`-row batch's mean loss.
+pub fn loss_sum_and_gradient(
+    logits: &[f32],
+    labels: &[f32],
+    gradient: &mut [f32],
+    scale: f32,
+) -> f64 {
     let mut total = 0.0f64;
     for ((&z, &y), g) in logits.iter().zip(labels).zip(gradient.iter_mut()) {
         total += binary_cross_entropy(z, y) as f64;
         *g = (sigmoid(z) - y) * scale;
     }
-    total / logits.len() as f64
+    total
 }
 
 #[cfg(test)]

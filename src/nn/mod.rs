@@ -5,7 +5,8 @@
 //! - [`spec`]: the architecture record and the one flat parameter layout derived from it;
 //! - [`matmul`]: the GEMM wrapper (the `gemm` crate) every layer uses;
 //! - [`batch_norm`], [`loss`], [`adam`]: the numeric pieces, each with its backward pass;
-//! - [`network`]: training-time forward/backward over one flat parameter buffer;
+//! - [`network`]: the trainable network over one flat parameter buffer;
+//! - [`train_step`]: its training-mode forward and backward, over row blocks in parallel;
 //! - [`model`]: the inference model (batch norm folded into the weights);
 //! - [`file`]: the safetensors model/checkpoint file (PyTorch-style tensor names).
 //!
@@ -23,3 +24,4 @@ pub mod matmul;
 pub mod model;
 pub mod network;
 pub mod spec;
+pub mod train_step;

@@ -9,15 +9,15 @@
 //! ```
 //! Backward, from `∂L/∂logit = (σ − y)/B` (loss.rs): through ReLU (mask `aₗ₊₁ > 0`),
 //! batch norm (batch_norm.rs), `∂Wₗ = ∂zₗᵀ · aₗ`, `∂aₗ = ∂zₗ · Wₗ`. Gradients land in
-//! a buffer of the parameter layout ([`ParameterLayout`]).
+//! a buffer of the parameter layout ([`ParameterLayout`]); the step itself is in
+//! [`super::train_step`].
 //!
 //! Initialisation: He-normal weights `N(0, 2/inₗ)` (He et al. 2015) drawn from
 //! `rng::stream(seed, WeightInit, layer)`, zero biases and β, unit γ, running mean 0
 //! and running variance 1.
 
-use super::batch_norm::{self, BatchStatistics};
+use super::batch_norm;
 use super::encoding::{Encoding, RAW_ROW};
-use super::loss;
 use super::matmul;
 use super::spec::{Architecture, ParameterLayout};
 use crate::sampling::rng::{stream, uniform_f32, Domain};
@@ -37,32 +37,7 @@ pub struct Network {
     pub statistics: Vec<f32>,
 }
 
-/// Scratch buffers of one forward/backward pass (reused across steps).
-#[derive(Debug, Default)]
-pub struct Workspace {
-    /// `activations[0]` is the encoded input; `activations[l + 1]` the output of layer `l`.
-    activations: Vec<Vec<f32>>,
-    /// Pre-normalisation products `zₗ` of batch-norm layers.
-    products: Vec<Vec<f32>>,
-    /// Normalised `x̂ₗ` of batch-norm layers.
-    normalised: Vec<Vec<f32>>,
-    /// Batch statistics per layer.
-    batch_statistics: Vec<BatchStatistics>,
-    /// Labels as floats.
-    labels: Vec<f32>,
-    /// Two gradient buffers, swapped layer by layer.
-    gradient_a: Vec<f32>,
-    gradient_b: Vec<f32>,
-}
-
-/// What one training step measured.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StepResult {
-    /// Mean loss of the batch.
-    pub loss: f64,
-    /// Rows classified right (`logit > 0` ⇔ `y = 1`).
-    pub correct: usize,
-}
+pub use super::train_step::{StepResult, Workspace};
 
 /// A standard normal from two uniforms (Box–Muller).
 fn standard_normal(rng: &mut crate::sampling::rng::Pcg32) -> f32 {
@@ -112,180 +87,6 @@ impl Network {
             parameters,
             statistics,
         })
-    }
-
-    /// Forward in training mode (batch statistics; running statistics updated when
-    /// `update_running`), then backward: fills `gradients` (layout-sized) and returns
-    /// the batch's loss and accuracy. `raw` is `B × 6`, `labels` `B` values in {0, 1}.
-    pub fn train_step(
-        &mut self,
-        workspace: &mut Workspace,
-        raw: &[f32],
-        labels: &[u8],
-        gradients: &mut [f32],
-        update_running: bool,
-        threads: usize,
-    ) -> StepResult {
-        let rows = labels.len();
-        assert_eq!(raw.len(), rows * RAW_ROW);
-        assert_eq!(gradients.len(), self.layout.parameters);
-        self.forward_train(workspace, raw, rows, update_running, threads);
-        let logits_index = self.layout.layers.len();
-        workspace.labels.clear();
-        workspace.labels.extend(labels.iter().map(|&y| y as f32));
-        let logits = &workspace.activations[logits_index][..rows];
-        let correct = logits
-            .iter()
-            .zip(labels)
-            .filter(|(&z, &y)| (z > 0.0) == (y == 1))
-            .count();
-        workspace
-            .gradient_a
-            .resize(rows * self.layout.widest(), 0.0);
-        let loss = loss::mean_loss_and_gradient(
-            logits,
-            &workspace.labels,
-            &mut workspace.gradient_a[..rows],
-        );
-        self.backward(workspace, rows, gradients, threads);
-        StepResult { loss, correct }
-    }
-
-    fn forward_train(
-        &mut self,
-        workspace: &mut Workspace,
-        raw: &[f32],
-        rows: usize,
-        update_running: bool,
-        threads: usize,
-    ) {
-        let layers = self.layout.layers.len();
-        let ws = workspace;
-        ws.activations.resize_with(layers + 1, Vec::new);
-        ws.products.resize_with(layers, Vec::new);
-        ws.normalised.resize_with(layers, Vec::new);
-        ws.batch_statistics
-            .resize_with(layers, BatchStatistics::default);
-        ws.activations[0].resize(rows * self.architecture.input, 0.0);
-        self.encoding.encode(raw, &mut ws.activations[0]);
-        for (index, layer) in self.layout.layers.iter().enumerate() {
-            let (inputs, outputs) = (layer.inputs, layer.outputs);
-            let (before, after) = ws.activations.split_at_mut(index + 1);
-            let input = &before[index];
-            let output = &mut after[0];
-            output.resize(rows * outputs, 0.0);
-            let weight = &self.parameters[layer.weight.clone()];
-            if let (Some(gamma), Some(beta)) = (&layer.gamma, &layer.beta) {
-                let product = &mut ws.products[index];
-                product.resize(rows * outputs, 0.0);
-                matmul::forward(rows, outputs, inputs, input, weight, product, threads);
-                let normalised = &mut ws.normalised[index];
-                normalised.resize(rows * outputs, 0.0);
-                batch_norm::forward_train(
-                    rows,
-                    outputs,
-                    product,
-                    &self.parameters[gamma.clone()],
-                    &self.parameters[beta.clone()],
-                    normalised,
-                    output,
-                    &mut ws.batch_statistics[index],
-                );
-                if update_running {
-                    let mean_range = layer
-                        .running_mean
-                        .clone()
-                        .expect("layout pairs mean with γ");
-                    let variance_range = layer
-                        .running_variance
-                        .clone()
-                        .expect("layout pairs variance with γ");
-                    let (head, tail) = self.statistics.split_at_mut(variance_range.start);
-                    batch_norm::update_running(
-                        rows,
-                        &ws.batch_statistics[index],
-                        &mut head[mean_range],
-                        &mut tail[..variance_range.len()],
-                    );
-                }
-            } else {
-                matmul::forward(rows, outputs, inputs, input, weight, output, threads);
-                if let Some(bias) = &layer.bias {
-                    let bias = &self.parameters[bias.clone()];
-                    for row in output.chunks_exact_mut(outputs) {
-                        row.iter_mut().zip(bias).for_each(|(o, b)| *o += b);
-                    }
-                }
-            }
-            if layer.relu {
-                output.iter_mut().for_each(|o| *o = o.max(0.0));
-            }
-        }
-    }
-
-    fn backward(&self, ws: &mut Workspace, rows: usize, gradients: &mut [f32], threads: usize) {
-        let widest = self.layout.widest();
-        ws.gradient_b.resize(rows * widest, 0.0);
-        // `gradient_a` holds ∂L/∂(output of the current layer), B × outₗ.
-        for (index, layer) in self.layout.layers.iter().enumerate().rev() {
-            let (inputs, outputs) = (layer.inputs, layer.outputs);
-            let d_output = &mut ws.gradient_a[..rows * outputs];
-            if layer.relu {
-                // ReLU: pass the gradient where the output was positive.
-                for (d, &a) in d_output.iter_mut().zip(&ws.activations[index + 1]) {
-                    if a <= 0.0 {
-                        *d = 0.0;
-                    }
-                }
-            }
-            // ∂L/∂z into gradient_b.
-            let d_product = &mut ws.gradient_b[..rows * outputs];
-            if let (Some(gamma), Some(beta)) = (&layer.gamma, &layer.beta) {
-                let (head, tail) = gradients.split_at_mut(beta.start);
-                batch_norm::backward(
-                    rows,
-                    outputs,
-                    d_output,
-                    &ws.normalised[index],
-                    &self.parameters[gamma.clone()],
-                    &ws.batch_statistics[index],
-                    d_product,
-                    &mut head[gamma.clone()],
-                    &mut tail[..beta.len()],
-                );
-            } else {
-                d_product.copy_from_slice(d_output);
-                if let Some(bias) = &layer.bias {
-                    let d_bias = &mut gradients[bias.clone()];
-                    d_bias.iter_mut().for_each(|d| *d = 0.0);
-                    for row in d_output.chunks_exact(outputs) {
-                        d_bias.iter_mut().zip(row).for_each(|(d, g)| *d += g);
-                    }
-                }
-            }
-            let d_product = &ws.gradient_b[..rows * outputs];
-            matmul::weight_gradient(
-                rows,
-                outputs,
-                inputs,
-                d_product,
-                &ws.activations[index],
-                &mut gradients[layer.weight.clone()],
-                threads,
-            );
-            if index > 0 {
-                // ∂L/∂aₗ = ∂zₗ · Wₗ becomes the next (earlier) layer's ∂output.
-                matmul::input_gradient(
-                    rows,
-                    outputs,
-                    inputs,
-                    d_product,
-                    &self.parameters[layer.weight.clone()],
-                    &mut ws.gradient_a[..rows * inputs],
-                    threads,
-                );
-            }
-        }
     }
 
     /// Logits in inference mode (running statistics), unfolded: the reference the
@@ -350,8 +151,19 @@ mod tests {
         (x, y)
     }
 
-    #[allow(clippy::needless_range_loop)] // perturbs parameter `index` in place
     fn check_gradients(architecture: Architecture, encoding: Encoding) {
+        check_gradients_in_blocks(architecture, encoding, 8, 8);
+    }
+
+    /// Central differences of the mean loss of `rows` rows against the backward
+    /// pass, with the batch cut into blocks of `step` rows.
+    #[allow(clippy::needless_range_loop)] // perturbs parameter `index` in place
+    fn check_gradients_in_blocks(
+        architecture: Architecture,
+        encoding: Encoding,
+        rows: usize,
+        step: usize,
+    ) {
         let mut network = Network::new(architecture, encoding, 7).unwrap();
         // Non-trivial γ, β, biases so every term of the backward pass matters.
         let mut rng = stream(3, Domain::WeightInit, 99);
@@ -362,10 +174,15 @@ mod tests {
                 }
             }
         }
-        let (x, y) = rays(8, 11);
+        let (x, y) = rays(rows, 11);
         let mut workspace = Workspace::default();
         let mut gradients = vec![0.0f32; network.layout.parameters];
-        network.train_step(&mut workspace, &x, &y, &mut gradients, false, 1);
+        let mut step_loss = |network: &mut Network, gradients: &mut [f32]| {
+            network
+                .train_step_in_blocks(&mut workspace, &x, &y, gradients, false, 2, step)
+                .loss
+        };
+        step_loss(&mut network, &mut gradients);
         let mut scratch = vec![0.0f32; network.layout.parameters];
         // Small enough that no ReLU kink lies within ±h of these points.
         let h = 5e-4f32;
@@ -373,13 +190,9 @@ mod tests {
         for index in 0..network.layout.parameters {
             let original = network.parameters[index];
             network.parameters[index] = original + h;
-            let plus = network
-                .train_step(&mut workspace, &x, &y, &mut scratch, false, 1)
-                .loss;
+            let plus = step_loss(&mut network, &mut scratch);
             network.parameters[index] = original - h;
-            let minus = network
-                .train_step(&mut workspace, &x, &y, &mut scratch, false, 1)
-                .loss;
+            let minus = step_loss(&mut network, &mut scratch);
             network.parameters[index] = original;
             let numeric = (plus - minus) / (2.0 * h as f64);
             let error = (numeric - gradients[index] as f64).abs() / (1e-2 + numeric.abs());
@@ -401,6 +214,17 @@ mod tests {
             batch_norm: true,
         };
         check_gradients(architecture, Encoding::Raw);
+    }
+
+    #[test]
+    fn backward_in_parallel_blocks_matches_finite_differences() {
+        // 40 rows in blocks of 16, 16 and 8: every sum over rows crosses blocks.
+        let architecture = Architecture {
+            input: 6,
+            hidden: vec![5, 4],
+            batch_norm: true,
+        };
+        check_gradients_in_blocks(architecture, Encoding::Raw, 40, 16);
     }
 
     #[test]

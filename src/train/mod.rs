@@ -16,7 +16,8 @@
 //! Batch size: batches of at least two rows (batch norm's unbiased running variance
 //! needs two); a final remainder of one row is skipped. Small batches use one
 //! thread for the network's GEMMs, leaving the other threads to data generation;
-//! batches of 512 rows or more split GEMMs over the pool.
+//! batches of 512 rows or more run their row blocks on the pool
+//! ([`crate::nn::train_step`]).
 
 pub mod checkpoint;
 pub mod data;
@@ -44,7 +45,7 @@ use std::time::Instant;
 const CHUNK_ROWS: usize = 65_536;
 /// Rows per validation task.
 const VALIDATION_TASK_ROWS: usize = 4096;
-/// Batches at least this large split their GEMMs over the pool.
+/// Batches at least this large run their row blocks on the pool.
 const PARALLEL_GEMM_ROWS: usize = 512;
 
 /// Training data read from files instead of generated.
