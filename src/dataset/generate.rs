@@ -13,17 +13,16 @@
 //! Rays are unbounded (`t_max = +∞`).
 //!
 //! Work is split into pieces of at most one block, run with rayon in the current
-//! pool; each piece is one batched [`Visibility::occluded`] call. Scratch buffers
-//! are thread-local and reused: no allocation per row or per call in steady state.
+//! pool; inside a piece, rays are sampled as columns of [`CHUNK`] and each chunk
+//! is one batched [`Visibility::occluded_columns`] call. Buffers live on the
+//! stack: no allocation per row or per call.
 
 use crate::geometry::Ray;
-use crate::sampling::algorithm1::{sample_rays, Lanes};
+use crate::sampling::algorithm1::{sample_columns, sample_rays, Lanes, RayColumns, CHUNK};
 use crate::sampling::rng::Domain;
 use crate::scene::SamplingParams;
 use crate::visibility::Visibility;
-use glam::Vec3;
 use rayon::prelude::*;
-use std::cell::RefCell;
 
 /// Rows per random stream block.
 pub const BLOCK_ROWS: u64 = 4096;
@@ -66,11 +65,8 @@ pub fn generate_rays(
     }
 }
 
-thread_local! {
-    static SCRATCH: RefCell<(Vec<Ray>, Vec<bool>)> = const { RefCell::new((Vec::new(), Vec::new())) };
-}
-
-/// One piece (inside one block): sample, trace in one batch, write `x` and `y`.
+/// One piece (inside one block): sample in chunks of [`CHUNK`] rays as columns,
+/// trace each chunk in one batch, write `x` and `y`. Stack buffers only.
 fn generate_piece(
     params: &SamplingParams,
     visibility: &dyn Visibility,
@@ -80,29 +76,31 @@ fn generate_piece(
     x: &mut [f32],
     y: &mut [u8],
 ) {
-    SCRATCH.with(|scratch| {
-        let mut scratch = scratch.borrow_mut();
-        let (rays, occluded) = &mut *scratch;
-        rays.resize(y.len(), Ray::new(Vec3::ZERO, Vec3::Z));
-        occluded.resize(y.len(), false);
-        let mut lanes = lanes_at(seed, domain, row);
-        sample_rays(params, &mut lanes, rays);
-        visibility.occluded(rays, occluded);
-        for (((ray, hit), row_x), label) in rays
-            .iter()
-            .zip(occluded.iter())
-            .zip(x.chunks_exact_mut(6))
-            .zip(y.iter_mut())
-        {
-            row_x[0] = ray.origin.x;
-            row_x[1] = ray.origin.y;
-            row_x[2] = ray.origin.z;
-            row_x[3] = ray.direction.x;
-            row_x[4] = ray.direction.y;
-            row_x[5] = ray.direction.z;
-            *label = *hit as u8;
+    let mut lanes = lanes_at(seed, domain, row);
+    let mut columns: RayColumns = [[0.0; CHUNK]; 6];
+    let mut occluded = [false; CHUNK];
+    for (x, y) in x.chunks_mut(6 * CHUNK).zip(y.chunks_mut(CHUNK)) {
+        let n = y.len();
+        sample_columns(params, &mut lanes, n, &mut columns);
+        let column = |c: usize| &columns[c][..n];
+        visibility.occluded_columns(
+            [
+                column(0),
+                column(1),
+                column(2),
+                column(3),
+                column(4),
+                column(5),
+            ],
+            &mut occluded[..n],
+        );
+        for (i, (row_x, label)) in x.chunks_exact_mut(6).zip(y.iter_mut()).enumerate() {
+            for (c, value) in row_x.iter_mut().enumerate() {
+                *value = columns[c][i];
+            }
+            *label = occluded[i] as u8;
         }
-    });
+    }
 }
 
 /// Fill rows `start .. start + y.len()`: `x.len()` must be `6 · y.len()`.
@@ -119,6 +117,27 @@ pub fn generate_rows(
     x: &mut [f32],
     y: &mut [u8],
 ) {
+    generate_rows_then(params, visibility, seed, domain, start, x, y, |_, _| ());
+}
+
+#[allow(clippy::too_many_arguments)] // generate_rows's arguments and the follow-up
+/// [`generate_rows`], then `then(x_piece, y_piece)` on each finished piece by the
+/// task that made it, while the piece is still in that core's cache (the dataset
+/// writer counts its class balance this way). Returns the results in row order.
+pub fn generate_rows_then<T, F>(
+    params: &SamplingParams,
+    visibility: &dyn Visibility,
+    seed: u64,
+    domain: Domain,
+    start: u64,
+    x: &mut [f32],
+    y: &mut [u8],
+    then: F,
+) -> Vec<T>
+where
+    T: Send,
+    F: Fn(&[f32], &[u8]) -> T + Sync + Send,
+{
     assert_eq!(x.len(), 6 * y.len(), "x must hold 6 floats per row");
     // Pair each piece with its disjoint output slices, then run them in parallel.
     let mut work: Vec<(u64, &mut [f32], &mut [u8])> = Vec::new();
@@ -130,14 +149,14 @@ pub fn generate_rows(
         x_rest = x_tail;
         y_rest = y_tail;
     }
-    if work.len() == 1 {
-        let (row, x_piece, y_piece) = work.pop().expect("one piece");
+    let task = |(row, x_piece, y_piece): (u64, &mut [f32], &mut [u8])| {
         generate_piece(params, visibility, seed, domain, row, x_piece, y_piece);
-        return;
+        then(x_piece, y_piece)
+    };
+    if work.len() == 1 {
+        return work.into_iter().map(task).collect();
     }
-    work.into_par_iter().for_each(|(row, x_piece, y_piece)| {
-        generate_piece(params, visibility, seed, domain, row, x_piece, y_piece)
-    });
+    work.into_par_iter().map(task).collect()
 }
 
 #[cfg(test)]

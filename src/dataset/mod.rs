@@ -1,10 +1,12 @@
 //! Visibility datasets: Algorithm-1 rows generated deterministically by index
-//! ([`generate`]), a streaming `.npz` writer ([`npz`]) and the sharded, streaming
-//! pipeline behind `rayvis sample` ([`write`]).
+//! ([`generate`]), a streaming `.npz` writer ([`npz`]) over a page-cache-bypassing
+//! file sink ([`direct`]) and the sharded, streaming pipeline behind `rayvis
+//! sample` ([`write`]).
 //!
 //! Label convention: **`y = 1` means the ray hits the object (occluded), `y = 0`
 //! means it escapes.** It is recorded in every file's metadata.
 
+pub mod direct;
 pub mod generate;
 pub mod npz;
 

@@ -7,14 +7,18 @@
 //! for byte (rows are functions of their index, [`crate::dataset::generate`]).
 //!
 //! Pipeline: the calling thread generates chunks of [`CHUNK_ROWS`] rows in the
-//! current rayon pool while one writer thread appends the previous chunk to the
-//! archive ([`NpzStream`]) and counts the class balance; three chunk buffers
+//! current rayon pool (each task also counts the class balance of its rows while
+//! they are in its cache) while one writer thread appends the previous chunk to
+//! the archive ([`NpzStream`] over a [`DirectSink`]: `O_DIRECT` where the file
+//! system allows it, else the page cache with early writeback, [`Writeback`]);
+//! three chunk buffers
 //! circulate, so memory is bounded by `3 · CHUNK_ROWS · 25` bytes (≈ 20 MB) plus
 //! two 1 MiB write buffers, whatever the row count. The file is written under a
 //! temporary name and renamed when complete.
 
 use crate::commands::common::write_atomically;
-use crate::dataset::generate::generate_rows;
+use crate::dataset::direct::DirectSink;
+use crate::dataset::generate::generate_rows_then;
 use crate::dataset::npz::NpzStream;
 use crate::geometry::Ray;
 use crate::sampling::rng::Domain;
@@ -131,14 +135,33 @@ impl ClassBalance {
         let start = self.bands[0].lo;
         let width = self.bands[0].hi - start;
         let last = self.bands.len() - 1;
+        // Local counters (at most 64 bands, `new`): no bounds check or struct
+        // access in the loop, which runs for every row written.
+        let mut samples = [0u64; 64];
+        let mut occluded = [0u64; 64];
         for (row, &label) in x.chunks_exact(6).zip(y) {
             let radius = (row[0] * row[0] + row[1] * row[1] + row[2] * row[2]).sqrt();
-            let band = (((radius - start) / width).max(0.0) as usize).min(last);
-            self.bands[band].samples += 1;
-            self.bands[band].occluded += label as u64;
-            self.occluded += label as u64;
+            let band = (((radius - start) / width).max(0.0) as usize).min(last) & 63;
+            samples[band] += 1;
+            occluded[band] += label as u64;
+        }
+        for (band, (&count, &hits)) in self.bands.iter_mut().zip(samples.iter().zip(&occluded)) {
+            band.samples += count;
+            band.occluded += hits;
+            self.occluded += hits;
         }
         self.samples += y.len() as u64;
+    }
+
+    /// Add the counts of `other` (made by `new` with the same parameters).
+    pub fn merge(&mut self, other: &ClassBalance) {
+        debug_assert_eq!(self.bands.len(), other.bands.len());
+        for (band, theirs) in self.bands.iter_mut().zip(&other.bands) {
+            band.samples += theirs.samples;
+            band.occluded += theirs.occluded;
+        }
+        self.samples += other.samples;
+        self.occluded += other.occluded;
     }
 
     /// Fraction of rows with `y = 1` (0 for no rows).
@@ -170,6 +193,8 @@ pub struct WriteReport {
 struct Chunk {
     x: Vec<f32>,
     y: Vec<u8>,
+    /// Class balance of these rows, counted by the generator tasks.
+    balance: Option<ClassBalance>,
 }
 
 /// Generate rows `rows` of the dataset `(params, seed)` labelled by `visibility`
@@ -199,22 +224,27 @@ pub fn write_dataset(
             use std::os::unix::fs::PermissionsExt;
             file.set_permissions(std::fs::Permissions::from_mode(0o644))?;
         }
-        let npz = NpzStream::new(&mut *file, count, &spill_dir)?;
+        let writeback = Writeback::new(file);
+        let npz = NpzStream::new(DirectSink::new(file, true), count, &spill_dir)?;
         let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<Chunk>(1);
         let (free_tx, free_rx) = std::sync::mpsc::channel::<Chunk>();
         for _ in 0..3 {
             let _ = free_tx.send(Chunk {
                 x: Vec::with_capacity(6 * CHUNK_ROWS),
                 y: Vec::with_capacity(CHUNK_ROWS),
+                balance: None,
             });
         }
         let (npz, balance) = std::thread::scope(|scope| {
             let writer = scope.spawn(move || -> Result<_> {
                 let mut npz = npz;
                 let mut balance = ClassBalance::new(params);
-                for chunk in full_rx {
-                    balance.add(&chunk.x, &chunk.y);
+                for mut chunk in full_rx {
+                    if let Some(counts) = chunk.balance.take() {
+                        balance.merge(&counts);
+                    }
                     npz.write_rows(&chunk.x, &chunk.y)?;
+                    writeback.start();
                     on_rows(chunk.y.len() as u64);
                     let _ = free_tx.send(chunk);
                 }
@@ -227,7 +257,7 @@ pub fn write_dataset(
                 let len = (CHUNK_ROWS as u64).min(rows.end - row) as usize;
                 chunk.x.resize(6 * len, 0.0);
                 chunk.y.resize(len, 0);
-                generate_rows(
+                let parts = generate_rows_then(
                     params,
                     visibility,
                     seed,
@@ -235,7 +265,15 @@ pub fn write_dataset(
                     row,
                     &mut chunk.x,
                     &mut chunk.y,
+                    |x, y| {
+                        let mut counts = ClassBalance::new(params);
+                        counts.add(x, y);
+                        counts
+                    },
                 );
+                let mut counts = ClassBalance::new(params);
+                parts.iter().for_each(|part| counts.merge(part));
+                chunk.balance = Some(counts);
                 if full_tx.send(chunk).is_err() {
                     break;
                 }
@@ -252,7 +290,9 @@ pub fn write_dataset(
             serde_json::json!(balance.occluded_fraction()),
         );
         meta.insert("class_balance".into(), serde_json::json!(balance));
-        npz.finish(&serde_json::Value::Object(meta))?;
+        let sink = npz.finish(&serde_json::Value::Object(meta))?;
+        sink.finish()
+            .map_err(|e| Error::runtime(format!("writing the dataset: {e}")))?;
         balance_out = Some(balance);
         Ok(())
     })?;
@@ -261,6 +301,38 @@ pub fn write_dataset(
         balance: balance_out.expect("set when the write succeeded"),
         seconds: started.elapsed().as_secs_f64(),
     })
+}
+
+/// Starts the kernel writing the output's dirty pages while generation goes on,
+/// so that the final `fsync` finds little left to write (without it, a file that
+/// fits in the page cache is written to disk only at the end, with the generator
+/// threads idle). Linux `sync_file_range(SYNC_FILE_RANGE_WRITE)`: asynchronous,
+/// no durability promise (the `fsync` before the rename gives that); elsewhere,
+/// and on any error, a no-op.
+struct Writeback {
+    #[cfg(target_os = "linux")]
+    file: Option<std::fs::File>,
+}
+
+impl Writeback {
+    fn new(file: &std::fs::File) -> Writeback {
+        Writeback {
+            #[cfg(target_os = "linux")]
+            file: file.try_clone().ok(),
+        }
+    }
+
+    fn start(&self) {
+        #[cfg(target_os = "linux")]
+        if let Some(file) = &self.file {
+            use std::os::fd::AsRawFd;
+            // SAFETY: a valid open descriptor; offset 0 and length 0 mean the
+            // whole file; the call only schedules writeback.
+            unsafe {
+                libc::sync_file_range(file.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE);
+            }
+        }
+    }
 }
 
 /// Rays per second of `visibility.occluded` over `rays`, in batches of 4096 on

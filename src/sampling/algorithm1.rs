@@ -221,8 +221,31 @@ impl Lanes {
     }
 }
 
-/// Rays per chunk of [`sample_rays`] (stack buffers, structure of arrays).
-const CHUNK: usize = 128;
+/// Rays per chunk of [`sample_rays`] and [`sample_columns`] (stack buffers,
+/// structure of arrays).
+pub const CHUNK: usize = 128;
+
+/// Columns of up to [`CHUNK`] rays: origin x, y, z then direction x, y, z.
+pub type RayColumns = [[f32; CHUNK]; 6];
+
+/// The next `count ≤ CHUNK` samples from `lanes` as columns: ray `i` is column
+/// entry `i` of `out` (the rays [`sample_rays`] makes, bit for bit).
+pub fn sample_columns(
+    params: &SamplingParams,
+    lanes: &mut Lanes,
+    count: usize,
+    out: &mut RayColumns,
+) {
+    assert!(count <= CHUNK, "at most CHUNK rays per call");
+    let mut uniforms = [[0.0f32; CHUNK]; UNIFORMS_PER_RAY];
+    for i in 0..count {
+        let u = lanes.next_uniforms();
+        for (lane, value) in uniforms.iter_mut().zip(u) {
+            lane[i] = value;
+        }
+    }
+    warp_chunk_dispatch(params, &uniforms, out);
+}
 
 /// Fill `rays` with consecutive samples from `lanes` (ray `i` is
 /// [`ray_from_uniforms`] of the `i`-th [`Lanes::next_uniforms`], bit for bit). Uniforms are
@@ -230,16 +253,9 @@ const CHUNK: usize = 128;
 /// warps run over a chunk in one fixed-length loop the compiler vectorises;
 /// nothing is allocated.
 pub fn sample_rays(params: &SamplingParams, lanes: &mut Lanes, rays: &mut [Ray]) {
-    let mut uniforms = [[0.0f32; CHUNK]; UNIFORMS_PER_RAY];
     let mut out = [[0.0f32; CHUNK]; 6];
     for chunk in rays.chunks_mut(CHUNK) {
-        for i in 0..chunk.len() {
-            let u = lanes.next_uniforms();
-            for (lane, value) in uniforms.iter_mut().zip(u) {
-                lane[i] = value;
-            }
-        }
-        warp_chunk_dispatch(params, &uniforms, &mut out);
+        sample_columns(params, lanes, chunk.len(), &mut out);
         for (i, ray) in chunk.iter_mut().enumerate() {
             *ray = Ray::new(
                 Vec3::new(out[0][i], out[1][i], out[2][i]),

@@ -21,6 +21,31 @@ pub trait Visibility: Send + Sync {
 
     /// Fill `occluded[i]` for `segments[i]`; the slices have equal lengths.
     fn occluded(&self, segments: &[Ray], occluded: &mut [bool]);
+
+    /// The same for unbounded rays (`t_max = +∞`) given as columns: ray `i` has
+    /// origin `(c[0][i], c[1][i], c[2][i])` and direction `(c[3][i], c[4][i],
+    /// c[5][i])`; every column and `occluded` have equal lengths. This is the
+    /// layout the Algorithm-1 sampler produces, so a back end that traces packets
+    /// can fill them without a detour through [`Ray`]. The provided version builds
+    /// rays (64 at a time, on the stack) and calls [`Visibility::occluded`]; the
+    /// answers must be identical.
+    fn occluded_columns(&self, columns: [&[f32]; 6], occluded: &mut [bool]) {
+        const BATCH: usize = 64;
+        let mut rays = [Ray::new(glam::Vec3::ZERO, glam::Vec3::Z); BATCH];
+        for (start, answers) in (0..occluded.len())
+            .step_by(BATCH)
+            .zip(occluded.chunks_mut(BATCH))
+        {
+            for (i, ray) in rays[..answers.len()].iter_mut().enumerate() {
+                let at = |column: usize| columns[column][start + i];
+                *ray = Ray::new(
+                    glam::Vec3::new(at(0), at(1), at(2)),
+                    glam::Vec3::new(at(3), at(4), at(5)),
+                );
+            }
+            self.occluded(&rays[..answers.len()], answers);
+        }
+    }
 }
 
 pub mod choice;

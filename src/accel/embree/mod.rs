@@ -193,6 +193,73 @@ impl Embree {
         }
     }
 
+    /// Packets of `P::WIDTH` unbounded rays filled from columns; lanes whose ray is
+    /// not traceable (the test of [`is_traceable`]) are inactive and answer false.
+    fn occluded_packet_columns<P: Packet>(&self, columns: [&[f32]; 6], occluded: &mut [bool]) {
+        let mut context = new_context();
+        let mut packet = P::default();
+        for (start, answers) in (0..occluded.len())
+            .step_by(P::WIDTH)
+            .zip(occluded.chunks_mut(P::WIDTH))
+        {
+            let lanes = answers.len();
+            let slice = |column: usize| &columns[column][start..start + lanes];
+            let any = packet.set_columns(
+                [slice(0), slice(1), slice(2), slice(3), slice(4), slice(5)],
+                TNEAR,
+            );
+            if !any {
+                answers.fill(false);
+                continue;
+            }
+            packet.trace(self.scene.handle(), &mut context);
+            for (lane, answer) in answers.iter_mut().enumerate() {
+                *answer = packet.occluded(lane);
+            }
+        }
+    }
+
+    /// `rtcOccluded1M` streams of up to 128 traceable rays built from columns in a
+    /// stack buffer.
+    fn occluded_stream_columns(&self, columns: [&[f32]; 6], occluded: &mut [bool]) {
+        const BATCH: usize = 128;
+        let mut rays = [sys::RTCRay::default(); BATCH];
+        let mut lanes = [0usize; BATCH];
+        let mut context = new_context();
+        for (start, answers) in (0..occluded.len())
+            .step_by(BATCH)
+            .zip(occluded.chunks_mut(BATCH))
+        {
+            let mut count = 0;
+            for (i, answer) in answers.iter_mut().enumerate() {
+                *answer = false;
+                let ray = column_ray(&columns, start + i);
+                if is_traceable(&ray) {
+                    rays[count] = to_rtc_ray(&ray);
+                    lanes[count] = i;
+                    count += 1;
+                }
+            }
+            if count == 0 {
+                continue;
+            }
+            // SAFETY: `rays[..count]` are contiguous aligned RTCRay values with
+            // stride size_of::<RTCRay>(); the scene is committed.
+            unsafe {
+                sys::rtcOccluded1M(
+                    self.scene.handle(),
+                    &mut context,
+                    rays.as_mut_ptr(),
+                    count as u32,
+                    std::mem::size_of::<sys::RTCRay>(),
+                )
+            };
+            for (ray, &lane) in rays[..count].iter().zip(&lanes) {
+                answers[lane] = ray.tfar == f32::NEG_INFINITY;
+            }
+        }
+    }
+
     /// One `rtcOccluded1M` stream over the valid rays of the batch.
     fn occluded_stream(&self, segments: &[Ray], occluded: &mut [bool]) {
         let mut rays: Vec<sys::RTCRay> = Vec::with_capacity(segments.len());
@@ -278,6 +345,34 @@ impl Visibility for Embree {
             self.occluded_inner(segments, occluded);
         }
     }
+
+    /// Packet paths fill `RTCRay16`/`RTCRay8` straight from the columns (lane by
+    /// lane copies of contiguous floats); the other paths use the provided version.
+    fn occluded_columns(&self, columns: [&[f32]; 6], occluded: &mut [bool]) {
+        assert!(
+            columns.iter().all(|c| c.len() == occluded.len()),
+            "one answer per ray"
+        );
+        let _guard = self.options.flush_denormals.then(DenormalsFlushed::new);
+        match self.options.queries {
+            QueryPath::Packet16 => self.occluded_packet_columns::<Packet16>(columns, occluded),
+            QueryPath::Packet8 => self.occluded_packet_columns::<Packet8>(columns, occluded),
+            QueryPath::Stream => self.occluded_stream_columns(columns, occluded),
+            QueryPath::Single => {
+                for (i, answer) in occluded.iter_mut().enumerate() {
+                    *answer = self.occluded1(&column_ray(&columns, i));
+                }
+            }
+        }
+    }
+}
+
+/// Unbounded ray `i` of origin/direction columns.
+fn column_ray(columns: &[&[f32]; 6], i: usize) -> Ray {
+    Ray::new(
+        glam::Vec3::new(columns[0][i], columns[1][i], columns[2][i]),
+        glam::Vec3::new(columns[3][i], columns[4][i], columns[5][i]),
+    )
 }
 
 /// A fresh intersect context (`rtcInitIntersectContext` through the C shim).
@@ -316,6 +411,10 @@ trait Packet: Default {
     const WIDTH: usize;
     /// Fill lane `lane` with `ray` and mark it valid.
     fn set(&mut self, lane: usize, ray: &Ray);
+    /// Fill lanes `0 … n − 1` with unbounded rays from columns of `n ≤ WIDTH`
+    /// values (origin x, y, z, direction x, y, z), the rest inactive; a lane whose
+    /// ray fails [`is_traceable`] is inactive too. True when any lane is active.
+    fn set_columns(&mut self, columns: [&[f32]; 6], tnear: f32) -> bool;
     /// Trace the packet with `rtcOccluded{WIDTH}`.
     fn trace(&mut self, scene: sys::RTCScene, context: &mut sys::RTCIntersectContext);
     /// True when lane `lane` was valid and found occluded.
@@ -352,6 +451,34 @@ macro_rules! packet_type {
             }
 
             #[inline]
+            fn set_columns(&mut self, columns: [&[f32]; 6], tnear: f32) -> bool {
+                let n = columns[0].len();
+                let rays = &mut self.rays;
+                rays.org_x[..n].copy_from_slice(columns[0]);
+                rays.org_y[..n].copy_from_slice(columns[1]);
+                rays.org_z[..n].copy_from_slice(columns[2]);
+                rays.dir_x[..n].copy_from_slice(columns[3]);
+                rays.dir_y[..n].copy_from_slice(columns[4]);
+                rays.dir_z[..n].copy_from_slice(columns[5]);
+                rays.tnear = [tnear; $width];
+                rays.tfar = [f32::INFINITY; $width];
+                rays.time = [0.0; $width];
+                rays.mask = [u32::MAX; $width];
+                let mut any = false;
+                for lane in 0..$width {
+                    let active = lane < n && {
+                        let ray = Ray::new(
+                            glam::Vec3::new(rays.org_x[lane], rays.org_y[lane], rays.org_z[lane]),
+                            glam::Vec3::new(rays.dir_x[lane], rays.dir_y[lane], rays.dir_z[lane]),
+                        );
+                        is_traceable(&ray)
+                    };
+                    self.valid[lane] = if active { -1 } else { 0 };
+                    any |= active;
+                }
+                any
+            }
+
             fn trace(&mut self, scene: sys::RTCScene, context: &mut sys::RTCIntersectContext) {
                 // SAFETY: `valid` sits at a multiple of the packet's alignment inside
                 // a struct aligned to it (the layout test pins the ray packet size),
@@ -481,6 +608,66 @@ mod tests {
                 assert_eq!(answers, expected, "{path:?} flush={flush}");
             }
         }
+    }
+
+    #[test]
+    fn column_batches_agree_with_ray_batches_on_every_path() {
+        let base = Embree::build(&unit_square()).unwrap();
+        // Unbounded rays, 75 of them (partial packets), one with a NaN origin and
+        // one with a zero direction (inactive lanes answer false).
+        let mut rays = Vec::new();
+        for i in 0..73 {
+            let x = -1.5 + 3.0 * (i as f32 + 0.5) / 73.0;
+            let direction = if i % 2 == 0 { -Vec3::Z } else { Vec3::Z };
+            rays.push(Ray::new(Vec3::new(x, 0.3, 2.0), direction));
+        }
+        rays.push(Ray::new(Vec3::new(f32::NAN, 0.0, 2.0), -Vec3::Z));
+        rays.push(Ray::new(Vec3::new(0.0, 0.0, 2.0), Vec3::ZERO));
+        let columns: Vec<Vec<f32>> = (0..6)
+            .map(|c| {
+                rays.iter()
+                    .map(|r| {
+                        if c < 3 {
+                            r.origin[c]
+                        } else {
+                            r.direction[c - 3]
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let column = |c: usize| columns[c].as_slice();
+        let mut embree = base;
+        let mut hits = 0;
+        for path in [
+            QueryPath::Single,
+            QueryPath::Packet8,
+            QueryPath::Packet16,
+            QueryPath::Stream,
+        ] {
+            embree = embree.with_query_path(path);
+            let mut expected = vec![true; rays.len()];
+            embree.occluded(&rays, &mut expected);
+            let mut answers = vec![true; rays.len()];
+            embree.occluded_columns(
+                [
+                    column(0),
+                    column(1),
+                    column(2),
+                    column(3),
+                    column(4),
+                    column(5),
+                ],
+                &mut answers,
+            );
+            assert_eq!(answers, expected, "{path:?}");
+            assert!(!answers[73] && !answers[74]);
+            hits = answers.iter().filter(|&&h| h).count();
+        }
+        assert!(
+            hits > 10 && hits < 70,
+            "{hits} hits: the set must mix answers"
+        );
     }
 
     #[test]
