@@ -82,16 +82,8 @@ fn generate_piece(
     for (x, y) in x.chunks_mut(6 * CHUNK).zip(y.chunks_mut(CHUNK)) {
         let n = y.len();
         sample_columns(params, &mut lanes, n, &mut columns);
-        let column = |c: usize| &columns[c][..n];
         visibility.occluded_columns(
-            [
-                column(0),
-                column(1),
-                column(2),
-                column(3),
-                column(4),
-                column(5),
-            ],
+            std::array::from_fn(|c| &columns[c][..n]),
             &mut occluded[..n],
         );
         for (i, (row_x, label)) in x.chunks_exact_mut(6).zip(y.iter_mut()).enumerate() {

@@ -37,15 +37,20 @@ pub trait Visibility: Send + Sync {
             .zip(occluded.chunks_mut(BATCH))
         {
             for (i, ray) in rays[..answers.len()].iter_mut().enumerate() {
-                let at = |column: usize| columns[column][start + i];
-                *ray = Ray::new(
-                    glam::Vec3::new(at(0), at(1), at(2)),
-                    glam::Vec3::new(at(3), at(4), at(5)),
-                );
+                *ray = column_ray(&columns, start + i);
             }
             self.occluded(&rays[..answers.len()], answers);
         }
     }
+}
+
+/// Unbounded ray `i` of origin/direction columns (the layout of
+/// [`Visibility::occluded_columns`]).
+pub fn column_ray(columns: &[&[f32]; 6], i: usize) -> Ray {
+    Ray::new(
+        glam::Vec3::new(columns[0][i], columns[1][i], columns[2][i]),
+        glam::Vec3::new(columns[3][i], columns[4][i], columns[5][i]),
+    )
 }
 
 pub mod choice;

@@ -31,7 +31,7 @@ use crate::accel::bvh::validate::{is_traceable, validate_geometry};
 use crate::accel::{Hit, Intersector};
 use crate::geometry::Ray;
 use crate::scene::Geometry;
-use crate::visibility::Visibility;
+use crate::visibility::{column_ray, Visibility};
 use crate::Result;
 use scene::{CommittedScene, SceneBuilder, SceneSettings, SPHERE_GEOMETRY_ID};
 use std::sync::Arc;
@@ -203,9 +203,8 @@ impl Embree {
             .zip(occluded.chunks_mut(P::WIDTH))
         {
             let lanes = answers.len();
-            let slice = |column: usize| &columns[column][start..start + lanes];
             let any = packet.set_columns(
-                [slice(0), slice(1), slice(2), slice(3), slice(4), slice(5)],
+                std::array::from_fn(|c| &columns[c][start..start + lanes]),
                 TNEAR,
             );
             if !any {
@@ -365,14 +364,6 @@ impl Visibility for Embree {
             }
         }
     }
-}
-
-/// Unbounded ray `i` of origin/direction columns.
-fn column_ray(columns: &[&[f32]; 6], i: usize) -> Ray {
-    Ray::new(
-        glam::Vec3::new(columns[0][i], columns[1][i], columns[2][i]),
-        glam::Vec3::new(columns[3][i], columns[4][i], columns[5][i]),
-    )
 }
 
 /// A fresh intersect context (`rtcInitIntersectContext` through the C shim).
@@ -636,7 +627,6 @@ mod tests {
                     .collect()
             })
             .collect();
-        let column = |c: usize| columns[c].as_slice();
         let mut embree = base;
         let mut hits = 0;
         for path in [
@@ -649,17 +639,7 @@ mod tests {
             let mut expected = vec![true; rays.len()];
             embree.occluded(&rays, &mut expected);
             let mut answers = vec![true; rays.len()];
-            embree.occluded_columns(
-                [
-                    column(0),
-                    column(1),
-                    column(2),
-                    column(3),
-                    column(4),
-                    column(5),
-                ],
-                &mut answers,
-            );
+            embree.occluded_columns(std::array::from_fn(|c| columns[c].as_slice()), &mut answers);
             assert_eq!(answers, expected, "{path:?}");
             assert!(!answers[73] && !answers[74]);
             hits = answers.iter().filter(|&&h| h).count();
