@@ -28,6 +28,7 @@ pub struct BatchStatistics {
 
 /// Add the column sums `Σᵢ z[i][j]` of a row-major block to `sums` (`columns` long).
 pub fn add_column_sums(columns: usize, z: &[f32], sums: &mut [f32]) {
+    let sums = &mut sums[..columns];
     for row in z.chunks_exact(columns) {
         for (sum, &value) in sums.iter_mut().zip(row) {
             *sum += value;
@@ -37,6 +38,7 @@ pub fn add_column_sums(columns: usize, z: &[f32], sums: &mut [f32]) {
 
 /// Add the column sums of squared deviations `Σᵢ (z[i][j] − μⱼ)²` to `sums`.
 pub fn add_squared_deviations(columns: usize, z: &[f32], mean: &[f32], sums: &mut [f32]) {
+    let (sums, mean) = (&mut sums[..columns], &mean[..columns]);
     for row in z.chunks_exact(columns) {
         for ((sum, &value), &mean) in sums.iter_mut().zip(row).zip(mean) {
             let deviation = value - mean;
@@ -178,10 +180,9 @@ pub fn add_backward_sums(
 
 /// ReLU's backward: `d = 0` where the ReLU's output `a ≤ 0`.
 pub fn mask_relu(d_output: &mut [f32], activation: &[f32]) {
+    // A select, not a branch: the loop vectorises.
     for (d, &a) in d_output.iter_mut().zip(activation) {
-        if a <= 0.0 {
-            *d = 0.0;
-        }
+        *d = if a > 0.0 { *d } else { 0.0 };
     }
 }
 

@@ -109,15 +109,24 @@ impl Network {
         threads: usize,
     ) -> StepResult {
         let step = block_rows(labels.len());
-        self.train_step_in_blocks(
-            workspace,
-            raw,
-            labels,
-            gradients,
-            update_running,
-            threads,
-            step,
-        )
+        let mut run = || {
+            self.train_step_in_blocks(
+                workspace,
+                raw,
+                labels,
+                gradients,
+                update_running,
+                threads,
+                step,
+            )
+        };
+        if threads > 1 && rayon::current_thread_index().is_none() {
+            // Run the step on a pool thread: the calling thread then takes part in
+            // every phase instead of waking up after each one.
+            rayon::scope(|_| run())
+        } else {
+            run()
+        }
     }
 
     /// [`Network::train_step`] with blocks of `step` rows (tests compare cuts).
