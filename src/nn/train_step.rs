@@ -13,14 +13,17 @@
 //! at once on the current rayon pool. Blocks of 256 rows keep a block's activations
 //! (128 KiB per 128-wide matrix) in the core's cache between phases.
 //!
-//! Phases (each one pass over the blocks, the only synchronisation points):
-//! forward, per batch-norm layer, (1) products with each block's mean and squared
-//! deviations, (2) normalise, scale, shift, ReLU; a dense layer is one phase; then
-//! the loss. Backward, per layer, one phase: `∂z`, the block's weight-gradient term,
-//! the input gradient, and the layer below's ReLU mask and column sums `Σdy`,
-//! `Σdy·x̂`. With one block (batches under 512 rows) the arithmetic is the plain
-//! whole-batch one. Shapes and formulas are those of [`super::network`] and
-//! [`batch_norm`].
+//! Phases. Each block has its own buffers (`Block`); a phase is one task per
+//! block, and the phases are the only synchronisation points. Forward: a block runs
+//! through dense layers and stops at each batch-norm layer with its products and
+//! their block mean and squared deviations; once all blocks have stopped, the
+//! statistics are merged and the next phase normalises (scale, shift, ReLU) and
+//! runs on to the next stop, the last one ending in the loss and ∂L/∂logit. The
+//! thesis network takes three forward phases. Backward, one phase per layer: `∂z`,
+//! the block's weight-gradient term, the input gradient, and the layer below's
+//! ReLU mask and column sums `Σdy`, `Σdy·x̂`. With one block (batches under 512
+//! rows) the arithmetic is the plain whole-batch one. Shapes and formulas are
+//! those of [`super::network`] and [`batch_norm`].
 
 use super::batch_norm::{self, BatchStatistics};
 use super::encoding::RAW_ROW;
@@ -41,27 +44,35 @@ pub fn block_rows(rows: usize) -> usize {
     }
 }
 
-/// Scratch buffers of one forward/backward pass (reused across steps).
+/// One block's rows and buffers; the tasks of a phase each own one block.
 #[derive(Debug, Default)]
-pub struct Workspace {
+struct Block {
+    /// First row of the block in the batch.
+    first_row: usize,
+    /// Rows in the block.
+    rows: usize,
     /// `activations[0]` is the encoded input; `activations[l + 1]` the output of layer `l`.
     activations: Vec<Vec<f32>>,
     /// Pre-normalisation products `zₗ` of batch-norm layers.
     products: Vec<Vec<f32>>,
     /// Normalised `x̂ₗ` of batch-norm layers.
     normalised: Vec<Vec<f32>>,
+    /// ∂L/∂(output of the current layer).
+    d_output: Vec<f32>,
+    /// ∂L/∂zₗ of a batch-norm layer.
+    d_product: Vec<f32>,
+    /// ∂L/∂(input of the current layer).
+    d_input: Vec<f32>,
+    /// This block's term of the current layer's weight gradient.
+    d_weight: Vec<f32>,
+}
+
+/// Scratch buffers of one forward/backward pass (reused across steps).
+#[derive(Debug, Default)]
+pub struct Workspace {
+    blocks: Vec<Block>,
     /// Batch statistics per layer.
     batch_statistics: Vec<BatchStatistics>,
-    /// Labels as floats.
-    labels: Vec<f32>,
-    /// ∂L/∂(output of the current layer), `B × outₗ`.
-    gradient_output: Vec<f32>,
-    /// ∂L/∂zₗ of batch-norm layers, `B × outₗ`.
-    gradient_product: Vec<f32>,
-    /// ∂L/∂(input of the current layer), `B × inₗ`.
-    gradient_input: Vec<f32>,
-    /// Per-block weight-gradient terms, `blocks × outₗ × inₗ`.
-    partial_weights: Vec<f32>,
 }
 
 /// What one training step measured.
@@ -73,17 +84,35 @@ pub struct StepResult {
     pub correct: usize,
 }
 
-/// Run `work` on every item, on the rayon pool when `parallel`; results in item order.
-fn map_blocks<T, R, F>(items: Vec<T>, parallel: bool, work: F) -> Vec<R>
+/// Where a block's forward run stopped.
+enum Stop {
+    /// At batch-norm layer `layer`: the block's rows, column means and summed
+    /// squared deviations of `z`, which need the whole batch before normalising.
+    Statistics {
+        layer: usize,
+        rows: usize,
+        mean: Vec<f32>,
+        squares: Vec<f32>,
+    },
+    /// Through the output: summed loss, rows right, and the output layer's column
+    /// sums for the backward pass.
+    Done {
+        loss: f64,
+        correct: usize,
+        sums: Vec<f32>,
+    },
+}
+
+/// Run `work` on every block, on the rayon pool when `parallel`; results in block order.
+fn map_blocks<R, F>(blocks: &mut [Block], parallel: bool, work: F) -> Vec<R>
 where
-    T: Send,
     R: Send,
-    F: Fn(T) -> R + Sync + Send,
+    F: Fn(&mut Block) -> R + Sync + Send,
 {
     if parallel {
-        items.into_par_iter().map(work).collect()
+        blocks.par_iter_mut().map(work).collect()
     } else {
-        items.into_iter().map(work).collect()
+        blocks.iter_mut().map(work).collect()
     }
 }
 
@@ -146,171 +175,108 @@ impl Network {
         assert_eq!(gradients.len(), self.layout.parameters);
         let step = step.clamp(1, rows.max(1));
         let parallel = threads > 1 && rows > step;
-        self.forward_train(workspace, raw, rows, step, update_running, parallel);
-        let ws = workspace;
-        let last = self.layout.layers.len() - 1;
-        ws.labels.clear();
-        ws.labels.extend(labels.iter().map(|&y| y as f32));
-        let widest = self.layout.widest();
-        ws.gradient_output.resize(rows * widest, 0.0);
-        let scale = 1.0 / rows as f32;
-        // The loss and ∂L/∂logit per block, and the output layer's column sums.
+        let layers = self.layout.layers.len();
         let Workspace {
-            activations,
-            normalised,
+            blocks,
+            batch_statistics,
+        } = workspace;
+        blocks.resize_with(rows.div_ceil(step), Block::default);
+        batch_statistics.resize_with(layers, BatchStatistics::default);
+        for (index, block) in blocks.iter_mut().enumerate() {
+            block.first_row = index * step;
+            block.rows = step.min(rows - block.first_row);
+            block.activations.resize_with(layers + 1, Vec::new);
+            block.products.resize_with(layers, Vec::new);
+            block.normalised.resize_with(layers, Vec::new);
+        }
+        // Forward: each block runs through dense layers and stops at each batch-norm
+        // layer, whose statistics need every block; the last run ends in the loss.
+        let context = Forward {
+            network: self,
+            raw,
             labels,
-            gradient_output,
-            ..
-        } = &mut *ws;
-        let (activations, normalised, labels) = (&*activations, &*normalised, &*labels);
-        let items: Vec<_> = gradient_output[..rows]
-            .chunks_mut(step)
-            .enumerate()
-            .collect();
-        let output_layer = &self.layout.layers[last];
-        let parts = map_blocks(items, parallel, |(block, gradient)| {
-            let logits = &activations[last + 1][block * step..][..gradient.len()];
-            let labels = &labels[block * step..][..gradient.len()];
-            let correct = logits
-                .iter()
-                .zip(labels)
-                .filter(|(&z, &y)| (z > 0.0) == (y == 1.0))
-                .count();
-            let loss = loss::loss_sum_and_gradient(logits, labels, gradient, scale);
-            let sums = below_sums(
-                output_layer,
-                activations,
-                normalised,
-                last,
-                block * step,
-                gradient,
-            );
-            (loss, correct, sums)
+            rows,
+        };
+        let mut stops = map_blocks(blocks, parallel, |block| {
+            context.encode(block);
+            context.run(block, 0)
         });
-        let loss = parts.iter().map(|p| p.0).sum::<f64>() / rows as f64;
-        let correct = parts.iter().map(|p| p.1).sum();
-        let sums = parts.into_iter().map(|p| p.2).collect();
-        self.backward(ws, rows, step, gradients, sums, parallel);
+        let (loss, correct, sums) = loop {
+            match &stops[0] {
+                Stop::Statistics { layer, .. } => {
+                    let layer = *layer;
+                    let parts: Vec<_> = stops
+                        .into_iter()
+                        .map(|stop| match stop {
+                            Stop::Statistics {
+                                rows,
+                                mean,
+                                squares,
+                                ..
+                            } => (rows, mean, squares),
+                            Stop::Done { .. } => {
+                                unreachable!("every block stops at the same layer")
+                            }
+                        })
+                        .collect();
+                    let statistics = &mut batch_statistics[layer];
+                    merge_block_statistics(&parts, statistics);
+                    batch_norm::finish_variance(rows, statistics);
+                    let statistics: &[BatchStatistics] = batch_statistics;
+                    stops = map_blocks(blocks, parallel, |block| {
+                        context.normalise(block, layer, &statistics[layer]);
+                        context.run(block, layer + 1)
+                    });
+                }
+                Stop::Done { .. } => {
+                    let mut loss = 0.0;
+                    let mut correct = 0;
+                    let mut sums = Vec::with_capacity(stops.len());
+                    for stop in stops {
+                        if let Stop::Done {
+                            loss: block_loss,
+                            correct: block_correct,
+                            sums: block_sums,
+                        } = stop
+                        {
+                            loss += block_loss;
+                            correct += block_correct;
+                            sums.push(block_sums);
+                        }
+                    }
+                    break (loss / rows as f64, correct, sums);
+                }
+            }
+        };
+        if update_running {
+            for (layer, statistics) in self.layout.layers.iter().zip(batch_statistics.iter()) {
+                if let (Some(mean), Some(variance)) = (&layer.running_mean, &layer.running_variance)
+                {
+                    let (head, tail) = self.statistics.split_at_mut(variance.start);
+                    batch_norm::update_running(
+                        rows,
+                        statistics,
+                        &mut head[mean.clone()],
+                        &mut tail[..variance.len()],
+                    );
+                }
+            }
+        }
+        self.backward(blocks, batch_statistics, rows, gradients, sums, parallel);
         StepResult { loss, correct }
     }
 
-    fn forward_train(
-        &mut self,
-        ws: &mut Workspace,
-        raw: &[f32],
-        rows: usize,
-        step: usize,
-        update_running: bool,
-        parallel: bool,
-    ) {
-        let layers = self.layout.layers.len();
-        ws.activations.resize_with(layers + 1, Vec::new);
-        ws.products.resize_with(layers, Vec::new);
-        ws.normalised.resize_with(layers, Vec::new);
-        ws.batch_statistics
-            .resize_with(layers, BatchStatistics::default);
-        ws.activations[0].resize(rows * self.architecture.input, 0.0);
-        self.encoding.encode(raw, &mut ws.activations[0]);
-        for (index, layer) in self.layout.layers.iter().enumerate() {
-            let (inputs, outputs, relu) = (layer.inputs, layer.outputs, layer.relu);
-            let (before, after) = ws.activations.split_at_mut(index + 1);
-            let input = &before[index][..rows * inputs];
-            let output = &mut after[0];
-            output.resize(rows * outputs, 0.0);
-            let weight = &self.parameters[layer.weight.clone()];
-            let (Some(gamma), Some(beta)) = (&layer.gamma, &layer.beta) else {
-                // Dense (+ bias) (+ ReLU): no sum over rows.
-                let bias = layer.bias.clone().map(|b| &self.parameters[b]);
-                let items: Vec<_> = input
-                    .chunks(step * inputs)
-                    .zip(output.chunks_mut(step * outputs))
-                    .collect();
-                map_blocks(items, parallel, |(a, out)| {
-                    let n = a.len() / inputs;
-                    matmul::forward(n, outputs, inputs, a, weight, out, 1);
-                    for row in out.chunks_exact_mut(outputs) {
-                        if let Some(bias) = bias {
-                            row.iter_mut().zip(bias).for_each(|(o, b)| *o += b);
-                        }
-                        if relu {
-                            row.iter_mut().for_each(|o| *o = o.max(0.0));
-                        }
-                    }
-                });
-                continue;
-            };
-            let product = &mut ws.products[index];
-            product.resize(rows * outputs, 0.0);
-            let statistics = &mut ws.batch_statistics[index];
-            // Products, and each block's mean and sum of squared deviations from
-            // that mean (two passes over the block while it is in cache).
-            let items: Vec<_> = input
-                .chunks(step * inputs)
-                .zip(product.chunks_mut(step * outputs))
-                .collect();
-            let parts = map_blocks(items, parallel, |(a, z)| {
-                let n = a.len() / inputs;
-                matmul::forward(n, outputs, inputs, a, weight, z, 1);
-                let mut mean = vec![0.0f32; outputs];
-                batch_norm::add_column_sums(outputs, z, &mut mean);
-                batch_norm::finish_mean(n, &mut mean);
-                let mut squares = vec![0.0f32; outputs];
-                batch_norm::add_squared_deviations(outputs, z, &mean, &mut squares);
-                (n, mean, squares)
-            });
-            merge_block_statistics(&parts, statistics);
-            batch_norm::finish_variance(rows, statistics);
-            // Normalise, scale, shift, ReLU.
-            let normalised = &mut ws.normalised[index];
-            normalised.resize(rows * outputs, 0.0);
-            let (gamma, beta) = (
-                &self.parameters[gamma.clone()],
-                &self.parameters[beta.clone()],
-            );
-            let statistics = &*statistics;
-            let items: Vec<_> = product
-                .chunks(step * outputs)
-                .zip(normalised.chunks_mut(step * outputs))
-                .zip(output.chunks_mut(step * outputs))
-                .collect();
-            map_blocks(items, parallel, |((z, x_hat), out)| {
-                batch_norm::normalise(outputs, z, statistics, gamma, beta, x_hat, out, relu);
-            });
-            if update_running {
-                let mean_range = layer
-                    .running_mean
-                    .clone()
-                    .expect("layout pairs mean with γ");
-                let variance_range = layer
-                    .running_variance
-                    .clone()
-                    .expect("layout pairs variance with γ");
-                let (head, tail) = self.statistics.split_at_mut(variance_range.start);
-                batch_norm::update_running(
-                    rows,
-                    statistics,
-                    &mut head[mean_range],
-                    &mut tail[..variance_range.len()],
-                );
-            }
-        }
-    }
-
-    /// Backward from `gradient_output` (∂L/∂logit, already through [`below_sums`],
-    /// whose per-block results are `sums`).
+    /// Backward from each block's `d_output` (∂L/∂logit, already through
+    /// [`below_sums`], whose per-block results are `sums`).
     fn backward(
         &self,
-        ws: &mut Workspace,
+        blocks: &mut [Block],
+        batch_statistics: &[BatchStatistics],
         rows: usize,
-        step: usize,
         gradients: &mut [f32],
         mut sums: Vec<Vec<f32>>,
         parallel: bool,
     ) {
-        let widest = self.layout.widest();
-        let blocks = rows.div_ceil(step);
-        ws.gradient_product.resize(rows * widest, 0.0);
-        ws.gradient_input.resize(rows * widest, 0.0);
         for (index, layer) in self.layout.layers.iter().enumerate().rev() {
             let (inputs, outputs) = (layer.inputs, layer.outputs);
             let mut totals = vec![0.0f32; 2 * outputs];
@@ -326,98 +292,201 @@ impl Network {
             // (for the layer below) its ReLU mask and column sums.
             let gamma = layer.gamma.clone().map(|g| &self.parameters[g]);
             let weight = &self.parameters[layer.weight.clone()];
-            let weights = outputs * inputs;
-            ws.partial_weights.resize(blocks * weights, 0.0);
-            let Workspace {
-                activations,
-                normalised,
-                batch_statistics,
-                gradient_output,
-                gradient_product,
-                gradient_input,
-                partial_weights,
-                ..
-            } = &mut *ws;
-            let d_output = &gradient_output[..rows * outputs];
-            let items: Vec<_> = gradient_product[..rows * outputs]
-                .chunks_mut(step * outputs)
-                .zip(partial_weights.chunks_mut(weights))
-                .zip(gradient_input[..rows * inputs].chunks_mut(step * inputs))
-                .enumerate()
-                .collect();
-            let (activations, normalised, batch_statistics) =
-                (&*activations, &*normalised, &*batch_statistics);
-            sums = map_blocks(items, parallel, |(block, ((dz, partial), d_a))| {
-                let first = block * step;
-                let n = d_a.len() / inputs;
-                let dy = &d_output[first * outputs..][..n * outputs];
+            let statistics = &batch_statistics[index];
+            sums = map_blocks(blocks, parallel, |block| {
+                let n = block.rows;
+                block.d_weight.resize(outputs * inputs, 0.0);
+                let dy = &block.d_output[..n * outputs];
                 let dz: &[f32] = match gamma {
                     Some(gamma) => {
-                        let x_hat = &normalised[index][first * outputs..][..n * outputs];
-                        let dz = &mut dz[..n * outputs];
+                        block.d_product.resize(n * outputs, 0.0);
                         batch_norm::backward_input(
                             rows,
                             outputs,
                             dy,
-                            x_hat,
+                            &block.normalised[index],
                             gamma,
-                            &batch_statistics[index],
+                            statistics,
                             d_gamma,
                             d_beta,
-                            dz,
+                            &mut block.d_product,
                         );
-                        dz
+                        &block.d_product
                     }
                     None => dy,
                 };
-                let a = &activations[index][first * inputs..][..n * inputs];
-                matmul::weight_gradient(n, outputs, inputs, dz, a, partial, 1);
+                let a = &block.activations[index];
+                matmul::weight_gradient(n, outputs, inputs, dz, a, &mut block.d_weight, 1);
                 if index == 0 {
                     return Vec::new();
                 }
                 // ∂L/∂aₗ = ∂zₗ · Wₗ is the layer below's ∂output.
-                matmul::input_gradient(n, outputs, inputs, dz, weight, d_a, 1);
+                block.d_input.resize(n * inputs, 0.0);
+                matmul::input_gradient(n, outputs, inputs, dz, weight, &mut block.d_input, 1);
+                std::mem::swap(&mut block.d_output, &mut block.d_input);
                 below_sums(
                     &self.layout.layers[index - 1],
-                    activations,
-                    normalised,
-                    index - 1,
-                    first,
-                    d_a,
+                    &block.activations[index],
+                    block.normalised[index - 1].as_slice(),
+                    &mut block.d_output[..n * inputs],
                 )
             });
             let d_weight = &mut gradients[layer.weight.clone()];
-            d_weight.copy_from_slice(&ws.partial_weights[..weights]);
-            for partial in ws.partial_weights[weights..blocks * weights].chunks(weights) {
-                d_weight.iter_mut().zip(partial).for_each(|(d, p)| *d += p);
+            d_weight.copy_from_slice(&blocks[0].d_weight);
+            for block in &blocks[1..] {
+                d_weight
+                    .iter_mut()
+                    .zip(&block.d_weight)
+                    .for_each(|(d, p)| *d += p);
             }
-            std::mem::swap(&mut ws.gradient_output, &mut ws.gradient_input);
         }
     }
 }
 
-/// Backward through layer `index`'s ReLU (whose output is `activations[index +
-/// 1]`), in place on `d_output`, the block of its output gradient that starts at
-/// row `first_row`; then that block's column sums: `[Σdy·x̂ | Σdy]` for a
-/// batch-norm layer, `[0 | Σdy]` (the bias gradient) otherwise.
+/// What every forward task of a step shares.
+struct Forward<'a> {
+    network: &'a Network,
+    raw: &'a [f32],
+    labels: &'a [u8],
+    rows: usize,
+}
+
+impl Forward<'_> {
+    /// The block's encoded input.
+    fn encode(&self, block: &mut Block) {
+        let network = self.network;
+        let raw = &self.raw[block.first_row * RAW_ROW..(block.first_row + block.rows) * RAW_ROW];
+        block.activations[0].resize(block.rows * network.architecture.input, 0.0);
+        network.encoding.encode(raw, &mut block.activations[0]);
+    }
+
+    /// From layer `from` on: dense layers through; at a batch-norm layer, its
+    /// products and block statistics; after the output, the loss.
+    fn run(&self, block: &mut Block, from: usize) -> Stop {
+        let network = self.network;
+        let n = block.rows;
+        for index in from..network.layout.layers.len() {
+            let layer = &network.layout.layers[index];
+            let (inputs, outputs, relu) = (layer.inputs, layer.outputs, layer.relu);
+            let weight = &network.parameters[layer.weight.clone()];
+            let (before, after) = block.activations.split_at_mut(index + 1);
+            let input = &before[index][..n * inputs];
+            if layer.gamma.is_some() {
+                let z = &mut block.products[index];
+                z.resize(n * outputs, 0.0);
+                matmul::forward(n, outputs, inputs, input, weight, z, 1);
+                let mut mean = vec![0.0f32; outputs];
+                batch_norm::add_column_sums(outputs, z, &mut mean);
+                batch_norm::finish_mean(n, &mut mean);
+                let mut squares = vec![0.0f32; outputs];
+                batch_norm::add_squared_deviations(outputs, z, &mean, &mut squares);
+                return Stop::Statistics {
+                    layer: index,
+                    rows: n,
+                    mean,
+                    squares,
+                };
+            }
+            let output = &mut after[0];
+            output.resize(n * outputs, 0.0);
+            matmul::forward(n, outputs, inputs, input, weight, output, 1);
+            let bias = layer.bias.clone().map(|b| &network.parameters[b]);
+            for row in output.chunks_exact_mut(outputs) {
+                if let Some(bias) = bias {
+                    row.iter_mut().zip(bias).for_each(|(o, b)| *o += b);
+                }
+                if relu {
+                    row.iter_mut().for_each(|o| *o = o.max(0.0));
+                }
+            }
+        }
+        self.loss(block)
+    }
+
+    /// Normalise, scale, shift and ReLU batch-norm layer `index` of the block.
+    fn normalise(&self, block: &mut Block, index: usize, statistics: &BatchStatistics) {
+        let network = self.network;
+        let layer = &network.layout.layers[index];
+        let (gamma, beta) = (
+            layer.gamma.clone().expect("a batch-norm layer"),
+            layer.beta.clone().expect("a batch-norm layer"),
+        );
+        let len = block.rows * layer.outputs;
+        block.normalised[index].resize(len, 0.0);
+        block.activations[index + 1].resize(len, 0.0);
+        batch_norm::normalise(
+            layer.outputs,
+            &block.products[index],
+            statistics,
+            &network.parameters[gamma],
+            &network.parameters[beta],
+            &mut block.normalised[index],
+            &mut block.activations[index + 1],
+            layer.relu,
+        );
+    }
+
+    /// The block's summed loss, rows right, ∂L/∂logit (into `d_output`, scaled
+    /// by 1/B) and the output layer's column sums.
+    fn loss(&self, block: &mut Block) -> Stop {
+        let network = self.network;
+        let last = network.layout.layers.len() - 1;
+        let n = block.rows;
+        let logits = &block.activations[last + 1][..n];
+        let labels: Vec<f32> = self.labels[block.first_row..block.first_row + n]
+            .iter()
+            .map(|&y| y as f32)
+            .collect();
+        let correct = logits
+            .iter()
+            .zip(&labels)
+            .filter(|(&z, &y)| (z > 0.0) == (y == 1.0))
+            .count();
+        block.d_output.resize(n, 0.0);
+        let loss = loss::loss_sum_and_gradient(
+            logits,
+            &labels,
+            &mut block.d_output,
+            1.0 / self.rows as f32,
+        );
+        let sums = below_sums(
+            &network.layout.layers[last],
+            &block.activations[last + 1],
+            block.normalised[last].as_slice(),
+            &mut block.d_output,
+        );
+        Stop::Done {
+            loss,
+            correct,
+            sums,
+        }
+    }
+}
+
+/// Backward through a layer's ReLU (`activation` is that layer's output, in the
+/// block), in place on `d_output`, the block's gradient of that output; then the
+/// block's column sums: `[Σdy·x̂ | Σdy]` for a batch-norm layer (`normalised` is
+/// its x̂), `[0 | Σdy]` (the bias gradient) otherwise.
 fn below_sums(
     layer: &super::spec::LayerSlots,
-    activations: &[Vec<f32>],
-    normalised: &[Vec<f32>],
-    index: usize,
-    first_row: usize,
+    activation: &[f32],
+    normalised: &[f32],
     d_output: &mut [f32],
 ) -> Vec<f32> {
     let outputs = layer.outputs;
-    let range = first_row * outputs..first_row * outputs + d_output.len();
     if layer.relu {
-        batch_norm::mask_relu(d_output, &activations[index + 1][range.clone()]);
+        batch_norm::mask_relu(d_output, &activation[..d_output.len()]);
     }
     let mut sums = vec![0.0f32; 2 * outputs];
     let (d_gamma, d_beta) = sums.split_at_mut(outputs);
     if layer.gamma.is_some() {
-        let x_hat = &normalised[index][range];
-        batch_norm::add_backward_sums(outputs, d_output, x_hat, d_gamma, d_beta);
+        batch_norm::add_backward_sums(
+            outputs,
+            d_output,
+            &normalised[..d_output.len()],
+            d_gamma,
+            d_beta,
+        );
     } else {
         batch_norm::add_column_sums(outputs, d_output, d_beta);
     }
