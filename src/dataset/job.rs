@@ -12,7 +12,9 @@
 //! `rtcOccluded1` per ray ([`QueryPath::Single`]), in batches of 4096 on the same
 //! rayon pool, on the first ≤ 2²¹ rays of the same rows, measured after the write
 //! in the same run (best of 3 passes); `raw_embree_packet16_rays_per_s` is the
-//! same for `rtcOccluded16` packets, the path the generator's labels use.
+//! same for `rtcOccluded16` packets, a second reference (the generator's labels
+//! use Embree's default path, `rtcOccluded1M` streams fed from the sampler's
+//! columns).
 //! `samples_per_s` counts the whole pipeline (sampling, tracing, writing, rename).
 
 use crate::accel::embree::{Embree, EmbreeOptions, QueryPath};
