@@ -77,7 +77,7 @@ fn generate_piece(
     y: &mut [u8],
 ) {
     let mut lanes = lanes_at(seed, domain, row);
-    let mut columns: RayColumns = [[0.0; CHUNK]; 6];
+    let mut columns = RayColumns::default();
     let mut occluded = [false; CHUNK];
     for (x, y) in x.chunks_mut(6 * CHUNK).zip(y.chunks_mut(CHUNK)) {
         let n = y.len();

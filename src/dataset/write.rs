@@ -132,25 +132,57 @@ impl ClassBalance {
 
     /// Count rows (`x` is `6 · y.len()` floats).
     pub fn add(&mut self, x: &[f32], y: &[u8]) {
+        /// Rows per group: the packed counters below cannot overflow in one.
+        const GROUP: usize = 4096;
+        /// Interleaved copies of the counters, so that consecutive rows of one
+        /// band do not wait on each other's increment.
+        const COPIES: usize = 4;
         let start = self.bands[0].lo;
         let width = self.bands[0].hi - start;
         let last = self.bands.len() - 1;
-        // Local counters (at most 64 bands, `new`): no bounds check or struct
-        // access in the loop, which runs for every row written.
-        let mut samples = [0u64; 64];
-        let mut occluded = [0u64; 64];
-        for (row, &label) in x.chunks_exact(6).zip(y) {
-            let radius = (row[0] * row[0] + row[1] * row[1] + row[2] * row[2]).sqrt();
-            let band = (((radius - start) / width).max(0.0) as usize).min(last) & 63;
-            samples[band] += 1;
-            occluded[band] += label as u64;
+        for (rows, labels) in x.chunks(6 * GROUP).zip(y.chunks(GROUP)) {
+            // Band of each row first (a loop the compiler can vectorise) ...
+            let mut bands = [0u8; GROUP];
+            let band_of = |squared: f32| {
+                // ⌊(r − start) / width⌋ clamped to the bands (at most 64, `new`;
+                // NaN radii land in band 0), clamped before the conversion so
+                // that it can be the plain vector `f32 → i32` one.
+                let band = ((squared.sqrt() - start) / width).max(0.0).min(last as f32);
+                // SAFETY: `band` is finite and in [0, 63] (`max` maps NaN to 0).
+                unsafe { band.to_int_unchecked::<i32>() as u8 }
+            };
+            // Sixteen rows at a time: gather |p|² into a small array, then one
+            // fixed-length loop of square roots and divisions on vector lanes.
+            let mut groups = rows.chunks_exact(6 * 16);
+            for (band16, rows16) in bands.chunks_exact_mut(16).zip(&mut groups) {
+                let mut squared = [0.0f32; 16];
+                for (value, row) in squared.iter_mut().zip(rows16.chunks_exact(6)) {
+                    *value = row[0] * row[0] + row[1] * row[1] + row[2] * row[2];
+                }
+                for (band, &value) in band16.iter_mut().zip(&squared) {
+                    *band = band_of(value);
+                }
+            }
+            let done = (rows.len() / 6) / 16 * 16;
+            for (band, row) in bands[done..]
+                .iter_mut()
+                .zip(groups.remainder().chunks_exact(6))
+            {
+                *band = band_of(row[0] * row[0] + row[1] * row[1] + row[2] * row[2]);
+            }
+            // ... then the counts: samples in the low 32 bits, occluded above.
+            let mut counts = [[0u64; 64]; COPIES];
+            for (i, (&band, &label)) in bands.iter().zip(labels).enumerate() {
+                counts[i % COPIES][band as usize & 63] += 1 | (u64::from(label) << 32);
+            }
+            for (b, band) in self.bands.iter_mut().enumerate() {
+                let packed: u64 = counts.iter().map(|copy| copy[b]).sum();
+                band.samples += packed & 0xFFFF_FFFF;
+                band.occluded += packed >> 32;
+                self.occluded += packed >> 32;
+            }
+            self.samples += labels.len() as u64;
         }
-        for (band, (&count, &hits)) in self.bands.iter_mut().zip(samples.iter().zip(&occluded)) {
-            band.samples += count;
-            band.occluded += hits;
-            self.occluded += hits;
-        }
-        self.samples += y.len() as u64;
     }
 
     /// Add the counts of `other` (made by `new` with the same parameters).
@@ -395,6 +427,54 @@ mod tests {
         }
         // Hand-computed: N = 10, K = 3 → 0..3, 3..6, 6..10.
         assert_eq!(Shard { index: 2, count: 3 }.rows(10), 6..10);
+    }
+
+    #[test]
+    fn class_balance_counts_match_a_row_by_row_count() {
+        // Unit bands (6) and the 16-band fallback (R_max = 100); more rows than
+        // one counting group, with labels and radii that vary.
+        for r_max in [7.0f32, 100.0] {
+            let params = SamplingParams {
+                alpha: 0.15,
+                r_min: 1.0,
+                r_max,
+                radial: RadialLaw::Uniform,
+                sampler: DirectionSampler::Cone,
+            };
+            let rows = 10_007;
+            let mut x = Vec::with_capacity(6 * rows);
+            let mut y = Vec::with_capacity(rows);
+            for i in 0..rows {
+                let radius = 1.0 + (r_max - 1.0) * ((i as f32 * 0.754_877_7).fract());
+                let angle = i as f32 * 0.1;
+                x.extend([
+                    radius * angle.cos(),
+                    radius * angle.sin(),
+                    0.0,
+                    0.0,
+                    0.0,
+                    1.0,
+                ]);
+                y.push(u8::from(i % 3 == 0 || radius < 2.0));
+            }
+            let mut balance = ClassBalance::new(&params);
+            balance.add(&x, &y);
+            let mut expected = ClassBalance::new(&params);
+            for (row, &label) in x.chunks_exact(6).zip(&y) {
+                let radius = (row[0] * row[0] + row[1] * row[1] + row[2] * row[2]).sqrt();
+                let band = expected
+                    .bands
+                    .iter()
+                    .position(|b| radius < b.hi)
+                    .unwrap_or(expected.bands.len() - 1);
+                expected.bands[band].samples += 1;
+                expected.bands[band].occluded += u64::from(label);
+                expected.samples += 1;
+                expected.occluded += u64::from(label);
+            }
+            assert_eq!(balance, expected, "r_max {r_max}");
+            assert!(balance.bands.iter().all(|b| b.samples > 0));
+        }
     }
 
     #[test]

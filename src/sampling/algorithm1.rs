@@ -15,22 +15,21 @@
 //! `[ξ_R, u₁, u₂, v₁, v₂]`: ξ for the radius, `(u₁, u₂)` for the position on the
 //! sphere, `(v₁, v₂)` for the direction ([`ray_from_uniforms`]). [`sample_ray`]
 //! draws all five from one stream, in that order. The batched [`sample_rays`]
-//! draws uniform `k` of every ray from its own stream, lane `k` of [`Lanes`]: five
-//! independent PCG32 chains that the CPU advances in parallel (one chain is
-//! latency-bound), which makes the random numbers ~3× cheaper. Its warps are
-//! written branch-free (polynomial `sin`/`cos` of `2πu`, Newton `cbrt`, the
-//! branch-free Duff frame) over structure-of-arrays chunks so that the compiler
-//! vectorises them, and it allocates nothing. Both forms run the same arithmetic
-//! on the same uniforms, bit for bit.
+//! draws uniform `k` of every ray from its own stream, lane `k` of [`Lanes`]
+//! (five PCG32 streams, each drawn [`CHUNK`] at a time on vector lanes by jumping
+//! ahead, see [`crate::sampling::lanes`]). Its warps are written branch-free
+//! (polynomial `sin`/`cos` of `2πu`, Newton `cbrt`, the branch-free Duff frame)
+//! over structure-of-arrays chunks so that the compiler vectorises them (AVX-512
+//! or AVX2, chosen at run time), and it allocates nothing. Both forms run the
+//! same arithmetic on the same uniforms, bit for bit.
 
 use crate::geometry::Ray;
-use crate::sampling::rng::{stream, uniform_f32, Domain, Pcg32};
+use crate::sampling::rng::uniform_f32;
 use crate::scene::{DirectionSampler, RadialLaw, SamplingParams};
 use glam::Vec3;
 use rand::RngCore;
 
-/// Uniforms consumed by one sample.
-pub const UNIFORMS_PER_RAY: usize = 5;
+pub use crate::sampling::lanes::{Lanes, UNIFORMS_PER_RAY};
 
 /// `(sin 2πu, cos 2πu)` for `u ∈ [0, 1]`, branch-free, absolute error < 3e-7.
 ///
@@ -187,46 +186,34 @@ pub fn sample_ray(params: &SamplingParams, rng: &mut impl RngCore) -> Ray {
     ray_from_uniforms(params, u)
 }
 
-/// Five independent streams, one per uniform of a ray (see the module docs).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Lanes(pub [Pcg32; UNIFORMS_PER_RAY]);
+/// Rays per chunk of [`sample_rays`] and [`sample_columns`] (stack buffers,
+/// structure of arrays).
+pub const CHUNK: usize = crate::sampling::lanes::FILL;
 
-impl Lanes {
-    /// The lanes of `(seed, domain, index)`: lane `k` is
-    /// `rng::stream(seed, domain, 8 · index + k)`.
-    pub fn new(seed: u64, domain: Domain, index: u64) -> Lanes {
-        Lanes(std::array::from_fn(|k| {
-            stream(seed, domain, index.wrapping_mul(8).wrapping_add(k as u64))
-        }))
-    }
+/// Columns of up to [`CHUNK`] rays: origin x, y, z then direction x, y, z,
+/// aligned to 64 bytes (Embree's structure-of-arrays stream reads them in place).
+#[repr(C, align(64))]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayColumns(pub [[f32; CHUNK]; 6]);
 
-    /// Skip `rays` rays (O(log n): PCG's jump-ahead on every lane).
-    pub fn skip(&mut self, rays: u64) {
-        for lane in &mut self.0 {
-            lane.advance(rays);
-        }
-    }
-
-    /// The next ray's five uniforms.
-    #[inline(always)]
-    pub fn next_uniforms(&mut self) -> [f32; UNIFORMS_PER_RAY] {
-        let [a, b, c, d, e] = &mut self.0;
-        [
-            uniform_f32(a),
-            uniform_f32(b),
-            uniform_f32(c),
-            uniform_f32(d),
-            uniform_f32(e),
-        ]
+impl Default for RayColumns {
+    fn default() -> Self {
+        RayColumns([[0.0; CHUNK]; 6])
     }
 }
 
-/// Rays per chunk of [`sample_rays`] and [`sample_columns`] (stack buffers,
-/// structure of arrays).
-pub const CHUNK: usize = 128;
+impl std::ops::Deref for RayColumns {
+    type Target = [[f32; CHUNK]; 6];
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
+}
 
-/// Columns of up to [`CHUNK`] rays: origin x, y, z then direction x, y, z.
-pub type RayColumns = [[f32; CHUNK]; 6];
+impl std::ops::DerefMut for RayColumns {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.0
+    }
+}
 
 /// The next `count ≤ CHUNK` samples from `lanes` as columns: ray `i` is column
 /// entry `i` of `out` (the rays [`sample_rays`] makes, bit for bit).
@@ -237,14 +224,7 @@ pub fn sample_columns(
     out: &mut RayColumns,
 ) {
     assert!(count <= CHUNK, "at most CHUNK rays per call");
-    let mut uniforms = [[0.0f32; CHUNK]; UNIFORMS_PER_RAY];
-    for i in 0..count {
-        let u = lanes.next_uniforms();
-        for (lane, value) in uniforms.iter_mut().zip(u) {
-            lane[i] = value;
-        }
-    }
-    warp_chunk_dispatch(params, &uniforms, out);
+    sample_chunk_dispatch(params, lanes, count, out);
 }
 
 /// Fill `rays` with consecutive samples from `lanes` (ray `i` is
@@ -253,7 +233,7 @@ pub fn sample_columns(
 /// warps run over a chunk in one fixed-length loop the compiler vectorises;
 /// nothing is allocated.
 pub fn sample_rays(params: &SamplingParams, lanes: &mut Lanes, rays: &mut [Ray]) {
-    let mut out = [[0.0f32; CHUNK]; 6];
+    let mut out = RayColumns::default();
     for chunk in rays.chunks_mut(CHUNK) {
         sample_columns(params, lanes, chunk.len(), &mut out);
         for (i, ray) in chunk.iter_mut().enumerate() {
@@ -280,36 +260,72 @@ fn warp_chunk_by_params(
     }
 }
 
-/// The same loop compiled for AVX2 (8 lanes instead of SSE2's 4). Only AVX2 is
-/// enabled, not FMA, so no multiply-add is fused and the results stay bit-identical
-/// to the scalar [`ray_from_uniforms`].
+/// Draw the uniforms of the next `count` rays and warp the whole chunk.
+#[inline(always)]
+fn sample_chunk(p: &SamplingParams, lanes: &mut Lanes, count: usize, out: &mut RayColumns) {
+    let mut uniforms = [[0.0f32; CHUNK]; UNIFORMS_PER_RAY];
+    lanes.fill(count, &mut uniforms);
+    warp_chunk_by_params(p, &uniforms, out);
+}
+
+/// [`sample_chunk`] compiled for AVX-512 (`vpmullq` for the lanes' 64-bit
+/// multiplies, 16-wide warps). Rust never contracts `a · b + c` into a fused
+/// multiply-add and every operation used is correctly rounded or exact, so the
+/// results are the scalar ones bit for bit on every instruction set.
+///
+/// # Safety
+/// The CPU must support AVX-512F, AVX-512DQ and AVX-512VL.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
+unsafe fn sample_chunk_avx512(
+    p: &SamplingParams,
+    lanes: &mut Lanes,
+    count: usize,
+    out: &mut RayColumns,
+) {
+    sample_chunk(p, lanes, count, out)
+}
+
+/// [`sample_chunk`] compiled for AVX2 (8-wide; see [`sample_chunk_avx512`]).
 ///
 /// # Safety
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn warp_chunk_avx2(
+unsafe fn sample_chunk_avx2(
     p: &SamplingParams,
-    uniforms: &[[f32; CHUNK]; UNIFORMS_PER_RAY],
-    out: &mut [[f32; CHUNK]; 6],
+    lanes: &mut Lanes,
+    count: usize,
+    out: &mut RayColumns,
 ) {
-    warp_chunk_by_params(p, uniforms, out)
+    sample_chunk(p, lanes, count, out)
 }
 
-/// Run the chunk's warps with the widest vector unit available.
+/// Run [`sample_chunk`] with the widest vector unit available.
 #[inline]
-fn warp_chunk_dispatch(
+fn sample_chunk_dispatch(
     p: &SamplingParams,
-    uniforms: &[[f32; CHUNK]; UNIFORMS_PER_RAY],
-    out: &mut [[f32; CHUNK]; 6],
+    lanes: &mut Lanes,
+    count: usize,
+    out: &mut RayColumns,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: AVX2 support was just detected.
-        unsafe { warp_chunk_avx2(p, uniforms, out) };
-        return;
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the three features were just detected.
+            unsafe { sample_chunk_avx512(p, lanes, count, out) };
+            return;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 support was just detected.
+            unsafe { sample_chunk_avx2(p, lanes, count, out) };
+            return;
+        }
     }
-    warp_chunk_by_params(p, uniforms, out)
+    sample_chunk(p, lanes, count, out)
 }
 
 /// The warps over a whole chunk (lanes past the rays in use compute on stale
@@ -354,6 +370,7 @@ fn warp_chunk<const LAW: u8, const SAMPLER: u8>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sampling::rng::{stream, Domain};
 
     fn params(radial: RadialLaw, sampler: DirectionSampler) -> SamplingParams {
         SamplingParams {

@@ -5,5 +5,6 @@
 //! whatever the number of threads, because work items own their streams.
 
 pub mod algorithm1;
+pub mod lanes;
 pub mod rng;
 pub mod warps;

@@ -39,10 +39,15 @@ pub fn mix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The `(state, stream)` arguments of `Pcg32::new` for `(seed, domain, index)`.
+pub fn stream_parameters(seed: u64, domain: Domain, index: u64) -> (u64, u64) {
+    let key = mix64(seed ^ mix64(domain as u64 ^ mix64(index)));
+    (key, mix64(key ^ 0xD1B5_4A32_D192_ED03))
+}
+
 /// The generator for `(seed, domain, index)`.
 pub fn stream(seed: u64, domain: Domain, index: u64) -> Pcg32 {
-    let key = mix64(seed ^ mix64(domain as u64 ^ mix64(index)));
-    let increment = mix64(key ^ 0xD1B5_4A32_D192_ED03);
+    let (key, increment) = stream_parameters(seed, domain, index);
     Pcg32::new(key, increment)
 }
 

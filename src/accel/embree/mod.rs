@@ -25,6 +25,7 @@
 
 pub mod device;
 pub mod scene;
+pub mod soa;
 pub mod sys;
 
 use crate::accel::bvh::validate::{is_traceable, validate_geometry};
@@ -218,47 +219,6 @@ impl Embree {
         }
     }
 
-    /// `rtcOccluded1M` streams of up to 128 traceable rays built from columns in a
-    /// stack buffer.
-    fn occluded_stream_columns(&self, columns: [&[f32]; 6], occluded: &mut [bool]) {
-        const BATCH: usize = 128;
-        let mut rays = [sys::RTCRay::default(); BATCH];
-        let mut lanes = [0usize; BATCH];
-        let mut context = new_context();
-        for (start, answers) in (0..occluded.len())
-            .step_by(BATCH)
-            .zip(occluded.chunks_mut(BATCH))
-        {
-            let mut count = 0;
-            for (i, answer) in answers.iter_mut().enumerate() {
-                *answer = false;
-                let ray = column_ray(&columns, start + i);
-                if is_traceable(&ray) {
-                    rays[count] = to_rtc_ray(&ray);
-                    lanes[count] = i;
-                    count += 1;
-                }
-            }
-            if count == 0 {
-                continue;
-            }
-            // SAFETY: `rays[..count]` are contiguous aligned RTCRay values with
-            // stride size_of::<RTCRay>(); the scene is committed.
-            unsafe {
-                sys::rtcOccluded1M(
-                    self.scene.handle(),
-                    &mut context,
-                    rays.as_mut_ptr(),
-                    count as u32,
-                    std::mem::size_of::<sys::RTCRay>(),
-                )
-            };
-            for (ray, &lane) in rays[..count].iter().zip(&lanes) {
-                answers[lane] = ray.tfar == f32::NEG_INFINITY;
-            }
-        }
-    }
-
     /// One `rtcOccluded1M` stream over the valid rays of the batch.
     fn occluded_stream(&self, segments: &[Ray], occluded: &mut [bool]) {
         let mut rays: Vec<sys::RTCRay> = Vec::with_capacity(segments.len());
@@ -356,7 +316,7 @@ impl Visibility for Embree {
         match self.options.queries {
             QueryPath::Packet16 => self.occluded_packet_columns::<Packet16>(columns, occluded),
             QueryPath::Packet8 => self.occluded_packet_columns::<Packet8>(columns, occluded),
-            QueryPath::Stream => self.occluded_stream_columns(columns, occluded),
+            QueryPath::Stream => soa::occluded(self.scene.handle(), columns, occluded),
             QueryPath::Single => {
                 for (i, answer) in occluded.iter_mut().enumerate() {
                     *answer = self.occluded1(&column_ray(&columns, i));
@@ -648,6 +608,52 @@ mod tests {
             hits > 10 && hits < 70,
             "{hits} hits: the set must mix answers"
         );
+    }
+
+    #[test]
+    fn the_soa_stream_handles_several_batches_and_misaligned_columns() {
+        let embree = Embree::build(&unit_square())
+            .unwrap()
+            .with_query_path(QueryPath::Stream);
+        // 3 batches of the stream and a bit; every 97th ray untraceable.
+        let n = 2 * soa::BATCH + 45;
+        let rays: Vec<Ray> = (0..n)
+            .map(|i| {
+                let x = -1.5 + 3.0 * (i as f32 * 0.618).fract();
+                let origin = if i % 97 == 50 {
+                    Vec3::new(f32::INFINITY, 0.0, 2.0)
+                } else {
+                    Vec3::new(x, 0.2, 2.0)
+                };
+                Ray::new(
+                    origin,
+                    Vec3::new(0.01 * (i % 7) as f32, 0.0, -1.0).normalize(),
+                )
+            })
+            .collect();
+        let mut columns: Vec<Vec<f32>> = vec![Vec::new(); 6];
+        for ray in &rays {
+            for c in 0..3 {
+                columns[c].push(ray.origin[c]);
+                columns[c + 3].push(ray.direction[c]);
+            }
+        }
+        let mut expected = vec![false; n];
+        for (ray, answer) in rays.iter().zip(&mut expected) {
+            *answer = embree.occluded1(ray);
+        }
+        // From the start (allocator-aligned) and from the second ray (4 bytes off).
+        for skip in [0usize, 1] {
+            let mut answers = vec![true; n - skip];
+            embree.occluded_columns(std::array::from_fn(|c| &columns[c][skip..]), &mut answers);
+            assert_eq!(answers, expected[skip..], "skip {skip}");
+        }
+        let hits = expected.iter().filter(|&&h| h).count();
+        assert!(
+            hits > n / 5 && hits < n - n / 5,
+            "{hits} of {n}: a mixed set"
+        );
+        assert!(!expected[50] && !expected[147]);
     }
 
     #[test]
