@@ -15,7 +15,11 @@
 //! away from the end of the buffered bytes (the zip writer patches member headers
 //! that way) writes the buffer out — its aligned part direct, the tail through the
 //! ordinary descriptor — and restarts the buffer at the aligned offset below the
-//! new position, reading back the bytes between the two. Linux keeps direct and
+//! new position, reading back the bytes between the two. A write of whole
+//! blocks that arrives while the buffer holds whole blocks is not copied: the
+//! buffer is written out and the caller's bytes follow straight from its memory
+//! (with `O_DIRECT` when that memory is [`ALIGN`]-aligned; the dataset writer
+//! aligns its row buffers and the `x` member's data for this). Linux keeps direct and
 //! buffered I/O on one file coherent. When the file system refuses `O_DIRECT`
 //! (tmpfs on older kernels, other systems) every write goes through the ordinary
 //! descriptor instead: same bytes, the old speed.
@@ -141,6 +145,34 @@ impl<'f> DirectSink<'f> {
         Ok(())
     }
 
+    /// Write the buffered bytes (whole blocks, `len % ALIGN == 0`) and then
+    /// `blocks` (a multiple of [`ALIGN`] long) after them, leaving the buffer
+    /// empty at the aligned offset that follows.
+    fn write_through(&mut self, blocks: &[u8]) -> io::Result<usize> {
+        debug_assert!(self.len % ALIGN == 0 && blocks.len() % ALIGN == 0);
+        self.write_out()?;
+        self.start += self.len as u64;
+        self.len = 0;
+        let mut done = false;
+        if let Some(direct) = &self.direct {
+            if blocks.as_ptr() as usize % ALIGN == 0 {
+                match write_all_at(direct, blocks, self.start) {
+                    Ok(()) => {
+                        done = true;
+                        self.direct_bytes += blocks.len() as u64;
+                    }
+                    Err(e) if e.raw_os_error() == Some(libc::EINVAL) => self.direct = None,
+                    Err(e) => return Err(e),
+                }
+            }
+        }
+        if !done {
+            write_all_at(self.file, blocks, self.start)?;
+        }
+        self.start += blocks.len() as u64;
+        Ok(blocks.len())
+    }
+
     fn position(&self) -> u64 {
         self.start + self.len as u64
     }
@@ -148,6 +180,15 @@ impl<'f> DirectSink<'f> {
 
 impl Write for DirectSink<'_> {
     fn write(&mut self, data: &[u8]) -> io::Result<usize> {
+        // Whole blocks at a block boundary go straight to the file: with
+        // `O_DIRECT` when the source is aligned too, else (no `O_DIRECT` here)
+        // through the ordinary descriptor; either way without a copy.
+        if self.len % ALIGN == 0 && data.len() >= ALIGN {
+            let aligned_source = data.as_ptr() as usize % ALIGN == 0;
+            if aligned_source || self.direct.is_none() {
+                return self.write_through(&data[..data.len() / ALIGN * ALIGN]);
+            }
+        }
         let room = CAPACITY - self.len;
         let take = room.min(data.len());
         let len = self.len;
@@ -237,7 +278,16 @@ mod tests {
     /// One step of a write/seek program: write `len` bytes of value `fill`, or seek.
     #[derive(Clone, Debug)]
     enum Step {
-        Write { len: usize, fill: u8 },
+        Write {
+            len: usize,
+            fill: u8,
+        },
+        /// `blocks` whole blocks and `tail` bytes from an [`ALIGN`]-aligned source.
+        AlignedWrite {
+            blocks: usize,
+            tail: usize,
+            fill: u8,
+        },
         SeekStart(u64),
         SeekEnd,
     }
@@ -262,6 +312,15 @@ mod tests {
                     let data = vec![fill; len];
                     sink.write_all(&data).unwrap();
                     reference.write_all(&data).unwrap();
+                }
+                Step::AlignedWrite { blocks, tail, fill } => {
+                    let len = blocks * ALIGN + tail;
+                    let mut storage = vec![fill; len + ALIGN];
+                    let skip = (ALIGN - storage.as_ptr() as usize % ALIGN) % ALIGN;
+                    let data = &mut storage[skip..skip + len];
+                    assert_eq!(data.as_ptr() as usize % ALIGN, 0);
+                    sink.write_all(data).unwrap();
+                    reference.write_all(data).unwrap();
                 }
                 Step::SeekStart(offset) => {
                     // Seek inside what was written, like the zip writer does.
@@ -300,14 +359,40 @@ mod tests {
             Step::Write { len: 12, fill: 3 },
             Step::SeekEnd,
             Step::Write { len: 5000, fill: 4 },
+            // Pad to a block boundary, then blocks from aligned memory (written
+            // through without a copy), a patch behind them, and more blocks.
+            Step::Write {
+                len: ALIGN - (30 + (9 << 20) + 5000) % ALIGN,
+                fill: 5,
+            },
+            Step::AlignedWrite {
+                blocks: 300,
+                tail: 100,
+                fill: 6,
+            },
+            Step::SeekStart(40),
+            Step::Write { len: 8, fill: 7 },
+            Step::SeekEnd,
+            Step::Write {
+                len: ALIGN - 100,
+                fill: 8,
+            },
+            Step::AlignedWrite {
+                blocks: 2,
+                tail: 0,
+                fill: 9,
+            },
         ];
         for allow_direct in [true, false] {
             let (written, expected, direct, opened_direct) = run(&steps, allow_direct);
             assert_eq!(written.len(), expected.len());
             assert!(written == expected, "allow_direct = {allow_direct}");
             if opened_direct {
-                // Both full buffers (8 MiB) at least went direct.
-                assert!(direct >= 8 << 20, "{direct} bytes direct");
+                // Both full buffers (8 MiB) and the aligned blocks at least went direct.
+                assert!(
+                    direct >= (8 << 20) + 302 * ALIGN as u64,
+                    "{direct} bytes direct"
+                );
             } else {
                 assert_eq!(direct, 0);
             }
@@ -317,6 +402,8 @@ mod tests {
     fn step() -> impl Strategy<Value = Step> {
         prop_oneof![
             4 => (1usize..300_000, any::<u8>()).prop_map(|(len, fill)| Step::Write { len, fill }),
+            2 => (0usize..80, 0usize..5000, any::<u8>())
+                .prop_map(|(blocks, tail, fill)| Step::AlignedWrite { blocks, tail, fill }),
             1 => (0u64..2_000_000).prop_map(Step::SeekStart),
             1 => Just(Step::SeekEnd),
         ]

@@ -86,13 +86,66 @@ fn generate_piece(
             std::array::from_fn(|c| &columns[c][..n]),
             &mut occluded[..n],
         );
+        interleave_dispatch(&columns, &occluded, x, y);
+    }
+}
+
+/// Rows `x` (6 floats each) and labels `y` of the first `y.len()` rays of
+/// `columns` and `occluded`: the columns transposed into the file's row order.
+#[inline(always)]
+fn interleave(columns: &RayColumns, occluded: &[bool; CHUNK], x: &mut [f32], y: &mut [u8]) {
+    let write = |x: &mut [f32], y: &mut [u8]| {
         for (i, (row_x, label)) in x.chunks_exact_mut(6).zip(y.iter_mut()).enumerate() {
             for (c, value) in row_x.iter_mut().enumerate() {
                 *value = columns[c][i];
             }
-            *label = occluded[i] as u8;
+            *label = u8::from(occluded[i]);
         }
+    };
+    // A full chunk as fixed-length slices, so that the loop is unrolled into
+    // vector shuffles; a partial chunk the plain way.
+    match (
+        <&mut [f32; 6 * CHUNK]>::try_from(&mut *x),
+        <&mut [u8; CHUNK]>::try_from(&mut *y),
+    ) {
+        (Ok(x), Ok(y)) => write(x, y),
+        _ => write(x, y),
     }
+}
+
+/// [`interleave`] compiled for AVX-512 (wider shuffles; integer and copy
+/// operations only, so the bytes are the same).
+///
+/// # Safety
+/// The CPU must support AVX-512F and AVX-512BW.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn interleave_avx512(
+    columns: &RayColumns,
+    occluded: &[bool; CHUNK],
+    x: &mut [f32],
+    y: &mut [u8],
+) {
+    interleave(columns, occluded, x, y)
+}
+
+/// Run [`interleave`] with the widest vector unit available.
+#[inline]
+fn interleave_dispatch(
+    columns: &RayColumns,
+    occluded: &[bool; CHUNK],
+    x: &mut [f32],
+    y: &mut [u8],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+    {
+        // SAFETY: both features were just detected.
+        unsafe { interleave_avx512(columns, occluded, x, y) };
+        return;
+    }
+    interleave(columns, occluded, x, y)
 }
 
 /// Fill rows `start .. start + y.len()`: `x.len()` must be `6 · y.len()`.

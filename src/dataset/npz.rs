@@ -26,6 +26,12 @@ use zip::{CompressionMethod, DateTime, ZipArchive, ZipWriter};
 /// The `.npy` (format 1.0) header for a little-endian C-order array.
 /// `descr` is a NumPy type string (`<f4`, `|u1`); `shape` the dimensions.
 pub fn npy_header(descr: &str, shape: &[u64]) -> Vec<u8> {
+    npy_header_of_length(descr, shape, 0)
+}
+
+/// [`npy_header`] padded with spaces to at least `length` bytes (rounded up to a
+/// multiple of 64), so that the data that follows starts where the caller wants.
+pub fn npy_header_of_length(descr: &str, shape: &[u64], length: usize) -> Vec<u8> {
     let shape_text = match shape {
         [n] => format!("({n},)"),
         dims => format!(
@@ -39,7 +45,7 @@ pub fn npy_header(descr: &str, shape: &[u64]) -> Vec<u8> {
     let dict = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_text}, }}");
     // magic (6) + version (2) + header length (2) + dict + padding + '\n', a multiple of 64.
     let unpadded = 10 + dict.len() + 1;
-    let padding = (64 - unpadded % 64) % 64;
+    let padding = unpadded.max(length).next_multiple_of(64) - unpadded;
     let header_len = (dict.len() + padding + 1) as u16;
     let mut bytes = Vec::with_capacity(unpadded + padding);
     bytes.extend_from_slice(b"\x93NUMPY\x01\x00");
@@ -63,6 +69,14 @@ fn member_options() -> SimpleFileOptions {
         .unix_permissions(0o644)
 }
 
+/// Alignment of the `x` member's data in the file (the local header is padded
+/// to it, and the `.npy` header fills one such block). NumPy reads headers of up
+/// to 10 000 bytes by default.
+pub const X_DATA_ALIGN: usize = 4096;
+
+/// File offset of the first row of `x`.
+pub const X_DATA_OFFSET: u64 = 2 * X_DATA_ALIGN as u64;
+
 /// An `.npz` being written: rows of `x` stream into the archive, labels into a
 /// spill file; [`NpzStream::finish`] appends `y` and the metadata.
 pub struct NpzStream<W: Write + Seek> {
@@ -83,9 +97,15 @@ impl<W: Write + Seek> NpzStream<W> {
             )
         })?;
         let mut zip = ZipWriter::new(BufWriter::with_capacity(1 << 20, writer));
-        zip.start_file("x.npy", member_options())
-            .map_err(zip_error)?;
-        zip.write_all(&npy_header("<f4", &[rows, 6]))?;
+        // `x.npy` starts on a block boundary of the file and its header fills one
+        // block, so the rows start at `X_DATA_OFFSET`: whole blocks of rows from
+        // aligned memory can then reach the disk without a copy (`DirectSink`).
+        zip.start_file(
+            "x.npy",
+            member_options().with_alignment(X_DATA_ALIGN as u16),
+        )
+        .map_err(zip_error)?;
+        zip.write_all(&npy_header_of_length("<f4", &[rows, 6], X_DATA_ALIGN))?;
         Ok(NpzStream {
             zip,
             spill: BufWriter::with_capacity(1 << 20, spill),
@@ -281,6 +301,41 @@ mod tests {
         assert_eq!(back.x, x);
         assert_eq!(back.y, y);
         assert_eq!(back.meta["hello"], 1);
+
+        // The rows of x start at X_DATA_OFFSET, after a header of one block.
+        let bytes = std::fs::read(&path).unwrap();
+        let start = X_DATA_OFFSET as usize;
+        assert_eq!(
+            &bytes[start - X_DATA_ALIGN..start - X_DATA_ALIGN + 6],
+            b"\x93NUMPY"
+        );
+        assert_eq!(bytes[start - 1], b'\n');
+        let first: Vec<f32> = bytes[start..start + 24]
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+            .collect();
+        assert_eq!(first, x[..6]);
+    }
+
+    #[test]
+    fn a_padded_header_has_the_asked_length_and_stays_valid() {
+        let header = npy_header_of_length("<f4", &[5, 6], 4096);
+        assert_eq!(header.len(), 4096);
+        assert_eq!(*header.last().unwrap(), b'\n');
+        let len = u16::from_le_bytes([header[8], header[9]]) as usize;
+        assert_eq!(10 + len, 4096);
+        // A shorter request than the natural header gives the natural header.
+        assert_eq!(
+            npy_header_of_length("<f4", &[5, 6], 10),
+            npy_header("<f4", &[5, 6])
+        );
+        // What NumPy's parser sees: the dictionary, then only spaces.
+        let text = String::from_utf8_lossy(&header[10..]).to_string();
+        let end = text.find('}').unwrap();
+        assert!(text[end + 1..]
+            .trim_end_matches('\n')
+            .chars()
+            .all(|c| c == ' '));
     }
 
     #[test]

@@ -13,11 +13,14 @@
 //! system allows it, else the page cache with early writeback, [`Writeback`]);
 //! three chunk buffers
 //! circulate, so memory is bounded by `3 · CHUNK_ROWS · 25` bytes (≈ 20 MB) plus
-//! two 1 MiB write buffers, whatever the row count. The file is written under a
+//! two 1 MiB write buffers, whatever the row count. A chunk's `x` is page-aligned
+//! in memory and lands at a page-aligned file offset (the archive puts the rows at
+//! [`X_DATA_OFFSET`](crate::dataset::npz::X_DATA_OFFSET)), so the sink writes it
+//! from where the generators left it, without copying. The file is written under a
 //! temporary name and renamed when complete.
 
 use crate::commands::common::write_atomically;
-use crate::dataset::direct::DirectSink;
+use crate::dataset::direct::{DirectSink, ALIGN};
 use crate::dataset::generate::generate_rows_then;
 use crate::dataset::npz::NpzStream;
 use crate::geometry::Ray;
@@ -223,10 +226,34 @@ pub struct WriteReport {
 
 /// One chunk buffer circulating between the generator and the writer.
 struct Chunk {
-    x: Vec<f32>,
+    /// Room for [`CHUNK_ROWS`] rows of `x` starting at `x_offset`, the first
+    /// float whose address is a multiple of [`ALIGN`] (so that whole blocks of
+    /// rows can go to the file without a copy, [`DirectSink`]).
+    x_storage: Vec<f32>,
+    x_offset: usize,
     y: Vec<u8>,
     /// Class balance of these rows, counted by the generator tasks.
     balance: Option<ClassBalance>,
+}
+
+impl Chunk {
+    fn new() -> Chunk {
+        let x_storage = vec![0.0f32; 6 * CHUNK_ROWS + ALIGN / 4];
+        let misalignment = x_storage.as_ptr() as usize % ALIGN;
+        // A Vec<f32> is 4-byte aligned, so the gap is a whole number of floats.
+        let x_offset = (ALIGN - misalignment) % ALIGN / 4;
+        Chunk {
+            x_storage,
+            x_offset,
+            y: Vec::with_capacity(CHUNK_ROWS),
+            balance: None,
+        }
+    }
+
+    /// The `x` of the chunk's `y.len()` rows.
+    fn x(&self) -> &[f32] {
+        &self.x_storage[self.x_offset..self.x_offset + 6 * self.y.len()]
+    }
 }
 
 /// Generate rows `rows` of the dataset `(params, seed)` labelled by `visibility`
@@ -261,11 +288,7 @@ pub fn write_dataset(
         let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<Chunk>(1);
         let (free_tx, free_rx) = std::sync::mpsc::channel::<Chunk>();
         for _ in 0..3 {
-            let _ = free_tx.send(Chunk {
-                x: Vec::with_capacity(6 * CHUNK_ROWS),
-                y: Vec::with_capacity(CHUNK_ROWS),
-                balance: None,
-            });
+            let _ = free_tx.send(Chunk::new());
         }
         let (npz, balance) = std::thread::scope(|scope| {
             let writer = scope.spawn(move || -> Result<_> {
@@ -275,7 +298,7 @@ pub fn write_dataset(
                     if let Some(counts) = chunk.balance.take() {
                         balance.merge(&counts);
                     }
-                    npz.write_rows(&chunk.x, &chunk.y)?;
+                    npz.write_rows(chunk.x(), &chunk.y)?;
                     writeback.start();
                     on_rows(chunk.y.len() as u64);
                     let _ = free_tx.send(chunk);
@@ -287,15 +310,15 @@ pub fn write_dataset(
                 // Err: the writer stopped (its error is reported by join below).
                 let Ok(mut chunk) = free_rx.recv() else { break };
                 let len = (CHUNK_ROWS as u64).min(rows.end - row) as usize;
-                chunk.x.resize(6 * len, 0.0);
                 chunk.y.resize(len, 0);
+                let x_start = chunk.x_offset;
                 let parts = generate_rows_then(
                     params,
                     visibility,
                     seed,
                     Domain::Dataset,
                     row,
-                    &mut chunk.x,
+                    &mut chunk.x_storage[x_start..x_start + 6 * len],
                     &mut chunk.y,
                     |x, y| {
                         let mut counts = ClassBalance::new(params);

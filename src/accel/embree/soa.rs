@@ -45,8 +45,11 @@ static CONSTANTS: Constants = Constants {
 /// (what [`is_traceable`](crate::accel::bvh::validate::is_traceable) checks).
 #[inline(always)]
 fn traceable(columns: &[&[f32]; 6], i: usize) -> bool {
-    let bounded = columns.iter().all(|c| c[i].abs() <= MAX_COORDINATE);
-    bounded && (columns[3][i] != 0.0 || columns[4][i] != 0.0 || columns[5][i] != 0.0)
+    // Non-short-circuit `&`/`|` so that a loop over lanes has no branches.
+    let bounded = columns
+        .iter()
+        .fold(true, |ok, c| ok & (c[i].abs() <= MAX_COORDINATE));
+    bounded & ((columns[3][i] != 0.0) | (columns[4][i] != 0.0) | (columns[5][i] != 0.0))
 }
 
 /// Answers for the rays of `columns` (origin x, y, z, direction x, y, z; all
@@ -65,7 +68,7 @@ pub fn occluded(scene: sys::RTCScene, columns: [&[f32]; 6], occluded: &mut [bool
         let n = answers.len();
         let batch: [&[f32]; 6] = std::array::from_fn(|c| &columns[c][start..start + n]);
         let aligned = batch.iter().all(|c| c.as_ptr() as usize % 16 == 0);
-        let all_traceable = (0..n).all(|i| traceable(&batch, i));
+        let all_traceable = (0..n).fold(true, |ok, i| ok & traceable(&batch, i));
         tfar.0[..n].fill(f32::INFINITY);
         if aligned && all_traceable {
             trace(scene, &mut context, batch, &mut tfar, n);
