@@ -64,23 +64,6 @@ fn main() {
             })
         }),
     );
-    if std::env::var_os("SAMPLER_ONLY").is_some() {
-        return;
-    }
-    report(
-        "uniforms only",
-        rate(rows, || {
-            (0..rows / 4096).into_par_iter().for_each(|block| {
-                let mut lanes =
-                    rayvis::dataset::generate::lanes_at(0, Domain::Dataset, block as u64 * 4096);
-                let mut uniforms = [[0.0f32; CHUNK]; 5];
-                for _ in 0..4096 / CHUNK {
-                    lanes.fill(CHUNK, &mut uniforms);
-                    std::hint::black_box(&uniforms);
-                }
-            })
-        }),
-    );
     let mut x = vec![0.0f32; 6 * rows];
     let mut y = vec![0u8; rows];
     for path in [QueryPath::Single, QueryPath::Packet16, QueryPath::Stream] {
