@@ -15,6 +15,94 @@ pub const EPSILON: f32 = 1e-5;
 /// Weight of the batch statistics in the running averages.
 pub const MOMENTUM: f32 = 0.01;
 
+/// Defines `pub fn $name(args)` that runs `$body(args)` compiled for AVX2 where the
+/// CPU has it, else as built. The bodies are plain loops with no fused
+/// multiply–adds, so both paths give the same bits; AVX2 only widens the vectors
+/// (the crate is built for baseline x86-64, SSE2).
+macro_rules! dispatch {
+    ($(#[$meta:meta])* pub fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $body:ident) => {
+        $(#[$meta])*
+        pub fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                #[target_feature(enable = "avx2")]
+                #[allow(clippy::too_many_arguments)]
+                unsafe fn wide($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                // SAFETY: the CPU has AVX2 (checked just above).
+                return unsafe { wide($($arg),*) };
+            }
+            $body($($arg),*)
+        }
+    };
+}
+
+dispatch! {
+    /// Add the column sums `Σᵢ z[i][j]` of a row-major block to `sums` (`columns` long).
+    pub fn add_column_sums(columns: usize, z: &[f32], sums: &mut [f32]) => add_column_sums_body
+}
+
+dispatch! {
+    /// Add the column sums of squared deviations `Σᵢ (z[i][j] − μⱼ)²` to `sums`.
+    pub fn add_squared_deviations(
+        columns: usize,
+        z: &[f32],
+        mean: &[f32],
+        sums: &mut [f32],
+    ) => add_squared_deviations_body
+}
+
+dispatch! {
+    #[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
+    /// Normalise, scale and shift a block: `x̂ = (z − μ)/σ`, `y = γ x̂ + β`, then
+    /// `max(y, 0)` when `relu`.
+    pub fn normalise(
+        columns: usize,
+        z: &[f32],
+        statistics: &BatchStatistics,
+        gamma: &[f32],
+        beta: &[f32],
+        normalised: &mut [f32],
+        output: &mut [f32],
+        relu: bool,
+    ) => normalise_body
+}
+
+dispatch! {
+    /// Add a block's `Σdy` to `d_beta` and `Σ dy·x̂` to `d_gamma` (the column sums the
+    /// backward pass needs).
+    pub fn add_backward_sums(
+        columns: usize,
+        d_output: &[f32],
+        normalised: &[f32],
+        d_gamma: &mut [f32],
+        d_beta: &mut [f32],
+    ) => add_backward_sums_body
+}
+
+dispatch! {
+    /// ReLU's backward: `d = 0` where the ReLU's output `a ≤ 0`.
+    pub fn mask_relu(d_output: &mut [f32], activation: &[f32]) => mask_relu_body
+}
+
+dispatch! {
+    #[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
+    /// `∂L/∂z` of a block from the batch's column sums `d_gamma`, `d_beta` over
+    /// `rows` rows: `(γ/σ) · (dy − (Σdy + x̂·Σ(dy·x̂))/B)`.
+    pub fn backward_input(
+        rows: usize,
+        columns: usize,
+        d_output: &[f32],
+        normalised: &[f32],
+        gamma: &[f32],
+        statistics: &BatchStatistics,
+        d_gamma: &[f32],
+        d_beta: &[f32],
+        d_input: &mut [f32],
+    ) => backward_input_body
+}
+
 /// Per-column batch statistics kept for the backward pass.
 #[derive(Clone, Debug, Default)]
 pub struct BatchStatistics {
@@ -26,8 +114,8 @@ pub struct BatchStatistics {
     pub inverse_deviation: Vec<f32>,
 }
 
-/// Add the column sums `Σᵢ z[i][j]` of a row-major block to `sums` (`columns` long).
-pub fn add_column_sums(columns: usize, z: &[f32], sums: &mut [f32]) {
+#[inline(always)]
+fn add_column_sums_body(columns: usize, z: &[f32], sums: &mut [f32]) {
     let sums = &mut sums[..columns];
     for row in z.chunks_exact(columns) {
         for (sum, &value) in sums.iter_mut().zip(row) {
@@ -36,8 +124,8 @@ pub fn add_column_sums(columns: usize, z: &[f32], sums: &mut [f32]) {
     }
 }
 
-/// Add the column sums of squared deviations `Σᵢ (z[i][j] − μⱼ)²` to `sums`.
-pub fn add_squared_deviations(columns: usize, z: &[f32], mean: &[f32], sums: &mut [f32]) {
+#[inline(always)]
+fn add_squared_deviations_body(columns: usize, z: &[f32], mean: &[f32], sums: &mut [f32]) {
     let (sums, mean) = (&mut sums[..columns], &mean[..columns]);
     for row in z.chunks_exact(columns) {
         for ((sum, &value), &mean) in sums.iter_mut().zip(row).zip(mean) {
@@ -72,10 +160,9 @@ pub fn finish_mean(rows: usize, mean: &mut [f32]) {
     mean.iter_mut().for_each(|m| *m *= inverse_rows);
 }
 
-#[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
-/// Normalise, scale and shift a block: `x̂ = (z − μ)/σ`, `y = γ x̂ + β`, then
-/// `max(y, 0)` when `relu`.
-pub fn normalise(
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn normalise_body(
     columns: usize,
     z: &[f32],
     statistics: &BatchStatistics,
@@ -152,9 +239,8 @@ pub fn update_running(
     }
 }
 
-/// Add a block's `Σdy` to `d_beta` and `Σ dy·x̂` to `d_gamma` (the column sums the
-/// backward pass needs).
-pub fn add_backward_sums(
+#[inline(always)]
+fn add_backward_sums_body(
     columns: usize,
     d_output: &[f32],
     normalised: &[f32],
@@ -178,18 +264,17 @@ pub fn add_backward_sums(
     }
 }
 
-/// ReLU's backward: `d = 0` where the ReLU's output `a ≤ 0`.
-pub fn mask_relu(d_output: &mut [f32], activation: &[f32]) {
+#[inline(always)]
+fn mask_relu_body(d_output: &mut [f32], activation: &[f32]) {
     // A select, not a branch: the loop vectorises.
     for (d, &a) in d_output.iter_mut().zip(activation) {
         *d = if a > 0.0 { *d } else { 0.0 };
     }
 }
 
-#[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
-/// `∂L/∂z` of a block from the batch's column sums `d_gamma`, `d_beta` over
-/// `rows` rows: `(γ/σ) · (dy − (Σdy + x̂·Σ(dy·x̂))/B)`.
-pub fn backward_input(
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn backward_input_body(
     rows: usize,
     columns: usize,
     d_output: &[f32],

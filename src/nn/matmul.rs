@@ -1,5 +1,5 @@
-//! Matrix products for the network, on the `gemm` crate (runtime-dispatched AVX2/FMA
-//! kernels).
+//! Matrix products for the network: on [`super::kernel`] where the CPU has AVX2 and
+//! FMA, else on the `gemm` crate.
 //!
 //! All matrices are row-major slices. The three products a dense layer needs:
 //! - [`forward`]: `c (m×n) = a (m×k) · bᵀ` with `b` stored `n × k` (activations times
@@ -7,10 +7,62 @@
 //! - [`weight_gradient`]: `c (n×k) = gᵀ · a` with `g` `m × n`, `a` `m × k`;
 //! - [`input_gradient`]: `c (m×k) = g (m×n) · b (n×k)`.
 //!
-//! `threads` > 1 lets `gemm` split the output over the current rayon pool; results do
-//! not depend on it (`gemm` never splits the reduction dimension).
+//! plus [`forward_transposed`], the forward product from a weight transposed once
+//! by [`transpose`] (the training step reuses one transpose for every block), with
+//! the output's column sums on the way.
+//!
+//! On the kernel path every entry is summed in a fixed order set by the shapes
+//! alone, and `threads` is ignored (each call is one thread; the training step
+//! parallelises over row blocks). On the `gemm` fallback `threads` > 1 lets `gemm`
+//! split the output over the current rayon pool; results do not depend on it
+//! (`gemm` never splits the reduction dimension).
 
+use super::kernel::{self, View};
 use gemm::Parallelism;
+use std::cell::RefCell;
+
+thread_local! {
+    /// `bᵀ` for [`forward`] on the kernel path.
+    static TRANSPOSED: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Columns below which [`forward`] takes dot products instead of tiles.
+const NARROW: usize = 8;
+
+/// `t (cols × rows) = sᵀ` for a row-major `rows × cols` source (`t` resized).
+pub fn transpose(rows: usize, cols: usize, source: &[f32], t: &mut Vec<f32>) {
+    t.resize(rows * cols, 0.0);
+    for (i, row) in source[..rows * cols].chunks_exact(cols).enumerate() {
+        for (j, &x) in row.iter().enumerate() {
+            t[j * rows + i] = x;
+        }
+    }
+}
+
+/// `c = a · bᵀ` from `bt = bᵀ` (`k × n`, by [`transpose`]); `a` is `m × k`, `c`
+/// `m × n` (overwritten). With `sums`, adds the column sums of `c` in row order
+/// (the bits of [`super::batch_norm::add_column_sums`] on `c`).
+pub fn forward_transposed(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    bt: &[f32],
+    c: &mut [f32],
+    sums: Option<&mut [f32]>,
+) {
+    assert!(a.len() >= m * k && bt.len() >= n * k && c.len() >= m * n);
+    if kernel::available() {
+        kernel::product(m, n, k, View::rows(a, k), bt, n, c, n, 1, sums);
+        return;
+    }
+    let mut b = Vec::new();
+    transpose(k, n, bt, &mut b);
+    forward_gemm(m, n, k, a, &b, c, 1);
+    if let Some(sums) = sums {
+        super::batch_norm::add_column_sums(n, &c[..m * n], sums);
+    }
+}
 
 fn parallelism(threads: usize) -> Parallelism {
     if threads > 1 {
@@ -22,6 +74,24 @@ fn parallelism(threads: usize) -> Parallelism {
 
 /// `c = a · bᵀ`; `a` is `m × k`, `b` is `n × k`, `c` is `m × n` (overwritten).
 pub fn forward(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32], threads: usize) {
+    assert!(a.len() >= m * k && b.len() >= n * k && c.len() >= m * n);
+    if kernel::available() {
+        if n < NARROW {
+            kernel::dots(m, n, k, a, b, c);
+        } else {
+            TRANSPOSED.with(|bt| {
+                let mut bt = bt.borrow_mut();
+                transpose(n, k, b, &mut bt);
+                kernel::product(m, n, k, View::rows(a, k), &bt, n, c, n, 1, None);
+            });
+        }
+        return;
+    }
+    forward_gemm(m, n, k, a, b, c, threads);
+}
+
+/// [`forward`] on `gemm`.
+fn forward_gemm(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32], threads: usize) {
     assert!(a.len() >= m * k && b.len() >= n * k && c.len() >= m * n);
     // SAFETY: the asserts bound every index gemm touches: dst m×n (rs n, cs 1),
     // lhs m×k (rs k, cs 1), rhs = bᵀ is k×n read from b with rs 1, cs k.
@@ -61,6 +131,19 @@ pub fn weight_gradient(
     threads: usize,
 ) {
     assert!(g.len() >= m * n && a.len() >= m * k && c.len() >= n * k);
+    if kernel::available() {
+        // Either c = gᵀ · a, or cᵀ = aᵀ · g written transposed: whichever pads
+        // less into 6-row × 16-column tiles (the first layer's k = 6 takes the second).
+        let padded = |rows: usize, cols: usize| {
+            rows.div_ceil(kernel::MR) * kernel::MR * cols.div_ceil(kernel::NR) * kernel::NR
+        };
+        if padded(n, k) <= padded(k, n) {
+            kernel::product(n, k, m, View::transposed(g, n), a, k, c, k, 1, None);
+        } else {
+            kernel::product(k, n, m, View::transposed(a, k), g, n, c, 1, k, None);
+        }
+        return;
+    }
     // SAFETY: dst n×k (rs k, cs 1); lhs = gᵀ is n×m read from g with rs 1, cs n;
     // rhs = a is m×k with rs k, cs 1. All within the asserted lengths.
     unsafe {
@@ -99,6 +182,10 @@ pub fn input_gradient(
     threads: usize,
 ) {
     assert!(g.len() >= m * n && b.len() >= n * k && c.len() >= m * k);
+    if kernel::available() {
+        kernel::product(m, k, n, View::rows(g, n), b, k, c, k, 1, None);
+        return;
+    }
     // SAFETY: dst m×k (rs k, cs 1); lhs g m×n (rs n, cs 1); rhs b n×k (rs k, cs 1).
     unsafe {
         gemm::gemm(

@@ -3,7 +3,8 @@
 //! Parts, each configured by a small typed record (after tiny-cuda-nn):
 //! - [`encoding`]: how a raw ray `(p, ω)` becomes the network input (raw 6-D, 5-D spherical);
 //! - [`spec`]: the architecture record and the one flat parameter layout derived from it;
-//! - [`matmul`]: the GEMM wrapper (the `gemm` crate) every layer uses;
+//! - [`matmul`]: the three products every layer uses, on [`kernel`] (AVX2/FMA) or `gemm`;
+//! - [`kernel`]: the hand-written product kernels for the network's shapes;
 //! - [`batch_norm`], [`loss`], [`adam`]: the numeric pieces, each with its backward pass;
 //! - [`network`]: the trainable network over one flat parameter buffer;
 //! - [`train_step`]: its training-mode forward and backward, over row blocks in parallel;
@@ -19,6 +20,7 @@ pub mod adam;
 pub mod batch_norm;
 pub mod encoding;
 pub mod file;
+pub mod kernel;
 pub mod loss;
 pub mod matmul;
 pub mod model;

@@ -71,6 +71,8 @@ struct Block {
 #[derive(Debug, Default)]
 pub struct Workspace {
     blocks: Vec<Block>,
+    /// `Wₗᵀ` of every batch-norm layer (empty for the others), for this step.
+    transposed: Vec<Vec<f32>>,
     /// Batch statistics per layer.
     batch_statistics: Vec<BatchStatistics>,
 }
@@ -178,8 +180,16 @@ impl Network {
         let layers = self.layout.layers.len();
         let Workspace {
             blocks,
+            transposed,
             batch_statistics,
         } = workspace;
+        transposed.resize_with(layers, Vec::new);
+        for (layer, t) in self.layout.layers.iter().zip(transposed.iter_mut()) {
+            if layer.gamma.is_some() {
+                let weight = &self.parameters[layer.weight.clone()];
+                matmul::transpose(layer.outputs, layer.inputs, weight, t);
+            }
+        }
         blocks.resize_with(rows.div_ceil(step), Block::default);
         batch_statistics.resize_with(layers, BatchStatistics::default);
         for (index, block) in blocks.iter_mut().enumerate() {
@@ -193,6 +203,7 @@ impl Network {
         // layer, whose statistics need every block; the last run ends in the loss.
         let context = Forward {
             network: self,
+            transposed: transposed.as_slice(),
             raw,
             labels,
             rows,
@@ -346,6 +357,8 @@ impl Network {
 /// What every forward task of a step shares.
 struct Forward<'a> {
     network: &'a Network,
+    /// `Wₗᵀ` of the batch-norm layers.
+    transposed: &'a [Vec<f32>],
     raw: &'a [f32],
     labels: &'a [u8],
     rows: usize,
@@ -374,9 +387,17 @@ impl Forward<'_> {
             if layer.gamma.is_some() {
                 let z = &mut block.products[index];
                 z.resize(n * outputs, 0.0);
-                matmul::forward(n, outputs, inputs, input, weight, z, 1);
                 let mut mean = vec![0.0f32; outputs];
-                batch_norm::add_column_sums(outputs, z, &mut mean);
+                let transposed = &self.transposed[index];
+                matmul::forward_transposed(
+                    n,
+                    outputs,
+                    inputs,
+                    input,
+                    transposed,
+                    z,
+                    Some(&mut mean),
+                );
                 batch_norm::finish_mean(n, &mut mean);
                 let mut squares = vec![0.0f32; outputs];
                 batch_norm::add_squared_deviations(outputs, z, &mean, &mut squares);
