@@ -87,6 +87,23 @@ dispatch! {
 }
 
 dispatch! {
+    /// [`mask_relu`] then [`add_backward_sums`] in one pass (the same bits), from
+    /// `d_input` into `d_output` (in place, LLVM makes the mask a masked store,
+    /// slow on AMD cores): the ReLU's backward (`activation` the ReLU's output),
+    /// then `Σdy` into `d_beta` and `Σ dy·x̂` into `d_gamma`.
+    #[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
+    pub fn mask_relu_and_backward_sums(
+        columns: usize,
+        d_input: &[f32],
+        activation: &[f32],
+        normalised: &[f32],
+        d_output: &mut [f32],
+        d_gamma: &mut [f32],
+        d_beta: &mut [f32],
+    ) => mask_relu_and_backward_sums_body
+}
+
+dispatch! {
     #[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
     /// `∂L/∂z` of a block from the batch's column sums `d_gamma`, `d_beta` over
     /// `rows` rows: `(γ/σ) · (dy − (Σdy + x̂·Σ(dy·x̂))/B)`.
@@ -266,9 +283,50 @@ fn add_backward_sums_body(
 
 #[inline(always)]
 fn mask_relu_body(d_output: &mut [f32], activation: &[f32]) {
-    // A select, not a branch: the loop vectorises.
     for (d, &a) in d_output.iter_mut().zip(activation) {
-        *d = if a > 0.0 { *d } else { 0.0 };
+        *d = masked(*d, a);
+    }
+}
+
+/// `d` where `a > 0`, else `+0.0`: a bit mask, not a select (LLVM turns the select
+/// into masked stores, which are slow on AMD cores); the same bits.
+#[inline(always)]
+fn masked(d: f32, a: f32) -> f32 {
+    let keep = if a > 0.0 { u32::MAX } else { 0 };
+    f32::from_bits(d.to_bits() & keep)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn mask_relu_and_backward_sums_body(
+    columns: usize,
+    d_input: &[f32],
+    activation: &[f32],
+    normalised: &[f32],
+    d_output: &mut [f32],
+    d_gamma: &mut [f32],
+    d_beta: &mut [f32],
+) {
+    let (d_gamma, d_beta) = (&mut d_gamma[..columns], &mut d_beta[..columns]);
+    for (((dy, d_in), a), x_hat) in d_output
+        .chunks_exact_mut(columns)
+        .zip(d_input.chunks_exact(columns))
+        .zip(activation.chunks_exact(columns))
+        .zip(normalised.chunks_exact(columns))
+    {
+        for (((((dy, &d_in), &a), x_hat), d_gamma), d_beta) in dy
+            .iter_mut()
+            .zip(d_in)
+            .zip(a)
+            .zip(x_hat)
+            .zip(d_gamma.iter_mut())
+            .zip(d_beta.iter_mut())
+        {
+            let d = masked(d_in, a);
+            *dy = d;
+            *d_beta += d;
+            *d_gamma += d * x_hat;
+        }
     }
 }
 

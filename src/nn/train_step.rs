@@ -10,27 +10,39 @@
 //! added in block order (batch-norm means and variances merge by Chan, Golub and
 //! LeVeque's pairwise rule, in f64). The cut depends on `B` alone, so a step gives the same
 //! bits on any number of threads: `threads > 1` only lets the blocks of a phase run
-//! at once on the current rayon pool. Blocks of 256 rows keep a block's activations
-//! (128 KiB per 128-wide matrix) in the core's cache between phases.
+//! at once on the current rayon pool.
 //!
-//! Phases. Each block has its own buffers (`Block`); a phase is one task per
-//! block, and the phases are the only synchronisation points. Forward: a block runs
-//! through dense layers and stops at each batch-norm layer with its products and
-//! their block mean and squared deviations; once all blocks have stopped, the
-//! statistics are merged and the next phase normalises (scale, shift, ReLU) and
-//! runs on to the next stop, the last one ending in the loss and ∂L/∂logit. The
-//! thesis network takes three forward phases. Backward, one phase per layer: `∂z`,
-//! the block's weight-gradient term, the input gradient, and the layer below's
-//! ReLU mask and column sums `Σdy`, `Σdy·x̂`. With one block (batches under 512
-//! rows) the arithmetic is the plain whole-batch one. Shapes and formulas are
-//! those of [`super::network`] and [`batch_norm`].
+//! Phases. A phase is one task per block, and the phases are the only
+//! synchronisation points: a task runs on until it needs a sum over the whole
+//! batch. Forward: a block runs through dense layers and stops at each batch-norm
+//! layer with its products and their block mean and squared deviations; once all
+//! blocks have stopped, the statistics are merged and the next phase normalises
+//! (scale, shift, ReLU) and runs on to the next stop. The last forward phase ends in
+//! the loss and ∂L/∂logit and goes on backward through the output layer (no batch
+//! norm: nothing to wait for) to the last hidden layer's column sums `Σdy`,
+//! `Σdy·x̂`. Each later phase takes one batch-norm layer: `∂z`, the block's
+//! weight-gradient term, the input gradient, and the layer below's ReLU mask and
+//! column sums. The thesis network takes three forward phases and two backward
+//! ones. With one block (batches under 512 rows) the arithmetic is the plain
+//! whole-batch one. Shapes and formulas are those of [`super::network`] and
+//! [`batch_norm`].
+//!
+//! Memory. A block keeps only what must outlive a phase: its encoded input, the
+//! products `zₗ` of the hidden layers and the gradient passed down between
+//! backward phases. A hidden layer's `x̂ₗ` and output `aₗ₊₁` are recomputed from
+//! `zₗ` by the same operations wherever they are needed (the same bits as storing
+//! them), into per-thread scratch that stays in the core's cache from block to
+//! block; stored, they would make the step's working set (about 1 MiB per 256-row
+//! block) stream from L3 or memory in every phase.
 
 use super::batch_norm::{self, BatchStatistics};
 use super::encoding::RAW_ROW;
 use super::loss;
 use super::matmul;
 use super::network::Network;
+use super::spec::LayerSlots;
 use rayon::prelude::*;
+use std::cell::RefCell;
 
 /// Rows per block of a large batch.
 pub const BLOCK_ROWS: usize = 256;
@@ -44,34 +56,57 @@ pub fn block_rows(rows: usize) -> usize {
     }
 }
 
-/// One block's rows and buffers; the tasks of a phase each own one block.
+/// One block's rows and the buffers that outlive a phase; the tasks of a phase
+/// each own one block.
 #[derive(Debug, Default)]
 struct Block {
     /// First row of the block in the batch.
     first_row: usize,
     /// Rows in the block.
     rows: usize,
-    /// `activations[0]` is the encoded input; `activations[l + 1]` the output of layer `l`.
-    activations: Vec<Vec<f32>>,
-    /// Pre-normalisation products `zₗ` of batch-norm layers.
+    /// The encoded input `a₀`.
+    input: Vec<f32>,
+    /// Products `zₗ = aₗ · Wₗᵀ` of the hidden layers (bias not added).
     products: Vec<Vec<f32>>,
-    /// Normalised `x̂ₗ` of batch-norm layers.
-    normalised: Vec<Vec<f32>>,
-    /// ∂L/∂(output of the current layer).
+    /// ∂L/∂(output of the layer the next backward phase starts at).
     d_output: Vec<f32>,
-    /// ∂L/∂zₗ of a batch-norm layer.
+    /// This block's term of every layer's weight gradient.
+    d_weights: Vec<Vec<f32>>,
+    /// This block's `Σdy` of every layer without batch norm (its bias gradient).
+    d_biases: Vec<Vec<f32>>,
+    /// Summed loss and rows right.
+    loss: f64,
+    correct: usize,
+}
+
+/// Per-thread buffers of the recomputed and short-lived block matrices.
+#[derive(Debug, Default)]
+struct Scratch {
+    /// `x̂ₗ` of the layer being worked on.
+    normalised: Vec<f32>,
+    /// The input `aₗ` of the layer being worked on.
+    activation: Vec<f32>,
+    /// `x̂ₗ₋₁` of the layer below (backward).
+    normalised_below: Vec<f32>,
+    /// ∂L/∂zₗ.
     d_product: Vec<f32>,
-    /// ∂L/∂(input of the current layer).
+    /// ∂L/∂aₗ, before the ReLU mask of the layer below.
     d_input: Vec<f32>,
-    /// This block's term of the current layer's weight gradient.
-    d_weight: Vec<f32>,
+    /// The output layer's logits.
+    logits: Vec<f32>,
+    /// The block's labels as floats.
+    labels: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
 }
 
 /// Scratch buffers of one forward/backward pass (reused across steps).
 #[derive(Debug, Default)]
 pub struct Workspace {
     blocks: Vec<Block>,
-    /// `Wₗᵀ` of every batch-norm layer (empty for the others), for this step.
+    /// `Wₗᵀ` of every hidden layer (empty for the output layer), for this step.
     transposed: Vec<Vec<f32>>,
     /// Batch statistics per layer.
     batch_statistics: Vec<BatchStatistics>,
@@ -86,40 +121,40 @@ pub struct StepResult {
     pub correct: usize,
 }
 
-/// Where a block's forward run stopped.
+/// Where a block's task stopped.
 enum Stop {
-    /// At batch-norm layer `layer`: the block's rows, column means and summed
-    /// squared deviations of `z`, which need the whole batch before normalising.
+    /// Forward, at batch-norm layer `layer`: the block's rows, column means and
+    /// summed squared deviations of `z`, which need the whole batch before
+    /// normalising.
     Statistics {
         layer: usize,
         rows: usize,
         mean: Vec<f32>,
         squares: Vec<f32>,
     },
-    /// Through the output: summed loss, rows right, and the output layer's column
-    /// sums for the backward pass.
-    Done {
-        loss: f64,
-        correct: usize,
-        sums: Vec<f32>,
-    },
+    /// Backward, at batch-norm layer `layer`, whose `∂z` needs the batch's
+    /// `[Σdy·x̂ | Σdy]`; `sums` is this block's.
+    Backward { layer: usize, sums: Vec<f32> },
+    /// Through layer 0's weight gradient.
+    Finished,
 }
 
 /// Run `work` on every block, on the rayon pool when `parallel`; results in block order.
 fn map_blocks<R, F>(blocks: &mut [Block], parallel: bool, work: F) -> Vec<R>
 where
     R: Send,
-    F: Fn(&mut Block) -> R + Sync + Send,
+    F: Fn(&mut Block, &mut Scratch) -> R + Sync + Send,
 {
+    let run = |block: &mut Block| SCRATCH.with(|scratch| work(block, &mut scratch.borrow_mut()));
     if parallel {
-        blocks.par_iter_mut().map(work).collect()
+        blocks.par_iter_mut().map(run).collect()
     } else {
-        blocks.iter_mut().map(work).collect()
+        blocks.iter_mut().map(run).collect()
     }
 }
 
 /// Add per-block column sums in block order into `total` (overwritten).
-fn sum_blocks(parts: &[Vec<f32>], total: &mut [f32]) {
+fn sum_blocks<'a>(parts: impl Iterator<Item = &'a [f32]>, total: &mut [f32]) {
     total.iter_mut().for_each(|t| *t = 0.0);
     for part in parts {
         total.iter_mut().zip(part).for_each(|(t, p)| *t += p);
@@ -184,10 +219,10 @@ impl Network {
             batch_statistics,
         } = workspace;
         transposed.resize_with(layers, Vec::new);
-        for (layer, t) in self.layout.layers.iter().zip(transposed.iter_mut()) {
-            if layer.gamma.is_some() {
+        for (index, layer) in self.layout.layers.iter().enumerate() {
+            if index + 1 < layers {
                 let weight = &self.parameters[layer.weight.clone()];
-                matmul::transpose(layer.outputs, layer.inputs, weight, t);
+                matmul::transpose(layer.outputs, layer.inputs, weight, &mut transposed[index]);
             }
         }
         blocks.resize_with(rows.div_ceil(step), Block::default);
@@ -195,70 +230,106 @@ impl Network {
         for (index, block) in blocks.iter_mut().enumerate() {
             block.first_row = index * step;
             block.rows = step.min(rows - block.first_row);
-            block.activations.resize_with(layers + 1, Vec::new);
             block.products.resize_with(layers, Vec::new);
-            block.normalised.resize_with(layers, Vec::new);
+            block.d_weights.resize_with(layers, Vec::new);
+            block.d_biases.resize_with(layers, Vec::new);
         }
         // Forward: each block runs through dense layers and stops at each batch-norm
-        // layer, whose statistics need every block; the last run ends in the loss.
-        let context = Forward {
-            network: self,
-            transposed: transposed.as_slice(),
-            raw,
-            labels,
-            rows,
+        // layer, whose statistics need every block; the last run ends in the loss
+        // and goes on backward to the first batch-norm layer it meets.
+        let mut stops = {
+            let context = Step {
+                network: self,
+                transposed,
+                statistics: batch_statistics,
+                raw,
+                labels,
+                rows,
+            };
+            map_blocks(blocks, parallel, |block, scratch| {
+                context.encode(block);
+                context.forward(block, scratch, 0)
+            })
         };
-        let mut stops = map_blocks(blocks, parallel, |block| {
-            context.encode(block);
-            context.run(block, 0)
-        });
-        let (loss, correct, sums) = loop {
-            match &stops[0] {
-                Stop::Statistics { layer, .. } => {
-                    let layer = *layer;
-                    let parts: Vec<_> = stops
-                        .into_iter()
-                        .map(|stop| match stop {
-                            Stop::Statistics {
-                                rows,
-                                mean,
-                                squares,
-                                ..
-                            } => (rows, mean, squares),
-                            Stop::Done { .. } => {
-                                unreachable!("every block stops at the same layer")
-                            }
-                        })
-                        .collect();
-                    let statistics = &mut batch_statistics[layer];
-                    merge_block_statistics(&parts, statistics);
-                    batch_norm::finish_variance(rows, statistics);
-                    let statistics: &[BatchStatistics] = batch_statistics;
-                    stops = map_blocks(blocks, parallel, |block| {
-                        context.normalise(block, layer, &statistics[layer]);
-                        context.run(block, layer + 1)
-                    });
-                }
-                Stop::Done { .. } => {
-                    let mut loss = 0.0;
-                    let mut correct = 0;
-                    let mut sums = Vec::with_capacity(stops.len());
-                    for stop in stops {
-                        if let Stop::Done {
-                            loss: block_loss,
-                            correct: block_correct,
-                            sums: block_sums,
-                        } = stop
-                        {
-                            loss += block_loss;
-                            correct += block_correct;
-                            sums.push(block_sums);
-                        }
-                    }
-                    break (loss / rows as f64, correct, sums);
-                }
+        while let Stop::Statistics { layer, .. } = &stops[0] {
+            let layer = *layer;
+            let parts: Vec<_> = stops
+                .into_iter()
+                .map(|stop| match stop {
+                    Stop::Statistics {
+                        rows,
+                        mean,
+                        squares,
+                        ..
+                    } => (rows, mean, squares),
+                    _ => unreachable!("every block stops at the same layer"),
+                })
+                .collect();
+            let statistics = &mut batch_statistics[layer];
+            merge_block_statistics(&parts, statistics);
+            batch_norm::finish_variance(rows, statistics);
+            let context = Step {
+                network: self,
+                transposed,
+                statistics: batch_statistics,
+                raw,
+                labels,
+                rows,
+            };
+            stops = map_blocks(blocks, parallel, |block, scratch| {
+                context.forward(block, scratch, layer + 1)
+            });
+        }
+        let loss = blocks.iter().map(|b| b.loss).sum::<f64>() / rows as f64;
+        let correct = blocks.iter().map(|b| b.correct).sum();
+        // Backward, one phase per batch-norm layer.
+        while let Stop::Backward { layer, .. } = &stops[0] {
+            let layer = *layer;
+            let slots = &self.layout.layers[layer];
+            let outputs = slots.outputs;
+            let mut totals = vec![0.0f32; 2 * outputs];
+            let parts: Vec<Vec<f32>> = stops
+                .into_iter()
+                .map(|stop| match stop {
+                    Stop::Backward { sums, .. } => sums,
+                    _ => unreachable!("every block stops at the same layer"),
+                })
+                .collect();
+            sum_blocks(parts.iter().map(|p| p.as_slice()), &mut totals);
+            let (d_gamma, d_beta) = totals.split_at(outputs);
+            if let (Some(gamma), Some(beta)) = (&slots.gamma, &slots.beta) {
+                gradients[gamma.clone()].copy_from_slice(d_gamma);
+                gradients[beta.clone()].copy_from_slice(d_beta);
             }
-        };
+            let context = Step {
+                network: self,
+                transposed,
+                statistics: batch_statistics,
+                raw,
+                labels,
+                rows,
+            };
+            stops = map_blocks(blocks, parallel, |block, scratch| {
+                context.backward(block, scratch, layer, Some(&totals), false)
+            });
+        }
+        // Weight and bias gradients: block terms added in block order.
+        for (index, layer) in self.layout.layers.iter().enumerate() {
+            let d_weight = &mut gradients[layer.weight.clone()];
+            d_weight.copy_from_slice(&blocks[0].d_weights[index]);
+            for block in &blocks[1..] {
+                d_weight
+                    .iter_mut()
+                    .zip(&block.d_weights[index])
+                    .for_each(|(d, p)| *d += p);
+            }
+            if let Some(bias) = &layer.bias {
+                sum_blocks(
+                    blocks.iter().map(|b| b.d_biases[index].as_slice()),
+                    &mut gradients[bias.clone()],
+                );
+            }
+        }
         if update_running {
             for (layer, statistics) in self.layout.layers.iter().zip(batch_statistics.iter()) {
                 if let (Some(mean), Some(variance)) = (&layer.running_mean, &layer.running_variance)
@@ -273,122 +344,103 @@ impl Network {
                 }
             }
         }
-        self.backward(blocks, batch_statistics, rows, gradients, sums, parallel);
         StepResult { loss, correct }
-    }
-
-    /// Backward from each block's `d_output` (∂L/∂logit, already through
-    /// [`below_sums`], whose per-block results are `sums`).
-    fn backward(
-        &self,
-        blocks: &mut [Block],
-        batch_statistics: &[BatchStatistics],
-        rows: usize,
-        gradients: &mut [f32],
-        mut sums: Vec<Vec<f32>>,
-        parallel: bool,
-    ) {
-        for (index, layer) in self.layout.layers.iter().enumerate().rev() {
-            let (inputs, outputs) = (layer.inputs, layer.outputs);
-            let mut totals = vec![0.0f32; 2 * outputs];
-            sum_blocks(&sums, &mut totals);
-            let (d_gamma, d_beta) = totals.split_at(outputs);
-            if let (Some(gamma), Some(beta)) = (&layer.gamma, &layer.beta) {
-                gradients[gamma.clone()].copy_from_slice(d_gamma);
-                gradients[beta.clone()].copy_from_slice(d_beta);
-            } else if let Some(bias) = &layer.bias {
-                gradients[bias.clone()].copy_from_slice(d_beta);
-            }
-            // Per block: ∂z, the weight-gradient term, the input gradient and
-            // (for the layer below) its ReLU mask and column sums.
-            let gamma = layer.gamma.clone().map(|g| &self.parameters[g]);
-            let weight = &self.parameters[layer.weight.clone()];
-            let statistics = &batch_statistics[index];
-            sums = map_blocks(blocks, parallel, |block| {
-                let n = block.rows;
-                block.d_weight.resize(outputs * inputs, 0.0);
-                let dy = &block.d_output[..n * outputs];
-                let dz: &[f32] = match gamma {
-                    Some(gamma) => {
-                        block.d_product.resize(n * outputs, 0.0);
-                        batch_norm::backward_input(
-                            rows,
-                            outputs,
-                            dy,
-                            &block.normalised[index],
-                            gamma,
-                            statistics,
-                            d_gamma,
-                            d_beta,
-                            &mut block.d_product,
-                        );
-                        &block.d_product
-                    }
-                    None => dy,
-                };
-                let a = &block.activations[index];
-                matmul::weight_gradient(n, outputs, inputs, dz, a, &mut block.d_weight, 1);
-                if index == 0 {
-                    return Vec::new();
-                }
-                // ∂L/∂aₗ = ∂zₗ · Wₗ is the layer below's ∂output.
-                block.d_input.resize(n * inputs, 0.0);
-                matmul::input_gradient(n, outputs, inputs, dz, weight, &mut block.d_input, 1);
-                std::mem::swap(&mut block.d_output, &mut block.d_input);
-                below_sums(
-                    &self.layout.layers[index - 1],
-                    &block.activations[index],
-                    block.normalised[index - 1].as_slice(),
-                    &mut block.d_output[..n * inputs],
-                )
-            });
-            let d_weight = &mut gradients[layer.weight.clone()];
-            d_weight.copy_from_slice(&blocks[0].d_weight);
-            for block in &blocks[1..] {
-                d_weight
-                    .iter_mut()
-                    .zip(&block.d_weight)
-                    .for_each(|(d, p)| *d += p);
-            }
-        }
     }
 }
 
-/// What every forward task of a step shares.
-struct Forward<'a> {
+/// What every task of a phase shares.
+struct Step<'a> {
     network: &'a Network,
-    /// `Wₗᵀ` of the batch-norm layers.
+    /// `Wₗᵀ` of the hidden layers.
     transposed: &'a [Vec<f32>],
+    /// Batch statistics of the batch-norm layers merged so far.
+    statistics: &'a [BatchStatistics],
     raw: &'a [f32],
     labels: &'a [u8],
     rows: usize,
 }
 
-impl Forward<'_> {
+impl Step<'_> {
     /// The block's encoded input.
     fn encode(&self, block: &mut Block) {
         let network = self.network;
         let raw = &self.raw[block.first_row * RAW_ROW..(block.first_row + block.rows) * RAW_ROW];
-        block.activations[0].resize(block.rows * network.architecture.input, 0.0);
-        network.encoding.encode(raw, &mut block.activations[0]);
+        block
+            .input
+            .resize(block.rows * network.architecture.input, 0.0);
+        network.encoding.encode(raw, &mut block.input);
     }
 
-    /// From layer `from` on: dense layers through; at a batch-norm layer, its
-    /// products and block statistics; after the output, the loss.
-    fn run(&self, block: &mut Block, from: usize) -> Stop {
+    /// Hidden layer `index`'s output `aₗ₊₁` from the block's `zₗ` into `activation`,
+    /// and its `x̂ₗ` into `normalised` when it has batch norm (statistics merged).
+    fn activate(
+        &self,
+        block: &Block,
+        index: usize,
+        normalised: &mut Vec<f32>,
+        activation: &mut Vec<f32>,
+    ) {
+        let network = self.network;
+        let layer = &network.layout.layers[index];
+        let len = block.rows * layer.outputs;
+        let z = &block.products[index][..len];
+        activation.resize(len, 0.0);
+        if let (Some(gamma), Some(beta)) = (&layer.gamma, &layer.beta) {
+            normalised.resize(len, 0.0);
+            batch_norm::normalise(
+                layer.outputs,
+                z,
+                &self.statistics[index],
+                &network.parameters[gamma.clone()],
+                &network.parameters[beta.clone()],
+                normalised,
+                activation,
+                layer.relu,
+            );
+        } else {
+            activation.copy_from_slice(z);
+            add_bias_relu(network, layer, activation);
+        }
+    }
+
+    /// From layer `from` on (layer `from − 1`'s statistics merged): dense layers
+    /// through; at a batch-norm layer, its products and block statistics; after the
+    /// output, the loss and on backward.
+    fn forward(&self, block: &mut Block, scratch: &mut Scratch, from: usize) -> Stop {
         let network = self.network;
         let n = block.rows;
-        for index in from..network.layout.layers.len() {
+        let layers = network.layout.layers.len();
+        // The input of the layer being run lands in (`normalised_below`,
+        // `activation`), where the output layer's backward finds it.
+        let Scratch {
+            normalised_below,
+            activation,
+            logits,
+            ..
+        } = scratch;
+        if from > 0 {
+            self.activate(block, from - 1, normalised_below, activation);
+        }
+        for index in from..layers {
             let layer = &network.layout.layers[index];
-            let (inputs, outputs, relu) = (layer.inputs, layer.outputs, layer.relu);
-            let weight = &network.parameters[layer.weight.clone()];
-            let (before, after) = block.activations.split_at_mut(index + 1);
-            let input = &before[index][..n * inputs];
+            let (inputs, outputs) = (layer.inputs, layer.outputs);
+            let input = if index == 0 {
+                &block.input[..n * inputs]
+            } else {
+                &activation[..n * inputs]
+            };
+            if index + 1 == layers {
+                logits.resize(n * outputs, 0.0);
+                let weight = &network.parameters[layer.weight.clone()];
+                matmul::forward(n, outputs, inputs, input, weight, logits, 1);
+                add_bias_relu(network, layer, logits);
+                break;
+            }
+            let z = &mut block.products[index];
+            z.resize(n * outputs, 0.0);
+            let mut mean = vec![0.0f32; outputs];
+            let transposed = &self.transposed[index];
             if layer.gamma.is_some() {
-                let z = &mut block.products[index];
-                z.resize(n * outputs, 0.0);
-                let mut mean = vec![0.0f32; outputs];
-                let transposed = &self.transposed[index];
                 matmul::forward_transposed(
                     n,
                     outputs,
@@ -408,110 +460,172 @@ impl Forward<'_> {
                     squares,
                 };
             }
-            let output = &mut after[0];
-            output.resize(n * outputs, 0.0);
-            matmul::forward(n, outputs, inputs, input, weight, output, 1);
-            let bias = layer.bias.clone().map(|b| &network.parameters[b]);
-            for row in output.chunks_exact_mut(outputs) {
-                if let Some(bias) = bias {
-                    row.iter_mut().zip(bias).for_each(|(o, b)| *o += b);
-                }
-                if relu {
-                    row.iter_mut().for_each(|o| *o = o.max(0.0));
-                }
-            }
+            matmul::forward_transposed(n, outputs, inputs, input, transposed, z, None);
+            self.activate(block, index, normalised_below, activation);
         }
-        self.loss(block)
+        self.loss(block, scratch)
     }
 
-    /// Normalise, scale, shift and ReLU batch-norm layer `index` of the block.
-    fn normalise(&self, block: &mut Block, index: usize, statistics: &BatchStatistics) {
-        let network = self.network;
-        let layer = &network.layout.layers[index];
-        let (gamma, beta) = (
-            layer.gamma.clone().expect("a batch-norm layer"),
-            layer.beta.clone().expect("a batch-norm layer"),
-        );
-        let len = block.rows * layer.outputs;
-        block.normalised[index].resize(len, 0.0);
-        block.activations[index + 1].resize(len, 0.0);
-        batch_norm::normalise(
-            layer.outputs,
-            &block.products[index],
-            statistics,
-            &network.parameters[gamma],
-            &network.parameters[beta],
-            &mut block.normalised[index],
-            &mut block.activations[index + 1],
-            layer.relu,
-        );
-    }
-
-    /// The block's summed loss, rows right, ∂L/∂logit (into `d_output`, scaled
-    /// by 1/B) and the output layer's column sums.
-    fn loss(&self, block: &mut Block) -> Stop {
+    /// The block's summed loss and rows right, ∂L/∂logit (scaled by 1/B), and on
+    /// backward from the output layer.
+    fn loss(&self, block: &mut Block, scratch: &mut Scratch) -> Stop {
         let network = self.network;
         let last = network.layout.layers.len() - 1;
         let n = block.rows;
-        let logits = &block.activations[last + 1][..n];
-        let labels: Vec<f32> = self.labels[block.first_row..block.first_row + n]
+        let Scratch {
+            logits,
+            labels,
+            d_product,
+            ..
+        } = scratch;
+        let logits = &logits[..n];
+        labels.clear();
+        labels.extend(
+            self.labels[block.first_row..block.first_row + n]
+                .iter()
+                .map(|&y| y as f32),
+        );
+        block.correct = logits
             .iter()
-            .map(|&y| y as f32)
-            .collect();
-        let correct = logits
-            .iter()
-            .zip(&labels)
+            .zip(labels.iter())
             .filter(|(&z, &y)| (z > 0.0) == (y == 1.0))
             .count();
-        block.d_output.resize(n, 0.0);
-        let loss = loss::loss_sum_and_gradient(
-            logits,
-            &labels,
-            &mut block.d_output,
-            1.0 / self.rows as f32,
-        );
-        let sums = below_sums(
-            &network.layout.layers[last],
-            &block.activations[last + 1],
-            block.normalised[last].as_slice(),
-            &mut block.d_output,
-        );
-        Stop::Done {
-            loss,
-            correct,
-            sums,
+        d_product.resize(n, 0.0);
+        block.loss = loss::loss_sum_and_gradient(logits, labels, d_product, 1.0 / self.rows as f32);
+        let d_bias = &mut block.d_biases[last];
+        d_bias.clear();
+        d_bias.resize(1, 0.0);
+        batch_norm::add_column_sums(1, d_product, d_bias);
+        block.d_output.clear();
+        block.d_output.extend_from_slice(d_product);
+        self.backward(block, scratch, last, None, last > 0)
+    }
+
+    /// Backward from layer `top`, whose ∂output is the block's `d_output` (through
+    /// its ReLU); `totals` are the batch's `[Σdy·x̂ | Σdy]` when `top` has batch norm.
+    /// `fresh`: the scratch already holds layer `top − 1`'s output and `x̂` (the
+    /// forward pass just made them; `top` has no batch norm). Runs down to the next
+    /// batch-norm layer (its block sums) or through layer 0.
+    fn backward(
+        &self,
+        block: &mut Block,
+        scratch: &mut Scratch,
+        top: usize,
+        totals: Option<&[f32]>,
+        mut fresh: bool,
+    ) -> Stop {
+        let network = self.network;
+        let n = block.rows;
+        let Scratch {
+            normalised,
+            activation,
+            normalised_below,
+            d_product,
+            d_input,
+            ..
+        } = scratch;
+        let mut index = top;
+        loop {
+            let layer = &network.layout.layers[index];
+            let (inputs, outputs) = (layer.inputs, layer.outputs);
+            let dy = &block.d_output[..n * outputs];
+            d_product.resize(n * outputs, 0.0);
+            if let Some(gamma) = &layer.gamma {
+                assert!(
+                    !fresh,
+                    "a fresh input under a batch-norm layer would be overwritten"
+                );
+                let totals = totals.expect("batch sums for a batch-norm layer");
+                let (d_gamma, d_beta) = totals.split_at(outputs);
+                // x̂ₗ, recomputed (`activation` is overwritten below).
+                self.activate(block, index, normalised, activation);
+                batch_norm::backward_input(
+                    self.rows,
+                    outputs,
+                    dy,
+                    normalised,
+                    &network.parameters[gamma.clone()],
+                    &self.statistics[index],
+                    d_gamma,
+                    d_beta,
+                    d_product,
+                );
+            } else {
+                d_product.copy_from_slice(dy);
+            }
+            let input = if index == 0 {
+                &block.input[..n * inputs]
+            } else {
+                if !fresh {
+                    self.activate(block, index - 1, normalised_below, activation);
+                }
+                &activation[..n * inputs]
+            };
+            fresh = false;
+            let d_weight = &mut block.d_weights[index];
+            d_weight.resize(outputs * inputs, 0.0);
+            matmul::weight_gradient(n, outputs, inputs, d_product, input, d_weight, 1);
+            if index == 0 {
+                return Stop::Finished;
+            }
+            // ∂L/∂aₗ = ∂zₗ · Wₗ is the layer below's ∂output.
+            let weight = &network.parameters[layer.weight.clone()];
+            d_input.resize(n * inputs, 0.0);
+            matmul::input_gradient(n, outputs, inputs, d_product, weight, d_input, 1);
+            index -= 1;
+            let below = &network.layout.layers[index];
+            block.d_output.resize(n * inputs, 0.0);
+            let d_output = &mut block.d_output[..n * inputs];
+            if below.gamma.is_some() && below.relu {
+                let mut sums = vec![0.0f32; 2 * inputs];
+                let (d_gamma, d_beta) = sums.split_at_mut(inputs);
+                batch_norm::mask_relu_and_backward_sums(
+                    inputs,
+                    d_input,
+                    &activation[..n * inputs],
+                    &normalised_below[..n * inputs],
+                    d_output,
+                    d_gamma,
+                    d_beta,
+                );
+                return Stop::Backward { layer: index, sums };
+            }
+            d_output.copy_from_slice(d_input);
+            if below.relu {
+                batch_norm::mask_relu(d_output, &activation[..n * inputs]);
+            }
+            if below.gamma.is_some() {
+                let mut sums = vec![0.0f32; 2 * inputs];
+                let (d_gamma, d_beta) = sums.split_at_mut(inputs);
+                batch_norm::add_backward_sums(
+                    inputs,
+                    d_output,
+                    &normalised_below[..n * inputs],
+                    d_gamma,
+                    d_beta,
+                );
+                return Stop::Backward { layer: index, sums };
+            }
+            let d_bias = &mut block.d_biases[index];
+            d_bias.clear();
+            d_bias.resize(inputs, 0.0);
+            batch_norm::add_column_sums(inputs, d_output, d_bias);
         }
     }
 }
 
-/// Backward through a layer's ReLU (`activation` is that layer's output, in the
-/// block), in place on `d_output`, the block's gradient of that output; then the
-/// block's column sums: `[Σdy·x̂ | Σdy]` for a batch-norm layer (`normalised` is
-/// its x̂), `[0 | Σdy]` (the bias gradient) otherwise.
-fn below_sums(
-    layer: &super::spec::LayerSlots,
-    activation: &[f32],
-    normalised: &[f32],
-    d_output: &mut [f32],
-) -> Vec<f32> {
-    let outputs = layer.outputs;
-    if layer.relu {
-        batch_norm::mask_relu(d_output, &activation[..d_output.len()]);
+/// Add layer `layer`'s bias (if any) to each row of `values` and apply its ReLU
+/// (if any), in place.
+fn add_bias_relu(network: &Network, layer: &LayerSlots, values: &mut [f32]) {
+    let bias = layer.bias.clone().map(|b| &network.parameters[b]);
+    for row in values.chunks_exact_mut(layer.outputs) {
+        if let Some(bias) = bias {
+            row.iter_mut().zip(bias).for_each(|(o, b)| *o += b);
+        }
+        if layer.relu {
+            row.iter_mut().for_each(|o| *o = o.max(0.0));
+        }
     }
-    let mut sums = vec![0.0f32; 2 * outputs];
-    let (d_gamma, d_beta) = sums.split_at_mut(outputs);
-    if layer.gamma.is_some() {
-        batch_norm::add_backward_sums(
-            outputs,
-            d_output,
-            &normalised[..d_output.len()],
-            d_gamma,
-            d_beta,
-        );
-    } else {
-        batch_norm::add_column_sums(outputs, d_output, d_beta);
-    }
-    sums
 }
 
 /// Batch mean and summed squared deviations from per-block `(rows, mean, squared
