@@ -105,6 +105,23 @@ dispatch! {
 
 dispatch! {
     #[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
+    /// [`backward_input`] from the products `z` instead of `x̂`, which it recomputes
+    /// as [`normalise`] does (the same bits, one pass and one buffer less).
+    pub fn backward_input_from_products(
+        rows: usize,
+        columns: usize,
+        d_output: &[f32],
+        z: &[f32],
+        gamma: &[f32],
+        statistics: &BatchStatistics,
+        d_gamma: &[f32],
+        d_beta: &[f32],
+        d_input: &mut [f32],
+    ) => backward_input_from_products_body
+}
+
+dispatch! {
+    #[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
     /// `∂L/∂z` of a block from the batch's column sums `d_gamma`, `d_beta` over
     /// `rows` rows: `(γ/σ) · (dy − (Σdy + x̂·Σ(dy·x̂))/B)`.
     pub fn backward_input(
@@ -361,6 +378,45 @@ fn backward_input_body(
             .zip(d_gamma)
             .zip(d_beta)
         {
+            *dz = scale * (dy - (d_beta + x_hat * d_gamma) * inverse_rows);
+        }
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn backward_input_from_products_body(
+    rows: usize,
+    columns: usize,
+    d_output: &[f32],
+    z: &[f32],
+    gamma: &[f32],
+    statistics: &BatchStatistics,
+    d_gamma: &[f32],
+    d_beta: &[f32],
+    d_input: &mut [f32],
+) {
+    let inverse_rows = 1.0 / rows as f32;
+    let scale: Vec<f32> = (0..columns)
+        .map(|j| gamma[j] * statistics.inverse_deviation[j])
+        .collect();
+    let (d_gamma, d_beta) = (&d_gamma[..columns], &d_beta[..columns]);
+    let mean = &statistics.mean[..columns];
+    let inverse_deviation = &statistics.inverse_deviation[..columns];
+    for ((dy, z), dz) in d_output
+        .chunks_exact(columns)
+        .zip(z.chunks_exact(columns))
+        .zip(d_input.chunks_exact_mut(columns))
+    {
+        for ((((dz, dy), value), (mean, inverse)), ((scale, d_gamma), d_beta)) in dz
+            .iter_mut()
+            .zip(dy)
+            .zip(z)
+            .zip(mean.iter().zip(inverse_deviation))
+            .zip(scale.iter().zip(d_gamma).zip(d_beta))
+        {
+            // x̂ exactly as `normalise` computes it.
+            let x_hat = (value - mean) * inverse;
             *dz = scale * (dy - (d_beta + x_hat * d_gamma) * inverse_rows);
         }
     }

@@ -184,9 +184,17 @@ unsafe fn product_avx2(
         for t in 0..m.div_ceil(MR) {
             let rows = MR.min(m - t * MR);
             let tile = &mut packed[t * MR * k..(t + 1) * MR * k];
-            for p in 0..k {
-                for r in 0..rows {
-                    tile[p * MR + r] = a.data[(t * MR + r) * a.row + p * a.col];
+            if a.row == 1 && rows == MR {
+                // gᵀ: a tile's step is 6 adjacent floats of one row of g.
+                for p in 0..k {
+                    let from = t * MR + p * a.col;
+                    tile[p * MR..(p + 1) * MR].copy_from_slice(&a.data[from..from + MR]);
+                }
+            } else {
+                for p in 0..k {
+                    for r in 0..rows {
+                        tile[p * MR + r] = a.data[(t * MR + r) * a.row + p * a.col];
+                    }
                 }
             }
         }

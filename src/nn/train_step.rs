@@ -82,11 +82,9 @@ struct Block {
 /// Per-thread buffers of the recomputed and short-lived block matrices.
 #[derive(Debug, Default)]
 struct Scratch {
-    /// `x̂ₗ` of the layer being worked on.
-    normalised: Vec<f32>,
     /// The input `aₗ` of the layer being worked on.
     activation: Vec<f32>,
-    /// `x̂ₗ₋₁` of the layer below (backward).
+    /// `x̂` of the hidden layer whose output is `activation`.
     normalised_below: Vec<f32>,
     /// ∂L/∂zₗ.
     d_product: Vec<f32>,
@@ -517,7 +515,6 @@ impl Step<'_> {
         let network = self.network;
         let n = block.rows;
         let Scratch {
-            normalised,
             activation,
             normalised_below,
             d_product,
@@ -537,13 +534,11 @@ impl Step<'_> {
                 );
                 let totals = totals.expect("batch sums for a batch-norm layer");
                 let (d_gamma, d_beta) = totals.split_at(outputs);
-                // x̂ₗ, recomputed (`activation` is overwritten below).
-                self.activate(block, index, normalised, activation);
-                batch_norm::backward_input(
+                batch_norm::backward_input_from_products(
                     self.rows,
                     outputs,
                     dy,
-                    normalised,
+                    &block.products[index][..n * outputs],
                     &network.parameters[gamma.clone()],
                     &self.statistics[index],
                     d_gamma,
