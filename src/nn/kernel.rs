@@ -374,6 +374,86 @@ unsafe fn dot_avx2(x: &[f32], y: &[f32]) -> f32 {
     total
 }
 
+/// `t (cols × rows) = sᵀ` for a row-major `rows × cols` source (`t` resized):
+/// 8 × 8 blocks through AVX registers where [`available`], the edges (and other
+/// CPUs) element by element.
+pub fn transpose(rows: usize, cols: usize, source: &[f32], t: &mut Vec<f32>) {
+    let source = &source[..rows * cols];
+    t.resize(rows * cols, 0.0);
+    let (full_rows, full_cols) = if available() {
+        (rows / 8 * 8, cols / 8 * 8)
+    } else {
+        (0, 0)
+    };
+    #[cfg(target_arch = "x86_64")]
+    if full_rows > 0 && full_cols > 0 {
+        // SAFETY: AVX2 is present (`available`); the blocks lie inside both
+        // `rows × cols` matrices (checked in `transpose_blocks`' loop bounds).
+        unsafe { transpose_blocks(rows, cols, full_rows, full_cols, source, t) };
+    }
+    for i in 0..rows {
+        let j_start = if i < full_rows { full_cols } else { 0 };
+        for j in j_start..cols {
+            t[j * rows + i] = source[i * cols + j];
+        }
+    }
+}
+
+/// The 8 × 8 blocks of [`transpose`] over rows `< full_rows`, columns `< full_cols`
+/// (multiples of 8).
+///
+/// # Safety
+/// AVX2 must be present; `source` and `t` must hold `rows × cols` floats and
+/// `full_rows ≤ rows`, `full_cols ≤ cols`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn transpose_blocks(
+    rows: usize,
+    cols: usize,
+    full_rows: usize,
+    full_cols: usize,
+    source: &[f32],
+    t: &mut [f32],
+) {
+    assert!(source.len() >= rows * cols && t.len() >= rows * cols);
+    assert!(full_rows <= rows && full_cols <= cols);
+    let (s, d) = (source.as_ptr(), t.as_mut_ptr());
+    for i in (0..full_rows).step_by(8) {
+        for j in (0..full_cols).step_by(8) {
+            // SAFETY: rows i..i+8 ≤ rows and columns j..j+8 ≤ cols of the source;
+            // rows j..j+8 and columns i..i+8 of `t` (cols × rows).
+            let r = |q: usize| _mm256_loadu_ps(s.add((i + q) * cols + j));
+            let (r0, r1, r2, r3) = (r(0), r(1), r(2), r(3));
+            let (r4, r5, r6, r7) = (r(4), r(5), r(6), r(7));
+            let (t0, t1) = (_mm256_unpacklo_ps(r0, r1), _mm256_unpackhi_ps(r0, r1));
+            let (t2, t3) = (_mm256_unpacklo_ps(r2, r3), _mm256_unpackhi_ps(r2, r3));
+            let (t4, t5) = (_mm256_unpacklo_ps(r4, r5), _mm256_unpackhi_ps(r4, r5));
+            let (t6, t7) = (_mm256_unpacklo_ps(r6, r7), _mm256_unpackhi_ps(r6, r7));
+            let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            let out = [
+                _mm256_permute2f128_ps::<0x20>(u0, u4),
+                _mm256_permute2f128_ps::<0x20>(u1, u5),
+                _mm256_permute2f128_ps::<0x20>(u2, u6),
+                _mm256_permute2f128_ps::<0x20>(u3, u7),
+                _mm256_permute2f128_ps::<0x31>(u0, u4),
+                _mm256_permute2f128_ps::<0x31>(u1, u5),
+                _mm256_permute2f128_ps::<0x31>(u2, u6),
+                _mm256_permute2f128_ps::<0x31>(u3, u7),
+            ];
+            for (q, row) in out.into_iter().enumerate() {
+                _mm256_storeu_ps(d.add((j + q) * rows + i), row);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -486,6 +566,28 @@ mod tests {
                         close(got, want, k),
                         "{m}×{n}×{k} ({i},{j}): {got} vs {want}"
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn transpose_moves_every_element() {
+        for (rows, cols) in [
+            (1, 1),
+            (8, 8),
+            (128, 6),
+            (6, 128),
+            (17, 33),
+            (128, 128),
+            (9, 16),
+        ] {
+            let s = filled(rows * cols, 8);
+            let mut t = Vec::new();
+            transpose(rows, cols, &s, &mut t);
+            for i in 0..rows {
+                for j in 0..cols {
+                    assert_eq!(t[j * rows + i], s[i * cols + j], "{rows}×{cols} ({i},{j})");
                 }
             }
         }

@@ -31,12 +31,7 @@ const NARROW: usize = 8;
 
 /// `t (cols × rows) = sᵀ` for a row-major `rows × cols` source (`t` resized).
 pub fn transpose(rows: usize, cols: usize, source: &[f32], t: &mut Vec<f32>) {
-    t.resize(rows * cols, 0.0);
-    for (i, row) in source[..rows * cols].chunks_exact(cols).enumerate() {
-        for (j, &x) in row.iter().enumerate() {
-            t[j * rows + i] = x;
-        }
-    }
+    kernel::transpose(rows, cols, source, t);
 }
 
 /// `c = a · bᵀ` from `bt = bᵀ` (`k × n`, by [`transpose`]); `a` is `m × k`, `c`
