@@ -149,13 +149,13 @@ impl<'f> DirectSink<'f> {
     /// `blocks` (a multiple of [`ALIGN`] long) after them, leaving the buffer
     /// empty at the aligned offset that follows.
     fn write_through(&mut self, blocks: &[u8]) -> io::Result<usize> {
-        debug_assert!(self.len % ALIGN == 0 && blocks.len() % ALIGN == 0);
+        debug_assert!(self.len.is_multiple_of(ALIGN) && blocks.len().is_multiple_of(ALIGN));
         self.write_out()?;
         self.start += self.len as u64;
         self.len = 0;
         let mut done = false;
         if let Some(direct) = &self.direct {
-            if blocks.as_ptr() as usize % ALIGN == 0 {
+            if (blocks.as_ptr() as usize).is_multiple_of(ALIGN) {
                 match write_all_at(direct, blocks, self.start) {
                     Ok(()) => {
                         done = true;
@@ -183,8 +183,8 @@ impl Write for DirectSink<'_> {
         // Whole blocks at a block boundary go straight to the file: with
         // `O_DIRECT` when the source is aligned too, else (no `O_DIRECT` here)
         // through the ordinary descriptor; either way without a copy.
-        if self.len % ALIGN == 0 && data.len() >= ALIGN {
-            let aligned_source = data.as_ptr() as usize % ALIGN == 0;
+        if self.len.is_multiple_of(ALIGN) && data.len() >= ALIGN {
+            let aligned_source = (data.as_ptr() as usize).is_multiple_of(ALIGN);
             if aligned_source || self.direct.is_none() {
                 return self.write_through(&data[..data.len() / ALIGN * ALIGN]);
             }

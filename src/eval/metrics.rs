@@ -30,7 +30,7 @@ pub fn mse(reference: &[f32], test: &[f32]) -> f64 {
 /// Per-pixel squared error averaged over `channels` values per pixel (an MSE heat map).
 pub fn squared_error_map(reference: &[f32], test: &[f32], channels: usize) -> Vec<f32> {
     assert_eq!(reference.len(), test.len(), "images of equal size");
-    assert!(channels > 0 && reference.len() % channels == 0);
+    assert!(channels > 0 && reference.len().is_multiple_of(channels));
     reference
         .chunks_exact(channels)
         .zip(test.chunks_exact(channels))

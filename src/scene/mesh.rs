@@ -179,7 +179,7 @@ pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Mesh> {
 /// Append one tobj mesh to `mesh`, triangulating polygons.
 fn append_model(path: &Path, source: &tobj::Mesh, mesh: &mut Mesh) -> Result<()> {
     let base = mesh.positions.len();
-    if source.positions.len() % 3 != 0 {
+    if !source.positions.len().is_multiple_of(3) {
         return Err(Error::in_file(
             path,
             "OBJ parse error: ragged position list",
@@ -203,7 +203,7 @@ fn append_model(path: &Path, source: &tobj::Mesh, mesh: &mut Mesh) -> Result<()>
         }
     };
     if source.face_arities.is_empty() {
-        if source.indices.len() % 3 != 0 {
+        if !source.indices.len().is_multiple_of(3) {
             return Err(Error::in_file(path, "OBJ parse error: ragged index list"));
         }
         for t in source.indices.chunks_exact(3) {

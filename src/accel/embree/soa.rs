@@ -67,7 +67,9 @@ pub fn occluded(scene: sys::RTCScene, columns: [&[f32]; 6], occluded: &mut [bool
     {
         let n = answers.len();
         let batch: [&[f32]; 6] = std::array::from_fn(|c| &columns[c][start..start + n]);
-        let aligned = batch.iter().all(|c| c.as_ptr() as usize % 16 == 0);
+        let aligned = batch
+            .iter()
+            .all(|c| (c.as_ptr() as usize).is_multiple_of(16));
         let all_traceable = (0..n).fold(true, |ok, i| ok & traceable(&batch, i));
         tfar.0[..n].fill(f32::INFINITY);
         if aligned && all_traceable {
@@ -108,7 +110,9 @@ fn trace(
     n: usize,
 ) {
     debug_assert!(n <= BATCH && batch.iter().all(|c| c.len() == n));
-    debug_assert!(batch.iter().all(|c| c.as_ptr() as usize % 16 == 0));
+    debug_assert!(batch
+        .iter()
+        .all(|c| (c.as_ptr() as usize).is_multiple_of(16)));
     // Embree's occlusion writes only `tfar`; the other pointers are read-only
     // (the `*mut` of the C struct is not used for writing).
     let ray = sys::RTCRayNp {
