@@ -280,7 +280,15 @@ impl Network {
         }
         let loss = blocks.iter().map(|b| b.loss).sum::<f64>() / rows as f64;
         let correct = blocks.iter().map(|b| b.correct).sum();
-        // Backward, one phase per batch-norm layer.
+        // Backward, one phase per batch-norm layer; the statistics are final now.
+        let context = Step {
+            network: self,
+            transposed,
+            statistics: batch_statistics,
+            raw,
+            labels,
+            rows,
+        };
         while let Stop::Backward { layer, .. } = &stops[0] {
             let layer = *layer;
             let slots = &self.layout.layers[layer];
@@ -299,14 +307,6 @@ impl Network {
                 gradients[gamma.clone()].copy_from_slice(d_gamma);
                 gradients[beta.clone()].copy_from_slice(d_beta);
             }
-            let context = Step {
-                network: self,
-                transposed,
-                statistics: batch_statistics,
-                raw,
-                labels,
-                rows,
-            };
             stops = map_blocks(blocks, parallel, |block, scratch| {
                 context.backward(block, scratch, layer, Some(&totals), false)
             });
