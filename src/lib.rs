@@ -17,10 +17,10 @@ pub mod error;
 pub mod eval;
 pub mod geometry;
 pub mod nn;
-pub mod plot_font;
 pub mod render;
 pub mod sampling;
 pub mod scene;
+pub mod support;
 pub mod train;
 pub mod visibility;
 

@@ -5,12 +5,12 @@
 
 use glam::Vec3;
 use rayvis::accel::{build_backend, Backend};
-use rayvis::commands::common::with_threads;
 use rayvis::dataset::job::{run_sample_job, SampleJob};
 use rayvis::dataset::npz::read_npz;
 use rayvis::dataset::write::Shard;
 use rayvis::geometry::Ray;
 use rayvis::scene::{Scene, SceneOverrides};
+use rayvis::support::threads::with_threads;
 use std::path::Path;
 
 #[test]

@@ -8,11 +8,11 @@
 
 use glam::Vec3;
 use rayvis::accel::Backend;
-use rayvis::commands::common::with_threads;
 use rayvis::dataset::job::{run_sample_job, SampleJob, LABEL_CONVENTION};
 use rayvis::dataset::npz::read_npz;
 use rayvis::dataset::write::Shard;
 use rayvis::scene::{DirectionSampler, Geometry, RadialLaw, SamplingParams, Sphere};
+use rayvis::support::threads::with_threads;
 use std::path::Path;
 
 const RADIUS: f32 = 0.8;

@@ -12,7 +12,7 @@
 use crate::accel::bvh::Bvh;
 use crate::accel::crosscheck::{algorithm1_rays, measure_backends};
 use crate::accel::embree::Embree;
-use crate::commands::common::{print_json, with_threads, SceneArgs};
+use crate::commands::common::{print_json, SceneArgs};
 use crate::dataset::generate_rows;
 use crate::dataset::write::measure_occlusion_rate;
 use crate::nn::encoding::Encoding;
@@ -23,6 +23,7 @@ use crate::nn::spec::Architecture;
 use crate::render::{render, RenderOptions, ShadowBackends};
 use crate::sampling::rng::Domain;
 use crate::scene::{with_radius, Scene};
+use crate::support::threads::with_threads;
 use crate::visibility::Visibility;
 use crate::{Error, Result};
 use rayon::prelude::*;

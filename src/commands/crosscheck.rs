@@ -3,7 +3,8 @@
 //! Exit 1 when any disagreement lies outside the edge band.
 
 use crate::accel::crosscheck::{crosscheck_scene, CrosscheckOptions, DEFAULT_EDGE_BAND};
-use crate::commands::common::{print_json, with_threads, SceneArgs};
+use crate::commands::common::{print_json, SceneArgs};
+use crate::support::threads::with_threads;
 use crate::{Error, Result};
 use std::path::PathBuf;
 

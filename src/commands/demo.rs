@@ -1,8 +1,9 @@
 //! `rayvis demo [-o DIR]`, the README's main command: samples, trains a short run,
 //! evaluates and writes the report for the bunny (see [`crate::eval::demo`]).
 
-use super::common::{print_json, with_threads, SceneArgs};
+use super::common::{print_json, SceneArgs};
 use crate::eval::demo::{run_demo, DemoOptions};
+use crate::support::threads::with_threads;
 use crate::{Error, Result};
 use std::path::PathBuf;
 

@@ -6,10 +6,11 @@
 //! size does not match, a model for another scene unless `--force`, τ outside
 //! [0, 0.5], an output path that is a file.
 
-use super::common::{print_json, with_threads, SceneArgs};
+use super::common::{print_json, SceneArgs};
 use crate::accel::{build_backend, Backend};
 use crate::eval::evaluate::{evaluate, Backends, EvalSettings};
 use crate::eval::model_info::load_model;
+use crate::support::threads::with_threads;
 use crate::visibility::hybrid::validate_confidence;
 use crate::{Error, Result};
 use std::path::PathBuf;

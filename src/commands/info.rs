@@ -8,9 +8,10 @@
 //! in the scene (world space, after normalisation; analytic spheres tessellated,
 //! said so in the file), atomically.
 
-use crate::commands::common::{check_output_path, print_json, write_atomically, SceneArgs};
+use crate::commands::common::{print_json, SceneArgs};
 use crate::render::effects::EffectPlan;
 use crate::scene::{mesh, Bounds, Scene};
+use crate::support::output::{check_output_path, write_atomically};
 use crate::{Error, Result};
 use serde_json::json;
 use std::path::{Path, PathBuf};

@@ -5,12 +5,14 @@
 //! [`crate::render::sweep`]) and writes `OUT.sweep.{csv,json,png}` plus the
 //! reference image as `OUT.exr`. Every output path is checked before any work.
 
-use super::common::{check_output_path, print_json, with_threads, SceneArgs};
+use super::common::{print_json, SceneArgs};
 use crate::render::film::{
     is_exr, png_beside, write_data_png, write_exr, write_grey_png, write_png,
 };
 use crate::render::sweep::{parse_spp_list, sweep, write_csv, write_json, write_plot};
 use crate::render::{render, EffectPlan, RenderOptions, ShadowBackends};
+use crate::support::output::check_output_path;
+use crate::support::threads::with_threads;
 use crate::visibility::choice::{ChosenVisibility, VisibilityChoice};
 use crate::visibility::Visibility;
 use crate::{Error, Result};

@@ -6,13 +6,15 @@
 //! `y = 1` the ray hits the object (occluded), `y = 0` it escapes.
 
 use crate::accel::Backend;
-use crate::commands::common::{check_output_path, print_json, with_threads, SceneArgs};
+use crate::commands::common::{print_json, SceneArgs};
 use crate::dataset::job::{
     apply_sampling_overrides, parse_radial, parse_sampler, run_sample_job, SampleJob,
     SampleSummary, SamplingOverrides,
 };
 use crate::dataset::write::Shard;
 use crate::scene::{DirectionSampler, RadialLaw};
+use crate::support::output::check_output_path;
+use crate::support::threads::with_threads;
 use crate::{Error, Result};
 use std::path::PathBuf;
 

@@ -15,7 +15,7 @@
 //! when the member ends), `y` is spilled to an anonymous temporary file beside the
 //! output and copied in after `x`, so memory does not grow with the row count.
 //! [`NpzStream`] writes to any `Write + Seek`; atomicity (temporary name, rename
-//! on success) is the caller's ([`crate::commands::common::write_atomically`]).
+//! on success) is the caller's ([`crate::support::output::write_atomically`]).
 
 use crate::{Error, Result};
 use std::io::{BufWriter, Read, Seek, Write};

@@ -19,13 +19,13 @@
 //! from where the generators left it, without copying. The file is written under a
 //! temporary name and renamed when complete.
 
-use crate::commands::common::write_atomically;
 use crate::dataset::direct::{DirectSink, ALIGN};
 use crate::dataset::generate::generate_rows_then;
 use crate::dataset::npz::NpzStream;
 use crate::geometry::Ray;
 use crate::sampling::rng::Domain;
 use crate::scene::SamplingParams;
+use crate::support::output::write_atomically;
 use crate::visibility::Visibility;
 use crate::{Error, Result};
 use rayon::prelude::*;

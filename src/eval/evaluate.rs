@@ -303,7 +303,7 @@ pub fn evaluate(
     );
     report.write(dir)?;
     let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
-    crate::commands::common::write_atomically(&dir.join("summary.json"), |file| {
+    crate::support::output::write_atomically(&dir.join("summary.json"), |file| {
         use std::io::Write;
         file.write_all(text.as_bytes())
             .map_err(|e| Error::runtime(format!("cannot write summary.json: {e}")))

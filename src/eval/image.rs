@@ -5,7 +5,7 @@
 //! clamped to [0, 1] (the exposure is stated in the report). Scalar fields (raw
 //! network output, error maps) are shown through a colour map over a stated range.
 
-use crate::commands::common::write_atomically;
+use crate::support::output::write_atomically;
 use crate::{Error, Result};
 use std::path::Path;
 

@@ -12,9 +12,9 @@ use plotters::prelude::*;
 use std::path::Path;
 
 /// Register the plots' font once; true when text can be drawn
-/// (see [`crate::plot_font`]).
+/// (see [`crate::support::plot_font`]).
 pub fn fonts_available() -> bool {
-    crate::plot_font::register_plot_font()
+    crate::support::plot_font::register_plot_font()
 }
 
 /// One named series of points.

@@ -7,7 +7,7 @@
 //! `data-images-failed` with the failed names) and show a warning when one did not;
 //! the page reads the same without script. All text is HTML-escaped.
 
-use crate::commands::common::write_atomically;
+use crate::support::output::write_atomically;
 use crate::{Error, Result};
 use std::fmt::Write as _;
 use std::io::Write as _;

@@ -177,7 +177,7 @@ pub fn write(
     }
     let bytes = safetensors::tensor::serialize(views, &Some(info))
         .map_err(|e| Error::runtime(format!("{}: cannot serialise: {e}", path.display())))?;
-    crate::commands::common::write_atomically(path, |file| {
+    crate::support::output::write_atomically(path, |file| {
         use std::io::Write;
         file.write_all(&bytes)
             .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))

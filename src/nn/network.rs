@@ -314,7 +314,7 @@ mod tests {
             let mut network = network.clone();
             let mut workspace = Workspace::default();
             let mut gradients = vec![0.0f32; network.layout.parameters];
-            crate::commands::common::with_threads(threads, || {
+            crate::support::threads::with_threads(threads, || {
                 network.train_step(&mut workspace, &x, &y, &mut gradients, true, threads)
             })
             .unwrap();

@@ -679,7 +679,7 @@ mod tests {
             let mut network = network.clone();
             let mut workspace = Workspace::default();
             let mut gradients = vec![0.0f32; network.layout.parameters];
-            let result = crate::commands::common::with_threads(threads, || {
+            let result = crate::support::threads::with_threads(threads, || {
                 network.train_step_in_blocks(
                     &mut workspace,
                     &x,

@@ -11,7 +11,7 @@
 //! Metrics: the mean squared error is averaged over pixels *and* the three
 //! channels, in f64; relative RMSE is RMSE divided by the reference's mean value.
 
-use crate::commands::common::write_atomically;
+use crate::support::output::write_atomically;
 use crate::{Error, Result};
 use std::path::Path;
 

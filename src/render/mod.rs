@@ -174,7 +174,7 @@ pub fn render(
     options: &RenderOptions,
 ) -> Result<RenderOutput> {
     match options.threads {
-        Some(threads) => crate::commands::common::with_threads(threads, || {
+        Some(threads) => crate::support::threads::with_threads(threads, || {
             integrator::render_in_pool(scene, tracer, shadows, options)
         })?,
         None => integrator::render_in_pool(scene, tracer, shadows, options),

@@ -14,8 +14,8 @@
 use super::film::{relative_rmse, root_mean_squared_error};
 use super::{render, RenderOptions, RenderOutput, ShadowBackends};
 use crate::accel::Intersector;
-use crate::commands::common::write_atomically;
 use crate::scene::Scene;
+use crate::support::output::write_atomically;
 use crate::{Error, Result};
 use std::io::Write;
 use std::path::Path;
@@ -189,7 +189,7 @@ pub fn write_json(path: &Path, result: &SweepResult) -> Result<()> {
 /// the first point, as PNG (atomic).
 pub fn write_plot(path: &Path, results: &[SweepResult]) -> Result<()> {
     use plotters::prelude::*;
-    let with_text = crate::plot_font::register_plot_font();
+    let with_text = crate::support::plot_font::register_plot_font();
     let (width, height) = (800u32, 560u32);
     let mut buffer = vec![0u8; (width * height * 3) as usize];
     let points: Vec<(f64, f64)> = results

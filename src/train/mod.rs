@@ -667,7 +667,7 @@ fn write_reports(
 ) -> Result<()> {
     let jsonl = metrics::to_jsonl(history);
     let path = run_dir.join("metrics.jsonl");
-    crate::commands::common::write_atomically(&path, |file| {
+    crate::support::output::write_atomically(&path, |file| {
         use std::io::Write;
         file.write_all(jsonl.as_bytes())
             .map_err(|e| Error::runtime(format!("{}: {e}", path.display())))
@@ -685,7 +685,7 @@ fn write_reports(
             "accuracy": confusion.accuracy(),
         });
         let path = run_dir.join("confusion_matrix.json");
-        crate::commands::common::write_atomically(&path, |file| {
+        crate::support::output::write_atomically(&path, |file| {
             use std::io::Write;
             file.write_all(
                 serde_json::to_string_pretty(&json)

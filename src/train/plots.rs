@@ -1,7 +1,7 @@
 //! Training curves (loss and accuracy, train and validation, like the thesis's
 //! Fig. 5.1, plus the occluded fraction per epoch) and the confusion-matrix image.
 //!
-//! Text uses the font of [`crate::plot_font`] (DejaVu Sans where installed),
+//! Text uses the font of [`crate::support::plot_font`] (DejaVu Sans where installed),
 //! registered at run time; without that file the charts are drawn without text.
 
 use super::metrics::{Confusion, EpochMetrics};
@@ -11,9 +11,9 @@ use std::path::Path;
 
 const WIDE: (u32, u32) = (1500, 450);
 const SQUARE: (u32, u32) = (520, 480);
-/// Register the font once; `true` when text can be drawn (see [`crate::plot_font`]).
+/// Register the font once; `true` when text can be drawn (see [`crate::support::plot_font`]).
 fn font_available() -> bool {
-    crate::plot_font::register_plot_font()
+    crate::support::plot_font::register_plot_font()
 }
 
 fn plot_error(path: &Path, error: impl std::fmt::Display) -> Error {
@@ -195,7 +195,7 @@ pub fn confusion_matrix(path: &Path, confusion: &Confusion, title: &str) -> Resu
 /// Encode an RGB buffer as PNG and write it atomically.
 fn save_png(path: &Path, size: (u32, u32), pixels: &[u8]) -> Result<()> {
     use image::ImageEncoder;
-    crate::commands::common::write_atomically(path, |file| {
+    crate::support::output::write_atomically(path, |file| {
         image::codecs::png::PngEncoder::new(std::io::BufWriter::new(file))
             .write_image(pixels, size.0, size.1, image::ExtendedColorType::Rgb8)
             .map_err(|e| plot_error(path, e))
