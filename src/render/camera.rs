@@ -7,7 +7,7 @@
 
 use crate::geometry::Ray;
 use crate::scene::Camera;
-use crate::{Error, Result};
+use crate::Result;
 use glam::Vec3;
 
 /// A validated camera ready to generate rays.
@@ -23,51 +23,10 @@ pub struct PinholeCamera {
     height: u32,
 }
 
-/// Check a camera record; the message names the offending `camera.*` field.
-pub fn validate_camera(camera: &Camera) -> Result<()> {
-    for (name, v) in [
-        ("eye", camera.eye),
-        ("target", camera.target),
-        ("up", camera.up),
-    ] {
-        if !v.is_finite() {
-            return Err(Error::input(format!(
-                "camera.{name}: must be finite, got {v}"
-            )));
-        }
-    }
-    let view = camera.target - camera.eye;
-    if view.length_squared() == 0.0 {
-        return Err(Error::input(
-            "camera.target: equals camera.eye (no view direction)",
-        ));
-    }
-    if camera.up.length_squared() == 0.0
-        || view.normalize().cross(camera.up.normalize()).length() < 1e-6
-    {
-        return Err(Error::input(
-            "camera.up: is zero or parallel to the view direction",
-        ));
-    }
-    if !(camera.fov_y_deg > 0.0 && camera.fov_y_deg < 180.0) {
-        return Err(Error::input(format!(
-            "camera.fov_y_deg: must be in (0, 180), got {}",
-            camera.fov_y_deg
-        )));
-    }
-    if camera.width == 0 || camera.height == 0 {
-        return Err(Error::input(format!(
-            "camera.width/height: resolution must be at least 1×1, got {}×{}",
-            camera.width, camera.height
-        )));
-    }
-    Ok(())
-}
-
 impl PinholeCamera {
     /// Validate `camera` and precompute its frame.
     pub fn new(camera: &Camera) -> Result<Self> {
-        validate_camera(camera)?;
+        camera.validate()?;
         let forward = (camera.target - camera.eye).normalize();
         let right = forward.cross(camera.up).normalize();
         let up = right.cross(forward);

@@ -519,7 +519,7 @@ pub fn build_scene(
         width: file.camera.width,
         height: file.camera.height,
     };
-    crate::render::camera::validate_camera(&camera).map_err(|e| Error::in_file(path, e))?;
+    camera.validate().map_err(|e| Error::in_file(path, e))?;
     let albedo = Albedo {
         occluder: check_albedo("albedo.occluder", file.albedo.occluder).map_err(field)?,
         receiver: check_albedo("albedo.receiver", file.albedo.receiver).map_err(field)?,

@@ -22,7 +22,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-use crate::Result;
+use crate::{Error, Result};
 
 /// An axis-aligned bounding box.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -192,6 +192,45 @@ pub struct Camera {
     pub width: u32,
     /// Image height in pixels.
     pub height: u32,
+}
+
+impl Camera {
+    /// Check a camera record; the message names the offending `camera.*` field.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [("eye", self.eye), ("target", self.target), ("up", self.up)] {
+            if !v.is_finite() {
+                return Err(Error::input(format!(
+                    "camera.{name}: must be finite, got {v}"
+                )));
+            }
+        }
+        let view = self.target - self.eye;
+        if view.length_squared() == 0.0 {
+            return Err(Error::input(
+                "camera.target: equals camera.eye (no view direction)",
+            ));
+        }
+        if self.up.length_squared() == 0.0
+            || view.normalize().cross(self.up.normalize()).length() < 1e-6
+        {
+            return Err(Error::input(
+                "camera.up: is zero or parallel to the view direction",
+            ));
+        }
+        if !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
+            return Err(Error::input(format!(
+                "camera.fov_y_deg: must be in (0, 180), got {}",
+                self.fov_y_deg
+            )));
+        }
+        if self.width == 0 || self.height == 0 {
+            return Err(Error::input(format!(
+                "camera.width/height: resolution must be at least 1×1, got {}×{}",
+                self.width, self.height
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// A receiver surface. Closed set.
