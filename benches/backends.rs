@@ -8,9 +8,9 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use rayvis::accel::bvh::{Bvh, BvhBuildParams};
-use rayvis::accel::crosscheck::meshes::{icosphere, torus};
-use rayvis::accel::crosscheck::{algorithm1_rays, BLOCK};
 use rayvis::accel::embree::{Embree, QueryPath};
+use rayvis::crosscheck::meshes::{icosphere, torus};
+use rayvis::crosscheck::{algorithm1_rays, BLOCK};
 use rayvis::geometry::Ray;
 use rayvis::scene::{DirectionSampler, Geometry, RadialLaw, SamplingParams, Scene, SceneOverrides};
 use rayvis::visibility::Visibility;

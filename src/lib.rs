@@ -12,6 +12,7 @@
 pub mod accel;
 pub mod cli;
 pub mod commands;
+pub mod crosscheck;
 pub mod dataset;
 pub mod error;
 pub mod eval;

@@ -1,16 +1,16 @@
 //! Embree, the BVH and brute force on the same seeded queries: Algorithm-1 rays
 //! (occlusion) and random rays (closest hit), over closed meshes, an analytic sphere
 //! and a mix. Disagreements are allowed only inside the edge band of
-//! `accel::crosscheck` (shared-edge ties); closest `t` must agree to 1e-4 relative.
+//! `crosscheck` (shared-edge ties); closest `t` must agree to 1e-4 relative.
 
 use glam::Vec3;
 use rayvis::accel::bvh::Bvh;
-use rayvis::accel::crosscheck::meshes::{cube, icosphere, torus};
-use rayvis::accel::crosscheck::{
-    algorithm1_rays, crosscheck_backends, edge_distance, CrosscheckOptions, DEFAULT_EDGE_BAND,
-};
 use rayvis::accel::embree::{Embree, EmbreeOptions, QueryPath};
 use rayvis::accel::{brute::BruteForce, Intersector, Tracer};
+use rayvis::crosscheck::meshes::{cube, icosphere, torus};
+use rayvis::crosscheck::{
+    algorithm1_rays, crosscheck_backends, edge_distance, CrosscheckOptions, DEFAULT_EDGE_BAND,
+};
 use rayvis::geometry::Ray;
 use rayvis::sampling::rng::{stream, uniform_f32, Domain};
 use rayvis::scene::{Camera, DirectionSampler, Geometry, RadialLaw, SamplingParams, Sphere};

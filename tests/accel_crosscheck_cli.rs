@@ -59,9 +59,9 @@ fn crosscheck_bad_input_exits_2() {
 #[test]
 fn embree_builds_inside_a_rayon_pool() {
     use rayon::prelude::*;
-    use rayvis::accel::crosscheck::meshes::icosphere;
     use rayvis::accel::embree::Embree;
     use rayvis::accel::Intersector;
+    use rayvis::crosscheck::meshes::icosphere;
     let geometry = icosphere(1.0, 2);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)

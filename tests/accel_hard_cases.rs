@@ -6,9 +6,9 @@
 use glam::Vec3;
 use rand::RngCore;
 use rayvis::accel::bvh::Bvh;
-use rayvis::accel::crosscheck::meshes::{cube, icosphere, scaled, torus};
 use rayvis::accel::embree::Embree;
 use rayvis::accel::{brute::BruteForce, surface_point, Hit, Intersector, Tracer};
+use rayvis::crosscheck::meshes::{cube, icosphere, scaled, torus};
 use rayvis::geometry::{spawn_ray, spawn_segment_to, Ray};
 use rayvis::sampling::rng::{stream, uniform_f32, Domain};
 use rayvis::scene::{Geometry, Sphere};
@@ -369,7 +369,7 @@ fn tilted_torus_backends_agree_on_axis_rays() {
                         (None, None) => {}
                         (r, t) => {
                             let hit = hits.iter().flatten().next().unwrap();
-                            let d = rayvis::accel::crosscheck::edge_distance(&geometry, &ray, hit);
+                            let d = rayvis::crosscheck::edge_distance(&geometry, &ray, hit);
                             assert!(
                                 d < 1e-5,
                                 "{}: {ray:?} {r:?} vs {t:?}",

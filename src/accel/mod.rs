@@ -14,7 +14,6 @@
 
 pub mod brute;
 pub mod bvh;
-pub mod crosscheck;
 pub mod embree;
 pub mod primitives;
 

@@ -10,9 +10,9 @@
 //! on their values) against Embree per query.
 
 use crate::accel::bvh::Bvh;
-use crate::accel::crosscheck::{algorithm1_rays, measure_backends};
 use crate::accel::embree::Embree;
 use crate::commands::common::{print_json, SceneArgs};
+use crate::crosscheck::{algorithm1_rays, measure_backends};
 use crate::dataset::generate_rows;
 use crate::dataset::write::measure_occlusion_rate;
 use crate::nn::encoding::Encoding;

@@ -1,9 +1,9 @@
 //! `rayvis crosscheck SCENE --rays N [--seed S] [--edge-band B] [--json] [--threads T]`:
-//! Embree against the BVH on the same seeded rays (see [`crate::accel::crosscheck`]).
+//! Embree against the BVH on the same seeded rays (see [`crate::crosscheck`]).
 //! Exit 1 when any disagreement lies outside the edge band.
 
-use crate::accel::crosscheck::{crosscheck_scene, CrosscheckOptions, DEFAULT_EDGE_BAND};
 use crate::commands::common::{print_json, SceneArgs};
+use crate::crosscheck::{crosscheck_scene, CrosscheckOptions, DEFAULT_EDGE_BAND};
 use crate::support::threads::with_threads;
 use crate::{Error, Result};
 use std::path::PathBuf;
