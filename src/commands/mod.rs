@@ -9,3 +9,4 @@ pub mod info;
 pub mod render;
 pub mod sample;
 pub mod train;
+pub mod visibility_choice;

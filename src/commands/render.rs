@@ -6,6 +6,7 @@
 //! reference image as `OUT.exr`. Every output path is checked before any work.
 
 use super::common::{print_json, SceneArgs};
+use crate::commands::visibility_choice::{ChosenVisibility, VisibilityChoice};
 use crate::render::film::{
     is_exr, png_beside, write_data_png, write_exr, write_grey_png, write_png,
 };
@@ -13,7 +14,6 @@ use crate::render::sweep::{parse_spp_list, sweep, write_csv, write_json, write_p
 use crate::render::{render, EffectPlan, RenderOptions, ShadowBackends};
 use crate::support::output::check_output_path;
 use crate::support::threads::with_threads;
-use crate::visibility::choice::{ChosenVisibility, VisibilityChoice};
 use crate::visibility::Visibility;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};

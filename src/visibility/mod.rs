@@ -53,6 +53,5 @@ pub fn column_ray(columns: &[&[f32]; 6], i: usize) -> Ray {
     )
 }
 
-pub mod choice;
 pub mod hybrid;
 pub mod neural;

@@ -4,12 +4,12 @@
 //! leaving the occluder itself (self-shadowing, thesis §6.2.1) and camera rays are
 //! ray traced by Embree.
 
-use super::hybrid::HybridVisibility;
-use super::neural::{NeuralVisibility, QueryCounts};
-use super::Visibility;
 use crate::accel::{build_backend, Backend, Tracer};
 use crate::eval::model_info::load_model;
 use crate::scene::Scene;
+use crate::visibility::hybrid::HybridVisibility;
+use crate::visibility::neural::{NeuralVisibility, QueryCounts};
+use crate::visibility::Visibility;
 use crate::{Error, Result};
 use std::path::Path;
 use std::sync::Arc;
