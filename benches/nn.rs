@@ -10,8 +10,9 @@ use rayvis::nn::adam::Adam;
 use rayvis::nn::encoding::Encoding;
 use rayvis::nn::file::ModelMetadata;
 use rayvis::nn::model::Model;
-use rayvis::nn::network::{Network, Workspace};
+use rayvis::nn::network::Network;
 use rayvis::nn::spec::Architecture;
+use rayvis::nn::train_step::Workspace;
 use std::time::Duration;
 
 fn rays(rows: usize) -> (Vec<f32>, Vec<u8>) {

@@ -14,8 +14,9 @@
 
 use rayvis::nn::adam::Adam;
 use rayvis::nn::encoding::Encoding;
-use rayvis::nn::network::{Network, Workspace};
+use rayvis::nn::network::Network;
 use rayvis::nn::spec::Architecture;
+use rayvis::nn::train_step::Workspace;
 use rayvis::sampling::rng::{stream, uniform_f32, Domain};
 use std::time::Instant;
 

@@ -17,6 +17,7 @@ pub mod dataset;
 pub mod error;
 pub mod eval;
 pub mod geometry;
+pub mod metrics;
 pub mod nn;
 pub mod render;
 pub mod sampling;

@@ -4,8 +4,9 @@
 use rayvis::nn::encoding::Encoding;
 use rayvis::nn::file::{self, ModelMetadata};
 use rayvis::nn::model::Model;
-use rayvis::nn::network::{Network, Workspace};
+use rayvis::nn::network::Network;
 use rayvis::nn::spec::Architecture;
+use rayvis::nn::train_step::Workspace;
 use rayvis::Error;
 
 fn metadata(network: &Network) -> ModelMetadata {

@@ -6,9 +6,10 @@
 use glam::Vec3;
 use rayvis::accel::brute::BruteForce;
 use rayvis::accel::Tracer;
-use rayvis::eval::evaluate::{evaluate, Backends, EvalSettings, ModelInfo};
+use rayvis::eval::evaluate::evaluate;
 use rayvis::eval::fixtures::{analytic_sphere_scene, normalised_sphere_radius};
 use rayvis::eval::image::Rgb8Image;
+use rayvis::eval::settings::{Backends, EvalSettings, ModelInfo};
 use rayvis::visibility::neural::classifiers::SphereOracle;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

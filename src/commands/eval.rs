@@ -8,8 +8,9 @@
 
 use super::common::{print_json, SceneArgs};
 use crate::accel::{build_backend, Backend};
-use crate::eval::evaluate::{evaluate, Backends, EvalSettings};
+use crate::eval::evaluate::evaluate;
 use crate::eval::model_info::load_model;
+use crate::eval::settings::{Backends, EvalSettings};
 use crate::support::threads::with_threads;
 use crate::visibility::hybrid::validate_confidence;
 use crate::{Error, Result};

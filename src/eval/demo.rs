@@ -8,8 +8,9 @@
 //! the best model against Embree and the BVH with the full set of measurements;
 //! (4) print where the report is. Everything goes into `dir`.
 
-use super::evaluate::{evaluate, Backends, EvalSettings};
+use super::evaluate::evaluate;
 use super::model_info::load_model;
+use super::settings::{Backends, EvalSettings};
 use crate::accel::{build_backend, Backend};
 use crate::dataset::job::{run_sample_job, SampleJob};
 use crate::dataset::write::Shard;

@@ -11,9 +11,9 @@
 //! sphere is moved just outside it (`r_min · (1 + 10⁻³)`), where the network still
 //! answers (Algorithm-1 radii start at `r_min`).
 
-use super::metrics::iou;
 use crate::geometry::spawn::SHADOW_SEGMENT_SHRINK;
 use crate::geometry::{Frame, Ray};
+use crate::metrics::iou;
 use crate::visibility::Visibility;
 use glam::Vec3;
 use rayon::prelude::*;

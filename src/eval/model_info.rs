@@ -4,7 +4,7 @@
 //! another scene (scene hash in its metadata) is refused unless `force`, and
 //! warned about either way.
 
-use super::evaluate::ModelInfo;
+use super::settings::ModelInfo;
 use crate::nn::model::Model;
 use crate::scene::Scene;
 use crate::{Error, Result};

@@ -11,9 +11,9 @@
 //! object's silhouette, where the hard cases are. The network answers the ray
 //! itself (`(p, ω)` as sampled), `occluded ⇔ z > 0`.
 
-use super::metrics::Confusion;
 use crate::dataset::generate_rows;
 use crate::geometry::{Frame, Ray};
+use crate::metrics::Confusion;
 use crate::sampling::rng::Domain;
 use crate::scene::SamplingParams;
 use crate::visibility::neural::{RayClassifier, INPUT_SIZE};

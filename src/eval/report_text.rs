@@ -2,13 +2,13 @@
 //! measurements of [`super::evaluate`]. Every number shown comes from the run.
 
 use super::box_projection::WallProjection;
-use super::evaluate::{EvalSettings, ModelInfo};
 use super::ground::DistanceIou;
-use super::metrics::{iou, mse};
 use super::per_ray::PerRayAccuracy;
 use super::report::{number, Block, Report};
+use super::settings::{EvalSettings, ModelInfo};
 use super::sweep::SweepResult;
 use super::timing::TimingRow;
+use crate::metrics::{iou, mse};
 use crate::render::effects::EffectPlan;
 use crate::scene::Scene;
 use serde_json::Value;

@@ -12,8 +12,8 @@
 
 use super::flip::flip;
 use super::image::{grid, linear_to_srgb8, Rgb8Image, MAGMA};
-use super::metrics::{mse, squared_error_map};
 use crate::accel::Tracer;
+use crate::metrics::{mse, squared_error_map};
 use crate::render::{render, RenderOptions, RenderOutput, ShadowBackends};
 use crate::scene::{with_radius, Light, Scene};
 use crate::visibility::Visibility;

@@ -37,8 +37,6 @@ pub struct Network {
     pub statistics: Vec<f32>,
 }
 
-pub use super::train_step::{StepResult, Workspace};
-
 /// A standard normal from two uniforms (Box–Muller).
 fn standard_normal(rng: &mut crate::sampling::rng::Pcg32) -> f32 {
     let u1 = 1.0 - uniform_f32(rng); // (0, 1]: log is finite.
@@ -137,6 +135,7 @@ mod tests {
     use super::*;
     use crate::nn::file::ModelMetadata;
     use crate::nn::model::Model;
+    use crate::nn::train_step::{StepResult, Workspace};
 
     fn rays(rows: usize, salt: u64) -> (Vec<f32>, Vec<u8>) {
         let mut rng = stream(salt, Domain::Dataset, 0);

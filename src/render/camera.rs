@@ -89,6 +89,7 @@ impl PinholeCamera {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Error;
 
     fn camera() -> Camera {
         Camera {

@@ -6,9 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The confusion matrix is the evaluation's ([`crate::eval::metrics::Confusion`]):
-/// one type, one argument order (`add(truth, predicted)`).
-pub use crate::eval::metrics::Confusion;
+use crate::metrics::Confusion;
 
 /// One line of `metrics.jsonl`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -4,7 +4,8 @@
 //! Text uses the font of [`crate::support::plot_font`] (DejaVu Sans where installed),
 //! registered at run time; without that file the charts are drawn without text.
 
-use super::metrics::{Confusion, EpochMetrics};
+use super::metrics::EpochMetrics;
+use crate::metrics::Confusion;
 use crate::{Error, Result};
 use plotters::prelude::*;
 use std::path::Path;

@@ -1,0 +1,107 @@
+//! What an evaluation is given: the back ends to compare, the model under test,
+//! and the settings that say what to measure and how much. [`EvalSettings::standard`]
+//! is the full `rayvis eval`; [`EvalSettings::tiny`] the smoke-test size.
+
+use super::box_projection::BoxProjectionSettings;
+use super::sweep::SweepSettings;
+use crate::accel::Tracer;
+use crate::visibility::hybrid::validate_confidence;
+use crate::visibility::neural::RayClassifier;
+use crate::{Error, Result};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// The back ends: ground truth first, then the others to time against it.
+pub struct Backends {
+    /// Ground truth (Embree in the command).
+    pub truth: Arc<dyn Tracer>,
+    /// Other geometric back ends to time (the BVH in the command).
+    pub others: Vec<Arc<dyn Tracer>>,
+}
+
+/// The model under evaluation.
+pub struct ModelInfo {
+    /// The classifier.
+    pub classifier: Arc<dyn RayClassifier>,
+    /// Where it was loaded from.
+    pub path: PathBuf,
+    /// Metadata lines for the report (architecture, scene hash, …).
+    pub metadata: Vec<(String, String)>,
+    /// The training run folder (curves and confusion matrix PNGs are copied).
+    pub run_dir: Option<PathBuf>,
+}
+
+/// What to measure and how much.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct EvalSettings {
+    /// Seed of every random stream.
+    pub seed: u64,
+    /// Render size (`None`: the scene camera's).
+    pub image_size: Option<(u32, u32)>,
+    /// Light sweep.
+    pub sweep: SweepSettings,
+    /// Box projection.
+    pub box_projection: BoxProjectionSettings,
+    /// Ground-plane resolution for IoU by distance.
+    pub ground_resolution: u32,
+    /// Light distances for IoU.
+    pub distances: Vec<f32>,
+    /// Algorithm-1 rays for per-ray accuracy.
+    pub per_ray_count: usize,
+    /// Silhouette-band probe angle (radians).
+    pub band_angle: f32,
+    /// Hybrid confidences τ to time; the first is the `hybrid` entry of `query_ns`.
+    pub confidences: Vec<f32>,
+    /// Ground-plane resolution of the timing query set (× 5 sweep lights).
+    pub timing_resolution: u32,
+    /// Timing passes (best kept).
+    pub timing_repeats: usize,
+    /// The command line, for the report.
+    pub command_line: String,
+}
+
+impl EvalSettings {
+    /// The full evaluation.
+    pub fn standard() -> Self {
+        EvalSettings {
+            seed: 1,
+            image_size: None,
+            sweep: SweepSettings::default(),
+            box_projection: BoxProjectionSettings::default(),
+            ground_resolution: 96,
+            distances: (1..=7).map(|d| d as f32).collect(),
+            per_ray_count: 200_000,
+            band_angle: 0.01,
+            confidences: vec![0.1, 0.02, 0.2, 0.3, 0.4, 0.45],
+            timing_resolution: 160,
+            timing_repeats: 3,
+            command_line: String::new(),
+        }
+    }
+
+    /// A tiny run (tests, smoke checks): small images and counts.
+    pub fn tiny() -> Self {
+        let mut settings = EvalSettings::standard();
+        settings.image_size = Some((64, 48));
+        settings.sweep.spp = 1;
+        settings.box_projection.resolution = 24;
+        settings.ground_resolution = 24;
+        settings.distances = vec![1.0, 3.0, 7.0];
+        settings.per_ray_count = 4000;
+        settings.confidences = vec![0.1, 0.4];
+        settings.timing_resolution = 24;
+        settings.timing_repeats = 1;
+        settings
+    }
+
+    /// Check the settings (τ in [0, 0.5], non-empty lists).
+    pub fn validate(&self) -> Result<()> {
+        for &tau in &self.confidences {
+            validate_confidence(tau)?;
+        }
+        if self.confidences.is_empty() {
+            return Err(Error::input("--confidence: at least one τ is needed"));
+        }
+        Ok(())
+    }
+}
