@@ -7,6 +7,27 @@
 //!
 //! Label convention, stated once for the whole crate: **`y = 1` means the ray hits
 //! the object (occluded); `y = 0` means it escapes.**
+//!
+//! # Layers
+//!
+//! Modules are ordered bottom up; each imports only from the layers below it
+//! (`tests/layering.rs` enforces this and forbids file cycles inside a module):
+//!
+//! | layer | modules | what they hold |
+//! |---|---|---|
+//! | 0 | [`error`] | the crate's error type |
+//! | 1 | [`geometry`], [`metrics`], [`support`] | rays and frames; image and classification metrics; atomic output files, the thread pool, the plot font |
+//! | 2 | [`scene`] | the scene format, meshes, validation, normalisation |
+//! | 3 | [`sampling`] | keyed random streams, warps, Algorithm 1 |
+//! | 4 | [`nn`] | the network, its training step, optimiser and model files |
+//! | 5 | [`visibility`] | the batched `Visibility` trait; the neural and hybrid back ends |
+//! | 6 | [`accel`] | Embree, the BVH, brute force, closest-hit queries |
+//! | 7 | [`dataset`], [`render`] | Algorithm-1 datasets on disk; the renderer |
+//! | 8 | [`crosscheck`] | Embree against the BVH, back-end throughput |
+//! | 9 | [`train`] | the epoch loop, checkpoints, resume |
+//! | 10 | [`eval`] | the thesis's evaluation and later metrics, the report, the demo |
+//! | 11 | [`commands`] | one module per subcommand |
+//! | 12 | [`cli`] | the command line |
 #![warn(missing_docs)]
 
 pub mod accel;
