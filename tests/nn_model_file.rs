@@ -102,7 +102,10 @@ fn a_model_whose_input_size_does_not_match_its_encoding_is_refused() {
 
 /// The logits a fixture file gave on its rows when it was written.
 fn fixture_logits(name: &str) -> (Vec<f32>, Vec<f32>) {
-    let path = format!("{}/tests/fixtures/{name}.logits.json", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/tests/fixtures/{name}.logits.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let text = std::fs::read_to_string(&path).unwrap();
     let json: serde_json::Value = serde_json::from_str(&text).unwrap();
     let number = |v: &serde_json::Value| v.as_f64().unwrap() as f32;
@@ -112,7 +115,12 @@ fn fixture_logits(name: &str) -> (Vec<f32>, Vec<f32>) {
         .iter()
         .flat_map(|row| row.as_array().unwrap().iter().map(number))
         .collect();
-    let logits = json["logits"].as_array().unwrap().iter().map(number).collect();
+    let logits = json["logits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(number)
+        .collect();
     (rows, logits)
 }
 
@@ -122,13 +130,19 @@ fn version_1_model_files_still_load_and_evaluate_the_same() {
         ("model_v1_raw_batch_norm", vec![16, 8], true, Encoding::Raw),
         ("model_v1_spherical", vec![12], false, Encoding::Spherical),
     ] {
-        let path = format!("{}/tests/fixtures/{name}.safetensors", env!("CARGO_MANIFEST_DIR"));
+        let path = format!(
+            "{}/tests/fixtures/{name}.safetensors",
+            env!("CARGO_MANIFEST_DIR")
+        );
         let model = Model::load(std::path::Path::new(&path)).unwrap();
         let metadata = model.metadata();
         assert_eq!(metadata.architecture.hidden, hidden, "{name}");
         assert_eq!(metadata.architecture.batch_norm, batch_norm, "{name}");
         assert_eq!(model.encoding(), encoding, "{name}");
-        assert_eq!((metadata.epoch, metadata.scene_name.as_str()), (3, "fixture"));
+        assert_eq!(
+            (metadata.epoch, metadata.scene_name.as_str()),
+            (3, "fixture")
+        );
         assert_eq!(metadata.validation_accuracy, Some(0.75));
         let (rows, expected) = fixture_logits(name);
         let mut logits = vec![0.0f32; expected.len()];
