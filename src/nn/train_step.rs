@@ -194,6 +194,11 @@ impl Network {
     }
 
     /// [`Network::train_step`] with blocks of `step` rows (tests compare cuts).
+    ///
+    /// Steps: lay out the blocks, run the forward phases (each ends at a batch-norm
+    /// layer's statistics, or in the loss), run the backward phases (one per
+    /// batch-norm layer), then add the blocks' weight-gradient terms in block order
+    /// and move the running statistics.
     #[allow(clippy::too_many_arguments)] // train_step's arguments and the cut
     pub(crate) fn train_step_in_blocks(
         &mut self,
@@ -210,12 +215,45 @@ impl Network {
         assert_eq!(gradients.len(), self.layout.parameters);
         let step = step.clamp(1, rows.max(1));
         let parallel = threads > 1 && rows > step;
+        self.prepare_blocks(workspace, rows, step);
+        let Workspace {
+            blocks,
+            transposed,
+            batch_statistics,
+        } = workspace;
+        let input = Batch { raw, labels, rows };
+        // Forward: each block runs through dense layers and stops at each batch-norm
+        // layer, whose statistics need every block; the last run ends in the loss
+        // and goes on backward to the first batch-norm layer it meets.
+        let stops = self.forward_phases(blocks, transposed, batch_statistics, input, parallel);
+        let loss = blocks.iter().map(|b| b.loss).sum::<f64>() / rows as f64;
+        let correct = blocks.iter().map(|b| b.correct).sum();
+        // Backward, one phase per batch-norm layer; the statistics are final now.
+        let context = Step {
+            network: self,
+            transposed,
+            statistics: batch_statistics,
+            input,
+        };
+        context.backward_phases(blocks, stops, gradients, parallel);
+        self.sum_block_gradients(blocks, gradients);
+        if update_running {
+            self.update_running_statistics(rows, batch_statistics);
+        }
+        StepResult { loss, correct }
+    }
+
+    /// Size the workspace for `rows` rows in blocks of `step`: `Wₗᵀ` of every
+    /// hidden layer (one transpose per step, shared by every block), the blocks'
+    /// row ranges and their per-layer buffers, one batch-statistics record per layer.
+    fn prepare_blocks(&self, workspace: &mut Workspace, rows: usize, step: usize) {
         let layers = self.layout.layers.len();
         let Workspace {
             blocks,
             transposed,
             batch_statistics,
         } = workspace;
+        // Wₗ is outₗ × inₗ; its transpose (inₗ × outₗ) feeds the forward tiles.
         transposed.resize_with(layers, Vec::new);
         for (index, layer) in self.layout.layers.iter().enumerate() {
             if index + 1 < layers {
@@ -223,6 +261,7 @@ impl Network {
                 matmul::transpose(layer.outputs, layer.inputs, weight, &mut transposed[index]);
             }
         }
+        // Block b holds rows b·step … min((b + 1)·step, B) − 1.
         blocks.resize_with(rows.div_ceil(step), Block::default);
         batch_statistics.resize_with(layers, BatchStatistics::default);
         for (index, block) in blocks.iter_mut().enumerate() {
@@ -232,17 +271,26 @@ impl Network {
             block.d_weights.resize_with(layers, Vec::new);
             block.d_biases.resize_with(layers, Vec::new);
         }
-        // Forward: each block runs through dense layers and stops at each batch-norm
-        // layer, whose statistics need every block; the last run ends in the loss
-        // and goes on backward to the first batch-norm layer it meets.
+    }
+
+    /// The forward phases: the first encodes every block and runs it to its first
+    /// stop; while the blocks stop at a batch-norm layer, merge their statistics
+    /// into the batch's and run the next phase from the layer above. Returns the
+    /// stops of the last phase (backward ones: the loss has been computed).
+    fn forward_phases(
+        &self,
+        blocks: &mut [Block],
+        transposed: &[Vec<f32>],
+        batch_statistics: &mut [BatchStatistics],
+        input: Batch<'_>,
+        parallel: bool,
+    ) -> Vec<Stop> {
         let mut stops = {
             let context = Step {
                 network: self,
                 transposed,
                 statistics: batch_statistics,
-                raw,
-                labels,
-                rows,
+                input,
             };
             map_blocks(blocks, parallel, |block, scratch| {
                 context.encode(block);
@@ -251,6 +299,7 @@ impl Network {
         };
         while let Stop::Statistics { layer, .. } = &stops[0] {
             let layer = *layer;
+            // Per block (rows, mean, Σ(z − mean)²) → the batch's μ, σ², 1/√(σ² + ε).
             let parts: Vec<_> = stops
                 .into_iter()
                 .map(|stop| match stop {
@@ -265,33 +314,97 @@ impl Network {
                 .collect();
             let statistics = &mut batch_statistics[layer];
             merge_block_statistics(&parts, statistics);
-            batch_norm::finish_variance(rows, statistics);
+            batch_norm::finish_variance(input.rows, statistics);
             let context = Step {
                 network: self,
                 transposed,
                 statistics: batch_statistics,
-                raw,
-                labels,
-                rows,
+                input,
             };
             stops = map_blocks(blocks, parallel, |block, scratch| {
                 context.forward(block, scratch, layer + 1)
             });
         }
-        let loss = blocks.iter().map(|b| b.loss).sum::<f64>() / rows as f64;
-        let correct = blocks.iter().map(|b| b.correct).sum();
-        // Backward, one phase per batch-norm layer; the statistics are final now.
-        let context = Step {
-            network: self,
-            transposed,
-            statistics: batch_statistics,
-            raw,
-            labels,
-            rows,
-        };
+        stops
+    }
+
+    /// `gradients` of every weight and bias: the blocks' terms added in block
+    /// order (γ and β were written by the backward phases).
+    fn sum_block_gradients(&self, blocks: &[Block], gradients: &mut [f32]) {
+        for (index, layer) in self.layout.layers.iter().enumerate() {
+            // ∂Wₗ = Σ_blocks ∂zₗᵀ · aₗ (outₗ × inₗ), first block copied, the rest added.
+            let d_weight = &mut gradients[layer.weight.clone()];
+            d_weight.copy_from_slice(&blocks[0].d_weights[index]);
+            for block in &blocks[1..] {
+                d_weight
+                    .iter_mut()
+                    .zip(&block.d_weights[index])
+                    .for_each(|(d, p)| *d += p);
+            }
+            // ∂bₗ = Σ_blocks Σ_rows ∂zₗ (layers without batch norm).
+            if let Some(bias) = &layer.bias {
+                sum_blocks(
+                    blocks.iter().map(|b| b.d_biases[index].as_slice()),
+                    &mut gradients[bias.clone()],
+                );
+            }
+        }
+    }
+
+    /// Move every batch-norm layer's running mean and variance toward this
+    /// batch's statistics (momentum rule of [`batch_norm::update_running`]).
+    fn update_running_statistics(&mut self, rows: usize, batch_statistics: &[BatchStatistics]) {
+        for (layer, statistics) in self.layout.layers.iter().zip(batch_statistics) {
+            if let (Some(mean), Some(variance)) = (&layer.running_mean, &layer.running_variance) {
+                // The mean precedes the variance in the statistics buffer.
+                let (head, tail) = self.statistics.split_at_mut(variance.start);
+                batch_norm::update_running(
+                    rows,
+                    statistics,
+                    &mut head[mean.clone()],
+                    &mut tail[..variance.len()],
+                );
+            }
+        }
+    }
+}
+
+/// The batch every block takes its rows from.
+#[derive(Clone, Copy)]
+struct Batch<'a> {
+    /// `B × 6` raw rows.
+    raw: &'a [f32],
+    /// `B` labels in {0, 1}.
+    labels: &'a [u8],
+    /// `B`.
+    rows: usize,
+}
+
+/// What every task of a phase shares.
+struct Step<'a> {
+    network: &'a Network,
+    /// `Wₗᵀ` of the hidden layers.
+    transposed: &'a [Vec<f32>],
+    /// Batch statistics of the batch-norm layers merged so far.
+    statistics: &'a [BatchStatistics],
+    /// The batch.
+    input: Batch<'a>,
+}
+
+impl Step<'_> {
+    /// The backward phases: while the blocks stop at a batch-norm layer, add their
+    /// `[Σdy·x̂ | Σdy]` in block order (that layer's ∂γ, ∂β, written to
+    /// `gradients`) and run every block on down from that layer.
+    fn backward_phases(
+        &self,
+        blocks: &mut [Block],
+        mut stops: Vec<Stop>,
+        gradients: &mut [f32],
+        parallel: bool,
+    ) {
         while let Stop::Backward { layer, .. } = &stops[0] {
             let layer = *layer;
-            let slots = &self.layout.layers[layer];
+            let slots = &self.network.layout.layers[layer];
             let outputs = slots.outputs;
             let mut totals = vec![0.0f32; 2 * outputs];
             let parts: Vec<Vec<f32>> = stops
@@ -308,61 +421,15 @@ impl Network {
                 gradients[beta.clone()].copy_from_slice(d_beta);
             }
             stops = map_blocks(blocks, parallel, |block, scratch| {
-                context.backward(block, scratch, layer, Some(&totals), false)
+                self.backward(block, scratch, layer, Some(&totals), false)
             });
         }
-        // Weight and bias gradients: block terms added in block order.
-        for (index, layer) in self.layout.layers.iter().enumerate() {
-            let d_weight = &mut gradients[layer.weight.clone()];
-            d_weight.copy_from_slice(&blocks[0].d_weights[index]);
-            for block in &blocks[1..] {
-                d_weight
-                    .iter_mut()
-                    .zip(&block.d_weights[index])
-                    .for_each(|(d, p)| *d += p);
-            }
-            if let Some(bias) = &layer.bias {
-                sum_blocks(
-                    blocks.iter().map(|b| b.d_biases[index].as_slice()),
-                    &mut gradients[bias.clone()],
-                );
-            }
-        }
-        if update_running {
-            for (layer, statistics) in self.layout.layers.iter().zip(batch_statistics.iter()) {
-                if let (Some(mean), Some(variance)) = (&layer.running_mean, &layer.running_variance)
-                {
-                    let (head, tail) = self.statistics.split_at_mut(variance.start);
-                    batch_norm::update_running(
-                        rows,
-                        statistics,
-                        &mut head[mean.clone()],
-                        &mut tail[..variance.len()],
-                    );
-                }
-            }
-        }
-        StepResult { loss, correct }
     }
-}
-
-/// What every task of a phase shares.
-struct Step<'a> {
-    network: &'a Network,
-    /// `Wₗᵀ` of the hidden layers.
-    transposed: &'a [Vec<f32>],
-    /// Batch statistics of the batch-norm layers merged so far.
-    statistics: &'a [BatchStatistics],
-    raw: &'a [f32],
-    labels: &'a [u8],
-    rows: usize,
-}
-
-impl Step<'_> {
     /// The block's encoded input.
     fn encode(&self, block: &mut Block) {
         let network = self.network;
-        let raw = &self.raw[block.first_row * RAW_ROW..(block.first_row + block.rows) * RAW_ROW];
+        let raw =
+            &self.input.raw[block.first_row * RAW_ROW..(block.first_row + block.rows) * RAW_ROW];
         block
             .input
             .resize(block.rows * network.architecture.input, 0.0);
@@ -479,7 +546,7 @@ impl Step<'_> {
         let logits = &logits[..n];
         labels.clear();
         labels.extend(
-            self.labels[block.first_row..block.first_row + n]
+            self.input.labels[block.first_row..block.first_row + n]
                 .iter()
                 .map(|&y| y as f32),
         );
@@ -489,7 +556,8 @@ impl Step<'_> {
             .filter(|(&z, &y)| (z > 0.0) == (y == 1.0))
             .count();
         d_product.resize(n, 0.0);
-        block.loss = loss::loss_sum_and_gradient(logits, labels, d_product, 1.0 / self.rows as f32);
+        block.loss =
+            loss::loss_sum_and_gradient(logits, labels, d_product, 1.0 / self.input.rows as f32);
         let d_bias = &mut block.d_biases[last];
         d_bias.clear();
         d_bias.resize(1, 0.0);
@@ -512,8 +580,98 @@ impl Step<'_> {
         totals: Option<&[f32]>,
         mut fresh: bool,
     ) -> Stop {
+        let mut index = top;
+        loop {
+            // ∂zₗ (n × outₗ) from the block's ∂output of layer l.
+            self.product_gradient(block, &mut scratch.d_product, index, totals, fresh);
+            // aₗ: the encoded input, or layer l − 1's output recomputed from its z.
+            if index > 0 && !fresh {
+                let Scratch {
+                    normalised_below,
+                    activation,
+                    ..
+                } = &mut *scratch;
+                self.activate(block, index - 1, normalised_below, activation);
+            }
+            fresh = false;
+            self.weight_gradient_term(block, scratch, index);
+            if index == 0 {
+                return Stop::Finished;
+            }
+            if let Some(stop) = self.pass_down(block, scratch, index) {
+                return stop;
+            }
+            index -= 1;
+        }
+    }
+
+    /// `∂zₗ` of layer `index` into `d_product` (n × outₗ): through batch norm from
+    /// the batch's `totals` `[Σdy·x̂ | Σdy]` when the layer has it, else `∂output`
+    /// itself (its ReLU mask was applied when `∂output` was made).
+    fn product_gradient(
+        &self,
+        block: &Block,
+        d_product: &mut Vec<f32>,
+        index: usize,
+        totals: Option<&[f32]>,
+        fresh: bool,
+    ) {
         let network = self.network;
         let n = block.rows;
+        let layer = &network.layout.layers[index];
+        let outputs = layer.outputs;
+        let dy = &block.d_output[..n * outputs];
+        d_product.resize(n * outputs, 0.0);
+        let Some(gamma) = &layer.gamma else {
+            d_product.copy_from_slice(dy);
+            return;
+        };
+        assert!(
+            !fresh,
+            "a fresh input under a batch-norm layer would be overwritten"
+        );
+        let totals = totals.expect("batch sums for a batch-norm layer");
+        let (d_gamma, d_beta) = totals.split_at(outputs);
+        // ∂z = (γ/σ)·(dy − (Σdy + x̂·Σdy·x̂)/B), x̂ recomputed from z.
+        batch_norm::backward_input_from_products(
+            self.input.rows,
+            outputs,
+            dy,
+            &block.products[index][..n * outputs],
+            &network.parameters[gamma.clone()],
+            &self.statistics[index],
+            d_gamma,
+            d_beta,
+            d_product,
+        );
+    }
+
+    /// The block's term `∂zₗᵀ · aₗ` (outₗ × inₗ) of layer `index`'s weight
+    /// gradient, with `aₗ` the block's input (layer 0) or the scratch activation.
+    fn weight_gradient_term(&self, block: &mut Block, scratch: &Scratch, index: usize) {
+        let n = block.rows;
+        let layer = &self.network.layout.layers[index];
+        let (inputs, outputs) = (layer.inputs, layer.outputs);
+        let input = if index == 0 {
+            &block.input[..n * inputs]
+        } else {
+            &scratch.activation[..n * inputs]
+        };
+        let d_weight = &mut block.d_weights[index];
+        d_weight.resize(outputs * inputs, 0.0);
+        matmul::weight_gradient(n, outputs, inputs, &scratch.d_product, input, d_weight, 1);
+    }
+
+    /// From layer `index`'s `∂zₗ` to the layer below's `∂output` (in the block's
+    /// `d_output`): `∂aₗ = ∂zₗ · Wₗ`, masked by the layer below's ReLU. A batch-norm
+    /// layer below needs the batch's column sums first: returns its stop with this
+    /// block's `[Σdy·x̂ | Σdy]`. Otherwise its bias gradient term is summed here and
+    /// `None` says to go on down.
+    fn pass_down(&self, block: &mut Block, scratch: &mut Scratch, index: usize) -> Option<Stop> {
+        let network = self.network;
+        let n = block.rows;
+        let layer = &network.layout.layers[index];
+        let (inputs, outputs) = (layer.inputs, layer.outputs);
         let Scratch {
             activation,
             normalised_below,
@@ -521,91 +679,42 @@ impl Step<'_> {
             d_input,
             ..
         } = scratch;
-        let mut index = top;
-        loop {
-            let layer = &network.layout.layers[index];
-            let (inputs, outputs) = (layer.inputs, layer.outputs);
-            let dy = &block.d_output[..n * outputs];
-            d_product.resize(n * outputs, 0.0);
-            if let Some(gamma) = &layer.gamma {
-                assert!(
-                    !fresh,
-                    "a fresh input under a batch-norm layer would be overwritten"
-                );
-                let totals = totals.expect("batch sums for a batch-norm layer");
-                let (d_gamma, d_beta) = totals.split_at(outputs);
-                batch_norm::backward_input_from_products(
-                    self.rows,
-                    outputs,
-                    dy,
-                    &block.products[index][..n * outputs],
-                    &network.parameters[gamma.clone()],
-                    &self.statistics[index],
-                    d_gamma,
-                    d_beta,
-                    d_product,
-                );
-            } else {
-                d_product.copy_from_slice(dy);
-            }
-            let input = if index == 0 {
-                &block.input[..n * inputs]
-            } else {
-                if !fresh {
-                    self.activate(block, index - 1, normalised_below, activation);
-                }
-                &activation[..n * inputs]
-            };
-            fresh = false;
-            let d_weight = &mut block.d_weights[index];
-            d_weight.resize(outputs * inputs, 0.0);
-            matmul::weight_gradient(n, outputs, inputs, d_product, input, d_weight, 1);
-            if index == 0 {
-                return Stop::Finished;
-            }
-            // ∂L/∂aₗ = ∂zₗ · Wₗ is the layer below's ∂output.
-            let weight = &network.parameters[layer.weight.clone()];
-            d_input.resize(n * inputs, 0.0);
-            matmul::input_gradient(n, outputs, inputs, d_product, weight, d_input, 1);
-            index -= 1;
-            let below = &network.layout.layers[index];
-            block.d_output.resize(n * inputs, 0.0);
-            let d_output = &mut block.d_output[..n * inputs];
-            if below.gamma.is_some() && below.relu {
-                let mut sums = vec![0.0f32; 2 * inputs];
-                let (d_gamma, d_beta) = sums.split_at_mut(inputs);
-                batch_norm::mask_relu_and_backward_sums(
-                    inputs,
-                    d_input,
-                    &activation[..n * inputs],
-                    &normalised_below[..n * inputs],
-                    d_output,
-                    d_gamma,
-                    d_beta,
-                );
-                return Stop::Backward { layer: index, sums };
-            }
-            d_output.copy_from_slice(d_input);
+        // ∂aₗ = ∂zₗ · Wₗ (n × inₗ).
+        let weight = &network.parameters[layer.weight.clone()];
+        d_input.resize(n * inputs, 0.0);
+        matmul::input_gradient(n, outputs, inputs, d_product, weight, d_input, 1);
+        let below = &network.layout.layers[index - 1];
+        block.d_output.resize(n * inputs, 0.0);
+        let d_output = &mut block.d_output[..n * inputs];
+        let activation = &activation[..n * inputs];
+        if below.gamma.is_some() {
+            let normalised = &normalised_below[..n * inputs];
+            // Mask (when ReLU) and the block's [Σdy·x̂ | Σdy] of the layer below.
+            let mut sums = vec![0.0f32; 2 * inputs];
+            let (d_gamma, d_beta) = sums.split_at_mut(inputs);
             if below.relu {
-                batch_norm::mask_relu(d_output, &activation[..n * inputs]);
-            }
-            if below.gamma.is_some() {
-                let mut sums = vec![0.0f32; 2 * inputs];
-                let (d_gamma, d_beta) = sums.split_at_mut(inputs);
-                batch_norm::add_backward_sums(
-                    inputs,
-                    d_output,
-                    &normalised_below[..n * inputs],
-                    d_gamma,
-                    d_beta,
+                batch_norm::mask_relu_and_backward_sums(
+                    inputs, d_input, activation, normalised, d_output, d_gamma, d_beta,
                 );
-                return Stop::Backward { layer: index, sums };
+            } else {
+                d_output.copy_from_slice(d_input);
+                batch_norm::add_backward_sums(inputs, d_output, normalised, d_gamma, d_beta);
             }
-            let d_bias = &mut block.d_biases[index];
-            d_bias.clear();
-            d_bias.resize(inputs, 0.0);
-            batch_norm::add_column_sums(inputs, d_output, d_bias);
+            return Some(Stop::Backward {
+                layer: index - 1,
+                sums,
+            });
         }
+        d_output.copy_from_slice(d_input);
+        if below.relu {
+            batch_norm::mask_relu(d_output, activation);
+        }
+        // ∂b of the layer below: this block's Σ_rows ∂output.
+        let d_bias = &mut block.d_biases[index - 1];
+        d_bias.clear();
+        d_bias.resize(inputs, 0.0);
+        batch_norm::add_column_sums(inputs, d_output, d_bias);
+        None
     }
 }
 
