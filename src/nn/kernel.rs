@@ -153,7 +153,9 @@ pub fn product(
     });
 }
 
-/// The tiled loop of [`product`].
+/// The tiled loop of [`product`]: pack `A` when its columns are strided, then per
+/// 16-column panel of `C` copy the panel of `B`, run its 6-row tiles and carry the
+/// panel's column sums.
 ///
 /// # Safety
 /// AVX2 and FMA must be present and the operands bounds-checked as in [`product`],
@@ -176,55 +178,12 @@ unsafe fn product_avx2(
     panel: &mut [f32],
     packed: &mut [f32],
 ) {
-    // A with strided columns (gᵀ): copied once into 6-row tiles, p-major, so that
-    // a tile's step reads 6 adjacent floats instead of one line per row.
-    let (a_base, a_row, a_col, a_tile_stride) = if a.col == 1 {
-        (a.data.as_ptr(), a.row, 1, MR * a.row)
-    } else {
-        for t in 0..m.div_ceil(MR) {
-            let rows = MR.min(m - t * MR);
-            let tile = &mut packed[t * MR * k..(t + 1) * MR * k];
-            if a.row == 1 && rows == MR {
-                // gᵀ: a tile's step is 6 adjacent floats of one row of g.
-                for p in 0..k {
-                    let from = t * MR + p * a.col;
-                    tile[p * MR..(p + 1) * MR].copy_from_slice(&a.data[from..from + MR]);
-                }
-            } else {
-                for p in 0..k {
-                    for r in 0..rows {
-                        tile[p * MR + r] = a.data[(t * MR + r) * a.row + p * a.col];
-                    }
-                }
-            }
-        }
-        (packed.as_ptr(), 1, MR, MR * k)
-    };
-    let mut local = [0.0f32; MR * NR];
+    let a_tiles = pack_a(m, k, a, packed);
     let mut j0 = 0;
     while j0 < n {
-        // The panel of B, contiguous (a strided panel would keep its lines in a
-        // few L1 sets) and zero-padded to 16 columns.
         let width = NR.min(n - j0);
-        if width == NR {
-            let b_panel = &b[j0..(k - 1) * ldb + j0 + NR];
-            for p in 0..k {
-                // SAFETY: row p of the panel is b_panel[p·ldb..p·ldb + 16] (within
-                // the slice just taken) and panel[p·16..p·16 + 16] (k × 16 floats).
-                let (from, to) = (
-                    b_panel.as_ptr().add(p * ldb),
-                    panel.as_mut_ptr().add(p * NR),
-                );
-                _mm256_storeu_ps(to, _mm256_loadu_ps(from));
-                _mm256_storeu_ps(to.add(8), _mm256_loadu_ps(from.add(8)));
-            }
-        } else {
-            for p in 0..k {
-                let row = &mut panel[p * NR..(p + 1) * NR];
-                row[..width].copy_from_slice(&b[p * ldb + j0..p * ldb + j0 + width]);
-                row[width..].iter_mut().for_each(|x| *x = 0.0);
-            }
-        }
+        copy_b_panel(k, b, ldb, j0, width, panel);
+        // The panel's running column sums (16 lanes; zero past `width`).
         let mut panel_sums = [0.0f32; NR];
         if let Some(sums) = &sums {
             panel_sums[..width].copy_from_slice(&sums[j0..j0 + width]);
@@ -234,42 +193,142 @@ unsafe fn product_avx2(
         } else {
             std::ptr::null_mut()
         };
-        let b_tile = panel.as_ptr();
-        let mut i0 = 0;
-        while i0 < m {
-            let rows = MR.min(m - i0);
-            let a_tile = a_base.add(i0 / MR * a_tile_stride);
-            let direct = c_col == 1 && width == NR;
-            let (out, out_ld) = if direct {
-                (c.as_mut_ptr().add(i0 * c_row + j0), c_row)
-            } else {
-                (local.as_mut_ptr(), NR)
-            };
-            // SAFETY (all arms): `a_tile` row r < rows, column p < k lies in A or
-            // in its packed copy; `b_tile` rows p < k hold NR floats of `panel`;
-            // `out` rows r < rows hold NR writable floats (C itself when direct,
-            // else `local`); `sums_ptr` is null or 16 floats.
-            match rows {
-                6 => tile::<6>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums_ptr),
-                5 => tile::<5>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums_ptr),
-                4 => tile::<4>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums_ptr),
-                3 => tile::<3>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums_ptr),
-                2 => tile::<2>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums_ptr),
-                _ => tile::<1>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums_ptr),
-            }
-            if !direct {
-                for r in 0..rows {
-                    for j in 0..width {
-                        c[(i0 + r) * c_row + (j0 + j) * c_col] = local[r * NR + j];
-                    }
-                }
-            }
-            i0 += rows;
-        }
+        // SAFETY: as this function's; the panel holds k × NR floats.
+        panel_tiles(m, k, a_tiles, panel, c, c_row, c_col, j0, width, sums_ptr);
         if let Some(sums) = &mut sums {
             sums[j0..j0 + width].copy_from_slice(&panel_sums[..width]);
         }
         j0 += width;
+    }
+}
+
+/// Where the row tiles of `A` are read: `(base, row stride, column stride, stride
+/// between 6-row tiles)`.
+type ATiles = (*const f32, usize, usize, usize);
+
+/// `A` as the tiles read it: in place when its columns are contiguous; else (`gᵀ`)
+/// copied once into 6-row tiles, p-major, into `packed`, so that a tile's step
+/// reads 6 adjacent floats instead of one line per row.
+///
+/// # Safety
+/// As [`product_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn pack_a(m: usize, k: usize, a: View<'_>, packed: &mut [f32]) -> ATiles {
+    if a.col == 1 {
+        return (a.data.as_ptr(), a.row, 1, MR * a.row);
+    }
+    for t in 0..m.div_ceil(MR) {
+        let rows = MR.min(m - t * MR);
+        let tile = &mut packed[t * MR * k..(t + 1) * MR * k];
+        if a.row == 1 && rows == MR {
+            // gᵀ: a tile's step is 6 adjacent floats of one row of g.
+            for p in 0..k {
+                let from = t * MR + p * a.col;
+                tile[p * MR..(p + 1) * MR].copy_from_slice(&a.data[from..from + MR]);
+            }
+        } else {
+            for p in 0..k {
+                for r in 0..rows {
+                    tile[p * MR + r] = a.data[(t * MR + r) * a.row + p * a.col];
+                }
+            }
+        }
+    }
+    (packed.as_ptr(), 1, MR, MR * k)
+}
+
+/// Columns `j0 … j0 + width − 1` of `B` (`k` rows) into `panel`, contiguous (a
+/// strided panel would keep its lines in a few L1 sets) and zero-padded to 16
+/// columns.
+///
+/// # Safety
+/// As [`product_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn copy_b_panel(
+    k: usize,
+    b: &[f32],
+    ldb: usize,
+    j0: usize,
+    width: usize,
+    panel: &mut [f32],
+) {
+    if width == NR {
+        let b_panel = &b[j0..(k - 1) * ldb + j0 + NR];
+        for p in 0..k {
+            // SAFETY: row p of the panel is b_panel[p·ldb..p·ldb + 16] (within
+            // the slice just taken) and panel[p·16..p·16 + 16] (k × 16 floats).
+            let (from, to) = (
+                b_panel.as_ptr().add(p * ldb),
+                panel.as_mut_ptr().add(p * NR),
+            );
+            _mm256_storeu_ps(to, _mm256_loadu_ps(from));
+            _mm256_storeu_ps(to.add(8), _mm256_loadu_ps(from.add(8)));
+        }
+    } else {
+        for p in 0..k {
+            let row = &mut panel[p * NR..(p + 1) * NR];
+            row[..width].copy_from_slice(&b[p * ldb + j0..p * ldb + j0 + width]);
+            row[width..].iter_mut().for_each(|x| *x = 0.0);
+        }
+    }
+}
+
+/// Every 6-row tile of the `C` panel at columns `j0 … j0 + width − 1`: straight
+/// into `C` when the tile is full-width with unit column stride, else through a
+/// 6 × 16 local array.
+///
+/// # Safety
+/// As [`product_avx2`]; `panel` holds the panel of `B` ([`copy_b_panel`]) and
+/// `sums` is null or 16 read-write floats.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn panel_tiles(
+    m: usize,
+    k: usize,
+    (a_base, a_row, a_col, a_tile_stride): ATiles,
+    panel: &[f32],
+    c: &mut [f32],
+    c_row: usize,
+    c_col: usize,
+    j0: usize,
+    width: usize,
+    sums: *mut f32,
+) {
+    let mut local = [0.0f32; MR * NR];
+    let b_tile = panel.as_ptr();
+    let mut i0 = 0;
+    while i0 < m {
+        let rows = MR.min(m - i0);
+        let a_tile = a_base.add(i0 / MR * a_tile_stride);
+        let direct = c_col == 1 && width == NR;
+        let (out, out_ld) = if direct {
+            (c.as_mut_ptr().add(i0 * c_row + j0), c_row)
+        } else {
+            (local.as_mut_ptr(), NR)
+        };
+        // SAFETY (all arms): `a_tile` row r < rows, column p < k lies in A or
+        // in its packed copy; `b_tile` rows p < k hold NR floats of `panel`;
+        // `out` rows r < rows hold NR writable floats (C itself when direct,
+        // else `local`); `sums` is null or 16 floats.
+        match rows {
+            6 => tile::<6>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums),
+            5 => tile::<5>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums),
+            4 => tile::<4>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums),
+            3 => tile::<3>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums),
+            2 => tile::<2>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums),
+            _ => tile::<1>(k, a_tile, a_row, a_col, b_tile, NR, out, out_ld, sums),
+        }
+        if !direct {
+            for r in 0..rows {
+                for j in 0..width {
+                    c[(i0 + r) * c_row + (j0 + j) * c_col] = local[r * NR + j];
+                }
+            }
+        }
+        i0 += rows;
     }
 }
 
