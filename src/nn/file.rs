@@ -212,6 +212,44 @@ pub fn read(path: &Path) -> Result<NetworkFile> {
         .map_err(|e| not_model(format!("not a safetensors file ({e})")))?;
     let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| not_model(format!("{e}")))?;
     let info = header.metadata().clone().unwrap_or_default();
+    let metadata = read_metadata(path, &info)?;
+    let mut network = Network::new(metadata.architecture.clone(), metadata.encoding, 0)
+        .map_err(|e| not_model(e.to_string()))?;
+    let known = model_tensors(&network.layout);
+    read_model_tensors(path, &tensors, &known, &mut network)?;
+    // Everything else: a checkpoint's tensors and metadata keys.
+    let mut extra_tensors = HashMap::new();
+    for (name, view) in tensors.tensors() {
+        if known.iter().any(|(k, ..)| *k == name) || view.dtype() != Dtype::F32 {
+            continue;
+        }
+        extra_tensors.insert(name, little_endian_floats(view.data()));
+    }
+    let extra_metadata = info
+        .iter()
+        .filter(|(k, _)| !MODEL_KEYS.contains(&k.as_str()))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    Ok(NetworkFile {
+        network,
+        metadata,
+        extra_metadata,
+        extra_tensors,
+    })
+}
+
+/// f32 values from little-endian bytes.
+fn little_endian_floats(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
+}
+
+/// The model's metadata from the file's string map: format and version checked,
+/// architecture and encoding parsed and checked against each other.
+fn read_metadata(path: &Path, info: &HashMap<String, String>) -> Result<ModelMetadata> {
+    let not_model = |why: String| Error::in_file(path, format!("not a rayvis model: {why}"));
     let get = |key: &str| {
         info.get(key)
             .ok_or_else(|| not_model(format!("metadata key `{key}` is missing")))
@@ -228,13 +266,20 @@ pub fn read(path: &Path) -> Result<NetworkFile> {
             format!("model file version {} but this rayvis reads version {VERSION}: retrain or use a matching rayvis", info["version"]),
         ));
     }
-    let parse = |key: &str| -> Result<serde_json::Value> {
-        serde_json::from_str(get(key)?)
-            .map_err(|e| not_model(format!("metadata `{key}` is not JSON ({e})")))
-    };
-    let field = |key: &str| -> Result<serde_json::Value> { parse(key) };
-    let architecture: Architecture = serde_json::from_value(field("architecture")?)
-        .map_err(|e| not_model(format!("metadata `architecture`: {e}")))?;
+    // A metadata value that holds JSON, parsed into `T`.
+    fn field<T: serde::de::DeserializeOwned>(
+        info: &HashMap<String, String>,
+        key: &str,
+        not_model: &dyn Fn(String) -> Error,
+    ) -> Result<T> {
+        let text = info
+            .get(key)
+            .ok_or_else(|| not_model(format!("metadata key `{key}` is missing")))?;
+        let value: serde_json::Value = serde_json::from_str(text)
+            .map_err(|e| not_model(format!("metadata `{key}` is not JSON ({e})")))?;
+        serde_json::from_value(value).map_err(|e| not_model(format!("metadata `{key}`: {e}")))
+    }
+    let architecture: Architecture = field(info, "architecture", &not_model)?;
     let encoding = Encoding::from_name(get("encoding")?)
         .ok_or_else(|| not_model(format!("unknown encoding {:?}", info["encoding"])))?;
     architecture
@@ -251,25 +296,30 @@ pub fn read(path: &Path) -> Result<NetworkFile> {
             ),
         ));
     }
-    let metadata = ModelMetadata {
-        architecture: architecture.clone(),
+    Ok(ModelMetadata {
+        architecture,
         encoding,
         scene_hash: get("scene_hash")?.clone(),
         scene_name: get("scene_name")?.clone(),
-        normalisation: serde_json::from_value(field("normalisation")?)
-            .map_err(|e| not_model(format!("metadata `normalisation`: {e}")))?,
-        sampling: serde_json::from_value(field("sampling")?)
-            .map_err(|e| not_model(format!("metadata `sampling`: {e}")))?,
+        normalisation: field(info, "normalisation", &not_model)?,
+        sampling: field(info, "sampling", &not_model)?,
         epoch: get("epoch")?
             .parse()
             .map_err(|e| not_model(format!("metadata `epoch`: {e}")))?,
-        validation_accuracy: serde_json::from_value(field("validation_accuracy")?)
-            .map_err(|e| not_model(format!("metadata `validation_accuracy`: {e}")))?,
-    };
-    let mut network =
-        Network::new(architecture, encoding, 0).map_err(|e| not_model(e.to_string()))?;
-    let known = model_tensors(&network.layout);
-    for (name, range, statistic, shape) in &known {
+        validation_accuracy: field(info, "validation_accuracy", &not_model)?,
+    })
+}
+
+/// Fill `network`'s parameters and statistics from the `known` model tensors,
+/// each checked for presence, dtype and shape.
+fn read_model_tensors(
+    path: &Path,
+    tensors: &SafeTensors<'_>,
+    known: &[(String, std::ops::Range<usize>, bool, Vec<usize>)],
+    network: &mut Network,
+) -> Result<()> {
+    let not_model = |why: String| Error::in_file(path, format!("not a rayvis model: {why}"));
+    for (name, range, statistic, shape) in known {
         let view = tensors
             .tensor(name)
             .map_err(|_| not_model(format!("tensor `{name}` is missing")))?;
@@ -292,27 +342,5 @@ pub fn read(path: &Path) -> Result<NetworkFile> {
             *value = f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
         }
     }
-    let mut extra_tensors = HashMap::new();
-    for (name, view) in tensors.tensors() {
-        if known.iter().any(|(k, ..)| *k == name) || view.dtype() != Dtype::F32 {
-            continue;
-        }
-        let values = view
-            .data()
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
-        extra_tensors.insert(name, values);
-    }
-    let extra_metadata = info
-        .iter()
-        .filter(|(k, _)| !MODEL_KEYS.contains(&k.as_str()))
-        .map(|(k, v)| (k.clone(), v.clone()))
-        .collect();
-    Ok(NetworkFile {
-        network,
-        metadata,
-        extra_metadata,
-        extra_tensors,
-    })
+    Ok(())
 }
