@@ -67,6 +67,8 @@ impl Adam {
         // Bias corrections in f64: β^t underflows gracefully, no cumulative error.
         let correction1 = 1.0 - (beta1 as f64).powf(self.step as f64);
         let correction2 = 1.0 - (beta2 as f64).powf(self.step as f64);
+        // θ −= η m̂/(√v̂ + ε) with m̂ = m/c₁, √v̂ = √v/√c₂: fold 1/c₁ into the step
+        // size and 1/√c₂ into the root, so the loop does no division by c.
         let step_size = (learning_rate as f64 / correction1) as f32;
         let inverse_sqrt_correction2 = (1.0 / correction2.sqrt()) as f32;
         for (((theta, &g), m), v) in parameters
@@ -75,6 +77,7 @@ impl Adam {
             .zip(self.first_moment.iter_mut())
             .zip(self.second_moment.iter_mut())
         {
+            // Exponential moving averages of g and g².
             *m = beta1 * *m + (1.0 - beta1) * g;
             *v = beta2 * *v + (1.0 - beta2) * g * g;
             *theta -= step_size * *m / (v.sqrt() * inverse_sqrt_correction2 + epsilon);

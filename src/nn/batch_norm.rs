@@ -150,6 +150,8 @@ pub struct BatchStatistics {
 
 #[inline(always)]
 fn add_column_sums_body(columns: usize, z: &[f32], sums: &mut [f32]) {
+    // z: rows × columns; sums: columns. Rows are added in order, one column per
+    // lane, so the result does not depend on the vector width.
     let sums = &mut sums[..columns];
     for row in z.chunks_exact(columns) {
         for (sum, &value) in sums.iter_mut().zip(row) {
@@ -160,6 +162,8 @@ fn add_column_sums_body(columns: usize, z: &[f32], sums: &mut [f32]) {
 
 #[inline(always)]
 fn add_squared_deviations_body(columns: usize, z: &[f32], mean: &[f32], sums: &mut [f32]) {
+    // Second pass of the two-pass variance: deviations from the finished mean,
+    // which stays accurate where Σz² − (Σz)²/B would cancel.
     let (sums, mean) = (&mut sums[..columns], &mean[..columns]);
     for row in z.chunks_exact(columns) {
         for ((sum, &value), &mean) in sums.iter_mut().zip(row).zip(mean) {
@@ -174,11 +178,13 @@ fn add_squared_deviations_body(columns: usize, z: &[f32], mean: &[f32], sums: &m
 /// variances and `1/√(σ² + ε)`. The mean must be finalised (by [`finish_mean`])
 /// before the squared deviations are summed.
 pub fn finish_variance(rows: usize, statistics: &mut BatchStatistics) {
+    // σ² = Σ(z − μ)²/B (biased, as the forward pass of Keras and PyTorch uses).
     let inverse_rows = 1.0 / rows as f32;
     statistics
         .variance
         .iter_mut()
         .for_each(|v| *v *= inverse_rows);
+    // 1/√(σ² + ε) once per column: the per-row passes multiply by it.
     statistics.inverse_deviation.clear();
     statistics.inverse_deviation.extend(
         statistics
@@ -224,6 +230,8 @@ fn normalise_body(
             .zip(inverse_deviation)
             .zip(gamma.iter().zip(beta))
         {
+            // x̂ = (z − μ)/√(σ² + ε), then y = γ x̂ + β (no fused multiply–add:
+            // the AVX2 and baseline builds must give the same bits).
             let normal = (value - mean) * inverse;
             *x_hat = normal;
             let scaled = gamma * normal + beta;
@@ -245,11 +253,13 @@ pub fn forward_train(
     output: &mut [f32],
     statistics: &mut BatchStatistics,
 ) {
+    // z, normalised, output: rows × columns; statistics: one value per column.
     let z = &z[..rows * columns];
     statistics.mean.clear();
     statistics.mean.resize(columns, 0.0);
     statistics.variance.clear();
     statistics.variance.resize(columns, 0.0);
+    // μ = Σz/B first, then Σ(z − μ)² about it (two passes).
     add_column_sums(columns, z, &mut statistics.mean);
     finish_mean(rows, &mut statistics.mean);
     add_squared_deviations(columns, z, &statistics.mean, &mut statistics.variance);
@@ -266,8 +276,11 @@ pub fn update_running(
     running_mean: &mut [f32],
     running_variance: &mut [f32],
 ) {
+    // Bessel's correction B/(B − 1): the running variance estimates the
+    // population's, which inference divides by.
     let unbias = rows as f32 / (rows.max(2) - 1) as f32;
     for j in 0..running_mean.len() {
+        // r ← r + m (s − r) = (1 − m) r + m s.
         running_mean[j] += MOMENTUM * (statistics.mean[j] - running_mean[j]);
         running_variance[j] += MOMENTUM * (statistics.variance[j] * unbias - running_variance[j]);
     }
@@ -292,6 +305,7 @@ fn add_backward_sums_body(
             .zip(d_gamma.iter_mut())
             .zip(d_beta.iter_mut())
         {
+            // ∂L/∂β = Σdy and ∂L/∂γ = Σ dy·x̂ over the block's rows.
             *d_beta += dy;
             *d_gamma += dy * x_hat;
         }
@@ -339,6 +353,7 @@ fn mask_relu_and_backward_sums_body(
             .zip(d_gamma.iter_mut())
             .zip(d_beta.iter_mut())
         {
+            // ReLU's backward (a = 0 where the input was ≤ 0), then the sums.
             let d = masked(d_in, a);
             *dy = d;
             *d_beta += d;
@@ -360,6 +375,8 @@ fn backward_input_body(
     d_beta: &[f32],
     d_input: &mut [f32],
 ) {
+    // Per column: γ/σ, the factor every row's ∂z carries. Σdy and Σdy·x̂ are the
+    // whole batch's (`rows` = B), summed before this per-block pass.
     let inverse_rows = 1.0 / rows as f32;
     let scale: Vec<f32> = (0..columns)
         .map(|j| gamma[j] * statistics.inverse_deviation[j])
@@ -378,6 +395,8 @@ fn backward_input_body(
             .zip(d_gamma)
             .zip(d_beta)
         {
+            // ∂z = (γ/σ)·(dy − (Σdy + x̂·Σdy·x̂)/B): the direct path minus the
+            // paths through μ and σ².
             *dz = scale * (dy - (d_beta + x_hat * d_gamma) * inverse_rows);
         }
     }
@@ -396,6 +415,8 @@ fn backward_input_from_products_body(
     d_beta: &[f32],
     d_input: &mut [f32],
 ) {
+    // Per column: γ/σ, the factor every row's ∂z carries. Σdy and Σdy·x̂ are the
+    // whole batch's (`rows` = B), summed before this per-block pass.
     let inverse_rows = 1.0 / rows as f32;
     let scale: Vec<f32> = (0..columns)
         .map(|j| gamma[j] * statistics.inverse_deviation[j])
@@ -417,6 +438,8 @@ fn backward_input_from_products_body(
         {
             // x̂ exactly as `normalise` computes it.
             let x_hat = (value - mean) * inverse;
+            // ∂z = (γ/σ)·(dy − (Σdy + x̂·Σdy·x̂)/B): the direct path minus the
+            // paths through μ and σ².
             *dz = scale * (dy - (d_beta + x_hat * d_gamma) * inverse_rows);
         }
     }
@@ -438,6 +461,8 @@ pub fn backward(
     d_gamma: &mut [f32],
     d_beta: &mut [f32],
 ) {
+    // d_output, normalised, d_input: rows × columns. The column sums first (they
+    // are ∂γ and ∂β, and the input gradient needs them), then ∂z row by row.
     d_gamma[..columns].iter_mut().for_each(|g| *g = 0.0);
     d_beta[..columns].iter_mut().for_each(|b| *b = 0.0);
     let d_output = &d_output[..rows * columns];

@@ -125,6 +125,7 @@ pub fn product(
         return;
     }
     if k == 0 {
+        // An empty sum: C = 0 (the tiles assume k ≥ 1).
         for i in 0..m {
             for j in 0..n {
                 c[i * c_row + j * c_col] = 0.0;
@@ -354,11 +355,14 @@ unsafe fn tile<const R: usize>(
     ldo: usize,
     sums: *mut f32,
 ) {
+    // 2·R accumulators (columns 0–7 and 8–15 of each row) stay in registers.
     let mut lo = [_mm256_setzero_ps(); R];
     let mut hi = [_mm256_setzero_ps(); R];
     let mut a_p = a;
     let mut b_p = b;
     for _ in 0..k {
+        // One step of p: row p of the B panel (two loads) times a[r][p] broadcast,
+        // fused into each row's accumulators (increasing p: the documented order).
         let b0 = _mm256_loadu_ps(b_p);
         let b1 = _mm256_loadu_ps(b_p.add(8));
         for r in 0..R {
@@ -369,6 +373,7 @@ unsafe fn tile<const R: usize>(
         a_p = a_p.add(a_col);
         b_p = b_p.add(ldb);
     }
+    // Store the tile, then add its rows to the column sums in row order.
     for r in 0..R {
         _mm256_storeu_ps(out.add(r * ldo), lo[r]);
         _mm256_storeu_ps(out.add(r * ldo + 8), hi[r]);
@@ -423,6 +428,8 @@ unsafe fn dot_avx2(x: &[f32], y: &[f32]) -> f32 {
         acc = _mm256_fmadd_ps(u, v, acc);
         p += 8;
     }
+    // Lane j holds Σ over p ≡ j (mod 8): reduce pairwise in a fixed order, then
+    // the tail p ≥ body one term at a time.
     let mut lanes = [0.0f32; 8];
     _mm256_storeu_ps(lanes.as_mut_ptr(), acc);
     let mut total = ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5]))
@@ -484,10 +491,12 @@ unsafe fn transpose_blocks(
             let r = |q: usize| _mm256_loadu_ps(s.add((i + q) * cols + j));
             let (r0, r1, r2, r3) = (r(0), r(1), r(2), r(3));
             let (r4, r5, r6, r7) = (r(4), r(5), r(6), r(7));
+            // Interleave pairs of rows (2 × 2 blocks of each 128-bit half) …
             let (t0, t1) = (_mm256_unpacklo_ps(r0, r1), _mm256_unpackhi_ps(r0, r1));
             let (t2, t3) = (_mm256_unpacklo_ps(r2, r3), _mm256_unpackhi_ps(r2, r3));
             let (t4, t5) = (_mm256_unpacklo_ps(r4, r5), _mm256_unpackhi_ps(r4, r5));
             let (t6, t7) = (_mm256_unpacklo_ps(r6, r7), _mm256_unpackhi_ps(r6, r7));
+            // … then 4 × 4 blocks within each half …
             let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
             let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
             let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
@@ -496,6 +505,8 @@ unsafe fn transpose_blocks(
             let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
             let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
             let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            // … and swap the halves across the two 4-row groups: row q of `out` is
+            // column j + q of the source block.
             let out = [
                 _mm256_permute2f128_ps::<0x20>(u0, u4),
                 _mm256_permute2f128_ps::<0x20>(u1, u5),

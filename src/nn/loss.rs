@@ -7,6 +7,7 @@
 /// Logistic sigmoid `1/(1 + e^{−z})`, without overflow on either side.
 #[inline]
 pub fn sigmoid(z: f32) -> f32 {
+    // Exponentiate −|z| only: e^{−z} for z ≥ 0, e^{z}/(1 + e^{z}) below.
     if z >= 0.0 {
         1.0 / (1.0 + (-z).exp())
     } else {
@@ -18,6 +19,8 @@ pub fn sigmoid(z: f32) -> f32 {
 /// `ℓ(z, y)` in the stable form.
 #[inline]
 pub fn binary_cross_entropy(z: f32, y: f32) -> f32 {
+    // −y log σ(z) − (1 − y) log(1 − σ(z)) = log(1 + e^z) − z·y, and
+    // log(1 + e^z) = max(z, 0) + log1p(e^−|z|): the exponent is never positive.
     z.max(0.0) - z * y + (-z.abs()).exp().ln_1p()
 }
 
@@ -36,6 +39,8 @@ pub fn loss_sum_and_gradient(
     gradient: &mut [f32],
     scale: f32,
 ) -> f64 {
+    // Losses summed in f64 (a batch of millions loses no rows to rounding);
+    // ∂ℓ/∂z = σ(z) − y, scaled by the caller's 1/B.
     let mut total = 0.0f64;
     for ((&z, &y), g) in logits.iter().zip(labels).zip(gradient.iter_mut()) {
         total += binary_cross_entropy(z, y) as f64;

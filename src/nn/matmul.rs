@@ -48,9 +48,11 @@ pub fn forward_transposed(
 ) {
     assert!(a.len() >= m * k && bt.len() >= n * k && c.len() >= m * n);
     if kernel::available() {
+        // C (m×n) = A (m×k) · Bᵀ, with Bᵀ (k×n) row-major as the kernel reads it.
         kernel::product(m, n, k, View::rows(a, k), bt, n, c, n, 1, sums);
         return;
     }
+    // Fallback: gemm reads B (n×k) itself, so undo the transpose; sums after.
     let mut b = Vec::new();
     transpose(k, n, bt, &mut b);
     forward_gemm(m, n, k, a, &b, c, 1);
@@ -72,8 +74,11 @@ pub fn forward(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32]
     assert!(a.len() >= m * k && b.len() >= n * k && c.len() >= m * n);
     if kernel::available() {
         if n < NARROW {
+            // A handful of output columns (the output layer's 1): tiles of 16
+            // columns would be mostly padding, so one dot product per entry.
             kernel::dots(m, n, k, a, b, c);
         } else {
+            // Bᵀ once per call into thread-local scratch, then the tiles.
             TRANSPOSED.with(|bt| {
                 let mut bt = bt.borrow_mut();
                 transpose(n, k, b, &mut bt);
@@ -178,6 +183,7 @@ pub fn input_gradient(
 ) {
     assert!(g.len() >= m * n && b.len() >= n * k && c.len() >= m * k);
     if kernel::available() {
+        // C (m×k) = G (m×n) · B (n×k): both row-major, as the kernel takes them.
         kernel::product(m, k, n, View::rows(g, n), b, k, c, k, 1, None);
         return;
     }

@@ -425,9 +425,11 @@ impl Step<'_> {
             });
         }
     }
+
     /// The block's encoded input.
     fn encode(&self, block: &mut Block) {
         let network = self.network;
+        // Raw rows first_row … first_row + n − 1 (n × 6) → a₀ (n × in₀).
         let raw =
             &self.input.raw[block.first_row * RAW_ROW..(block.first_row + block.rows) * RAW_ROW];
         block
@@ -448,9 +450,11 @@ impl Step<'_> {
         let network = self.network;
         let layer = &network.layout.layers[index];
         let len = block.rows * layer.outputs;
+        // zₗ (n × outₗ) as the forward phase stored it, bias not added.
         let z = &block.products[index][..len];
         activation.resize(len, 0.0);
         if let (Some(gamma), Some(beta)) = (&layer.gamma, &layer.beta) {
+            // aₗ₊₁ = ReLU(γ x̂ + β) with the batch's μ, σ² (merged before this phase).
             normalised.resize(len, 0.0);
             batch_norm::normalise(
                 layer.outputs,
@@ -463,6 +467,7 @@ impl Step<'_> {
                 layer.relu,
             );
         } else {
+            // aₗ₊₁ = ReLU(zₗ + bₗ).
             activation.copy_from_slice(z);
             add_bias_relu(network, layer, activation);
         }
@@ -495,17 +500,22 @@ impl Step<'_> {
                 &activation[..n * inputs]
             };
             if index + 1 == layers {
+                // Output layer: logit = a_L · W_Lᵀ + b_L (n × 1), no batch norm.
                 logits.resize(n * outputs, 0.0);
                 let weight = &network.parameters[layer.weight.clone()];
                 matmul::forward(n, outputs, inputs, input, weight, logits, 1);
                 add_bias_relu(network, layer, logits);
                 break;
             }
+            // zₗ = aₗ · Wₗᵀ (n × outₗ), kept for the later phases.
             let z = &mut block.products[index];
             z.resize(n * outputs, 0.0);
             let mut mean = vec![0.0f32; outputs];
             let transposed = &self.transposed[index];
             if layer.gamma.is_some() {
+                // Batch norm: the block's column means of z (summed in the product
+                // kernel) and squared deviations about them; the batch's statistics
+                // need every block, so the phase stops here.
                 matmul::forward_transposed(
                     n,
                     outputs,
@@ -525,6 +535,7 @@ impl Step<'_> {
                     squares,
                 };
             }
+            // No batch norm: add the bias, ReLU, and on to the next layer.
             matmul::forward_transposed(n, outputs, inputs, input, transposed, z, None);
             self.activate(block, index, normalised_below, activation);
         }
@@ -550,14 +561,18 @@ impl Step<'_> {
                 .iter()
                 .map(|&y| y as f32),
         );
+        // Rows right: predicted occluded (z > 0) ⇔ labelled occluded (y = 1).
         block.correct = logits
             .iter()
             .zip(labels.iter())
             .filter(|(&z, &y)| (z > 0.0) == (y == 1.0))
             .count();
+        // The block's Σℓ and ∂L/∂z = (σ(z) − y)/B, B the whole batch's rows: the
+        // block's share of the gradient of the batch's mean loss.
         d_product.resize(n, 0.0);
         block.loss =
             loss::loss_sum_and_gradient(logits, labels, d_product, 1.0 / self.input.rows as f32);
+        // ∂b_L = Σ ∂z over the block; ∂z is also the output layer's ∂output.
         let d_bias = &mut block.d_biases[last];
         d_bias.clear();
         d_bias.resize(1, 0.0);
@@ -744,6 +759,7 @@ fn merge_block_statistics(parts: &[(usize, Vec<f32>, Vec<f32>)], statistics: &mu
         statistics.variance.extend_from_slice(squares);
         return;
     }
+    // Running (count, mean, M₂) in f64, one block at a time in block order.
     let mut count = 0.0f64;
     let mut mean = vec![0.0f64; columns];
     let mut squares = vec![0.0f64; columns];
@@ -751,6 +767,7 @@ fn merge_block_statistics(parts: &[(usize, Vec<f32>, Vec<f32>)], statistics: &mu
         let n = *n as f64;
         let total = count + n;
         for j in 0..columns {
+            // Chan et al.: δ = μ_b − μ; μ += δ·n_b/n; M₂ += M₂_b + δ²·n·n_b/n.
             let delta = block_mean[j] as f64 - mean[j];
             mean[j] += delta * n / total;
             squares[j] += block_squares[j] as f64 + delta * delta * count * n / total;
