@@ -28,6 +28,8 @@ pub enum Domain {
     Crosscheck = 6,
     /// Evaluation queries.
     Evaluation = 7,
+    /// Hard (near-silhouette) training rays, keyed by row.
+    HardRays = 8,
 }
 
 /// SplitMix64's finaliser: a bijective mix of 64 bits.
