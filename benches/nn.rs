@@ -56,16 +56,7 @@ fn inference(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1))
         .sample_size(20);
     let network = Network::new(Architecture::thesis(6), Encoding::Raw, 1).unwrap();
-    let metadata = ModelMetadata {
-        architecture: network.architecture.clone(),
-        encoding: network.encoding,
-        scene_hash: String::new(),
-        scene_name: String::new(),
-        normalisation: None,
-        sampling: None,
-        epoch: 0,
-        validation_accuracy: None,
-    };
+    let metadata = ModelMetadata::untrained(&network);
     let model = Model::from_network(&network, metadata);
     let rows = 1 << 18;
     let (x, _) = rays(rows);

@@ -11,14 +11,11 @@ use rayvis::Error;
 
 fn metadata(network: &Network) -> ModelMetadata {
     ModelMetadata {
-        architecture: network.architecture.clone(),
-        encoding: network.encoding,
         scene_hash: "0123abcd".into(),
         scene_name: "unit-test".into(),
-        normalisation: None,
-        sampling: None,
         epoch: 3,
         validation_accuracy: Some(0.5),
+        ..ModelMetadata::untrained(network)
     }
 }
 
@@ -47,7 +44,7 @@ fn saved_model_loads_back_with_bit_identical_predictions() {
     let loaded = Model::load(&path).unwrap();
     let in_memory = Model::from_network(&network, metadata(&network));
     assert_eq!(loaded.input_size(), 6);
-    assert_eq!(loaded.encoding(), Encoding::Raw);
+    assert_eq!(loaded.encoding(), Encoding::Raw.into());
     assert_eq!(loaded.metadata().scene_hash, "0123abcd");
     assert_eq!(loaded.metadata().architecture.hidden, vec![128, 128]);
     let x: Vec<f32> = (0..1000 * 6)
@@ -89,7 +86,7 @@ fn a_model_whose_input_size_does_not_match_its_encoding_is_refused() {
     let path = directory.path().join("mismatch.safetensors");
     let network = trained_network();
     let mut wrong = metadata(&network);
-    wrong.encoding = Encoding::Spherical; // 5 inputs, but the weights take 6
+    wrong.encoding = Encoding::Spherical.into(); // 5 inputs, but the weights take 6
     file::write(&path, &network, &wrong, &[], &[]).unwrap();
     match Model::load(&path) {
         Err(Error::Input(message)) => assert!(message.contains("wrong input size"), "{message}"),
@@ -138,7 +135,7 @@ fn version_1_model_files_still_load_and_evaluate_the_same() {
         let metadata = model.metadata();
         assert_eq!(metadata.architecture.hidden, hidden, "{name}");
         assert_eq!(metadata.architecture.batch_norm, batch_norm, "{name}");
-        assert_eq!(model.encoding(), encoding, "{name}");
+        assert_eq!(model.encoding(), encoding.into(), "{name}");
         assert_eq!(
             (metadata.epoch, metadata.scene_name.as_str()),
             (3, "fixture")

@@ -195,6 +195,8 @@ fn training_on_sample_files_works() {
         train.to_str().unwrap(),
         "--val",
         validation.to_str().unwrap(),
+        "--preset",
+        "thesis",
         "--epochs",
         "3",
         "--threads",
@@ -211,6 +213,7 @@ fn training_on_sample_files_works() {
         .unwrap()
         .as_f64()
         .unwrap();
-    // The sign of p·ω is nearly linear in these features: 3 epochs reach well above chance.
+    // The sign of p·ω is nearly linear in the thesis's raw features: 3 epochs of
+    // batch 128 reach well above chance.
     assert!(accuracy > 0.8, "validation accuracy {accuracy}");
 }

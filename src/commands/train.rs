@@ -1,11 +1,13 @@
-//! `rayvis train SCENE -o RUN_DIR`: train the thesis's visibility classifier.
+//! `rayvis train SCENE -o RUN_DIR`: train a visibility classifier.
 //!
-//! Thin: parses flags into [`crate::train::TrainOptions`] and calls
-//! [`crate::train::train`]. Defaults are the thesis's (Table 4.1, §4.2).
+//! Thin: starts from the `--preset` record ([`crate::nn::preset`]; the default is
+//! [`PresetName::DEFAULT`], `--preset thesis` is Table 4.1 of the thesis), applies
+//! the `--set` overrides and then the explicit flags, and calls
+//! [`crate::train::train`].
 
 use super::common::{print_json, SceneArgs};
-use crate::nn::adam::AdamConfig;
 use crate::nn::encoding::Encoding;
+use crate::nn::preset::{Preset, PresetName};
 use crate::train::{self, DataFiles, TrainOptions};
 use crate::{Error, Result};
 use std::path::PathBuf;
@@ -26,30 +28,40 @@ pub struct Flags {
     /// Run directory (checkpoints, best.safetensors, metrics.jsonl, plots). Defaults to --resume's.
     #[arg(short = 'o', long = "output", value_name = "RUN_DIR")]
     pub output: Option<PathBuf>,
-    /// Epochs.
-    #[arg(long, default_value_t = 30)]
-    pub epochs: u64,
-    /// Training samples per epoch.
-    #[arg(long = "train-samples", default_value_t = 8_000_000)]
-    pub train_samples: u64,
-    /// Validation samples (one fixed set).
-    #[arg(long = "val-samples", default_value_t = 2_000_000)]
-    pub val_samples: u64,
-    /// Rows per batch (≥ 2).
-    #[arg(long, default_value_t = 128)]
-    pub batch: usize,
-    /// Adam learning rate η.
-    #[arg(long = "lr", default_value_t = 1e-3)]
-    pub learning_rate: f32,
-    /// Hidden layer widths, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "128,128")]
-    pub hidden: Vec<usize>,
+    /// Training preset: every setting below comes from it unless given.
+    #[arg(long, value_enum, default_value_t = PresetName::DEFAULT)]
+    pub preset: PresetName,
+    /// Override one field of the preset record, as PATH=JSON (repeatable), e.g.
+    /// `--set encoding.grid.points=6` or `--set schedule='{"kind":"constant"}'`.
+    #[arg(long = "set", value_name = "PATH=JSON")]
+    pub set: Vec<String>,
+    /// Epochs [preset].
+    #[arg(long)]
+    pub epochs: Option<u64>,
+    /// Training samples per epoch [preset].
+    #[arg(long = "train-samples")]
+    pub train_samples: Option<u64>,
+    /// Validation samples (one fixed set) [preset].
+    #[arg(long = "val-samples")]
+    pub val_samples: Option<u64>,
+    /// Rows per batch (≥ 2) [preset].
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Adam's base learning rate η [preset].
+    #[arg(long = "lr")]
+    pub learning_rate: Option<f32>,
+    /// Hidden layer widths, comma-separated [preset].
+    #[arg(long, value_delimiter = ',')]
+    pub hidden: Option<Vec<usize>>,
     /// Leave out batch normalisation.
     #[arg(long = "no-batch-norm")]
     pub no_batch_norm: bool,
-    /// Input encoding.
-    #[arg(long, value_enum, default_value_t = Encoding::Raw)]
-    pub encoding: Encoding,
+    /// The encoding's base parameterisation [preset].
+    #[arg(long, value_enum)]
+    pub encoding: Option<Encoding>,
+    /// Fraction of training rows drawn near silhouettes, 0 for none [preset].
+    #[arg(long = "hard-rays", value_name = "FRACTION")]
+    pub hard_rays: Option<f32>,
     /// Seed of every random stream.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -99,18 +111,8 @@ pub fn run(args: &Args) -> Result<()> {
             "already holds checkpoints: pass --resume to continue it, or choose another -o",
         ));
     }
+    let preset = preset_with_overrides(args)?;
     let options = TrainOptions {
-        epochs: args.epochs,
-        train_samples: args.train_samples,
-        val_samples: args.val_samples,
-        batch: args.batch,
-        adam: AdamConfig {
-            learning_rate: args.learning_rate,
-            ..AdamConfig::default()
-        },
-        hidden: args.hidden.clone(),
-        batch_norm: !args.no_batch_norm,
-        encoding: args.encoding,
         seed: args.seed,
         threads: args.threads,
         fixed_set: args.fixed_set,
@@ -124,7 +126,7 @@ pub fn run(args: &Args) -> Result<()> {
         },
         resume: args.resume.clone(),
         progress: true,
-        inject_nan_at_step: None,
+        ..TrainOptions::from_preset(&preset)
     };
     options.validate()?;
     let scene = args.scene_args.load(scene_path)?;
@@ -142,4 +144,67 @@ pub fn run(args: &Args) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The `--preset` record with the `--set` overrides, then the explicit flags.
+fn preset_with_overrides(args: &Flags) -> Result<Preset> {
+    let mut preset = Preset::builtin(args.preset);
+    if !args.set.is_empty() {
+        preset = apply_settings(&preset, &args.set)?;
+    }
+    let apply = |value: &mut u64, flag: Option<u64>| *value = flag.unwrap_or(*value);
+    apply(&mut preset.epochs, args.epochs);
+    apply(&mut preset.train_samples, args.train_samples);
+    apply(&mut preset.val_samples, args.val_samples);
+    preset.batch = args.batch.unwrap_or(preset.batch);
+    preset.adam.learning_rate = args.learning_rate.unwrap_or(preset.adam.learning_rate);
+    if let Some(hidden) = &args.hidden {
+        preset.hidden = hidden.clone();
+    }
+    if args.no_batch_norm {
+        preset.batch_norm = false;
+    }
+    if let Some(base) = args.encoding {
+        preset.encoding.base = base;
+    }
+    match args.hard_rays {
+        Some(fraction) if fraction > 0.0 => {
+            let band_angle = preset.hard_rays.map_or(0.01, |h| h.band_angle);
+            preset.hard_rays = Some(crate::sampling::hard_rays::HardRays {
+                fraction,
+                band_angle,
+            });
+        }
+        Some(_) => preset.hard_rays = None,
+        None => {}
+    }
+    Ok(preset)
+}
+
+/// `preset` with each `PATH=JSON` of `settings` assigned into its JSON form
+/// (`PATH` dot-separated field names), read back as a preset record: an unknown
+/// field or a value of the wrong type is an input error naming the setting.
+fn apply_settings(preset: &Preset, settings: &[String]) -> Result<Preset> {
+    let mut record = serde_json::to_value(preset)
+        .map_err(|e| Error::runtime(format!("cannot encode the preset: {e}")))?;
+    for setting in settings {
+        let bad = |why: String| Error::input(format!("--set {setting}: {why}"));
+        let (path, text) = setting
+            .split_once('=')
+            .ok_or_else(|| bad("expected PATH=JSON".into()))?;
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| bad(format!("the value is not JSON ({e})")))?;
+        let mut slot = &mut record;
+        for field in path.split('.') {
+            let object = slot
+                .as_object_mut()
+                .ok_or_else(|| bad(format!("`{field}` is inside a value that has no fields")))?;
+            slot = object
+                .get_mut(field)
+                .ok_or_else(|| bad(format!("the preset has no field `{field}`")))?;
+        }
+        *slot = value;
+        serde_json::from_value::<Preset>(record.clone()).map_err(|e| bad(e.to_string()))?;
+    }
+    serde_json::from_value(record).map_err(|e| Error::input(format!("--set: {e}")))
 }

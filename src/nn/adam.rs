@@ -3,6 +3,12 @@
 //! `m ← β₁m + (1 − β₁)g`, `v ← β₂v + (1 − β₂)g²`, `θ ← θ − η·m̂/(√v̂ + ε)` with the
 //! bias corrections `m̂ = m/(1 − β₁ᵗ)`, `v̂ = v/(1 − β₂ᵗ)` and ε added *after* the
 //! square root. The moments share the parameter buffer's layout.
+//!
+//! A step is [`Adam::begin_step`] (count it, fix its factors) and then
+//! [`StepFactors::apply`] on dense ranges; a grid encoding's table, where a step
+//! touches a small part of a large buffer, takes [`StepFactors::apply_entries`]
+//! instead (lazy Adam: untouched entries are not stepped), so that the step's cost
+//! follows the batch, not the table.
 
 use serde::{Deserialize, Serialize};
 
@@ -31,6 +37,36 @@ impl Default for AdamConfig {
     }
 }
 
+/// How the learning rate moves over a run of `T` steps (step `t` counts from 1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
+pub enum Schedule {
+    /// `η` throughout (the thesis).
+    Constant,
+    /// Half a cosine from `η` down to `final_fraction·η` at step `T`
+    /// (Loshchilov & Hutter 2017, without restarts); `η·final_fraction` after.
+    Cosine {
+        /// `η_T / η`.
+        final_fraction: f32,
+    },
+}
+
+impl Schedule {
+    /// The learning rate of step `step` (1-based) of `total` for base rate `base`.
+    pub fn rate(&self, base: f32, step: u64, total: u64) -> f32 {
+        match *self {
+            Schedule::Constant => base,
+            Schedule::Cosine { final_fraction } => {
+                // Progress in [0, 1]; f64 so that long runs keep their resolution.
+                let progress = (step.saturating_sub(1) as f64 / total.max(1) as f64).min(1.0);
+                let cosine = 0.5 * (1.0 + (std::f64::consts::PI * progress).cos());
+                let fraction = final_fraction as f64 + (1.0 - final_fraction as f64) * cosine;
+                (base as f64 * fraction) as f32
+            }
+        }
+    }
+}
+
 /// Adam's state: both moments and the step count.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adam {
@@ -55,33 +91,98 @@ impl Adam {
         }
     }
 
-    /// One update of `parameters` from `gradients`.
+    /// One update of `parameters` from `gradients`, every value (dense Adam) at the
+    /// configured learning rate.
     pub fn update(&mut self, parameters: &mut [f32], gradients: &[f32]) {
+        let step = self.begin_step(self.config.learning_rate);
+        step.apply(
+            parameters,
+            gradients,
+            &mut self.first_moment,
+            &mut self.second_moment,
+        );
+    }
+
+    /// Count one step and return its factors at `learning_rate`; apply them to the
+    /// parameters the step updates ([`StepFactors::apply`] on dense ranges,
+    /// [`StepFactors::apply_entries`] on a grid's touched entries).
+    pub fn begin_step(&mut self, learning_rate: f32) -> StepFactors {
         self.step += 1;
         let AdamConfig {
-            learning_rate,
             beta1,
             beta2,
             epsilon,
+            ..
         } = self.config;
         // Bias corrections in f64: β^t underflows gracefully, no cumulative error.
         let correction1 = 1.0 - (beta1 as f64).powf(self.step as f64);
         let correction2 = 1.0 - (beta2 as f64).powf(self.step as f64);
         // θ −= η m̂/(√v̂ + ε) with m̂ = m/c₁, √v̂ = √v/√c₂: fold 1/c₁ into the step
         // size and 1/√c₂ into the root, so the loop does no division by c.
-        let step_size = (learning_rate as f64 / correction1) as f32;
-        let inverse_sqrt_correction2 = (1.0 / correction2.sqrt()) as f32;
+        StepFactors {
+            beta1,
+            beta2,
+            epsilon,
+            step_size: (learning_rate as f64 / correction1) as f32,
+            inverse_sqrt_correction2: (1.0 / correction2.sqrt()) as f32,
+        }
+    }
+}
+
+/// One Adam step's factors (from [`Adam::begin_step`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepFactors {
+    beta1: f32,
+    beta2: f32,
+    epsilon: f32,
+    /// `η/(1 − β₁ᵗ)`.
+    step_size: f32,
+    /// `1/√(1 − β₂ᵗ)`.
+    inverse_sqrt_correction2: f32,
+}
+
+impl StepFactors {
+    /// Update every value of `parameters` from `gradients` and the moments `m`,
+    /// `v` (slices of one range of the flat buffers).
+    pub fn apply(&self, parameters: &mut [f32], gradients: &[f32], m: &mut [f32], v: &mut [f32]) {
         for (((theta, &g), m), v) in parameters
             .iter_mut()
             .zip(gradients)
-            .zip(self.first_moment.iter_mut())
-            .zip(self.second_moment.iter_mut())
+            .zip(m.iter_mut())
+            .zip(v.iter_mut())
         {
-            // Exponential moving averages of g and g².
-            *m = beta1 * *m + (1.0 - beta1) * g;
-            *v = beta2 * *v + (1.0 - beta2) * g * g;
-            *theta -= step_size * *m / (v.sqrt() * inverse_sqrt_correction2 + epsilon);
+            self.apply_one(theta, g, m, v);
         }
+    }
+
+    /// Lazy (sparse) Adam over one table: update only the `width`-float entries
+    /// listed in `entries` (the rest keep their values and moments, as if they had
+    /// not been stepped), then zero those entries of `gradients`. The bias
+    /// corrections use the global step count, as TensorFlow's LazyAdam does.
+    pub fn apply_entries(
+        &self,
+        entries: &[u32],
+        width: usize,
+        parameters: &mut [f32],
+        gradients: &mut [f32],
+        m: &mut [f32],
+        v: &mut [f32],
+    ) {
+        for &entry in entries {
+            let range = entry as usize * width..(entry as usize + 1) * width;
+            for i in range {
+                self.apply_one(&mut parameters[i], gradients[i], &mut m[i], &mut v[i]);
+                gradients[i] = 0.0;
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn apply_one(&self, theta: &mut f32, g: f32, m: &mut f32, v: &mut f32) {
+        // Exponential moving averages of g and g².
+        *m = self.beta1 * *m + (1.0 - self.beta1) * g;
+        *v = self.beta2 * *v + (1.0 - self.beta2) * g * g;
+        *theta -= self.step_size * *m / (v.sqrt() * self.inverse_sqrt_correction2 + self.epsilon);
     }
 }
 

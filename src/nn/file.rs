@@ -5,17 +5,27 @@
 //! norm); `layers.{i}.bn.weight` (γ), `layers.{i}.bn.bias` (β), `layers.{i}.bn.running_mean`,
 //! `layers.{i}.bn.running_var` `[out]`. Order inside a hidden layer: dense → batch norm
 //! (ε = 1e-5) → ReLU; the output layer is dense → logit (apply a sigmoid for a
-//! probability). A training checkpoint adds more tensors (e.g. Adam's moments), which
-//! [`read`] returns as `extra_tensors`.
+//! probability). A grid encoding's table is one tensor per level,
+//! `encoding.grid.levels.{l}` `[entries, features]` ([`crate::nn::encoding::grid`]).
+//! A training checkpoint adds more tensors (e.g. Adam's moments), which [`read`]
+//! returns as `extra_tensors`.
 //!
-//! Metadata (string → string): `format = "rayvis-visibility-mlp"`, `version = "1"`,
-//! `architecture` (JSON of [`Architecture`]), `encoding`, `scene_hash`, `scene_name`,
-//! `normalisation` and `sampling` (JSON, may be `null`), `epoch`,
-//! `validation_accuracy`, `batch_norm_epsilon`, `layer_order`; a checkpoint adds its
-//! own keys, returned as `extra_metadata`.
+//! Metadata (string → string): `format = "rayvis-visibility-mlp"`, `version = "2"`,
+//! `architecture` (JSON of [`Architecture`]), `encoding` (JSON of
+//! [`EncodingSpec`]), `scene_hash`, `scene_name`, `normalisation` and `sampling`
+//! (JSON, may be `null`), `epoch`, `validation_accuracy`, `batch_norm_epsilon`,
+//! `layer_order`, and the training record: `preset` (the preset's name, empty when
+//! unknown), `preset_settings` (JSON of the [`Preset`] as run, flags applied, or
+//! `null`), `training_samples` (rows seen), `training_epochs` and
+//! `training_seconds` (JSON numbers, or `null`). A checkpoint adds its own keys,
+//! returned as `extra_metadata`.
+//!
+//! Version 1 (before encodings were records) still loads: its `encoding` is a bare
+//! base name (`raw`, `spherical`) and it has no training record.
 
-use super::encoding::Encoding;
+use super::encoding::{Encoding, EncodingSpec};
 use super::network::Network;
+use super::preset::Preset;
 use super::spec::{Architecture, ParameterLayout};
 use crate::scene::{Normalisation, SamplingParams};
 use crate::{Error, Result};
@@ -26,8 +36,10 @@ use std::path::Path;
 
 /// The value of the `format` metadata key.
 pub const FORMAT: &str = "rayvis-visibility-mlp";
-/// The file version this code writes and reads.
-pub const VERSION: &str = "1";
+/// The file version this code writes.
+pub const VERSION: &str = "2";
+/// The versions this code reads.
+pub const READABLE_VERSIONS: [&str; 2] = ["1", "2"];
 
 /// What a model file says about itself.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -35,7 +47,7 @@ pub struct ModelMetadata {
     /// Network shape.
     pub architecture: Architecture,
     /// Input encoding.
-    pub encoding: Encoding,
+    pub encoding: EncodingSpec,
     /// BLAKE3 content hash of the scene the model was trained on.
     pub scene_hash: String,
     /// Name of that scene.
@@ -48,21 +60,48 @@ pub struct ModelMetadata {
     pub epoch: u64,
     /// Validation accuracy at that epoch, when measured.
     pub validation_accuracy: Option<f64>,
+    /// Name of the training preset (`None`: unknown, as in version-1 files).
+    pub preset: Option<String>,
+    /// The preset's settings as the run used them (flags applied).
+    pub preset_settings: Option<Preset>,
+    /// Training rows seen up to `epoch`.
+    pub training_samples: Option<u64>,
+    /// Epochs trained (equals `epoch` for the run's own models).
+    pub training_epochs: Option<u64>,
+    /// Seconds of training (data generation and steps, validation excluded).
+    pub training_seconds: Option<f64>,
 }
 
 impl ModelMetadata {
+    /// Metadata of an untrained `network` (epoch 0) with no scene or training
+    /// record: its shape and encoding.
+    pub fn untrained(network: &Network) -> ModelMetadata {
+        ModelMetadata {
+            architecture: network.architecture.clone(),
+            encoding: network.encoding,
+            scene_hash: String::new(),
+            scene_name: String::new(),
+            normalisation: None,
+            sampling: None,
+            epoch: 0,
+            validation_accuracy: None,
+            preset: None,
+            preset_settings: None,
+            training_samples: None,
+            training_epochs: None,
+            training_seconds: None,
+        }
+    }
+
     /// Metadata of an untrained `network` (epoch 0) for `scene`: its shape and
     /// encoding, the scene's hash, name, normalisation and sampling parameters.
     pub fn untrained_for_scene(network: &Network, scene: &crate::scene::Scene) -> ModelMetadata {
         ModelMetadata {
-            architecture: network.architecture.clone(),
-            encoding: network.encoding,
             scene_hash: scene.content_hash.clone(),
             scene_name: scene.name.clone(),
             normalisation: Some(scene.normalisation),
             sampling: Some(scene.sampling),
-            epoch: 0,
-            validation_accuracy: None,
+            ..ModelMetadata::untrained(network)
         }
     }
 }
@@ -80,7 +119,7 @@ pub struct NetworkFile {
     pub extra_tensors: HashMap<String, Vec<f32>>,
 }
 
-const MODEL_KEYS: [&str; 12] = [
+const MODEL_KEYS: [&str; 17] = [
     "format",
     "version",
     "architecture",
@@ -93,13 +132,32 @@ const MODEL_KEYS: [&str; 12] = [
     "validation_accuracy",
     "batch_norm_epsilon",
     "layer_order",
+    "preset",
+    "preset_settings",
+    "training_samples",
+    "training_epochs",
+    "training_seconds",
 ];
 
 /// Every model tensor: (name, range in its buffer, is-statistic, shape).
 fn model_tensors(
     layout: &ParameterLayout,
+    encoding: &EncodingSpec,
 ) -> Vec<(String, std::ops::Range<usize>, bool, Vec<usize>)> {
     let mut tensors = Vec::new();
+    // A grid's table, level by level, after the dense layers in the buffer.
+    if let Some(grid) = &encoding.grid {
+        let features = grid.features as usize;
+        for (l, level) in grid.level_layout().iter().enumerate() {
+            let start = layout.encoding.start + level.offset;
+            tensors.push((
+                format!("encoding.grid.levels.{l}"),
+                start..start + level.entries * features,
+                false,
+                vec![level.entries, features],
+            ));
+        }
+    }
     for (i, layer) in layout.layers.iter().enumerate() {
         tensors.push((
             format!("layers.{i}.weight"),
@@ -142,7 +200,7 @@ pub fn write(
     info.insert("format".into(), FORMAT.into());
     info.insert("version".into(), VERSION.into());
     info.insert("architecture".into(), json(&metadata.architecture));
-    info.insert("encoding".into(), metadata.encoding.name().into());
+    info.insert("encoding".into(), json(&metadata.encoding));
     info.insert("scene_hash".into(), metadata.scene_hash.clone());
     info.insert("scene_name".into(), metadata.scene_name.clone());
     info.insert("normalisation".into(), json(&metadata.normalisation));
@@ -160,11 +218,16 @@ pub fn write(
         "layer_order".into(),
         "hidden: dense(no bias) -> batchnorm -> relu; output: dense -> logit".into(),
     );
+    info.insert("preset".into(), metadata.preset.clone().unwrap_or_default());
+    info.insert("preset_settings".into(), json(&metadata.preset_settings));
+    info.insert("training_samples".into(), json(&metadata.training_samples));
+    info.insert("training_epochs".into(), json(&metadata.training_epochs));
+    info.insert("training_seconds".into(), json(&metadata.training_seconds));
     for (key, value) in extra_metadata {
         info.insert(key.clone(), value.clone());
     }
     let mut views: Vec<(String, TensorView<'_>)> = Vec::new();
-    for (name, range, statistic, shape) in model_tensors(&network.layout) {
+    for (name, range, statistic, shape) in model_tensors(&network.layout, &network.encoding) {
         let buffer = if statistic {
             &network.statistics
         } else {
@@ -215,7 +278,7 @@ pub fn read(path: &Path) -> Result<NetworkFile> {
     let metadata = read_metadata(path, &info)?;
     let mut network = Network::new(metadata.architecture.clone(), metadata.encoding, 0)
         .map_err(|e| not_model(e.to_string()))?;
-    let known = model_tensors(&network.layout);
+    let known = model_tensors(&network.layout, &network.encoding);
     read_model_tensors(path, &tensors, &known, &mut network)?;
     // Everything else: a checkpoint's tensors and metadata keys.
     let mut extra_tensors = HashMap::new();
@@ -260,10 +323,14 @@ fn read_metadata(path: &Path, info: &HashMap<String, String>) -> Result<ModelMet
             info["format"]
         )));
     }
-    if get("version")? != VERSION {
+    let version = get("version")?.as_str();
+    if !READABLE_VERSIONS.contains(&version) {
         return Err(Error::in_file(
             path,
-            format!("model file version {} but this rayvis reads version {VERSION}: retrain or use a matching rayvis", info["version"]),
+            format!(
+                "model file version {version} but this rayvis reads versions {}: retrain or use a matching rayvis",
+                READABLE_VERSIONS.join(" and ")
+            ),
         ));
     }
     // A metadata value that holds JSON, parsed into `T`.
@@ -279,12 +346,29 @@ fn read_metadata(path: &Path, info: &HashMap<String, String>) -> Result<ModelMet
             .map_err(|e| not_model(format!("metadata `{key}` is not JSON ({e})")))?;
         serde_json::from_value(value).map_err(|e| not_model(format!("metadata `{key}`: {e}")))
     }
+    // A JSON value that may be absent (version 1) or `null`.
+    fn optional_field<T: serde::de::DeserializeOwned>(
+        info: &HashMap<String, String>,
+        key: &str,
+        not_model: &dyn Fn(String) -> Error,
+    ) -> Result<Option<T>> {
+        match info.get(key) {
+            None => Ok(None),
+            Some(_) => field(info, key, not_model),
+        }
+    }
     let architecture: Architecture = field(info, "architecture", &not_model)?;
-    let encoding = Encoding::from_name(get("encoding")?)
-        .ok_or_else(|| not_model(format!("unknown encoding {:?}", info["encoding"])))?;
+    let encoding: EncodingSpec = if version == "1" {
+        Encoding::from_name(get("encoding")?)
+            .ok_or_else(|| not_model(format!("unknown encoding {:?}", info["encoding"])))?
+            .into()
+    } else {
+        field(info, "encoding", &not_model)?
+    };
     architecture
         .validate()
         .map_err(|e| not_model(e.to_string()))?;
+    encoding.validate().map_err(|e| not_model(e.to_string()))?;
     if architecture.input != encoding.input_size() {
         return Err(Error::in_file(
             path,
@@ -307,6 +391,11 @@ fn read_metadata(path: &Path, info: &HashMap<String, String>) -> Result<ModelMet
             .parse()
             .map_err(|e| not_model(format!("metadata `epoch`: {e}")))?,
         validation_accuracy: field(info, "validation_accuracy", &not_model)?,
+        preset: info.get("preset").filter(|name| !name.is_empty()).cloned(),
+        preset_settings: optional_field(info, "preset_settings", &not_model)?,
+        training_samples: optional_field(info, "training_samples", &not_model)?,
+        training_epochs: optional_field(info, "training_epochs", &not_model)?,
+        training_seconds: optional_field(info, "training_seconds", &not_model)?,
     })
 }
 

@@ -1,13 +1,17 @@
 //! The visibility classifier of the thesis (§4.2, Table 4.1), hand-written.
 //!
 //! Parts, each configured by a small typed record (after tiny-cuda-nn):
-//! - [`encoding`]: how a raw ray `(p, ω)` becomes the network input (raw 6-D, 5-D spherical);
+//! - [`encoding`]: how a raw ray `(p, ω)` becomes the network input (raw, spherical,
+//!   chord, Fourier octaves, a learned grid along the chord);
 //! - [`spec`]: the architecture record and the one flat parameter layout derived from it;
 //! - [`matmul`]: the three products every layer uses, on [`kernel`] (AVX2/FMA) or `gemm`;
 //! - [`kernel`]: the hand-written product kernels for the network's shapes;
-//! - [`batch_norm`], [`loss`], [`adam`]: the numeric pieces, each with its backward pass;
+//! - [`batch_norm`], [`loss`], [`adam`]: the numeric pieces, each with its backward pass
+//!   (Adam also lazily, over a grid's touched entries, and its learning-rate schedule);
 //! - [`network`]: the trainable network over one flat parameter buffer;
 //! - [`train_step`]: its training-mode forward and backward, over row blocks in parallel;
+//! - [`optimiser`]: one optimiser step of the whole network (dense layers, grid table);
+//! - [`preset`]: the training presets, each one typed record;
 //! - [`model`]: the inference model (batch norm folded into the weights);
 //! - [`file`]: the safetensors model/checkpoint file (PyTorch-style tensor names).
 //!
@@ -25,5 +29,7 @@ pub mod loss;
 pub mod matmul;
 pub mod model;
 pub mod network;
+pub mod optimiser;
+pub mod preset;
 pub mod spec;
 pub mod train_step;

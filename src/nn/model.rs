@@ -9,8 +9,9 @@
 //! the normalised scene frame of [`ModelMetadata::normalisation`]) whatever the
 //! encoding, runs single-threaded (callers parallelise over batches) and writes one
 //! logit per row; `σ(logit)` is the probability that the ray is occluded (`y = 1`).
+//! A learned encoding's parameters (a grid's table) are kept as trained.
 
-use super::encoding::{Encoding, RAW_ROW};
+use super::encoding::{EncodingSpec, RAW_ROW};
 use super::file::{self, ModelMetadata};
 use super::matmul;
 use super::network::Network;
@@ -37,10 +38,14 @@ struct FoldedLayer {
 pub struct Model {
     metadata: ModelMetadata,
     layers: Vec<FoldedLayer>,
+    /// The encoding's parameters (empty when it has none).
+    encoding_parameters: Vec<f32>,
 }
 
 thread_local! {
-    static SCRATCH: RefCell<(Vec<f32>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+    /// Two activation buffers and the encoding's scratch, per thread.
+    static SCRATCH: RefCell<(Vec<f32>, Vec<f32>, Vec<f32>)> =
+        const { RefCell::new((Vec::new(), Vec::new(), Vec::new())) };
 }
 
 impl Model {
@@ -90,7 +95,11 @@ impl Model {
                 }
             })
             .collect();
-        Model { metadata, layers }
+        Model {
+            metadata,
+            layers,
+            encoding_parameters: p[network.layout.encoding.clone()].to_vec(),
+        }
     }
 
     /// Width of the network's (encoded) input: 6 for raw `(p, ω)`, 5 for spherical.
@@ -99,7 +108,7 @@ impl Model {
     }
 
     /// The input encoding.
-    pub fn encoding(&self) -> Encoding {
+    pub fn encoding(&self) -> EncodingSpec {
         self.metadata.encoding
     }
 
@@ -136,8 +145,9 @@ impl Model {
             .map(|l| l.inputs.max(l.outputs))
             .max()
             .unwrap_or(1);
+        let encoding = self.encoding();
         SCRATCH.with(|scratch| {
-            let (ping, pong) = &mut *scratch.borrow_mut();
+            let (ping, pong, encoding_scratch) = &mut *scratch.borrow_mut();
             ping.resize(BLOCK_ROWS * widest, 0.0);
             pong.resize(BLOCK_ROWS * widest, 0.0);
             for (raw, logits) in x
@@ -146,7 +156,12 @@ impl Model {
             {
                 let rows = logits.len();
                 let width = self.input_size();
-                self.encoding().encode(raw, &mut ping[..rows * width]);
+                encoding.encode(
+                    raw,
+                    &self.encoding_parameters,
+                    &mut ping[..rows * width],
+                    encoding_scratch,
+                );
                 for layer in &self.layers {
                     let output = &mut pong[..rows * layer.outputs];
                     matmul::forward(

@@ -14,10 +14,11 @@
 //!
 //! Initialisation: He-normal weights `N(0, 2/inₗ)` (He et al. 2015) drawn from
 //! `rng::stream(seed, WeightInit, layer)`, zero biases and β, unit γ, running mean 0
-//! and running variance 1.
+//! and running variance 1; a grid encoding's table from
+//! `rng::stream(seed, WeightInit, GRID_STREAM)` ([`grid::initial_table`]).
 
 use super::batch_norm;
-use super::encoding::{Encoding, RAW_ROW};
+use super::encoding::{grid, EncodingSpec, RAW_ROW};
 use super::matmul;
 use super::spec::{Architecture, ParameterLayout};
 use crate::sampling::rng::{stream, uniform_f32, Domain};
@@ -28,7 +29,7 @@ pub struct Network {
     /// Shape.
     pub architecture: Architecture,
     /// Input encoding (its `input_size()` equals `architecture.input`).
-    pub encoding: Encoding,
+    pub encoding: EncodingSpec,
     /// Offsets of every tensor, derived from `architecture`.
     pub layout: ParameterLayout,
     /// Trained parameters (`layout.parameters` values).
@@ -44,14 +45,20 @@ fn standard_normal(rng: &mut crate::sampling::rng::Pcg32) -> f32 {
     (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
 }
 
+/// Index of the weight-initialisation stream of an encoding's parameters (past
+/// any layer's index).
+const GRID_STREAM: u64 = 1 << 32;
+
 impl Network {
     /// A freshly initialised network (see the module docs for the rule).
     pub fn new(
         architecture: Architecture,
-        encoding: Encoding,
+        encoding: impl Into<EncodingSpec>,
         seed: u64,
     ) -> crate::Result<Network> {
+        let encoding = encoding.into();
         architecture.validate()?;
+        encoding.validate()?;
         if architecture.input != encoding.input_size() {
             return Err(crate::Error::input(format!(
                 "architecture input {} does not match the {} encoding's {}",
@@ -60,7 +67,7 @@ impl Network {
                 encoding.input_size()
             )));
         }
-        let layout = ParameterLayout::new(&architecture);
+        let layout = ParameterLayout::with_encoding(&architecture, encoding.parameter_count());
         let mut parameters = vec![0.0f32; layout.parameters];
         let mut statistics = vec![0.0f32; layout.statistics];
         for (index, layer) in layout.layers.iter().enumerate() {
@@ -78,6 +85,11 @@ impl Network {
                     .for_each(|v| *v = 1.0);
             }
         }
+        if let Some(spec) = &encoding.grid {
+            let mut rng = stream(seed, Domain::WeightInit, GRID_STREAM);
+            parameters[layout.encoding.clone()]
+                .copy_from_slice(&grid::initial_table(spec, &mut rng));
+        }
         Ok(Network {
             architecture,
             encoding,
@@ -92,7 +104,9 @@ impl Network {
     pub fn logits_reference(&self, raw: &[f32]) -> Vec<f32> {
         let rows = raw.len() / RAW_ROW;
         let mut activation = vec![0.0f32; rows * self.architecture.input];
-        self.encoding.encode(raw, &mut activation);
+        let table = &self.parameters[self.layout.encoding.clone()];
+        self.encoding
+            .encode(raw, table, &mut activation, &mut Vec::new());
         for layer in &self.layout.layers {
             let mut output = vec![0.0f32; rows * layer.outputs];
             matmul::forward(
@@ -133,6 +147,7 @@ impl Network {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::encoding::{Encoding, GridSpec};
     use crate::nn::file::ModelMetadata;
     use crate::nn::model::Model;
     use crate::nn::train_step::{StepResult, Workspace};
@@ -150,7 +165,7 @@ mod tests {
         (x, y)
     }
 
-    fn check_gradients(architecture: Architecture, encoding: Encoding) {
+    fn check_gradients(architecture: Architecture, encoding: impl Into<EncodingSpec>) {
         check_gradients_in_blocks(architecture, encoding, 8, 8);
     }
 
@@ -159,11 +174,22 @@ mod tests {
     #[allow(clippy::needless_range_loop)] // perturbs parameter `index` in place
     fn check_gradients_in_blocks(
         architecture: Architecture,
-        encoding: Encoding,
+        encoding: impl Into<EncodingSpec>,
         rows: usize,
         step: usize,
     ) {
-        let mut network = Network::new(architecture, encoding, 7).unwrap();
+        let network = Network::new(architecture, encoding, 7).unwrap();
+        check_gradients_in_blocks_with(network, rows, step, |_| {});
+    }
+
+    #[allow(clippy::needless_range_loop)] // perturbs parameter `index` in place
+    fn check_gradients_in_blocks_with(
+        mut network: Network,
+        rows: usize,
+        step: usize,
+        prepare: impl Fn(&mut Network),
+    ) {
+        prepare(&mut network);
         // Non-trivial γ, β, biases so every term of the backward pass matters.
         let mut rng = stream(3, Domain::WeightInit, 99);
         for layer in network.layout.layers.clone() {
@@ -176,7 +202,9 @@ mod tests {
         let (x, y) = rays(rows, 11);
         let mut workspace = Workspace::default();
         let mut gradients = vec![0.0f32; network.layout.parameters];
+        // The grid's part of the gradient buffer accumulates: zero it for each step.
         let mut step_loss = |network: &mut Network, gradients: &mut [f32]| {
+            gradients.fill(0.0);
             network
                 .train_step_in_blocks(&mut workspace, &x, &y, gradients, false, 2, step)
                 .loss
@@ -236,17 +264,45 @@ mod tests {
         check_gradients(architecture, Encoding::Spherical);
     }
 
+    #[test]
+    fn backward_through_a_grid_encoding_matches_finite_differences() {
+        // Chord with Fourier octaves and a grid of dense and hashed levels, rows in
+        // two blocks: every dense weight and every grid entry the rows touch.
+        let encoding = EncodingSpec {
+            fourier_octaves: 1,
+            grid: Some(GridSpec {
+                levels: 2,
+                features: 2,
+                base_resolution: 2,
+                growth: 2.0,
+                log2_table: 4,
+                points: 2,
+            }),
+            ..Encoding::Chord.into()
+        };
+        let architecture = Architecture {
+            input: encoding.input_size(),
+            hidden: vec![5],
+            batch_norm: true,
+        };
+        check_gradients_grid(architecture, encoding);
+    }
+
+    /// [`check_gradients_in_blocks`] with the grid's table moved off its tiny
+    /// initial values first (so that its entries matter to the loss).
+    fn check_gradients_grid(architecture: Architecture, encoding: EncodingSpec) {
+        let network = Network::new(architecture.clone(), encoding, 7).unwrap();
+        assert!(!network.layout.encoding.is_empty());
+        check_gradients_in_blocks_with(network, 24, 16, |network| {
+            let mut rng = stream(5, Domain::WeightInit, 98);
+            for value in &mut network.parameters[network.layout.encoding.clone()] {
+                *value = uniform_f32(&mut rng) - 0.5;
+            }
+        });
+    }
+
     fn metadata(network: &Network) -> ModelMetadata {
-        ModelMetadata {
-            architecture: network.architecture.clone(),
-            encoding: network.encoding,
-            scene_hash: "test".into(),
-            scene_name: "test".into(),
-            normalisation: None,
-            sampling: None,
-            epoch: 0,
-            validation_accuracy: None,
-        }
+        ModelMetadata::untrained(network)
     }
 
     #[test]

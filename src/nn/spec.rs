@@ -1,9 +1,11 @@
 //! The architecture record and the flat parameter layout derived from it.
 //!
-//! One [`Architecture`] (input width, hidden widths, batch norm on/off) determines a
-//! [`ParameterLayout`]: the offsets of every tensor inside ONE flat `f32` buffer. The
-//! parameters, their gradients and both Adam moments are buffers of that same length
-//! and layout; nothing else lists layer sizes.
+//! One [`Architecture`] (input width, hidden widths, batch norm on/off) and the
+//! encoding's parameter count determine a [`ParameterLayout`]: the offsets of
+//! every tensor inside ONE flat `f32` buffer, the dense layers first and the
+//! encoding's parameters (a grid's table, [`crate::nn::encoding::grid`]) last. The
+//! parameters, their gradients and both Adam moments are buffers of that same
+//! length and layout; nothing else lists layer sizes.
 //!
 //! Where batch norm sits (the thesis used Keras and does not say; this is the common
 //! reading): after each hidden dense layer, before its ReLU —
@@ -90,6 +92,8 @@ pub struct LayerSlots {
 pub struct ParameterLayout {
     /// Per dense layer, input to output.
     pub layers: Vec<LayerSlots>,
+    /// The encoding's parameters (empty when it has none), after every layer.
+    pub encoding: Range<usize>,
     /// Length of the parameter (and gradient, and Adam moment) buffers.
     pub parameters: usize,
     /// Length of the running-statistics buffer.
@@ -97,8 +101,16 @@ pub struct ParameterLayout {
 }
 
 impl ParameterLayout {
-    /// Derive the layout of `architecture`.
+    /// Derive the layout of `architecture` with an encoding without parameters.
     pub fn new(architecture: &Architecture) -> ParameterLayout {
+        ParameterLayout::with_encoding(architecture, 0)
+    }
+
+    /// Derive the layout of `architecture` followed by `encoding_parameters` floats.
+    pub fn with_encoding(
+        architecture: &Architecture,
+        encoding_parameters: usize,
+    ) -> ParameterLayout {
         let mut next = 0usize;
         let mut next_statistic = 0usize;
         let take = |length: usize, cursor: &mut usize| {
@@ -130,11 +142,18 @@ impl ParameterLayout {
                 relu: hidden,
             });
         }
+        let encoding = take(encoding_parameters, &mut next);
         ParameterLayout {
             layers,
+            encoding,
             parameters: next,
             statistics: next_statistic,
         }
+    }
+
+    /// The dense layers' parameters (everything before the encoding's).
+    pub fn dense(&self) -> Range<usize> {
+        0..self.encoding.start
     }
 
     /// Widest activation (for scratch buffers).

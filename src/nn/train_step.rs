@@ -36,6 +36,7 @@
 //! block) stream from L3 or memory in every phase.
 
 use super::batch_norm::{self, BatchStatistics};
+use super::encoding::grid::{self, GradientPart};
 use super::encoding::RAW_ROW;
 use super::loss;
 use super::matmul;
@@ -66,6 +67,8 @@ struct Block {
     rows: usize,
     /// The encoded input `a₀`.
     input: Vec<f32>,
+    /// ∂L/∂a₀ (kept only when the encoding has parameters).
+    d_encoded: Vec<f32>,
     /// Products `zₗ = aₗ · Wₗᵀ` of the hidden layers (bias not added).
     products: Vec<Vec<f32>>,
     /// ∂L/∂(output of the layer the next backward phase starts at).
@@ -94,6 +97,8 @@ struct Scratch {
     logits: Vec<f32>,
     /// The block's labels as floats.
     labels: Vec<f32>,
+    /// The encoding's own scratch.
+    encoding: Vec<f32>,
 }
 
 thread_local! {
@@ -108,6 +113,43 @@ pub struct Workspace {
     transposed: Vec<Vec<f32>>,
     /// Batch statistics per layer.
     batch_statistics: Vec<BatchStatistics>,
+    /// The grid entries the last step touched.
+    touched: GridTouches,
+}
+
+/// Per grid level, which table entries a step touched: flags and the list in
+/// first-touch order (what the lazy optimiser step updates).
+#[derive(Debug, Default)]
+pub struct GridTouches {
+    flags: Vec<Vec<bool>>,
+    entries: Vec<Vec<u32>>,
+}
+
+impl GridTouches {
+    /// Per level, the entries the last step touched.
+    pub fn entries(&self) -> &[Vec<u32>] {
+        &self.entries
+    }
+
+    /// Forget the last step's entries and size the flags for `levels`.
+    fn reset(&mut self, levels: &[grid::GridLevel]) {
+        self.flags.resize_with(levels.len(), Vec::new);
+        self.entries.resize_with(levels.len(), Vec::new);
+        for ((flags, entries), level) in self.flags.iter_mut().zip(&mut self.entries).zip(levels) {
+            for &entry in entries.iter() {
+                flags[entry as usize] = false;
+            }
+            entries.clear();
+            flags.resize(level.entries, false);
+        }
+    }
+}
+
+impl Workspace {
+    /// The grid entries the last [`Network::train_step`] touched.
+    pub fn touched(&self) -> &GridTouches {
+        &self.touched
+    }
 }
 
 /// What one training step measured.
@@ -163,6 +205,12 @@ impl Network {
     /// Forward in training mode (batch statistics; running statistics updated when
     /// `update_running`), then backward: fills `gradients` (layout-sized) and returns
     /// the batch's loss and accuracy. `raw` is `B × 6`, `labels` `B` values in {0, 1}.
+    ///
+    /// The dense layers' gradients are written; an encoding's (a grid table's) are
+    /// *added*, at the entries the batch touches, which the workspace lists
+    /// ([`Workspace::touched`]): that part of `gradients` must be zero on entry —
+    /// a fresh buffer, or one [`crate::nn::optimiser::step`] has used (it zeroes
+    /// what it reads).
     pub fn train_step(
         &mut self,
         workspace: &mut Workspace,
@@ -220,6 +268,7 @@ impl Network {
             blocks,
             transposed,
             batch_statistics,
+            touched,
         } = workspace;
         let input = Batch { raw, labels, rows };
         // Forward: each block runs through dense layers and stops at each batch-norm
@@ -237,6 +286,7 @@ impl Network {
         };
         context.backward_phases(blocks, stops, gradients, parallel);
         self.sum_block_gradients(blocks, gradients);
+        self.accumulate_grid_gradients(blocks, raw, gradients, touched, parallel);
         if update_running {
             self.update_running_statistics(rows, batch_statistics);
         }
@@ -252,6 +302,7 @@ impl Network {
             blocks,
             transposed,
             batch_statistics,
+            ..
         } = workspace;
         // Wₗ is outₗ × inₗ; its transpose (inₗ × outₗ) feeds the forward tiles.
         transposed.resize_with(layers, Vec::new);
@@ -293,7 +344,7 @@ impl Network {
                 input,
             };
             map_blocks(blocks, parallel, |block, scratch| {
-                context.encode(block);
+                context.encode(block, scratch);
                 context.forward(block, scratch, 0)
             })
         };
@@ -348,6 +399,61 @@ impl Network {
                     &mut gradients[bias.clone()],
                 );
             }
+        }
+    }
+
+    /// Add `∂L/∂table` of a grid encoding into its part of `gradients`, level by
+    /// level (levels in parallel when `parallel`; inside a level, rows in batch
+    /// order: [`grid::accumulate_level`]), listing the touched entries.
+    fn accumulate_grid_gradients(
+        &self,
+        blocks: &[Block],
+        raw: &[f32],
+        gradients: &mut [f32],
+        touched: &mut GridTouches,
+        parallel: bool,
+    ) {
+        let Some(spec) = &self.encoding.grid else {
+            return;
+        };
+        let levels = spec.level_layout();
+        touched.reset(&levels);
+        // The blocks in order: their raw rows and ∂L/∂a₀ (n × in₀).
+        let width = self.architecture.input;
+        let parts: Vec<GradientPart<'_>> = blocks
+            .iter()
+            .map(|block| GradientPart {
+                raw: &raw[block.first_row * RAW_ROW..(block.first_row + block.rows) * RAW_ROW],
+                d_encoded: &block.d_encoded[..block.rows * width],
+            })
+            .collect();
+        // One disjoint slice of the table's gradient per level.
+        let features = spec.features as usize;
+        let mut rest = &mut gradients[self.layout.encoding.clone()];
+        let mut work = Vec::with_capacity(levels.len());
+        for ((level, flags), entries) in levels
+            .iter()
+            .zip(touched.flags.iter_mut())
+            .zip(touched.entries.iter_mut())
+        {
+            let (slice, tail) = std::mem::take(&mut rest).split_at_mut(level.entries * features);
+            work.push((slice, flags, entries));
+            rest = tail;
+        }
+        let column = self.encoding.base_width();
+        let radius = self.encoding.sphere_radius;
+        let run = |(index, (slice, flags, entries)): (
+            usize,
+            (&mut [f32], &mut Vec<bool>, &mut Vec<u32>),
+        )| {
+            grid::accumulate_level(
+                spec, &levels, index, &parts, width, column, radius, slice, flags, entries,
+            );
+        };
+        if parallel {
+            work.into_par_iter().enumerate().for_each(run);
+        } else {
+            work.into_iter().enumerate().for_each(run);
         }
     }
 
@@ -427,7 +533,7 @@ impl Step<'_> {
     }
 
     /// The block's encoded input.
-    fn encode(&self, block: &mut Block) {
+    fn encode(&self, block: &mut Block, scratch: &mut Scratch) {
         let network = self.network;
         // Raw rows first_row … first_row + n − 1 (n × 6) → a₀ (n × in₀).
         let raw =
@@ -435,7 +541,10 @@ impl Step<'_> {
         block
             .input
             .resize(block.rows * network.architecture.input, 0.0);
-        network.encoding.encode(raw, &mut block.input);
+        let table = &network.parameters[network.layout.encoding.clone()];
+        network
+            .encoding
+            .encode(raw, table, &mut block.input, &mut scratch.encoding);
     }
 
     /// Hidden layer `index`'s output `aₗ₊₁` from the block's `zₗ` into `activation`,
@@ -611,6 +720,7 @@ impl Step<'_> {
             fresh = false;
             self.weight_gradient_term(block, scratch, index);
             if index == 0 {
+                self.encoded_input_gradient(block, scratch);
                 return Stop::Finished;
             }
             if let Some(stop) = self.pass_down(block, scratch, index) {
@@ -675,6 +785,28 @@ impl Step<'_> {
         let d_weight = &mut block.d_weights[index];
         d_weight.resize(outputs * inputs, 0.0);
         matmul::weight_gradient(n, outputs, inputs, &scratch.d_product, input, d_weight, 1);
+    }
+
+    /// ∂L/∂a₀ = ∂z₀ · W₀ (n × in₀) into the block's `d_encoded`, when the encoding
+    /// has parameters to pass it on to.
+    fn encoded_input_gradient(&self, block: &mut Block, scratch: &Scratch) {
+        let network = self.network;
+        if network.layout.encoding.is_empty() {
+            return;
+        }
+        let layer = &network.layout.layers[0];
+        let (n, inputs, outputs) = (block.rows, layer.inputs, layer.outputs);
+        let weight = &network.parameters[layer.weight.clone()];
+        block.d_encoded.resize(n * inputs, 0.0);
+        matmul::input_gradient(
+            n,
+            outputs,
+            inputs,
+            &scratch.d_product,
+            weight,
+            &mut block.d_encoded,
+            1,
+        );
     }
 
     /// From layer `index`'s `∂zₗ` to the layer below's `∂output` (in the block's

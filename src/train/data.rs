@@ -7,11 +7,16 @@
 //! rows `0 … N − 1`; validation is rows `0 … M − 1` of `Domain::Validation`. Fixed
 //! sets are shuffled every epoch by `rng::stream(seed, Shuffle, e)`.
 //!
+//! Hard rays ([`crate::sampling::hard_rays`]): with oversampling on, training row
+//! `i` of the `Dataset` stream is replaced by a hard row when the law says so,
+//! keyed by `i` too ([`Generator::training_rows`]); validation rows never are.
+//!
 //! Generation runs on a producer thread (work spread over the rayon pool) that
 //! sends chunks through a bounded channel of depth 2, so the next chunk is being
 //! labelled while the network trains on the current one.
 
 use crate::dataset::generate_rows;
+use crate::sampling::hard_rays::{hard_rows, in_band, HardRays};
 use crate::sampling::rng::{stream, Domain};
 use crate::scene::SamplingParams;
 use crate::visibility::Visibility;
@@ -90,6 +95,72 @@ impl Generator {
                 );
             });
         rows
+    }
+}
+
+impl Generator {
+    /// Training rows `start … start + count − 1`: Algorithm 1's rows of the
+    /// `Dataset` stream, with the hard rows of `hard_rays` (when given) in their
+    /// places. In parallel on the current pool; the same bits on any thread count.
+    pub fn training_rows(&self, start: u64, count: usize, hard_rays: Option<&HardRays>) -> Rows {
+        let mut rows = self.rows(Domain::Dataset, start, count);
+        let Some(settings) = hard_rays.filter(|h| h.fraction > 0.0) else {
+            return rows;
+        };
+        let trace =
+            |rays: &[crate::geometry::Ray], out: &mut [bool]| self.visibility.occluded(rays, out);
+        rows.x
+            .par_chunks_mut(TASK_ROWS * 6)
+            .zip(rows.y.par_chunks_mut(TASK_ROWS))
+            .enumerate()
+            .for_each(|(task, (x, y))| {
+                // This task's hard rows, by global index, made together.
+                let first = start + (task * TASK_ROWS) as u64;
+                let local: Vec<usize> = (0..y.len())
+                    .filter(|&i| settings.is_hard_row(first + i as u64))
+                    .collect();
+                let indices: Vec<u64> = local.iter().map(|&i| first + i as u64).collect();
+                let (mut hard_x, mut hard_y) =
+                    (vec![0.0f32; 6 * local.len()], vec![0u8; local.len()]);
+                hard_rows(
+                    &self.sampling,
+                    settings,
+                    self.seed,
+                    &indices,
+                    &trace,
+                    &mut hard_x,
+                    &mut hard_y,
+                );
+                for (k, &i) in local.iter().enumerate() {
+                    x[6 * i..6 * i + 6].copy_from_slice(&hard_x[6 * k..6 * k + 6]);
+                    y[i] = hard_y[k];
+                }
+            });
+        rows
+    }
+
+    /// For each of `rows`: is it in the silhouette band of `angle` (traced by this
+    /// generator's back end; [`in_band`])? In parallel, in row order.
+    pub fn band_membership(&self, rows: &Rows, angle: f32) -> Vec<bool> {
+        let trace =
+            |rays: &[crate::geometry::Ray], out: &mut [bool]| self.visibility.occluded(rays, out);
+        rows.x
+            .par_chunks(TASK_ROWS * 6)
+            .zip(rows.y.par_chunks(TASK_ROWS))
+            .flat_map_iter(|(x, y)| in_band(&trace, x, y, angle))
+            .collect()
+    }
+}
+
+/// Hard rows among training rows `start … start + count − 1` under `hard_rays`.
+pub fn count_hard_rows(start: u64, count: u64, hard_rays: Option<&HardRays>) -> u64 {
+    match hard_rays {
+        // ⌊(i + 1)h⌋ − ⌊ih⌋ summed telescopes to ⌊(start + count)h⌋ − ⌊start·h⌋.
+        Some(settings) if settings.fraction > 0.0 => {
+            let h = settings.fraction as f64;
+            ((start + count) as f64 * h).floor() as u64 - (start as f64 * h).floor() as u64
+        }
+        _ => 0,
     }
 }
 

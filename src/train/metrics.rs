@@ -33,6 +33,18 @@ pub struct EpochMetrics {
     pub train_seconds: f64,
     /// Training rows per second this epoch.
     pub train_samples_per_s: f64,
+    /// Training rows this epoch.
+    #[serde(default)]
+    pub train_rows: u64,
+    /// Hard (near-silhouette) rows among them.
+    #[serde(default)]
+    pub hard_rows: u64,
+    /// Validation rows in the silhouette band (0.01 rad; 0 when not measured).
+    #[serde(default)]
+    pub val_band_rows: u64,
+    /// Validation accuracy on those rows (inference mode), when measured.
+    #[serde(default)]
+    pub val_band_accuracy: Option<f64>,
 }
 
 /// `metrics.jsonl`: one JSON object per epoch.

@@ -18,6 +18,16 @@
 //! thread for the network's GEMMs, leaving the other threads to data generation;
 //! batches of 512 rows or more run their row blocks on the pool
 //! ([`crate::nn::train_step`]).
+//!
+//! Presets: [`TrainOptions::from_preset`] takes every setting from a
+//! [`Preset`]; the model files record the preset's name and the settings as run
+//! ([`TrainOptions::preset_settings`]). The learning rate of step `t` is the
+//! schedule's ([`crate::nn::adam::Schedule`]) over the run's `epochs · ⌈N/B⌉`
+//! steps, `epochs` as this call gives it: a run resumed with more epochs goes on
+//! from its checkpoint under the longer horizon (which equals a fresh run of that
+//! length only for the constant schedule). With hard rays on, validation stays on Algorithm 1's rows, and each
+//! epoch also reports accuracy on the validation rows in the 0.01-rad
+//! silhouette band.
 
 pub mod checkpoint;
 pub mod data;
@@ -25,14 +35,17 @@ pub mod metrics;
 pub mod plots;
 
 use crate::metrics::Confusion;
-use crate::nn::adam::{Adam, AdamConfig};
-use crate::nn::encoding::{Encoding, RAW_ROW};
+use crate::nn::adam::{Adam, AdamConfig, Schedule};
+use crate::nn::encoding::{EncodingSpec, RAW_ROW};
 use crate::nn::file::{self, ModelMetadata};
 use crate::nn::loss::binary_cross_entropy;
 use crate::nn::model::Model;
 use crate::nn::network::Network;
+use crate::nn::optimiser;
+use crate::nn::preset::{Preset, PresetName};
 use crate::nn::spec::Architecture;
 use crate::nn::train_step::Workspace;
+use crate::sampling::hard_rays::HardRays;
 use crate::sampling::rng::Domain;
 use crate::scene::{Normalisation, SamplingParams, Scene};
 use crate::{Error, Result};
@@ -59,9 +72,15 @@ pub struct DataFiles {
     pub validation: PathBuf,
 }
 
-/// Every knob of a run; [`Default`] gives the thesis's values (Table 4.1, §4.2).
+/// Half-width of the silhouette band of the per-epoch band accuracy, radians.
+pub const VALIDATION_BAND_ANGLE: f32 = 0.01;
+
+/// Every knob of a run; [`Default`] gives the thesis's values (Table 4.1, §4.2:
+/// the `thesis` preset).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrainOptions {
+    /// Name of the preset the settings came from (recorded in the model files).
+    pub preset: String,
     /// Epochs (30).
     pub epochs: u64,
     /// Training samples per epoch (8 × 10⁶).
@@ -76,8 +95,12 @@ pub struct TrainOptions {
     pub hidden: Vec<usize>,
     /// Batch normalisation after each hidden dense layer (on).
     pub batch_norm: bool,
-    /// Input encoding (raw `(p, ω)`).
-    pub encoding: Encoding,
+    /// Input encoding (raw `(p, ω)`); its sphere radius is the scene's `r_min`.
+    pub encoding: EncodingSpec,
+    /// Learning-rate schedule (constant).
+    pub schedule: Schedule,
+    /// Hard-ray oversampling of generated training rows (none).
+    pub hard_rays: Option<HardRays>,
     /// Seed of every random stream (0).
     pub seed: u64,
     /// Worker threads (0 = all cores).
@@ -99,15 +122,26 @@ pub struct TrainOptions {
 
 impl Default for TrainOptions {
     fn default() -> Self {
+        TrainOptions::from_preset(&Preset::builtin(PresetName::Thesis))
+    }
+}
+
+impl TrainOptions {
+    /// Every setting of `preset`, with seed 0, all cores, Embree labels, fresh
+    /// generated data and no progress output.
+    pub fn from_preset(preset: &Preset) -> TrainOptions {
         TrainOptions {
-            epochs: 30,
-            train_samples: 8_000_000,
-            val_samples: 2_000_000,
-            batch: 128,
-            adam: AdamConfig::default(),
-            hidden: vec![128, 128],
-            batch_norm: true,
-            encoding: Encoding::Raw,
+            preset: preset.name.clone(),
+            epochs: preset.epochs,
+            train_samples: preset.train_samples,
+            val_samples: preset.val_samples,
+            batch: preset.batch,
+            adam: preset.adam,
+            hidden: preset.hidden.clone(),
+            batch_norm: preset.batch_norm,
+            encoding: preset.encoding,
+            schedule: preset.schedule,
+            hard_rays: preset.hard_rays,
             seed: 0,
             threads: 0,
             fixed_set: false,
@@ -118,9 +152,25 @@ impl Default for TrainOptions {
             inject_nan_at_step: None,
         }
     }
-}
 
-impl TrainOptions {
+    /// The settings as this run uses them, as a preset record under the preset's
+    /// name (what the model files record).
+    pub fn preset_settings(&self) -> Preset {
+        Preset {
+            name: self.preset.clone(),
+            hidden: self.hidden.clone(),
+            batch_norm: self.batch_norm,
+            encoding: self.encoding,
+            adam: self.adam,
+            schedule: self.schedule,
+            batch: self.batch,
+            epochs: self.epochs,
+            train_samples: self.train_samples,
+            val_samples: self.val_samples,
+            hard_rays: self.hard_rays,
+        }
+    }
+
     /// Reject values no run can use (input errors naming the option).
     pub fn validate(&self) -> Result<()> {
         if self.batch < 2 {
@@ -156,6 +206,10 @@ impl TrainOptions {
                 )?;
             }
         }
+        if let Some(hard_rays) = &self.hard_rays {
+            hard_rays.validate()?;
+        }
+        self.encoding.validate()?;
         self.architecture().validate()
     }
 
@@ -176,7 +230,9 @@ impl TrainOptions {
             // Floats as their exact f32 text: a JSON round trip through f64 must not change them.
             "adam": format!("{:?}", self.adam),
             "architecture": self.architecture(),
-            "encoding": self.encoding.name(),
+            "encoding": self.encoding,
+            "schedule": self.schedule,
+            "hard_rays": self.hard_rays,
             "train_samples": if self.data.is_some() { None } else { Some(self.train_samples) },
             "val_samples": if self.data.is_some() { None } else { Some(self.val_samples) },
             "fixed_set": self.fixed_set || self.data.is_some(),
@@ -278,6 +334,26 @@ struct RunState {
     adam: Adam,
     history: Vec<EpochMetrics>,
     best_epoch: u64,
+    /// Steps of the whole run (the learning-rate schedule's horizon).
+    total_steps: u64,
+}
+
+/// `options` with the encoding's sphere radius set to the scene's `r_min`.
+fn for_scene(options: &TrainOptions, provenance: &Provenance) -> TrainOptions {
+    let mut options = options.clone();
+    if let Some(sampling) = &provenance.sampling {
+        options.encoding.sphere_radius = sampling.r_min;
+    }
+    options
+}
+
+/// The training record of a model from the first `epoch` epochs of `history`.
+fn training_record(history: &[EpochMetrics], epoch: u64) -> (u64, f64) {
+    let epochs = &history[..(epoch as usize).min(history.len())];
+    (
+        epochs.iter().map(|m| m.train_rows).sum(),
+        epochs.iter().map(|m| m.train_seconds).sum(),
+    )
 }
 
 /// Train from an explicit data source (what [`train`] calls; tests use it directly).
@@ -288,6 +364,7 @@ pub fn train_from(
     run_dir: &Path,
 ) -> Result<TrainSummary> {
     options.validate()?;
+    let options = &for_scene(options, provenance);
     if let DataSource::Arrays { train, validation } = source {
         if train.len() < 2 || validation.is_empty() {
             return Err(Error::input(format!(
@@ -306,25 +383,35 @@ pub fn train_from(
     let fingerprint = options.fingerprint(&provenance.scene_hash);
     let mut state = match &options.resume {
         Some(from) => resume_state(from, run_dir, &fingerprint)?,
-        None => RunState {
-            network: Network::new(options.architecture(), options.encoding, options.seed)?,
-            adam: Adam::new(
-                options.adam,
-                crate::nn::spec::ParameterLayout::new(&options.architecture()).parameters,
-            ),
-            history: Vec::new(),
-            best_epoch: 0,
-        },
+        None => {
+            let network = Network::new(options.architecture(), options.encoding, options.seed)?;
+            let adam = Adam::new(options.adam, network.layout.parameters);
+            RunState {
+                network,
+                adam,
+                history: Vec::new(),
+                best_epoch: 0,
+                total_steps: 0,
+            }
+        }
     };
-    let metadata_for = |epoch: u64, accuracy: Option<f64>| ModelMetadata {
-        architecture: options.architecture(),
-        encoding: options.encoding,
-        scene_hash: provenance.scene_hash.clone(),
-        scene_name: provenance.scene_name.clone(),
-        normalisation: provenance.normalisation,
-        sampling: provenance.sampling,
-        epoch,
-        validation_accuracy: accuracy,
+    let metadata_for = |epoch: u64, accuracy: Option<f64>, history: &[EpochMetrics]| {
+        let (samples, seconds) = training_record(history, epoch);
+        ModelMetadata {
+            architecture: options.architecture(),
+            encoding: options.encoding,
+            scene_hash: provenance.scene_hash.clone(),
+            scene_name: provenance.scene_name.clone(),
+            normalisation: provenance.normalisation,
+            sampling: provenance.sampling,
+            epoch,
+            validation_accuracy: accuracy,
+            preset: Some(options.preset.clone()),
+            preset_settings: Some(options.preset_settings()),
+            training_samples: Some(samples),
+            training_epochs: Some(epoch),
+            training_seconds: Some(seconds),
+        }
     };
     let first_epoch = state.history.len() as u64 + 1;
     let (mut trained_rows, mut trained_seconds) = (0u64, 0f64);
@@ -338,11 +425,17 @@ pub fn train_from(
                 generated_validation = generator.rows(Domain::Validation, 0, options.val_samples as usize);
                 generated_train = options
                     .fixed_set
-                    .then(|| generator.rows(Domain::Dataset, 0, options.train_samples as usize));
+                    .then(|| generator.training_rows(0, options.train_samples as usize, options.hard_rays.as_ref()));
                 (&generated_validation, generated_train.as_ref())
             }
         };
+        // Which validation rows lie in the silhouette band (generated data only).
+        let band = match source {
+            DataSource::Generated(generator) => Some(generator.band_membership(validation, VALIDATION_BAND_ANGLE)),
+            DataSource::Arrays { .. } => None,
+        };
         let epoch_rows = fixed_train.map_or(options.train_samples, |t| t.len() as u64);
+        state.total_steps = options.epochs * epoch_rows.div_ceil(options.batch as u64);
         for epoch in first_epoch..=options.epochs {
             let started = Instant::now();
             let epoch_result = match (fixed_train, source) {
@@ -353,8 +446,8 @@ pub fn train_from(
             let train_seconds = started.elapsed().as_secs_f64();
             trained_rows += epoch_result.rows;
             trained_seconds += train_seconds;
-            let model = Model::from_network(&state.network, metadata_for(epoch, None));
-            let (val_loss, confusion) = validate(&model, validation);
+            let model = Model::from_network(&state.network, metadata_for(epoch, None, &[]));
+            let (val_loss, confusion, band_confusion) = validate_with_band(&model, validation, band.as_deref());
             let record = EpochMetrics {
                 epoch,
                 steps: state.adam.step,
@@ -367,11 +460,15 @@ pub fn train_from(
                 val_confusion: confusion,
                 train_seconds,
                 train_samples_per_s: epoch_result.rows as f64 / train_seconds.max(1e-9),
+                train_rows: epoch_result.rows,
+                hard_rows: epoch_result.hard,
+                val_band_rows: band_confusion.map_or(0, |c| c.total()),
+                val_band_accuracy: band_confusion.map(|c| c.accuracy()),
             };
             if options.progress {
                 eprintln!(
-                    "epoch {epoch}/{}: train loss {:.4} acc {:.4} | val loss {:.4} acc {:.4} | {:.0} samples/s",
-                    options.epochs, record.train_loss, record.train_accuracy, record.val_loss, record.val_accuracy, record.train_samples_per_s
+                    "epoch {epoch}/{}: train loss {:.4} acc {:.4} | val loss {:.4} acc {:.4} band {:.4} | {:.0} samples/s",
+                    options.epochs, record.train_loss, record.train_accuracy, record.val_loss, record.val_accuracy, record.val_band_accuracy.unwrap_or(f64::NAN), record.train_samples_per_s
                 );
             }
             let improved = state.best_epoch == 0
@@ -380,7 +477,7 @@ pub fn train_from(
             state.history.push(record);
             if improved {
                 state.best_epoch = epoch;
-                file::write(&run_dir.join("best.safetensors"), &state.network, &metadata_for(epoch, Some(accuracy)), &[], &[])?;
+                file::write(&run_dir.join("best.safetensors"), &state.network, &metadata_for(epoch, Some(accuracy), &state.history), &[], &[])?;
             }
             let checkpoint_record = CheckpointRecord {
                 epoch,
@@ -390,7 +487,7 @@ pub fn train_from(
                 history: state.history.clone(),
                 fingerprint: fingerprint.clone(),
             };
-            checkpoint::save(&checkpoint::path(run_dir, epoch), &state.network, &state.adam, &checkpoint_record, &metadata_for(epoch, Some(accuracy)))?;
+            checkpoint::save(&checkpoint::path(run_dir, epoch), &state.network, &state.adam, &checkpoint_record, &metadata_for(epoch, Some(accuracy), &state.history))?;
             write_reports(run_dir, &state.history, false, state.best_epoch)?;
         }
         Ok(())
@@ -453,6 +550,7 @@ fn resume_state(from: &Path, run_dir: &Path, fingerprint: &serde_json::Value) ->
         adam: loaded.adam,
         history: loaded.record.history,
         best_epoch: loaded.record.best_epoch,
+        total_steps: 0,
     })
 }
 
@@ -463,6 +561,8 @@ struct EpochTally {
     loss_sum: f64,
     correct: u64,
     occluded: u64,
+    /// Hard rows among the rows.
+    hard: u64,
 }
 
 #[allow(clippy::too_many_arguments)] // the loop's state, passed explicitly
@@ -494,7 +594,9 @@ fn step(
     if options.inject_nan_at_step == Some(step_number) {
         result.loss = f64::NAN;
     }
-    if !result.loss.is_finite() || gradients.iter().any(|g| !g.is_finite()) {
+    if !result.loss.is_finite()
+        || !optimiser::gradients_are_finite(&state.network, gradients, workspace)
+    {
         let last_good = if epoch > 1 {
             checkpoint::path(run_dir, epoch - 1).display().to_string()
         } else {
@@ -505,7 +607,17 @@ fn step(
             "training diverged: non-finite loss or gradient at epoch {epoch}, step {step_in_epoch} of the epoch (global step {step_number}); last good checkpoint: {last_good}"
         )));
     }
-    state.adam.update(&mut state.network.parameters, gradients);
+    let rate = options
+        .schedule
+        .rate(options.adam.learning_rate, step_number, state.total_steps);
+    optimiser::step(
+        &mut state.adam,
+        &mut state.network,
+        gradients,
+        workspace,
+        rate,
+        threads > 1,
+    );
     tally.rows += rows as u64;
     tally.loss_sum += result.loss * rows as f64;
     tally.correct += result.correct as u64;
@@ -556,8 +668,9 @@ fn train_epoch_generated(
             let mut offset = 0u64;
             while offset < rows {
                 let count = (rows - offset).min(chunk as u64) as usize;
+                let hard_rays = options.hard_rays.as_ref();
                 let rows =
-                    pool.install(|| generator.rows(Domain::Dataset, first_row + offset, count));
+                    pool.install(|| generator.training_rows(first_row + offset, count, hard_rays));
                 if sender.send(rows).is_err() {
                     return; // the trainer stopped (error): stop generating
                 }
@@ -587,6 +700,7 @@ fn train_epoch_generated(
         Ok(())
     });
     bar.finish_and_clear();
+    tally.hard = data::count_hard_rows(first_row, rows, options.hard_rays.as_ref());
     result.map(|_| tally)
 }
 
@@ -636,28 +750,51 @@ fn train_epoch_fixed(
 
 /// Mean loss and confusion of `model` on `rows`, in parallel, summed in a fixed order.
 pub fn validate(model: &Model, rows: &Rows) -> (f64, Confusion) {
-    let parts: Vec<(f64, Confusion)> = rows
+    let (loss, confusion, _) = validate_with_band(model, rows, None);
+    (loss, confusion)
+}
+
+/// [`validate`], and the confusion over the rows flagged in `band` when given.
+pub fn validate_with_band(
+    model: &Model,
+    rows: &Rows,
+    band: Option<&[bool]>,
+) -> (f64, Confusion, Option<Confusion>) {
+    let no_flags = vec![false; VALIDATION_TASK_ROWS];
+    let flags = |task: usize, len: usize| -> &[bool] {
+        band.map_or(&no_flags[..len], |b| {
+            &b[task * VALIDATION_TASK_ROWS..task * VALIDATION_TASK_ROWS + len]
+        })
+    };
+    let parts: Vec<(f64, Confusion, Confusion)> = rows
         .x
         .par_chunks(VALIDATION_TASK_ROWS * RAW_ROW)
         .zip(rows.y.par_chunks(VALIDATION_TASK_ROWS))
-        .map(|(x, y)| {
+        .enumerate()
+        .map(|(task, (x, y))| {
             let mut logits = vec![0.0f32; y.len()];
             model.logits_batch(x, &mut logits);
-            let mut confusion = Confusion::default();
+            let (mut confusion, mut in_band) = (Confusion::default(), Confusion::default());
             let mut loss = 0.0f64;
-            for (&z, &label) in logits.iter().zip(y) {
+            for ((&z, &label), &flag) in logits.iter().zip(y).zip(flags(task, y.len())) {
                 loss += binary_cross_entropy(z, label as f32) as f64;
                 confusion.add(label == 1, z > 0.0);
+                if flag {
+                    in_band.add(label == 1, z > 0.0);
+                }
             }
-            (loss, confusion)
+            (loss, confusion, in_band)
         })
         .collect();
-    let (loss, confusion) = parts
-        .into_iter()
-        .fold((0.0, Confusion::default()), |(l, c), (pl, pc)| {
-            (l + pl, c.merged(pc))
-        });
-    (loss / rows.len().max(1) as f64, confusion)
+    let (loss, confusion, in_band) = parts.into_iter().fold(
+        (0.0, Confusion::default(), Confusion::default()),
+        |(l, c, b), (pl, pc, pb)| (l + pl, c.merged(pc), b.merged(pb)),
+    );
+    (
+        loss / rows.len().max(1) as f64,
+        confusion,
+        band.map(|_| in_band),
+    )
 }
 
 /// `metrics.jsonl` and the curves every epoch; the confusion matrix at the end.

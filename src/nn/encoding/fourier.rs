@@ -1,0 +1,124 @@
+//! Fourier features (Tancik et al. 2020; NeRF's positional encoding) over the
+//! values of a base encoding.
+//!
+//! Contract. Each value `x` of a `d`-wide base row becomes `1 + 2L` values
+//! `x, sin(2⁰πx), cos(2⁰πx), …, sin(2^(L−1)πx), cos(2^(L−1)πx)` for `L` octaves,
+//! kept together per value (the row is `d·(1 + 2L)` wide). A plain MLP fits the
+//! low frequencies of its input first (spectral bias); a shadow boundary is a
+//! step in ray space, so the octaves hand it the high frequencies directly. The
+//! base values should lie in about [−1, 1] (the chord encoding's do): octave 0
+//! then spans one period over the range.
+//!
+//! Numerics: `sin(2ᵏπx) = sin(2π·u)` with `u = 2ᵏ⁻¹x` reduced to its fraction in
+//! [0, 1) (exact: scaling by a power of two and taking the fraction round
+//! nothing), evaluated by [`sin_cos_turns`] (absolute error below 3e-7, branch
+//! free, so the loops vectorise).
+
+use crate::sampling::algorithm1::sin_cos_turns;
+
+/// Width of `octaves` octaves over a `base`-wide row.
+pub fn fourier_width(base: usize, octaves: usize) -> usize {
+    base * (1 + 2 * octaves)
+}
+
+/// `(sin 2ᵏπx, cos 2ᵏπx)`.
+#[inline(always)]
+fn octave(x: f32, k: usize) -> (f32, f32) {
+    // u = 2^(k−1)·x turns; its fraction carries the same angle.
+    let u = x * (0.5 * (1u32 << k) as f32);
+    sin_cos_turns(u - u.floor())
+}
+
+/// Encode `values` (`n × base`) into `out` (`n × base·(1 + 2L)`).
+pub fn encode_fourier(values: &[f32], base: usize, octaves: usize, out: &mut [f32]) {
+    let group = 1 + 2 * octaves;
+    for (value, encoded) in values.iter().zip(out.chunks_exact_mut(group)) {
+        encoded[0] = *value;
+        for k in 0..octaves {
+            let (sin, cos) = octave(*value, k);
+            encoded[1 + 2 * k] = sin;
+            encoded[2 + 2 * k] = cos;
+        }
+    }
+    debug_assert_eq!(
+        values.len() / base.max(1) * fourier_width(base, octaves),
+        out.len()
+    );
+}
+
+/// Add `∂L/∂values` to `d_values` from `∂L/∂out` in `d_out`:
+/// `∂L/∂x = g₀ + Σₖ 2ᵏπ (g_sin,k · cos 2ᵏπx − g_cos,k · sin 2ᵏπx)`.
+pub fn backward_fourier(values: &[f32], octaves: usize, d_out: &[f32], d_values: &mut [f32]) {
+    let group = 1 + 2 * octaves;
+    for ((value, d), d_value) in values
+        .iter()
+        .zip(d_out.chunks_exact(group))
+        .zip(d_values.iter_mut())
+    {
+        let mut total = d[0];
+        for k in 0..octaves {
+            let (sin, cos) = octave(*value, k);
+            let frequency = std::f32::consts::PI * (1u32 << k) as f32;
+            total += frequency * (d[1 + 2 * k] * cos - d[2 + 2 * k] * sin);
+        }
+        *d_value += total;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn octaves_match_the_standard_library() {
+        let values = [-1.0f32, -0.731, -0.25, 0.0, 0.1234, 0.5, 0.999];
+        let octaves = 8;
+        let mut out = vec![0.0; fourier_width(values.len(), octaves)];
+        encode_fourier(&values, values.len(), octaves, &mut out);
+        for (value, encoded) in values.iter().zip(out.chunks_exact(1 + 2 * octaves)) {
+            assert_eq!(encoded[0], *value);
+            for k in 0..octaves {
+                let angle = std::f64::consts::PI * (1u64 << k) as f64 * *value as f64;
+                assert!(
+                    (encoded[1 + 2 * k] as f64 - angle.sin()).abs() < 1e-6,
+                    "{value} {k}"
+                );
+                assert!(
+                    (encoded[2 + 2 * k] as f64 - angle.cos()).abs() < 1e-6,
+                    "{value} {k}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn backward_matches_central_differences_of_the_inputs() {
+        let octaves = 6;
+        let values: Vec<f32> = (0..40).map(|i| (i as f32 * 0.377).sin() * 0.95).collect();
+        let width = fourier_width(values.len(), octaves);
+        let weights: Vec<f32> = (0..width)
+            .map(|i| ((i * 7 % 13) as f32 - 6.0) / 6.0)
+            .collect();
+        let loss = |x: &[f32]| -> f64 {
+            let mut out = vec![0.0; width];
+            encode_fourier(x, x.len(), octaves, &mut out);
+            out.iter().zip(&weights).map(|(o, w)| (o * w) as f64).sum()
+        };
+        let mut analytic = vec![0.0f32; values.len()];
+        backward_fourier(&values, octaves, &weights, &mut analytic);
+        // The top octave turns 2⁵π ≈ 100 radians per unit: h keeps h²·f‴ small.
+        let h = 2e-4f32;
+        for index in 0..values.len() {
+            let (mut plus, mut minus) = (values.clone(), values.clone());
+            plus[index] += h;
+            minus[index] -= h;
+            let numeric = (loss(&plus) - loss(&minus)) / (2.0 * h as f64);
+            let error = (numeric - analytic[index] as f64).abs();
+            assert!(
+                error < 1e-2 * (1.0 + numeric.abs()),
+                "value {index}: {numeric} vs {}",
+                analytic[index]
+            );
+        }
+    }
+}

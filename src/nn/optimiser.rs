@@ -1,0 +1,230 @@
+//! One optimiser step of a whole [`Network`]: dense Adam over the dense layers'
+//! parameters, lazy Adam over the grid entries the step's batch touched.
+//!
+//! Contract of [`step`]: after [`Network::train_step`] filled `gradients` and
+//! listed the touched grid entries in its workspace, the step counts one Adam step
+//! at `learning_rate`, updates every dense-layer parameter and exactly the touched
+//! entries of each grid level (in any order: each update reads only its own
+//! entry), and zeroes the grid gradients it read, so the buffer is ready for the
+//! next training step. Untouched entries keep their values and moments (lazy
+//! Adam), which keeps the step's cost proportional to the batch rather than to
+//! the table; levels run in parallel on the current pool when `parallel`.
+
+use super::adam::Adam;
+use super::network::Network;
+use super::train_step::Workspace;
+use rayon::prelude::*;
+
+/// One optimiser step (see the module docs).
+pub fn step(
+    adam: &mut Adam,
+    network: &mut Network,
+    gradients: &mut [f32],
+    workspace: &Workspace,
+    learning_rate: f32,
+    parallel: bool,
+) {
+    let factors = adam.begin_step(learning_rate);
+    let dense = network.layout.dense();
+    let encoding = network.layout.encoding.clone();
+    // The dense layers: every parameter.
+    factors.apply(
+        &mut network.parameters[dense.clone()],
+        &gradients[dense.clone()],
+        &mut adam.first_moment[dense.clone()],
+        &mut adam.second_moment[dense],
+    );
+    let Some(spec) = &network.encoding.grid else {
+        return;
+    };
+    // The grid: per level, disjoint slices of the four buffers and its touched list.
+    let features = spec.features as usize;
+    let touched = workspace.touched().entries();
+    let mut parameters = &mut network.parameters[encoding.clone()];
+    let mut level_gradients = &mut gradients[encoding.clone()];
+    let mut first = &mut adam.first_moment[encoding.clone()];
+    let mut second = &mut adam.second_moment[encoding];
+    let mut work = Vec::new();
+    for (level, entries) in spec.level_layout().iter().zip(touched) {
+        let length = level.entries * features;
+        let (p, p_rest) = std::mem::take(&mut parameters).split_at_mut(length);
+        let (g, g_rest) = std::mem::take(&mut level_gradients).split_at_mut(length);
+        let (m, m_rest) = std::mem::take(&mut first).split_at_mut(length);
+        let (v, v_rest) = std::mem::take(&mut second).split_at_mut(length);
+        work.push((entries, p, g, m, v));
+        (parameters, level_gradients, first, second) = (p_rest, g_rest, m_rest, v_rest);
+    }
+    let run =
+        |(entries, p, g, m, v): (&Vec<u32>, &mut [f32], &mut [f32], &mut [f32], &mut [f32])| {
+            factors.apply_entries(entries, features, p, g, m, v)
+        };
+    if parallel {
+        work.into_par_iter().for_each(run);
+    } else {
+        work.into_iter().for_each(run);
+    }
+}
+
+/// Whether every gradient a training step wrote is finite: the dense layers' and
+/// the touched grid entries' (the rest of the table's gradient is zero).
+pub fn gradients_are_finite(network: &Network, gradients: &[f32], workspace: &Workspace) -> bool {
+    if !gradients[network.layout.dense()]
+        .iter()
+        .all(|g| g.is_finite())
+    {
+        return false;
+    }
+    let Some(spec) = &network.encoding.grid else {
+        return true;
+    };
+    let features = spec.features as usize;
+    let table = &gradients[network.layout.encoding.clone()];
+    spec.level_layout()
+        .iter()
+        .zip(workspace.touched().entries())
+        .all(|(level, entries)| {
+            entries.iter().all(|&entry| {
+                let first = level.offset + entry as usize * features;
+                table[first..first + features].iter().all(|g| g.is_finite())
+            })
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::adam::AdamConfig;
+    use crate::nn::encoding::{Encoding, EncodingSpec, GridSpec};
+    use crate::nn::spec::Architecture;
+    use crate::sampling::rng::{stream, uniform_f32, Domain};
+
+    fn grid_network() -> Network {
+        let encoding = EncodingSpec {
+            grid: Some(GridSpec {
+                levels: 3,
+                features: 2,
+                base_resolution: 2,
+                growth: 2.0,
+                log2_table: 6,
+                points: 2,
+            }),
+            ..Encoding::Chord.into()
+        };
+        let architecture = Architecture {
+            input: encoding.input_size(),
+            hidden: vec![8],
+            batch_norm: true,
+        };
+        Network::new(architecture, encoding, 3).unwrap()
+    }
+
+    fn batch(rows: usize, salt: u64) -> (Vec<f32>, Vec<u8>) {
+        let mut rng = stream(salt, Domain::Validation, 2);
+        let mut x = Vec::new();
+        for _ in 0..rows {
+            let p = [4.0f32, 3.0 * uniform_f32(&mut rng) - 1.5, 1.0];
+            let t = [
+                0.0f32,
+                uniform_f32(&mut rng) - 0.5,
+                0.4 * uniform_f32(&mut rng),
+            ];
+            let d: Vec<f32> = (0..3).map(|a| t[a] - p[a]).collect();
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            x.extend_from_slice(&[p[0], p[1], p[2], d[0] / n, d[1] / n, d[2] / n]);
+        }
+        let y = (0..rows).map(|i| (i % 3 == 0) as u8).collect();
+        (x, y)
+    }
+
+    #[test]
+    fn lazy_steps_update_exactly_the_touched_entries_and_clear_their_gradients() {
+        let mut network = grid_network();
+        let mut adam = Adam::new(AdamConfig::default(), network.layout.parameters);
+        let mut workspace = Workspace::default();
+        let mut gradients = vec![0.0f32; network.layout.parameters];
+        let (x, y) = batch(16, 1);
+        network.train_step(&mut workspace, &x, &y, &mut gradients, true, 1);
+        let before = network.parameters.clone();
+        let expected_gradients = gradients.clone();
+        step(
+            &mut adam,
+            &mut network,
+            &mut gradients,
+            &workspace,
+            1e-3,
+            false,
+        );
+        // Which grid floats the batch touched, from the workspace's lists.
+        let spec = network.encoding.grid.unwrap();
+        let mut touched = vec![false; network.layout.parameters];
+        for (level, entries) in spec
+            .level_layout()
+            .iter()
+            .zip(workspace.touched().entries())
+        {
+            for &entry in entries {
+                for f in 0..2 {
+                    touched
+                        [network.layout.encoding.start + level.offset + entry as usize * 2 + f] =
+                        true;
+                }
+            }
+        }
+        assert!(touched.iter().any(|&t| t));
+        // A dense first step on the same gradients, for comparison.
+        let mut reference = before.clone();
+        Adam::new(AdamConfig::default(), reference.len())
+            .update(&mut reference, &expected_gradients);
+        for index in network.layout.encoding.clone() {
+            if touched[index] {
+                assert_eq!(network.parameters[index], reference[index], "entry {index}");
+            } else {
+                assert_eq!(network.parameters[index], before[index], "entry {index}");
+                assert_eq!(
+                    (adam.first_moment[index], adam.second_moment[index]),
+                    (0.0, 0.0)
+                );
+            }
+        }
+        // Dense layers: the dense step's values; the grid gradients are zero again.
+        for index in network.layout.dense() {
+            assert_eq!(network.parameters[index], reference[index]);
+        }
+        assert!(gradients[network.layout.encoding.clone()]
+            .iter()
+            .all(|&g| g == 0.0));
+    }
+
+    #[test]
+    fn a_grid_network_steps_to_the_same_bits_on_one_and_two_threads() {
+        let run = |threads: usize| {
+            let mut network = grid_network();
+            let mut adam = Adam::new(AdamConfig::default(), network.layout.parameters);
+            let mut workspace = Workspace::default();
+            let mut gradients = vec![0.0f32; network.layout.parameters];
+            crate::support::threads::with_threads(threads, || {
+                for salt in 0..5 {
+                    // 700 rows: three row blocks, so blocks and levels run in parallel.
+                    let (x, y) = batch(700, salt);
+                    network.train_step(&mut workspace, &x, &y, &mut gradients, true, threads);
+                    step(
+                        &mut adam,
+                        &mut network,
+                        &mut gradients,
+                        &workspace,
+                        1e-2,
+                        threads > 1,
+                    );
+                }
+            })
+            .unwrap();
+            (
+                network.parameters,
+                network.statistics,
+                adam.first_moment,
+                adam.second_moment,
+            )
+        };
+        assert_eq!(run(1), run(2));
+    }
+}
