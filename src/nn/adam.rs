@@ -177,6 +177,118 @@ impl StepFactors {
         }
     }
 
+    /// [`StepFactors::apply_entries`] in index order over the entries whose
+    /// `flags` are set (the same updates; sequential memory access, for a level
+    /// most of whose entries the step touched).
+    pub fn apply_flagged(
+        &self,
+        flags: &[bool],
+        width: usize,
+        parameters: &mut [f32],
+        gradients: &mut [f32],
+        m: &mut [f32],
+        v: &mut [f32],
+    ) {
+        // Literal widths: the inlined loop's index arithmetic is a shift.
+        match width {
+            1 => self.apply_flagged_width(flags, 1, parameters, gradients, m, v),
+            2 => self.apply_flagged_width(flags, 2, parameters, gradients, m, v),
+            4 => self.apply_flagged_width(flags, 4, parameters, gradients, m, v),
+            _ => self.apply_flagged_width(flags, width, parameters, gradients, m, v),
+        }
+    }
+
+    /// [`StepFactors::apply_flagged`]'s loop, over chunks: the chunk's flags
+    /// widened to one bit mask per value, then every value computed and kept only
+    /// under its mask (a bit select, so that the loop vectorises; compiled for
+    /// AVX2 where the CPU has it, with no fused multiply–add, so the bits are the
+    /// same either way). Untouched gradients are zero already, so every gradient
+    /// is zeroed.
+    #[inline(always)]
+    fn apply_flagged_width(
+        &self,
+        flags: &[bool],
+        width: usize,
+        parameters: &mut [f32],
+        gradients: &mut [f32],
+        m: &mut [f32],
+        v: &mut [f32],
+    ) {
+        const ENTRIES: usize = 64;
+        let chunk = ENTRIES * width;
+        let mut masks = [0u32; ENTRIES * 16];
+        for ((((flags, p), g), m), v) in flags
+            .chunks(ENTRIES)
+            .zip(parameters.chunks_mut(chunk))
+            .zip(gradients.chunks_mut(chunk))
+            .zip(m.chunks_mut(chunk))
+            .zip(v.chunks_mut(chunk))
+        {
+            let masks = &mut masks[..p.len()];
+            for (entry, &flag) in masks.chunks_exact_mut(width).zip(flags) {
+                entry.fill(if flag { u32::MAX } else { 0 });
+            }
+            self.apply_masked(masks, p, g, m, v);
+        }
+    }
+
+    /// `θ, m, v` ← their Adam update where `mask` is all ones, unchanged where it
+    /// is zero; `g` ← 0.
+    fn apply_masked(
+        &self,
+        mask: &[u32],
+        p: &mut [f32],
+        g: &mut [f32],
+        m: &mut [f32],
+        v: &mut [f32],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            unsafe fn wide(
+                factors: &StepFactors,
+                mask: &[u32],
+                p: &mut [f32],
+                g: &mut [f32],
+                m: &mut [f32],
+                v: &mut [f32],
+            ) {
+                factors.apply_masked_body(mask, p, g, m, v)
+            }
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { wide(self, mask, p, g, m, v) };
+        }
+        self.apply_masked_body(mask, p, g, m, v)
+    }
+
+    #[inline(always)]
+    fn apply_masked_body(
+        &self,
+        mask: &[u32],
+        p: &mut [f32],
+        g: &mut [f32],
+        m: &mut [f32],
+        v: &mut [f32],
+    ) {
+        let select = |keep: u32, new: f32, old: f32| {
+            f32::from_bits((new.to_bits() & keep) | (old.to_bits() & !keep))
+        };
+        for ((((&keep, theta), gradient), first), second) in mask
+            .iter()
+            .zip(p.iter_mut())
+            .zip(g.iter_mut())
+            .zip(m.iter_mut())
+            .zip(v.iter_mut())
+        {
+            let (mut new_theta, mut new_first, mut new_second) = (*theta, *first, *second);
+            self.apply_one(&mut new_theta, *gradient, &mut new_first, &mut new_second);
+            *theta = select(keep, new_theta, *theta);
+            *first = select(keep, new_first, *first);
+            *second = select(keep, new_second, *second);
+            *gradient = 0.0;
+        }
+    }
+
     #[inline(always)]
     fn apply_one(&self, theta: &mut f32, g: f32, m: &mut f32, v: &mut f32) {
         // Exponential moving averages of g and g².

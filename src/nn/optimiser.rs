@@ -39,25 +39,38 @@ pub fn step(
     };
     // The grid: per level, disjoint slices of the four buffers and its touched list.
     let features = spec.features as usize;
-    let touched = workspace.touched().entries();
+    let touched = workspace.touched();
     let mut parameters = &mut network.parameters[encoding.clone()];
     let mut level_gradients = &mut gradients[encoding.clone()];
     let mut first = &mut adam.first_moment[encoding.clone()];
     let mut second = &mut adam.second_moment[encoding];
     let mut work = Vec::new();
-    for (level, entries) in spec.level_layout().iter().zip(touched) {
+    let levels = spec.level_layout();
+    for (index, level) in levels.iter().enumerate() {
         let length = level.entries * features;
         let (p, p_rest) = std::mem::take(&mut parameters).split_at_mut(length);
         let (g, g_rest) = std::mem::take(&mut level_gradients).split_at_mut(length);
         let (m, m_rest) = std::mem::take(&mut first).split_at_mut(length);
         let (v, v_rest) = std::mem::take(&mut second).split_at_mut(length);
-        work.push((entries, p, g, m, v));
+        work.push((index, p, g, m, v));
         (parameters, level_gradients, first, second) = (p_rest, g_rest, m_rest, v_rest);
     }
-    let run =
-        |(entries, p, g, m, v): (&Vec<u32>, &mut [f32], &mut [f32], &mut [f32], &mut [f32])| {
+    type Level<'a> = (
+        usize,
+        &'a mut [f32],
+        &'a mut [f32],
+        &'a mut [f32],
+        &'a mut [f32],
+    );
+    let run = |(index, p, g, m, v): Level<'_>| {
+        let entries = &touched.entries()[index];
+        // A level the batch mostly touched: walk its flags in index order instead.
+        if entries.len() * 8 > levels[index].entries {
+            factors.apply_flagged(&touched.flags()[index], features, p, g, m, v)
+        } else {
             factors.apply_entries(entries, features, p, g, m, v)
-        };
+        }
+    };
     if parallel {
         work.into_par_iter().for_each(run);
     } else {
@@ -65,29 +78,17 @@ pub fn step(
     }
 }
 
-/// Whether every gradient a training step wrote is finite: the dense layers' and
-/// the touched grid entries' (the rest of the table's gradient is zero).
-pub fn gradients_are_finite(network: &Network, gradients: &[f32], workspace: &Workspace) -> bool {
-    if !gradients[network.layout.dense()]
-        .iter()
-        .all(|g| g.is_finite())
-    {
-        return false;
-    }
-    let Some(spec) = &network.encoding.grid else {
-        return true;
-    };
-    let features = spec.features as usize;
-    let table = &gradients[network.layout.encoding.clone()];
-    spec.level_layout()
-        .iter()
-        .zip(workspace.touched().entries())
-        .all(|(level, entries)| {
-            entries.iter().all(|&entry| {
-                let first = level.offset + entry as usize * features;
-                table[first..first + features].iter().all(|g| g.is_finite())
-            })
-        })
+/// Whether every value of `gradients` is finite (the grid's untouched entries
+/// are zero, so the whole buffer is checked: sequentially, in vector lanes).
+pub fn gradients_are_finite(gradients: &[f32]) -> bool {
+    // A value is ±∞ or NaN when its exponent bits are all ones; an OR over the
+    // chunk (integer, so it vectorises) says whether any is.
+    const EXPONENT: u32 = 0x7f80_0000;
+    gradients.chunks(1024).all(|chunk| {
+        chunk.iter().fold(0u32, |any, g| {
+            any | u32::from(g.to_bits() & EXPONENT == EXPONENT)
+        }) == 0
+    })
 }
 
 #[cfg(test)]

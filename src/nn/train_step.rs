@@ -69,6 +69,8 @@ struct Block {
     input: Vec<f32>,
     /// ∂L/∂a₀ (kept only when the encoding has parameters).
     d_encoded: Vec<f32>,
+    /// A grid encoding's chord points of the block's rows (`n × P`).
+    points: Vec<glam::Vec3>,
     /// Products `zₗ = aₗ · Wₗᵀ` of the hidden layers (bias not added).
     products: Vec<Vec<f32>>,
     /// ∂L/∂(output of the layer the next backward phase starts at).
@@ -126,9 +128,14 @@ pub struct GridTouches {
 }
 
 impl GridTouches {
-    /// Per level, the entries the last step touched.
+    /// Per level, the entries the last step touched, in first-touch order.
     pub fn entries(&self) -> &[Vec<u32>] {
         &self.entries
+    }
+
+    /// Per level and entry, whether the last step touched it.
+    pub fn flags(&self) -> &[Vec<bool>] {
+        &self.flags
     }
 
     /// Forget the last step's entries and size the flags for `levels`.
@@ -286,7 +293,7 @@ impl Network {
         };
         context.backward_phases(blocks, stops, gradients, parallel);
         self.sum_block_gradients(blocks, gradients);
-        self.accumulate_grid_gradients(blocks, raw, gradients, touched, parallel);
+        self.accumulate_grid_gradients(blocks, gradients, touched, parallel);
         if update_running {
             self.update_running_statistics(rows, batch_statistics);
         }
@@ -408,7 +415,6 @@ impl Network {
     fn accumulate_grid_gradients(
         &self,
         blocks: &[Block],
-        raw: &[f32],
         gradients: &mut [f32],
         touched: &mut GridTouches,
         parallel: bool,
@@ -418,12 +424,12 @@ impl Network {
         };
         let levels = spec.level_layout();
         touched.reset(&levels);
-        // The blocks in order: their raw rows and ∂L/∂a₀ (n × in₀).
+        // The blocks in order: their rows' chord points and ∂L/∂a₀ (n × in₀).
         let width = self.architecture.input;
         let parts: Vec<GradientPart<'_>> = blocks
             .iter()
             .map(|block| GradientPart {
-                raw: &raw[block.first_row * RAW_ROW..(block.first_row + block.rows) * RAW_ROW],
+                points: &block.points,
                 d_encoded: &block.d_encoded[..block.rows * width],
             })
             .collect();
@@ -441,13 +447,12 @@ impl Network {
             rest = tail;
         }
         let column = self.encoding.base_width();
-        let radius = self.encoding.sphere_radius;
         let run = |(index, (slice, flags, entries)): (
             usize,
             (&mut [f32], &mut Vec<bool>, &mut Vec<u32>),
         )| {
             grid::accumulate_level(
-                spec, &levels, index, &parts, width, column, radius, slice, flags, entries,
+                spec, &levels, index, &parts, width, column, slice, flags, entries,
             );
         };
         if parallel {
@@ -542,9 +547,13 @@ impl Step<'_> {
             .input
             .resize(block.rows * network.architecture.input, 0.0);
         let table = &network.parameters[network.layout.encoding.clone()];
-        network
-            .encoding
-            .encode(raw, table, &mut block.input, &mut scratch.encoding);
+        network.encoding.encode_keeping_points(
+            raw,
+            table,
+            &mut block.input,
+            &mut scratch.encoding,
+            &mut block.points,
+        );
     }
 
     /// Hidden layer `index`'s output `aₗ₊₁` from the block's `zₗ` into `activation`,

@@ -594,9 +594,7 @@ fn step(
     if options.inject_nan_at_step == Some(step_number) {
         result.loss = f64::NAN;
     }
-    if !result.loss.is_finite()
-        || !optimiser::gradients_are_finite(&state.network, gradients, workspace)
-    {
+    if !result.loss.is_finite() || !optimiser::gradients_are_finite(gradients) {
         let last_good = if epoch > 1 {
             checkpoint::path(run_dir, epoch - 1).display().to_string()
         } else {

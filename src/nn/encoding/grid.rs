@@ -212,37 +212,116 @@ fn row_points(spec: &GridSpec, row: &[f32], radius: f32, points: &mut [Vec3]) {
     }
 }
 
-/// Most points a grid takes (the bound [`GridSpec::validate`] enforces).
-const MAX_POINTS: usize = 32;
+/// The points along the chord of every raw row (`n × 6`) into `points` (`n × P`,
+/// resized), in unit coordinates: what [`encode_grid`] and [`accumulate_level`]
+/// sample the grid at.
+pub fn chord_point_rows(spec: &GridSpec, raw: &[f32], radius: f32, points: &mut Vec<Vec3>) {
+    let count = spec.points as usize;
+    points.resize(raw.len() / RAW_ROW * count, Vec3::ZERO);
+    for (row, row_points_out) in raw
+        .chunks_exact(RAW_ROW)
+        .zip(points.chunks_exact_mut(count))
+    {
+        row_points(spec, row, radius, row_points_out);
+    }
+}
 
-/// Write the grid encoding of every raw row (`n × 6`) into columns
-/// `column … column + P·L·F − 1` of `out` (`n × stride`).
-#[allow(clippy::too_many_arguments)] // the spec, its layout, the rows, table and destination
+/// Write the grid encoding of every row into columns `column … column + P·L·F − 1`
+/// of `out` (`n × stride`), from the rows' chord points (`n × P`,
+/// [`chord_point_rows`]).
+///
+/// Level-major: one level at a time over all rows, so that a level's table stays
+/// in cache while it is read.
 pub fn encode_grid(
     spec: &GridSpec,
     levels: &[GridLevel],
-    raw: &[f32],
-    radius: f32,
+    points: &[Vec3],
     table: &[f32],
     out: &mut [f32],
     stride: usize,
     column: usize,
 ) {
-    let features = spec.features as usize;
-    let mut points = [Vec3::ZERO; MAX_POINTS];
-    let points = &mut points[..spec.points as usize];
-    for (row, encoded) in raw.chunks_exact(RAW_ROW).zip(out.chunks_exact_mut(stride)) {
-        row_points(spec, row, radius, points);
-        let mut slots = encoded[column..column + spec.width()].chunks_exact_mut(features);
-        for &x in points.iter() {
-            for level in levels {
-                // Σ_c w_c · table[vertex_c]: F features at once.
+    let count = spec.points as usize;
+    let layout = Destination {
+        stride,
+        column,
+        per_point: levels.len() * spec.features as usize,
+        points: count,
+    };
+    // A fixed feature count lets the compiler keep a point's sums in registers.
+    match spec.features {
+        1 => encode_levels::<1>(levels, points, table, out, layout),
+        2 => encode_levels::<2>(levels, points, table, out, layout),
+        4 => encode_levels::<4>(levels, points, table, out, layout),
+        8 => encode_levels::<8>(levels, points, table, out, layout),
+        features => encode_levels_any(features as usize, levels, points, table, out, layout),
+    }
+}
+
+/// Where a row's grid features go: `out[row · stride + column + k·per_point + l·F + f]`.
+#[derive(Clone, Copy)]
+struct Destination {
+    stride: usize,
+    column: usize,
+    /// `L·F`: the floats of one point.
+    per_point: usize,
+    /// `P`.
+    points: usize,
+}
+
+/// [`encode_grid`]'s level loop for `F` features.
+fn encode_levels<const F: usize>(
+    levels: &[GridLevel],
+    points: &[Vec3],
+    table: &[f32],
+    out: &mut [f32],
+    layout: Destination,
+) {
+    for (l, level) in levels.iter().enumerate() {
+        let level_table = &table[level.offset..level.offset + level.entries * F];
+        for (row_points, encoded) in points
+            .chunks_exact(layout.points)
+            .zip(out.chunks_exact_mut(layout.stride))
+        {
+            for (k, &x) in row_points.iter().enumerate() {
+                // Σ_c w_c · table[vertex_c], the corners in order.
                 let (indices, weights) = corners(level, x);
-                let slot = slots.next().expect("P·L slots of F features");
+                let mut sums = [0.0f32; F];
+                for (&index, &weight) in indices.iter().zip(&weights) {
+                    let entry = &level_table[index as usize * F..index as usize * F + F];
+                    for f in 0..F {
+                        sums[f] += weight * entry[f];
+                    }
+                }
+                let first = layout.column + k * layout.per_point + l * F;
+                encoded[first..first + F].copy_from_slice(&sums);
+            }
+        }
+    }
+}
+
+/// [`encode_levels`] for a feature count without its own instance.
+fn encode_levels_any(
+    features: usize,
+    levels: &[GridLevel],
+    points: &[Vec3],
+    table: &[f32],
+    out: &mut [f32],
+    layout: Destination,
+) {
+    for (l, level) in levels.iter().enumerate() {
+        for (row_points, encoded) in points
+            .chunks_exact(layout.points)
+            .zip(out.chunks_exact_mut(layout.stride))
+        {
+            for (k, &x) in row_points.iter().enumerate() {
+                let (indices, weights) = corners(level, x);
+                let first = layout.column + k * layout.per_point + l * features;
+                let slot = &mut encoded[first..first + features];
                 slot.fill(0.0);
                 for (&index, &weight) in indices.iter().zip(&weights) {
-                    let first = level.offset + index as usize * features;
-                    for (value, &entry) in slot.iter_mut().zip(&table[first..first + features]) {
+                    let start = level.offset + index as usize * features;
+                    for (value, &entry) in slot.iter_mut().zip(&table[start..start + features]) {
                         *value += weight * entry;
                     }
                 }
@@ -251,12 +330,12 @@ pub fn encode_grid(
     }
 }
 
-/// A batch part for [`accumulate_level`]: raw rows `n × 6` and the gradient of the
-/// loss with respect to their encoded input, `n × stride`.
+/// A batch part for [`accumulate_level`]: `n` rows' chord points and the gradient
+/// of the loss with respect to their encoded input, `n × stride`.
 #[derive(Clone, Copy, Debug)]
 pub struct GradientPart<'a> {
-    /// Raw rows.
-    pub raw: &'a [f32],
+    /// The rows' chord points (`n × P`, [`chord_point_rows`]).
+    pub points: &'a [Vec3],
     /// ∂L/∂(encoded row); the grid's columns start at `column`.
     pub d_encoded: &'a [f32],
 }
@@ -273,26 +352,53 @@ pub fn accumulate_level(
     parts: &[GradientPart<'_>],
     stride: usize,
     column: usize,
-    radius: f32,
     gradient: &mut [f32],
     flags: &mut [bool],
     touched: &mut Vec<u32>,
 ) {
     let level = &levels[level_index];
-    let features = spec.features as usize;
-    let per_point = levels.len() * features;
-    let mut points = [Vec3::ZERO; MAX_POINTS];
-    let points = &mut points[..spec.points as usize];
+    let run =
+        |features: usize, gradient: &mut [f32], flags: &mut [bool], touched: &mut Vec<u32>| {
+            let per_point = levels.len() * features;
+            let place = (stride, column + level_index * features, per_point);
+            accumulate_rows(
+                spec, level, features, parts, place, gradient, flags, touched,
+            )
+        };
+    // Literal feature counts: the inlined body's inner loops get fixed lengths.
+    match spec.features {
+        1 => run(1, gradient, flags, touched),
+        2 => run(2, gradient, flags, touched),
+        4 => run(4, gradient, flags, touched),
+        features => run(features as usize, gradient, flags, touched),
+    }
+}
+
+/// [`accumulate_level`]'s loop over the rows; a row's `∂L/∂features` of point `k`
+/// at this level start at `column + k·per_point` of its `d_encoded` row, with
+/// `(stride, column, per_point)` = `place`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // accumulate_level's arguments, resolved
+fn accumulate_rows(
+    spec: &GridSpec,
+    level: &GridLevel,
+    features: usize,
+    parts: &[GradientPart<'_>],
+    (stride, column, per_point): (usize, usize, usize),
+    gradient: &mut [f32],
+    flags: &mut [bool],
+    touched: &mut Vec<u32>,
+) {
+    let count = spec.points as usize;
     for part in parts {
-        for (row, d_row) in part
-            .raw
-            .chunks_exact(RAW_ROW)
+        for (points, d_row) in part
+            .points
+            .chunks_exact(count)
             .zip(part.d_encoded.chunks_exact(stride))
         {
-            row_points(spec, row, radius, points);
             for (k, &x) in points.iter().enumerate() {
                 // ∂L/∂features of point k at this level (F values).
-                let start = column + k * per_point + level_index * features;
+                let start = column + k * per_point;
                 let d = &d_row[start..start + features];
                 let (indices, weights) = corners(level, x);
                 for (&index, &weight) in indices.iter().zip(&weights) {
@@ -392,7 +498,9 @@ mod tests {
             .collect();
         let raw = rows(50);
         let mut out = vec![0.0f32; 50];
-        encode_grid(&spec, &levels, &raw, 1.0, &table, &mut out, 1, 0);
+        let mut points = Vec::new();
+        chord_point_rows(&spec, &raw, 1.0, &mut points);
+        encode_grid(&spec, &levels, &points, &table, &mut out, 1, 0);
         for (row, value) in raw.chunks_exact(6).zip(&out) {
             let [a, b] = chord_points(row, 1.0);
             let g = ((a + b) * 0.5 + 1.0) * 2.0; // midpoint in grid units (N/2 = 2)
@@ -413,13 +521,15 @@ mod tests {
                 .map(|_| uniform_f32(&mut rng) - 0.5)
                 .collect();
             let raw = rows(20);
+            let mut points = Vec::new();
+            chord_point_rows(&spec, &raw, 1.0, &mut points);
             let width = spec.width() + 4; // two spare columns either side
             let weights: Vec<f32> = (0..20 * width)
                 .map(|i| ((i * 11 % 19) as f32 - 9.0) / 9.0)
                 .collect();
             let loss = |table: &[f32]| -> f64 {
                 let mut out = vec![0.0; 20 * width];
-                encode_grid(&spec, &levels, &raw, 1.0, table, &mut out, width, 2);
+                encode_grid(&spec, &levels, &points, table, &mut out, width, 2);
                 out.chunks_exact(width)
                     .zip(weights.chunks_exact(width))
                     .map(|(o, w)| {
@@ -433,7 +543,7 @@ mod tests {
             };
             let mut gradient = vec![0.0f32; spec.parameter_count()];
             let part = GradientPart {
-                raw: &raw,
+                points: &points,
                 d_encoded: &weights,
             };
             for (index, level) in levels.iter().enumerate() {
@@ -447,7 +557,6 @@ mod tests {
                     &[part],
                     width,
                     2,
-                    1.0,
                     &mut gradient[range],
                     &mut flags,
                     &mut touched,

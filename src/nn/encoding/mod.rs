@@ -182,6 +182,19 @@ impl EncodingSpec {
     /// Encode `raw` (`n × 6`) into `out` (`n × input_size()`); `table` is the
     /// grid's (empty without a grid). `scratch` holds the base before its octaves.
     pub fn encode(&self, raw: &[f32], table: &[f32], out: &mut [f32], scratch: &mut Vec<f32>) {
+        self.encode_keeping_points(raw, table, out, scratch, &mut Vec::new());
+    }
+
+    /// [`EncodingSpec::encode`], leaving the grid's chord points (`n × P`,
+    /// [`grid::chord_point_rows`]) in `points` for the backward pass.
+    pub fn encode_keeping_points(
+        &self,
+        raw: &[f32],
+        table: &[f32],
+        out: &mut [f32],
+        scratch: &mut Vec<f32>,
+        points: &mut Vec<glam::Vec3>,
+    ) {
         let rows = raw.len() / RAW_ROW;
         let width = self.input_size();
         debug_assert_eq!(out.len(), rows * width);
@@ -201,16 +214,8 @@ impl EncodingSpec {
         // Grid features in the columns after.
         if let Some(grid) = &self.grid {
             let levels = grid.level_layout();
-            grid::encode_grid(
-                grid,
-                &levels,
-                raw,
-                self.sphere_radius,
-                table,
-                out,
-                width,
-                lifted,
-            );
+            grid::chord_point_rows(grid, raw, self.sphere_radius, points);
+            grid::encode_grid(grid, &levels, points, table, out, width, lifted);
         }
     }
 
