@@ -26,24 +26,80 @@ pub fn fourier_width(base: usize, octaves: usize) -> usize {
 fn octave(x: f32, k: usize) -> (f32, f32) {
     // u = 2^(k−1)·x turns; its fraction carries the same angle.
     let u = x * (0.5 * (1u32 << k) as f32);
-    sin_cos_turns(u - u.floor())
+    sin_cos_turns(u - floor(u))
 }
 
-/// Encode `values` (`n × base`) into `out` (`n × base·(1 + 2L)`).
-pub fn encode_fourier(values: &[f32], base: usize, octaves: usize, out: &mut [f32]) {
+/// `⌊u⌋` for `|u| < 2³¹` by truncation and a correction below zero: the same
+/// value as `f32::floor`, without the library call baseline x86-64 makes for it
+/// (no SSE4.1 `roundss`), so that the octave loops vectorise.
+#[inline(always)]
+fn floor(u: f32) -> f32 {
+    let truncated = u as i32 as f32;
+    if truncated > u {
+        truncated - 1.0
+    } else {
+        truncated
+    }
+}
+
+/// Values per chunk of [`encode_fourier`]'s vectorised octave loop.
+const CHUNK: usize = 64;
+
+/// Encode `values` (`n × base`) into the first `base·(1 + 2L)` columns of each
+/// row of `out` (`n × stride`).
+///
+/// Octave-major over chunks of [`CHUNK`] values: each octave's sines and cosines
+/// of a chunk are one branch-free loop over contiguous values (vectorised,
+/// AVX2 where the CPU has it; mul and add only, so the bits are the same), then
+/// scattered to their columns.
+pub fn encode_fourier(values: &[f32], base: usize, octaves: usize, out: &mut [f32], stride: usize) {
     let group = 1 + 2 * octaves;
-    for (value, encoded) in values.iter().zip(out.chunks_exact_mut(group)) {
-        encoded[0] = *value;
+    let (mut sines, mut cosines) = ([0.0f32; CHUNK], [0.0f32; CHUNK]);
+    for (chunk_index, chunk) in values.chunks(CHUNK).enumerate() {
+        let first = chunk_index * CHUNK;
+        // Column `(v mod base)·group + slot` of row `v / base`, for value v.
+        let place = |j: usize, slot: usize| {
+            let v = first + j;
+            (v / base) * stride + (v % base) * group + slot
+        };
+        for (j, &value) in chunk.iter().enumerate() {
+            out[place(j, 0)] = value;
+        }
         for k in 0..octaves {
-            let (sin, cos) = octave(*value, k);
-            encoded[1 + 2 * k] = sin;
-            encoded[2 + 2 * k] = cos;
+            octaves_of(
+                chunk,
+                k,
+                &mut sines[..chunk.len()],
+                &mut cosines[..chunk.len()],
+            );
+            for (j, (&sin, &cos)) in sines.iter().zip(&cosines).take(chunk.len()).enumerate() {
+                let at = place(j, 1 + 2 * k);
+                out[at] = sin;
+                out[at + 1] = cos;
+            }
         }
     }
-    debug_assert_eq!(
-        values.len() / base.max(1) * fourier_width(base, octaves),
-        out.len()
-    );
+}
+
+/// `(sin 2ᵏπx, cos 2ᵏπx)` of every `x` of `values` into `sines`, `cosines`.
+fn octaves_of(values: &[f32], k: usize, sines: &mut [f32], cosines: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        #[target_feature(enable = "avx2")]
+        unsafe fn wide(values: &[f32], k: usize, sines: &mut [f32], cosines: &mut [f32]) {
+            octaves_body(values, k, sines, cosines)
+        }
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { wide(values, k, sines, cosines) };
+    }
+    octaves_body(values, k, sines, cosines)
+}
+
+#[inline(always)]
+fn octaves_body(values: &[f32], k: usize, sines: &mut [f32], cosines: &mut [f32]) {
+    for ((&x, sin), cos) in values.iter().zip(sines.iter_mut()).zip(cosines.iter_mut()) {
+        (*sin, *cos) = octave(x, k);
+    }
 }
 
 /// Add `∂L/∂values` to `d_values` from `∂L/∂out` in `d_out`:
@@ -70,11 +126,35 @@ mod tests {
     use super::*;
 
     #[test]
+    fn floor_matches_the_standard_library() {
+        for u in [
+            -32768.0f32,
+            -2.5,
+            -2.0,
+            -1.0e-7,
+            -0.0,
+            0.0,
+            1.0e-7,
+            0.999_999_9,
+            1.0,
+            3.75,
+            32767.5,
+        ] {
+            assert_eq!(floor(u), u.floor(), "{u}");
+        }
+    }
+
+    #[test]
     fn octaves_match_the_standard_library() {
         let values = [-1.0f32, -0.731, -0.25, 0.0, 0.1234, 0.5, 0.999];
         let octaves = 8;
-        let mut out = vec![0.0; fourier_width(values.len(), octaves)];
-        encode_fourier(&values, values.len(), octaves, &mut out);
+        // Seven values as one row, and as seven rows of one value each.
+        let width = fourier_width(values.len(), octaves);
+        let mut out = vec![0.0; width];
+        encode_fourier(&values, values.len(), octaves, &mut out, width);
+        let mut rows = vec![0.0; width];
+        encode_fourier(&values, 1, octaves, &mut rows, 1 + 2 * octaves);
+        assert_eq!(out, rows);
         for (value, encoded) in values.iter().zip(out.chunks_exact(1 + 2 * octaves)) {
             assert_eq!(encoded[0], *value);
             for k in 0..octaves {
@@ -101,7 +181,7 @@ mod tests {
             .collect();
         let loss = |x: &[f32]| -> f64 {
             let mut out = vec![0.0; width];
-            encode_fourier(x, x.len(), octaves, &mut out);
+            encode_fourier(x, x.len(), octaves, &mut out, width);
             out.iter().zip(&weights).map(|(o, w)| (o * w) as f64).sum()
         };
         let mut analytic = vec![0.0f32; values.len()];

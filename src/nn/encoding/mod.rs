@@ -208,9 +208,7 @@ impl EncodingSpec {
         scratch.resize(rows * base, 0.0);
         self.base.encode(raw, self.sphere_radius, scratch);
         let octaves = self.fourier_octaves as usize;
-        for (values, encoded) in scratch.chunks_exact(base).zip(out.chunks_exact_mut(width)) {
-            fourier::encode_fourier(values, base, octaves, &mut encoded[..lifted]);
-        }
+        fourier::encode_fourier(scratch, base, octaves, out, width);
         // Grid features in the columns after.
         if let Some(grid) = &self.grid {
             let levels = grid.level_layout();
