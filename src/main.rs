@@ -1,5 +1,7 @@
 //! The `rayvis` binary: parse the command line, run the library, map errors to
-//! exit codes (2 for bad input or usage, 1 for other failures).
+//! exit codes (2 for bad input or usage, 1 for other failures). SIGINT, SIGTERM
+//! and SIGHUP stop it cleanly with 130, 143 and 129
+//! ([`rayvis::support::interrupt`]).
 
 use clap::Parser;
 use std::process::ExitCode;
@@ -13,6 +15,12 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    if let Err(error) = rayvis::support::interrupt::install() {
+        eprintln!("rayvis: error: {error}");
+        return ExitCode::from(error.exit_code() as u8);
+    }
+    let arguments: Vec<String> = std::env::args().collect();
+    rayvis::support::interrupt::set_activity(rayvis::support::interrupt::shell_line(&arguments));
     match rayvis::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {

@@ -99,6 +99,11 @@ pub fn run(args: &Args) -> Result<()> {
             "already holds checkpoints: pass --resume to continue it, or choose another -o",
         ));
     }
+    let restart = crate::support::interrupt::shell_line(&std::env::args().collect::<Vec<_>>());
+    crate::support::interrupt::set_resume_hint(
+        resume_command(&run_dir, args.resume.is_some()),
+        restart,
+    );
     let options = TrainOptions {
         epochs: args.epochs,
         train_samples: args.train_samples,
@@ -142,4 +147,14 @@ pub fn run(args: &Args) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// This process's command line, with `--resume RUN_DIR` added when it has none:
+/// the command that continues this run after a stop.
+fn resume_command(run_dir: &std::path::Path, resuming: bool) -> String {
+    let mut arguments: Vec<String> = std::env::args().collect();
+    if !resuming {
+        arguments.extend(["--resume".to_string(), run_dir.display().to_string()]);
+    }
+    crate::support::interrupt::shell_line(&arguments)
 }

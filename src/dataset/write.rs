@@ -16,8 +16,9 @@
 //! two 1 MiB write buffers, whatever the row count. A chunk's `x` is page-aligned
 //! in memory and lands at a page-aligned file offset (the archive puts the rows at
 //! [`X_DATA_OFFSET`](crate::dataset::npz::X_DATA_OFFSET)), so the sink writes it
-//! from where the generators left it, without copying. The file is written under a
-//! temporary name and renamed when complete.
+//! from where the generators left it, without copying. The file has no name until
+//! it is complete ([`write_atomically`]: an `O_TMPFILE` inode linked into place,
+//! mode 0666 less the umask; an output that appears meanwhile is not replaced).
 
 use crate::dataset::direct::{DirectSink, ALIGN};
 use crate::dataset::generate::generate_rows_then;
@@ -277,12 +278,6 @@ pub fn write_dataset(
     let count = rows.end - rows.start;
     let mut balance_out = None;
     write_atomically(path, |file| {
-        // The temporary file is created 0600; a dataset is meant to be shared.
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            file.set_permissions(std::fs::Permissions::from_mode(0o644))?;
-        }
         let writeback = Writeback::new(file);
         let npz = NpzStream::new(DirectSink::new(file, true), count, &spill_dir)?;
         let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<Chunk>(1);

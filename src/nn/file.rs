@@ -12,7 +12,8 @@
 //! `architecture` (JSON of [`Architecture`]), `encoding`, `scene_hash`, `scene_name`,
 //! `normalisation` and `sampling` (JSON, may be `null`), `epoch`,
 //! `validation_accuracy`, `batch_norm_epsilon`, `layer_order`; a checkpoint adds its
-//! own keys, returned as `extra_metadata`.
+//! own keys, returned as `extra_metadata`. The header's keys are written in sorted
+//! order, so the same model and metadata give the same bytes.
 
 use super::encoding::Encoding;
 use super::network::Network;
@@ -176,6 +177,7 @@ pub fn write(
         views.push((name.to_string(), view(data, vec![data.len()])?));
     }
     let bytes = safetensors::tensor::serialize(views, &Some(info))
+        .and_then(sorted_header)
         .map_err(|e| Error::runtime(format!("{}: cannot serialise: {e}", path.display())))?;
     crate::support::output::write_atomically(path, |file| {
         use std::io::Write;
@@ -187,6 +189,53 @@ pub fn write(
 fn view(data: &[f32], shape: Vec<usize>) -> Result<TensorView<'_>> {
     TensorView::new(Dtype::F32, shape, bytemuck::cast_slice(data))
         .map_err(|e| Error::runtime(format!("cannot lay out a tensor: {e}")))
+}
+
+/// True when the dense weights `architecture` calls for (f32, one output) fit in
+/// `bytes`: checked before the network is allocated, so that a forged
+/// architecture cannot ask for more memory than the file would fill.
+fn weights_fit(architecture: &Architecture, bytes: usize) -> bool {
+    let widths: Vec<usize> = std::iter::once(architecture.input)
+        .chain(architecture.hidden.iter().copied())
+        .chain(std::iter::once(1))
+        .collect();
+    let weights = widths.windows(2).try_fold(0usize, |sum, pair| {
+        pair[0]
+            .checked_mul(pair[1])
+            .and_then(|w| sum.checked_add(w))
+    });
+    weights
+        .and_then(|w| w.checked_mul(4))
+        .is_some_and(|need| need <= bytes)
+}
+
+/// The serialised file with its JSON header's keys (tensor names, metadata
+/// keys) in sorted order, so that the same model gives the same bytes: the
+/// crate takes the metadata as a `HashMap`, whose order changes from run to run.
+/// Tensor offsets are relative to the data, which does not move.
+fn sorted_header(bytes: Vec<u8>) -> std::result::Result<Vec<u8>, safetensors::SafeTensorError> {
+    let invalid = || safetensors::SafeTensorError::InvalidHeader;
+    let length = u64::from_le_bytes(
+        bytes
+            .get(..8)
+            .ok_or_else(invalid)?
+            .try_into()
+            .map_err(|_| invalid())?,
+    );
+    let end = usize::try_from(length)
+        .ok()
+        .and_then(|n| n.checked_add(8))
+        .ok_or_else(invalid)?;
+    let header: serde_json::Value =
+        serde_json::from_slice(bytes.get(8..end).ok_or_else(invalid)?).map_err(|_| invalid())?;
+    // serde_json's map is ordered by key; pad with spaces to 8 bytes, as the crate does.
+    let mut text = serde_json::to_vec(&header).map_err(|_| invalid())?;
+    text.resize(text.len().next_multiple_of(8), b' ');
+    let mut out = Vec::with_capacity(8 + text.len() + bytes.len() - end);
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[end..]);
+    Ok(out)
 }
 
 /// Small helper so the metadata writer can serialise any field the same way.
@@ -207,10 +256,15 @@ mod erased {
 pub fn read(path: &Path) -> Result<NetworkFile> {
     let bytes =
         std::fs::read(path).map_err(|e| Error::in_file(path, format!("cannot read: {e}")))?;
+    parse(path, &bytes)
+}
+
+/// [`read`] on the bytes of a file (`path` names it in errors).
+pub fn parse(path: &Path, bytes: &[u8]) -> Result<NetworkFile> {
     let not_model = |why: String| Error::in_file(path, format!("not a rayvis model: {why}"));
-    let tensors = SafeTensors::deserialize(&bytes)
+    let tensors = SafeTensors::deserialize(bytes)
         .map_err(|e| not_model(format!("not a safetensors file ({e})")))?;
-    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| not_model(format!("{e}")))?;
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| not_model(format!("{e}")))?;
     let info = header.metadata().clone().unwrap_or_default();
     let get = |key: &str| {
         info.get(key)
@@ -266,6 +320,13 @@ pub fn read(path: &Path) -> Result<NetworkFile> {
         validation_accuracy: serde_json::from_value(field("validation_accuracy")?)
             .map_err(|e| not_model(format!("metadata `validation_accuracy`: {e}")))?,
     };
+    if !weights_fit(&architecture, bytes.len()) {
+        return Err(not_model(format!(
+            "the architecture {:?} needs more weights than the file's {} bytes hold",
+            architecture.hidden,
+            bytes.len()
+        )));
+    }
     let mut network =
         Network::new(architecture, encoding, 0).map_err(|e| not_model(e.to_string()))?;
     let known = model_tensors(&network.layout);

@@ -5,8 +5,10 @@
 //! metadata key `checkpoint` (JSON of [`CheckpointRecord`]: step count, the epoch,
 //! the best epoch so far, the metrics history and the run's fingerprint). Because
 //! every random stream is keyed by (seed, epoch), that is the whole state: resuming
-//! from epoch `e` gives the same bytes as never stopping. Files are written to a
-//! temporary name and renamed, so a checkpoint on disk is always complete.
+//! from epoch `e` gives the same bytes as never stopping. Files get their name only
+//! when complete ([`crate::support::output`]), so a checkpoint on disk is always
+//! whole, and resuming restores `best.safetensors` from the checkpoint of the best
+//! epoch ([`restore_best_model`]) rather than copying it onto itself.
 
 use super::metrics::EpochMetrics;
 use crate::nn::adam::{Adam, AdamConfig};
@@ -104,7 +106,14 @@ pub fn latest(run_dir: &Path) -> Result<Option<PathBuf>> {
 
 /// Read a checkpoint written by [`save`].
 pub fn load(path: &Path) -> Result<Checkpoint> {
-    let contents = file::read(path)?;
+    let bytes =
+        std::fs::read(path).map_err(|e| Error::in_file(path, format!("cannot read: {e}")))?;
+    parse(path, &bytes)
+}
+
+/// [`load`] on the bytes of a file (`path` names it in errors).
+pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint> {
+    let contents = file::parse(path, bytes)?;
     let record: CheckpointRecord = contents
         .extra_metadata
         .get("checkpoint")
@@ -144,4 +153,76 @@ pub fn load(path: &Path) -> Result<Checkpoint> {
         record,
         metadata: contents.metadata,
     })
+}
+
+/// Ok when a checkpoint's fingerprint `saved` equals `now`; else an input error
+/// naming every option whose value differs from the checkpoint's.
+pub fn check_fingerprint(
+    checkpoint: &Path,
+    saved: &serde_json::Value,
+    now: &serde_json::Value,
+) -> Result<()> {
+    if saved == now {
+        return Ok(());
+    }
+    let differing: Vec<String> = match (saved, now) {
+        (serde_json::Value::Object(old), serde_json::Value::Object(new)) => new
+            .iter()
+            .filter(|(k, v)| old.get(*k) != Some(*v))
+            .map(|(k, v)| {
+                let old = old.get(k).cloned().unwrap_or_default();
+                format!("{k} (checkpoint {old}, now {v})")
+            })
+            .collect(),
+        _ => vec!["everything".into()],
+    };
+    Err(Error::in_file(
+        checkpoint,
+        format!(
+            "cannot resume: the options differ: {}",
+            differing.join(", ")
+        ),
+    ))
+}
+
+/// Make `target` (the run directory's `best.safetensors`) the model of
+/// `record`'s best epoch, rewritten atomically from that epoch's checkpoint in
+/// `from` with `metadata`: the bytes an unbroken run wrote, whatever a stopped run
+/// left and however `from` and the run directory are spelled (one directory or
+/// two). Without that checkpoint, the `best.safetensors` of `from` is copied when
+/// it is another file than `target`; else `target` is left as it is. Never
+/// truncates: every write goes to a new file renamed into place.
+pub fn restore_best_model(
+    from: &Path,
+    target: &Path,
+    record: &CheckpointRecord,
+    metadata: &ModelMetadata,
+) -> Result<()> {
+    if record.best_epoch == 0 {
+        return Ok(());
+    }
+    let source = path(from, record.best_epoch);
+    if source.is_file() {
+        let best = load(&source)?;
+        return file::write(target, &best.network, metadata, &[], &[]);
+    }
+    let previous = from.join("best.safetensors");
+    if previous.is_file() && !same_file(&previous, target) {
+        let bytes = std::fs::read(&previous)
+            .map_err(|e| Error::in_file(&previous, format!("cannot read: {e}")))?;
+        crate::support::output::write_atomically(target, |file| {
+            use std::io::Write;
+            file.write_all(&bytes).map_err(Error::from)
+        })?;
+    }
+    Ok(())
+}
+
+/// True when `a` and `b` name one file (same device and inode), however spelled.
+fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
 }

@@ -93,10 +93,40 @@ impl Generator {
     }
 }
 
-/// A random permutation of `0 … n − 1` (Fisher–Yates) from `stream(seed, Shuffle, epoch)`.
+/// The most rows a fixed set may hold: its shuffle's indices are `u32`.
+pub const MAX_FIXED_ROWS: u64 = 1 << 32;
+
+/// An input error naming `what` when `rows` exceed [`MAX_FIXED_ROWS`].
+pub fn check_permutable(rows: u64, what: &str) -> Result<()> {
+    if rows > MAX_FIXED_ROWS {
+        return Err(Error::input(format!(
+            "{what}: a fixed training set holds at most 2^32 = {MAX_FIXED_ROWS} rows, got {rows}"
+        )));
+    }
+    Ok(())
+}
+
+/// Row count and BLAKE3 hash of the bytes of `x` and `y`: what identifies a
+/// `--data`/`--val` set in a run's fingerprint, whatever the file's name.
+pub fn content_fingerprint(rows: &Rows) -> serde_json::Value {
+    let mut hasher = blake3::Hasher::new();
+    hasher.update(bytemuck::cast_slice(&rows.x));
+    hasher.update(&rows.y);
+    serde_json::json!({ "rows": rows.len(), "blake3": hasher.finalize().to_hex().as_str() })
+}
+
+/// A random permutation of `0 … n − 1` (Fisher–Yates) from `stream(seed,
+/// Shuffle, epoch)`; `n ≤ 2³²` ([`check_permutable`]; larger `n` panics rather
+/// than wrapping).
 pub fn permutation(n: usize, seed: u64, epoch: u64) -> Vec<u32> {
     let mut rng = stream(seed, Domain::Shuffle, epoch);
-    let mut order: Vec<u32> = (0..n as u32).collect();
+    let end = u64::try_from(n).expect("usize fits in u64");
+    assert!(
+        end <= MAX_FIXED_ROWS,
+        "a fixed set of {n} rows is checked before"
+    );
+    // `u32` indices: `0 ..= n − 1` (empty for n = 0) never wraps.
+    let mut order: Vec<u32> = (0..end).map(|i| i as u32).collect();
     for i in (1..n).rev() {
         // Unbiased bounded draw (Lemire's multiply-shift with rejection).
         let bound = (i + 1) as u64;
@@ -114,40 +144,70 @@ pub fn permutation(n: usize, seed: u64, epoch: u64) -> Vec<u32> {
 /// Read `x` (`N × 6` f32) and `y` (`N` u8) from a `rayvis sample` `.npz` file.
 /// Wrong names, shapes or dtypes are input errors naming the file and the array.
 pub fn read_npz(path: &Path) -> Result<Rows> {
-    use ndarray::{Array1, Array2};
-    use ndarray_npy::NpzReader;
     let file =
         std::fs::File::open(path).map_err(|e| Error::in_file(path, format!("cannot open: {e}")))?;
-    let mut npz = NpzReader::new(file)
+    read_npz_from(path, file)
+}
+
+/// [`read_npz`] from any seekable reader (`path` names it in messages). Each
+/// member is read (no further than the archive's length, whatever its header
+/// claims) and its `.npy` shape checked against the bytes it holds before the
+/// array is decoded, so a forged shape cannot ask for more memory than the file
+/// would fill.
+pub fn read_npz_from<R: std::io::Read + std::io::Seek>(path: &Path, mut reader: R) -> Result<Rows> {
+    use ndarray::{Array1, Array2};
+    use ndarray_npy::ReadNpyExt;
+    let length = reader
+        .seek(std::io::SeekFrom::End(0))
+        .and_then(|end| reader.seek(std::io::SeekFrom::Start(0)).map(|_| end))
+        .map_err(|e| Error::in_file(path, format!("cannot read: {e}")))?;
+    let mut archive = zip::ZipArchive::new(reader)
         .map_err(|e| Error::in_file(path, format!("not an .npz file ({e})")))?;
-    let names = npz
-        .names()
-        .map_err(|e| Error::in_file(path, format!("cannot list arrays ({e})")))?;
-    let find = |wanted: &str| {
-        names
+    let names: Vec<String> = archive.file_names().map(str::to_string).collect();
+    let mut member = |wanted: &str| -> Result<Vec<u8>> {
+        let name = names
             .iter()
             .find(|n| n.as_str() == wanted || n.as_str() == format!("{wanted}.npy"))
-            .cloned()
             .ok_or_else(|| {
                 Error::in_file(
                     path,
                     format!("array `{wanted}` is missing (found {names:?})"),
                 )
-            })
+            })?;
+        let mut bytes = Vec::new();
+        let bad = |e: &dyn std::fmt::Display| {
+            Error::in_file(path, format!("array `{wanted}` cannot be read ({e})"))
+        };
+        let file = archive.by_name(name).map_err(|e| bad(&e))?;
+        std::io::Read::read_to_end(&mut std::io::Read::take(file, length), &mut bytes)
+            .map_err(|e| bad(&e))?;
+        check_npy_shape(&bytes).map_err(|why| bad(&why))?;
+        Ok(bytes)
     };
-    let (x_name, y_name) = (find("x")?, find("y")?);
-    let x: Array2<f32> = npz.by_name(&x_name).map_err(|e| {
+    let (x_bytes, y_bytes) = (member("x")?, member("y")?);
+    let x = Array2::<f32>::read_npy(x_bytes.as_slice()).map_err(|e| {
         Error::in_file(
             path,
             format!("array `x` must be a 2-D f32 array of N × 6 ({e})"),
         )
     })?;
-    let y: Array1<u8> = npz.by_name(&y_name).map_err(|e| {
+    drop(x_bytes);
+    let y = Array1::<u8>::read_npy(y_bytes.as_slice()).map_err(|e| {
         Error::in_file(
             path,
             format!("array `y` must be a 1-D u8 array of N labels ({e})"),
         )
     })?;
+    check_rows(path, &x, &y)?;
+    Ok(Rows {
+        x: x.iter().copied().collect(),
+        y: y.to_vec(),
+    })
+}
+
+/// `x` has 6 columns and as many rows as `y` has labels, labels are 0 or 1,
+/// coordinates finite.
+fn check_rows(path: &Path, x: &ndarray::Array2<f32>, y: &ndarray::Array1<u8>) -> Result<()> {
     if x.ncols() != 6 {
         return Err(Error::in_file(
             path,
@@ -176,10 +236,61 @@ pub fn read_npz(path: &Path) -> Result<Rows> {
             format!("array `x` row {} holds a non-finite value", bad / 6),
         ));
     }
-    Ok(Rows {
-        x: x.iter().copied().collect(),
-        y: y.to_vec(),
-    })
+    Ok(())
+}
+
+/// Check that the shape in a `.npy` header asks for no more elements than the
+/// bytes after the header (every element takes at least one byte). Errors say
+/// what is wrong with the header.
+fn check_npy_shape(bytes: &[u8]) -> std::result::Result<(), String> {
+    // Magic, version, then the header's length (2 bytes in v1, 4 in v2 and v3).
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("not a .npy array".into());
+    }
+    let (length, start): (usize, usize) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => {
+            let length = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+            (length as usize, 12)
+        }
+        version => return Err(format!(".npy version {version} is not supported")),
+    };
+    let header = bytes
+        .get(start..start.saturating_add(length))
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or("the .npy header is cut short or not text")?;
+    // The tuple after the `shape` key: `(N, 6)`, `(N,)` or `()`.
+    let after_key = header
+        .split_once("'shape'")
+        .or_else(|| header.split_once("\"shape\""))
+        .map(|(_, rest)| rest.trim_start())
+        .and_then(|rest| rest.strip_prefix(':'))
+        .map(str::trim_start)
+        .and_then(|rest| rest.strip_prefix('('))
+        .and_then(|rest| rest.split_once(')'))
+        .ok_or("the .npy header has no shape")?;
+    let mut elements = 1u64;
+    for dimension in after_key
+        .0
+        .split(',')
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+    {
+        let value: u64 = dimension
+            .parse()
+            .map_err(|_| format!("shape dimension {dimension:?} is not a count"))?;
+        elements = elements
+            .checked_mul(value)
+            .ok_or("the shape's element count overflows")?;
+    }
+    let data = (bytes.len() - (start + length).min(bytes.len())) as u64;
+    if elements > data {
+        return Err(format!(
+            "the header's shape ({}) asks for {elements} elements but only {data} bytes follow",
+            after_key.0
+        ));
+    }
+    Ok(())
 }
 
 /// Refuse a data set that would not fit in memory (`rows` rows of 25 bytes, with
@@ -217,6 +328,31 @@ mod tests {
         assert_eq!(sorted, (0..1000).collect::<Vec<u32>>());
         assert_ne!(a, b);
         assert_eq!(a, permutation(1000, 3, 0));
+    }
+
+    #[test]
+    fn fixed_sets_beyond_u32_indices_are_refused_not_wrapped() {
+        assert!(check_permutable(MAX_FIXED_ROWS, "--data").is_ok());
+        let error = check_permutable(MAX_FIXED_ROWS + 1, "--data").unwrap_err();
+        assert!(matches!(error, Error::Input(_)));
+        assert!(error.to_string().contains("--data"), "{error}");
+        assert!(std::panic::catch_unwind(|| permutation(usize::MAX, 0, 0)).is_err());
+    }
+
+    #[test]
+    fn content_fingerprints_follow_the_bytes() {
+        let rows = Rows {
+            x: vec![0.5; 12],
+            y: vec![0, 1],
+        };
+        let mut changed = rows.clone();
+        changed.x[7] = -0.5;
+        assert_eq!(
+            content_fingerprint(&rows),
+            content_fingerprint(&rows.clone())
+        );
+        assert_ne!(content_fingerprint(&rows), content_fingerprint(&changed));
+        assert_eq!(content_fingerprint(&rows)["rows"], 2);
     }
 
     #[test]

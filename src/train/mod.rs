@@ -43,6 +43,8 @@ use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// The best model's file name in the run directory.
+const BEST_MODEL: &str = "best.safetensors";
 /// Rows per generated chunk sent to the trainer (rounded to whole batches).
 const CHUNK_ROWS: usize = 65_536;
 /// Rows per validation task.
@@ -150,6 +152,7 @@ impl TrainOptions {
             }
             data::check_fits_in_memory(self.val_samples, "--val-samples")?;
             if self.fixed_set {
+                data::check_permutable(self.train_samples, "--train-samples with --fixed-set")?;
                 data::check_fits_in_memory(
                     self.train_samples + self.val_samples,
                     "--train-samples with --fixed-set",
@@ -168,8 +171,19 @@ impl TrainOptions {
         }
     }
 
-    /// What decides the result (everything but epochs, threads, progress, paths).
-    fn fingerprint(&self, scene_hash: &str) -> serde_json::Value {
+    /// What decides the result (everything but epochs, threads, progress, paths):
+    /// `--data`/`--val` arrays enter by content (row counts and BLAKE3 hashes of
+    /// their bytes), so a file regenerated under the same name is told apart and
+    /// two spellings of one path are not.
+    fn fingerprint(&self, scene_hash: &str, source: &DataSource) -> serde_json::Value {
+        let data = match source {
+            DataSource::Arrays { train, validation } => Some([
+                data::content_fingerprint(train),
+                data::content_fingerprint(validation),
+            ]),
+            DataSource::Generated(_) => None,
+        };
+        let generated = data.is_none();
         serde_json::json!({
             "seed": self.seed,
             "batch": self.batch,
@@ -177,11 +191,11 @@ impl TrainOptions {
             "adam": format!("{:?}", self.adam),
             "architecture": self.architecture(),
             "encoding": self.encoding.name(),
-            "train_samples": if self.data.is_some() { None } else { Some(self.train_samples) },
-            "val_samples": if self.data.is_some() { None } else { Some(self.val_samples) },
-            "fixed_set": self.fixed_set || self.data.is_some(),
+            "train_samples": generated.then_some(self.train_samples),
+            "val_samples": generated.then_some(self.val_samples),
+            "fixed_set": self.fixed_set || !generated,
             "backend": self.backend,
-            "data": self.data.as_ref().map(|d| [d.train.display().to_string(), d.validation.display().to_string()]),
+            "data": data,
             "scene_hash": scene_hash,
         })
     }
@@ -280,6 +294,38 @@ struct RunState {
     best_epoch: u64,
 }
 
+/// What every epoch of one call needs besides the state.
+struct Run<'a> {
+    source: &'a DataSource,
+    provenance: &'a Provenance,
+    options: &'a TrainOptions,
+    run_dir: &'a Path,
+    fingerprint: serde_json::Value,
+}
+
+impl Run<'_> {
+    /// Model metadata for the weights of `epoch` (with their validation accuracy).
+    fn metadata(&self, epoch: u64, accuracy: Option<f64>) -> ModelMetadata {
+        ModelMetadata {
+            architecture: self.options.architecture(),
+            encoding: self.options.encoding,
+            scene_hash: self.provenance.scene_hash.clone(),
+            scene_name: self.provenance.scene_name.clone(),
+            normalisation: self.provenance.normalisation,
+            sampling: self.provenance.sampling,
+            epoch,
+            validation_accuracy: accuracy,
+        }
+    }
+}
+
+/// Rows and seconds trained in this call.
+#[derive(Default)]
+struct Throughput {
+    rows: u64,
+    seconds: f64,
+}
+
 /// Train from an explicit data source (what [`train`] calls; tests use it directly).
 pub fn train_from(
     source: &DataSource,
@@ -288,24 +334,22 @@ pub fn train_from(
     run_dir: &Path,
 ) -> Result<TrainSummary> {
     options.validate()?;
-    if let DataSource::Arrays { train, validation } = source {
-        if train.len() < 2 || validation.is_empty() {
-            return Err(Error::input(format!(
-                "--data needs at least 2 training rows and --val at least 1 (got {} and {})",
-                train.len(),
-                validation.len()
-            )));
-        }
-    }
+    check_arrays(source)?;
     std::fs::create_dir_all(run_dir.join(checkpoint::DIRECTORY))
         .map_err(|e| Error::in_file(run_dir, format!("cannot create the run directory: {e}")))?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.threads)
         .build()
         .map_err(|e| Error::runtime(format!("could not start {} threads: {e}", options.threads)))?;
-    let fingerprint = options.fingerprint(&provenance.scene_hash);
+    let run = Run {
+        source,
+        provenance,
+        options,
+        run_dir,
+        fingerprint: options.fingerprint(&provenance.scene_hash, source),
+    };
     let mut state = match &options.resume {
-        Some(from) => resume_state(from, run_dir, &fingerprint)?,
+        Some(from) => resume_state(&run, from)?,
         None => RunState {
             network: Network::new(options.architecture(), options.encoding, options.seed)?,
             adam: Adam::new(
@@ -316,85 +360,10 @@ pub fn train_from(
             best_epoch: 0,
         },
     };
-    let metadata_for = |epoch: u64, accuracy: Option<f64>| ModelMetadata {
-        architecture: options.architecture(),
-        encoding: options.encoding,
-        scene_hash: provenance.scene_hash.clone(),
-        scene_name: provenance.scene_name.clone(),
-        normalisation: provenance.normalisation,
-        sampling: provenance.sampling,
-        epoch,
-        validation_accuracy: accuracy,
-    };
-    let first_epoch = state.history.len() as u64 + 1;
-    let (mut trained_rows, mut trained_seconds) = (0u64, 0f64);
-    pool.install(|| -> Result<()> {
-        // The fixed sets: validation always, training rows in fixed-set mode.
-        let generated_validation;
-        let generated_train;
-        let (validation, fixed_train): (&Rows, Option<&Rows>) = match source {
-            DataSource::Arrays { train, validation } => (validation, Some(train)),
-            DataSource::Generated(generator) => {
-                generated_validation = generator.rows(Domain::Validation, 0, options.val_samples as usize);
-                generated_train = options
-                    .fixed_set
-                    .then(|| generator.rows(Domain::Dataset, 0, options.train_samples as usize));
-                (&generated_validation, generated_train.as_ref())
-            }
-        };
-        let epoch_rows = fixed_train.map_or(options.train_samples, |t| t.len() as u64);
-        for epoch in first_epoch..=options.epochs {
-            let started = Instant::now();
-            let epoch_result = match (fixed_train, source) {
-                (Some(rows), _) => train_epoch_fixed(&mut state, rows, epoch, options, run_dir)?,
-                (None, DataSource::Generated(generator)) => train_epoch_generated(&mut state, generator, epoch, epoch_rows, options, run_dir)?,
-                (None, DataSource::Arrays { .. }) => unreachable!("arrays always give a fixed set"),
-            };
-            let train_seconds = started.elapsed().as_secs_f64();
-            trained_rows += epoch_result.rows;
-            trained_seconds += train_seconds;
-            let model = Model::from_network(&state.network, metadata_for(epoch, None));
-            let (val_loss, confusion) = validate(&model, validation);
-            let record = EpochMetrics {
-                epoch,
-                steps: state.adam.step,
-                train_loss: epoch_result.loss_sum / epoch_result.rows.max(1) as f64,
-                train_accuracy: epoch_result.correct as f64 / epoch_result.rows.max(1) as f64,
-                val_loss,
-                val_accuracy: confusion.accuracy(),
-                train_occluded_fraction: epoch_result.occluded as f64 / epoch_result.rows.max(1) as f64,
-                val_occluded_fraction: validation.positive_fraction(),
-                val_confusion: confusion,
-                train_seconds,
-                train_samples_per_s: epoch_result.rows as f64 / train_seconds.max(1e-9),
-            };
-            if options.progress {
-                eprintln!(
-                    "epoch {epoch}/{}: train loss {:.4} acc {:.4} | val loss {:.4} acc {:.4} | {:.0} samples/s",
-                    options.epochs, record.train_loss, record.train_accuracy, record.val_loss, record.val_accuracy, record.train_samples_per_s
-                );
-            }
-            let improved = state.best_epoch == 0
-                || record.val_accuracy > state.history[state.best_epoch as usize - 1].val_accuracy;
-            let accuracy = record.val_accuracy;
-            state.history.push(record);
-            if improved {
-                state.best_epoch = epoch;
-                file::write(&run_dir.join("best.safetensors"), &state.network, &metadata_for(epoch, Some(accuracy)), &[], &[])?;
-            }
-            let checkpoint_record = CheckpointRecord {
-                epoch,
-                step: state.adam.step,
-                adam: state.adam.config,
-                best_epoch: state.best_epoch,
-                history: state.history.clone(),
-                fingerprint: fingerprint.clone(),
-            };
-            checkpoint::save(&checkpoint::path(run_dir, epoch), &state.network, &state.adam, &checkpoint_record, &metadata_for(epoch, Some(accuracy)))?;
-            write_reports(run_dir, &state.history, false, state.best_epoch)?;
-        }
-        Ok(())
-    })?;
+    let mut throughput = Throughput::default();
+    let trained = pool.install(|| run_epochs(&run, &mut state, &mut throughput));
+    crate::support::interrupt::set_progress(None, true);
+    trained?;
     if state.history.is_empty() {
         return Err(Error::runtime("no epoch was trained"));
     }
@@ -403,8 +372,8 @@ pub fn train_from(
         history: state.history,
         best_epoch: state.best_epoch,
         best_model: run_dir.join("best.safetensors"),
-        train_samples_per_s: if trained_seconds > 0.0 {
-            trained_rows as f64 / trained_seconds
+        train_samples_per_s: if throughput.seconds > 0.0 {
+            throughput.rows as f64 / throughput.seconds
         } else {
             0.0
         },
@@ -412,7 +381,143 @@ pub fn train_from(
     })
 }
 
-fn resume_state(from: &Path, run_dir: &Path, fingerprint: &serde_json::Value) -> Result<RunState> {
+/// `--data`/`--val` arrays must hold at least 2 training rows and 1 validation
+/// row, and a fixed set at most 2³² rows (the shuffle's indices are `u32`).
+fn check_arrays(source: &DataSource) -> Result<()> {
+    let DataSource::Arrays { train, validation } = source else {
+        return Ok(());
+    };
+    if train.len() < 2 || validation.is_empty() {
+        return Err(Error::input(format!(
+            "--data needs at least 2 training rows and --val at least 1 (got {} and {})",
+            train.len(),
+            validation.len()
+        )));
+    }
+    data::check_permutable(train.len() as u64, "--data")
+}
+
+/// Epochs `history.len() + 1 ..= options.epochs` on the current pool.
+fn run_epochs(run: &Run, state: &mut RunState, throughput: &mut Throughput) -> Result<()> {
+    let options = run.options;
+    // The fixed sets: validation always, training rows in fixed-set mode.
+    let generated_validation;
+    let generated_train;
+    let (validation, fixed_train): (&Rows, Option<&Rows>) = match run.source {
+        DataSource::Arrays { train, validation } => (validation, Some(train)),
+        DataSource::Generated(generator) => {
+            let val_rows = options.val_samples as usize;
+            generated_validation = generator.rows(Domain::Validation, 0, val_rows);
+            generated_train = options
+                .fixed_set
+                .then(|| generator.rows(Domain::Dataset, 0, options.train_samples as usize));
+            (&generated_validation, generated_train.as_ref())
+        }
+    };
+    let epoch_rows = fixed_train.map_or(options.train_samples, |t| t.len() as u64);
+    for epoch in state.history.len() as u64 + 1..=options.epochs {
+        let note = progress_note(run.run_dir, epoch, options.epochs);
+        crate::support::interrupt::set_progress(Some(note), epoch > 1);
+        let started = Instant::now();
+        let tally = match (fixed_train, run.source) {
+            (Some(rows), _) => train_epoch_fixed(state, rows, epoch, options, run.run_dir)?,
+            (None, DataSource::Generated(generator)) => {
+                train_epoch_generated(state, generator, epoch, epoch_rows, options, run.run_dir)?
+            }
+            (None, DataSource::Arrays { .. }) => unreachable!("arrays always give a fixed set"),
+        };
+        let seconds = started.elapsed().as_secs_f64();
+        throughput.rows += tally.rows;
+        throughput.seconds += seconds;
+        finish_epoch(run, state, epoch, &tally, seconds, validation)?;
+    }
+    Ok(())
+}
+
+/// What the signal handler says while `epoch` runs: the last complete checkpoint.
+fn progress_note(run_dir: &Path, epoch: u64, epochs: u64) -> String {
+    let kept = if epoch > 1 {
+        format!(
+            "the last completed epoch, {}, is kept in {}",
+            epoch - 1,
+            checkpoint::path(run_dir, epoch - 1).display()
+        )
+    } else {
+        "no epoch was completed, nothing was saved".to_string()
+    };
+    format!("epoch {epoch} of {epochs} was in progress; {kept}")
+}
+
+/// Validate the epoch's weights, record the metrics, write `best.safetensors` if
+/// they improved, the checkpoint and the reports.
+fn finish_epoch(
+    run: &Run,
+    state: &mut RunState,
+    epoch: u64,
+    tally: &EpochTally,
+    seconds: f64,
+    validation: &Rows,
+) -> Result<()> {
+    let model = Model::from_network(&state.network, run.metadata(epoch, None));
+    let (val_loss, confusion) = validate(&model, validation);
+    let per_row = |count: f64| count / tally.rows.max(1) as f64;
+    let record = EpochMetrics {
+        epoch,
+        steps: state.adam.step,
+        train_loss: per_row(tally.loss_sum),
+        train_accuracy: per_row(tally.correct as f64),
+        val_loss,
+        val_accuracy: confusion.accuracy(),
+        train_occluded_fraction: per_row(tally.occluded as f64),
+        val_occluded_fraction: validation.positive_fraction(),
+        val_confusion: confusion,
+        train_seconds: seconds,
+        train_samples_per_s: tally.rows as f64 / seconds.max(1e-9),
+    };
+    if run.options.progress {
+        eprintln!(
+            "epoch {epoch}/{}: train loss {:.4} acc {:.4} | val loss {:.4} acc {:.4} | {:.0} samples/s",
+            run.options.epochs,
+            record.train_loss,
+            record.train_accuracy,
+            record.val_loss,
+            record.val_accuracy,
+            record.train_samples_per_s
+        );
+    }
+    let improved = state.best_epoch == 0
+        || record.val_accuracy > state.history[state.best_epoch as usize - 1].val_accuracy;
+    let accuracy = record.val_accuracy;
+    state.history.push(record);
+    let metadata = run.metadata(epoch, Some(accuracy));
+    if improved {
+        state.best_epoch = epoch;
+        let best = run.run_dir.join(BEST_MODEL);
+        file::write(&best, &state.network, &metadata, &[], &[])?;
+    }
+    let checkpoint_record = CheckpointRecord {
+        epoch,
+        step: state.adam.step,
+        adam: state.adam.config,
+        best_epoch: state.best_epoch,
+        history: state.history.clone(),
+        fingerprint: run.fingerprint.clone(),
+    };
+    let path = checkpoint::path(run.run_dir, epoch);
+    checkpoint::save(
+        &path,
+        &state.network,
+        &state.adam,
+        &checkpoint_record,
+        &metadata,
+    )?;
+    write_reports(run.run_dir, &state.history, false, state.best_epoch)
+}
+
+/// The state saved in the newest checkpoint of `from`, after checking that it
+/// was made with the same options, with `best.safetensors` of the run directory
+/// restored to that checkpoint's best epoch ([`checkpoint::restore_best_model`]).
+fn resume_state(run: &Run, from: &Path) -> Result<RunState> {
     let latest = checkpoint::latest(from)?.ok_or_else(|| {
         Error::in_file(
             from,
@@ -420,34 +525,12 @@ fn resume_state(from: &Path, run_dir: &Path, fingerprint: &serde_json::Value) ->
         )
     })?;
     let loaded = checkpoint::load(&latest)?;
-    if &loaded.record.fingerprint != fingerprint {
-        let differing: Vec<String> = match (&loaded.record.fingerprint, fingerprint) {
-            (serde_json::Value::Object(old), serde_json::Value::Object(new)) => new
-                .iter()
-                .filter(|(k, v)| old.get(*k) != Some(*v))
-                .map(|(k, v)| {
-                    format!(
-                        "{k} (checkpoint {}, now {v})",
-                        old.get(k).cloned().unwrap_or_default()
-                    )
-                })
-                .collect(),
-            _ => vec!["everything".into()],
-        };
-        return Err(Error::in_file(
-            &latest,
-            format!(
-                "cannot resume: the options differ: {}",
-                differing.join(", ")
-            ),
-        ));
-    }
-    if from != run_dir {
-        let best = from.join("best.safetensors");
-        if best.exists() {
-            std::fs::copy(&best, run_dir.join("best.safetensors"))?;
-        }
-    }
+    checkpoint::check_fingerprint(&latest, &loaded.record.fingerprint, &run.fingerprint)?;
+    let record = &loaded.record;
+    let accuracy = (record.history.get(record.best_epoch.max(1) as usize - 1))
+        .map(|metrics| metrics.val_accuracy);
+    let metadata = run.metadata(record.best_epoch, accuracy);
+    checkpoint::restore_best_model(from, &run.run_dir.join(BEST_MODEL), record, &metadata)?;
     Ok(RunState {
         network: loaded.network,
         adam: loaded.adam,
