@@ -72,9 +72,10 @@ pub fn apply_sampling_overrides(
         params.alpha = alpha;
     }
     if let Some(r_max) = overrides.r_max {
-        if !(r_max.is_finite() && r_max > params.r_min) {
+        let limit = crate::scene::MAX_R_MAX;
+        if !(r_max.is_finite() && r_max > params.r_min && r_max <= limit) {
             return Err(Error::input(format!(
-                "--r-max: must be a finite number greater than r_min = {}, got {r_max}",
+                "--r-max: must be greater than r_min = {} and at most {limit}, got {r_max}",
                 params.r_min
             )));
         }

@@ -546,9 +546,10 @@ fn validate_sampling(file: &SamplingFile) -> std::result::Result<SamplingParams,
         ));
     }
     let r_min = 1.0;
-    if !(file.r_max.is_finite() && file.r_max > r_min) {
+    let limit = crate::scene::MAX_R_MAX;
+    if !(file.r_max.is_finite() && file.r_max > r_min && file.r_max <= limit) {
         return Err(format!(
-            "sampling.r_max: must be finite and greater than r_min = {r_min}, got {}",
+            "sampling.r_max: must be greater than r_min = {r_min} and at most {limit}, got {}",
             file.r_max
         ));
     }

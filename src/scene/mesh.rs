@@ -15,14 +15,19 @@
 //! sanitised text (plain `v x y z` lines, faces of absolute position indices,
 //! `o`/`g` lines) with `single_index: true` and `triangulate: false`; polygons with
 //! more than three corners are triangulated here by ear clipping in the polygon's
-//! own plane (tobj's fan is wrong for concave polygons). Several objects or
+//! own plane (tobj's fan is wrong for concave polygons), with the work per file
+//! bounded ([`crate::scene::triangulate`]: a file whose polygons need more is an
+//! error naming the line of the face that ran out). Several objects or
 //! groups are merged into one mesh; points (`p`) and lines (`l`) are checked,
 //! counted and ignored; CRLF line ends load as LF; `#` starts a comment anywhere
 //! on a line. Degenerate (zero-area) triangles mixed with good ones are kept and
 //! counted; a mesh with no triangle, or only degenerate ones, is an error.
 
+use crate::scene::triangulate::{triangulate_polygon_within, EarTestBudget, EAR_TESTS_PER_FILE};
 use crate::scene::Geometry;
 use crate::{Error, Result};
+
+pub use crate::scene::triangulate::triangulate_polygon;
 use glam::{DVec3, Vec3};
 use std::io::Write;
 use std::path::Path;
@@ -121,6 +126,8 @@ struct ScanCounts {
     faces: usize,
     lines: usize,
     points: usize,
+    /// Line number of every face with more than three corners, in file order.
+    polygon_lines: Vec<usize>,
 }
 
 /// Parse and validate OBJ `bytes` read from `path` (used in messages).
@@ -153,8 +160,12 @@ pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         objects: models.len(),
         ..Mesh::default()
     };
+    let mut polygons = Polygons {
+        lines: &counts.polygon_lines,
+        budget: EarTestBudget(EAR_TESTS_PER_FILE),
+    };
     for model in &models {
-        append_model(path, &model.mesh, &mut mesh)?;
+        append_model(path, &model.mesh, &mut mesh, &mut polygons)?;
     }
     if mesh.triangles.is_empty() {
         return Err(Error::in_file(path, "no triangles in the file"));
@@ -176,8 +187,21 @@ pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     Ok(mesh)
 }
 
+/// The file's polygons (faces of more than three corners) as they are triangulated.
+struct Polygons<'a> {
+    /// Their line numbers in file order (tobj keeps faces in file order).
+    lines: &'a [usize],
+    /// Ear-test units left for the file.
+    budget: EarTestBudget,
+}
+
 /// Append one tobj mesh to `mesh`, triangulating polygons.
-fn append_model(path: &Path, source: &tobj::Mesh, mesh: &mut Mesh) -> Result<()> {
+fn append_model(
+    path: &Path,
+    source: &tobj::Mesh,
+    mesh: &mut Mesh,
+    polygons: &mut Polygons,
+) -> Result<()> {
     let base = mesh.positions.len();
     if !source.positions.len().is_multiple_of(3) {
         return Err(Error::in_file(
@@ -225,7 +249,19 @@ fn append_model(path: &Path, source: &tobj::Mesh, mesh: &mut Mesh) -> Result<()>
             3 => mesh.triangles.push([face[0], face[1], face[2]]),
             _ => {
                 let corners: Vec<Vec3> = face.iter().map(|&i| mesh.positions[i as usize]).collect();
-                for [a, b, c] in triangulate_polygon(&corners) {
+                let triangles = triangulate_polygon_within(&corners, &mut polygons.budget)
+                    .map_err(|_| {
+                        let line = polygons.lines.get(mesh.polygons_triangulated);
+                        let at = line.map_or(String::new(), |n| format!("line {n}: "));
+                        Error::in_file(
+                            path,
+                            format!(
+                                "{at}face of {} corners: triangulating this file's polygons needs more than {EAR_TESTS_PER_FILE} ear tests (the limit that keeps loading fast); split large concave polygons into triangles",
+                                corners.len()
+                            ),
+                        )
+                    })?;
+                for [a, b, c] in triangles {
                     mesh.triangles.push([face[a], face[b], face[c]]);
                 }
                 mesh.polygons_triangulated += 1;
@@ -233,76 +269,6 @@ fn append_model(path: &Path, source: &tobj::Mesh, mesh: &mut Mesh) -> Result<()>
         }
     }
     Ok(())
-}
-
-/// Triangulate a simple polygon (corners in order) by ear clipping in the plane
-/// of its Newell normal; returns `n − 2` triangles of corner indices, wound like
-/// the polygon. Falls back to a fan for what remains when no ear is found (a
-/// self-intersecting or degenerate polygon).
-pub fn triangulate_polygon(corners: &[Vec3]) -> Vec<[usize; 3]> {
-    let n = corners.len();
-    if n < 3 {
-        return Vec::new();
-    }
-    let points: Vec<DVec3> = corners.iter().map(|c| c.as_dvec3()).collect();
-    // Newell's normal: robust for non-planar and concave polygons.
-    let mut normal = DVec3::ZERO;
-    for i in 0..n {
-        let (a, b) = (points[i], points[(i + 1) % n]);
-        normal += DVec3::new(
-            (a.y - b.y) * (a.z + b.z),
-            (a.z - b.z) * (a.x + b.x),
-            (a.x - b.x) * (a.y + b.y),
-        );
-    }
-    let fan = |remaining: &[usize], out: &mut Vec<[usize; 3]>| {
-        for k in 1..remaining.len().saturating_sub(1) {
-            out.push([remaining[0], remaining[k], remaining[k + 1]]);
-        }
-    };
-    let mut triangles = Vec::with_capacity(n - 2);
-    let mut remaining: Vec<usize> = (0..n).collect();
-    if normal == DVec3::ZERO {
-        fan(&remaining, &mut triangles);
-        return triangles;
-    }
-    // Signed area of (a, b, c) seen along the normal: > 0 for a convex corner.
-    let turn = |a: usize, b: usize, c: usize| {
-        (points[b] - points[a])
-            .cross(points[c] - points[a])
-            .dot(normal)
-    };
-    let inside = |p: usize, a: usize, b: usize, c: usize| {
-        turn(a, b, p) >= 0.0 && turn(b, c, p) >= 0.0 && turn(c, a, p) >= 0.0
-    };
-    while remaining.len() > 3 {
-        let m = remaining.len();
-        let ear = (0..m).find(|&k| {
-            let (a, b, c) = (
-                remaining[(k + m - 1) % m],
-                remaining[k],
-                remaining[(k + 1) % m],
-            );
-            turn(a, b, c) > 0.0
-                && remaining
-                    .iter()
-                    .all(|&p| p == a || p == b || p == c || !inside(p, a, b, c))
-        });
-        match ear {
-            Some(k) => {
-                let (a, b, c) = (
-                    remaining[(k + m - 1) % m],
-                    remaining[k],
-                    remaining[(k + 1) % m],
-                );
-                triangles.push([a, b, c]);
-                remaining.remove(k);
-            }
-            None => break,
-        }
-    }
-    fan(&remaining, &mut triangles);
-    triangles
 }
 
 /// Pre-scan the text: check every `v` line (3 finite coordinates, optionally a
@@ -367,6 +333,9 @@ fn prescan(path: &Path, text: &str) -> Result<(ScanCounts, String)> {
                 }
                 if kind == "f" {
                     counts.faces += 1;
+                    if positions.len() > 3 {
+                        counts.polygon_lines.push(line_number);
+                    }
                     sanitised.push('f');
                     for index in positions {
                         sanitised += &format!(" {index}");
@@ -390,7 +359,7 @@ fn prescan(path: &Path, text: &str) -> Result<(ScanCounts, String)> {
 }
 
 /// The position of a `v` line from its values: `x y z`, `x y z w` (divided by w)
-/// or `x y z r g b` (colour ignored). Must be finite.
+/// or `x y z r g b` (colour ignored). Coordinates and w must be finite, w ≠ 0.
 fn vertex_position(texts: &[&str], values: &[f32]) -> std::result::Result<Vec3, String> {
     if values.len() < 3 {
         return Err(format!(
@@ -409,7 +378,8 @@ fn vertex_position(texts: &[&str], values: &[f32]) -> std::result::Result<Vec3, 
         4 => {
             let w = values[3];
             let scaled = position / w;
-            if w == 0.0 || !scaled.is_finite() {
+            // An infinite w would send every vertex to the origin: refuse it too.
+            if w == 0.0 || !w.is_finite() || !scaled.is_finite() {
                 Err(format!(
                     "vertex weight w = {w} gives non-finite coordinates {scaled}"
                 ))
@@ -592,6 +562,55 @@ mod tests {
             .to_string();
         assert!(message.contains("test.obj: line 4:"), "{message}");
         assert!(message.contains("out of range"), "{message}");
+    }
+
+    #[test]
+    fn an_infinite_or_zero_weight_is_refused_naming_the_line() {
+        for w in ["inf", "-inf", "0", "1e-45"] {
+            let text = format!("v 0 0 0\nv 1 0 0 {w}\nv 0 1 0\nf 1 2 3\n");
+            let message = parse(&text).unwrap_err().to_string();
+            assert!(message.contains("test.obj: line 2:"), "w = {w}: {message}");
+        }
+        // A finite weight divides the coordinates out.
+        let mesh = parse("v 0 0 0\nv 2 0 0 2\nv 0 1 0\nf 1 2 3\n").unwrap();
+        assert_eq!(mesh.positions[1], Vec3::X);
+    }
+
+    #[test]
+    fn hostile_polygons_stop_at_the_work_limit_naming_the_line() {
+        // A comb: teeth every other corner, so half the corners are reflex and
+        // every ear test sees many of them; enough faces to exhaust the budget.
+        let teeth = 3000;
+        let mut text = String::new();
+        for k in 0..teeth {
+            let x = k as f32;
+            text += &format!("v {x} 0 0\nv {} 10 0\n", x + 0.5);
+        }
+        text += &format!("v {} -1 0\nv 0 -1 0\n", teeth);
+        let corners = 2 * teeth + 2;
+        let face: String = (1..=corners).map(|i| format!(" {i}")).collect();
+        for _ in 0..200 {
+            text += &format!("f{face}\n");
+        }
+        let started = std::time::Instant::now();
+        let result = parse(&text);
+        assert!(
+            started.elapsed().as_secs_f64() < 5.0,
+            "{:?}",
+            started.elapsed()
+        );
+        let message = result.unwrap_err().to_string();
+        assert!(message.contains("ear tests"), "{message}");
+        let line: usize = message
+            .split("line ")
+            .nth(1)
+            .unwrap()
+            .split(':')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(line > corners && line <= corners + 200, "{message}");
     }
 
     impl Mesh {

@@ -17,6 +17,7 @@ pub mod format;
 pub mod mesh;
 pub mod normalise;
 pub mod procedural;
+pub mod triangulate;
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -275,6 +276,12 @@ pub enum DirectionSampler {
     Naive,
 }
 
+/// The largest outer sampling radius accepted, in units of `r_min` (1): ray
+/// origins at `|p| = R` are rounded by up to `R · 2⁻²⁴` in f32, which beyond
+/// about 1000 exceeds 10⁻⁴ of the object's size (and from about 10¹⁹ on, `|p|²`
+/// overflows and every label is 0).
+pub const MAX_R_MAX: f32 = 1000.0;
+
 /// Parameters of Algorithm 1 for this scene.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SamplingParams {
@@ -282,7 +289,7 @@ pub struct SamplingParams {
     pub alpha: f32,
     /// Inner radius (the object's expanded bounding sphere), 1 after normalisation.
     pub r_min: f32,
-    /// Outer radius of the sampling region.
+    /// Outer radius of the sampling region, `r_min < r_max ≤` [`MAX_R_MAX`].
     pub r_max: f32,
     /// Radial law.
     pub radial: RadialLaw,
