@@ -42,7 +42,8 @@ fn main() {
         .allowlist_function("rayvis_.*")
         .allowlist_type("RTC.*")
         .allowlist_var("RTC.*")
-        .rustified_enum("RTCError")
+        // A newtype, not a Rust enum: Embree may pass any integer as an error code.
+        .newtype_enum("RTCError")
         .rustified_enum("RTCDeviceProperty")
         .constified_enum_module("RTCSceneFlags")
         .constified_enum_module("RTCBuildQuality")

@@ -48,8 +48,25 @@ unsafe extern "C" fn record_error(user: *mut c_void, code: sys::RTCError, text: 
             .into_owned()
     };
     if let Ok(mut guard) = slot.message.lock() {
-        guard.get_or_insert_with(|| format!("Embree error {code:?}: {message}"));
+        guard.get_or_insert_with(|| format!("Embree error {}: {message}", error_name(code)));
     }
+}
+
+/// The name of an Embree error code; any other value (the callback receives
+/// whatever integer the library passes, so `RTCError` is a newtype, not an enum)
+/// is shown as a number.
+pub fn error_name(code: sys::RTCError) -> String {
+    let name = match code {
+        sys::RTCError::RTC_ERROR_NONE => "RTC_ERROR_NONE",
+        sys::RTCError::RTC_ERROR_UNKNOWN => "RTC_ERROR_UNKNOWN",
+        sys::RTCError::RTC_ERROR_INVALID_ARGUMENT => "RTC_ERROR_INVALID_ARGUMENT",
+        sys::RTCError::RTC_ERROR_INVALID_OPERATION => "RTC_ERROR_INVALID_OPERATION",
+        sys::RTCError::RTC_ERROR_OUT_OF_MEMORY => "RTC_ERROR_OUT_OF_MEMORY",
+        sys::RTCError::RTC_ERROR_UNSUPPORTED_CPU => "RTC_ERROR_UNSUPPORTED_CPU",
+        sys::RTCError::RTC_ERROR_CANCELLED => "RTC_ERROR_CANCELLED",
+        other => return format!("code {}", other.0),
+    };
+    name.to_string()
 }
 
 impl Device {
@@ -63,7 +80,8 @@ impl Device {
             // SAFETY: a null device is allowed here: it returns the thread-local error.
             let code = unsafe { sys::rtcGetDeviceError(std::ptr::null_mut()) };
             return Err(Error::runtime(format!(
-                "could not create an Embree device ({code:?}); is libembree3 installed and does this CPU support SSE2?"
+                "could not create an Embree device ({}); is libembree3 installed and does this CPU support SSE2?",
+                error_name(code)
             )));
         }
         let errors = Box::new(ErrorSlot::default());
@@ -106,6 +124,31 @@ impl Drop for Device {
         unsafe {
             sys::rtcSetDeviceErrorFunction(self.handle, None, std::ptr::null_mut());
             sys::rtcReleaseDevice(self.handle);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn any_error_code_embree_passes_is_recorded_by_name_or_number() {
+        let slot = ErrorSlot::default();
+        let user = &slot as *const ErrorSlot as *mut c_void;
+        let text = c"bad thing";
+        for (code, shown) in [
+            (
+                sys::RTCError::RTC_ERROR_INVALID_ARGUMENT,
+                "RTC_ERROR_INVALID_ARGUMENT",
+            ),
+            (sys::RTCError(0xDEAD_BEEF), "code 3735928559"),
+        ] {
+            // SAFETY: `user` is a live ErrorSlot and `text` a NUL-terminated string,
+            // as Embree passes them.
+            unsafe { record_error(user, code, text.as_ptr()) };
+            let message = slot.message.lock().unwrap().take().unwrap();
+            assert_eq!(message, format!("Embree error {shown}: bad thing"));
         }
     }
 }

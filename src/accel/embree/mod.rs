@@ -316,7 +316,7 @@ impl Visibility for Embree {
         match self.options.queries {
             QueryPath::Packet16 => self.occluded_packet_columns::<Packet16>(columns, occluded),
             QueryPath::Packet8 => self.occluded_packet_columns::<Packet8>(columns, occluded),
-            QueryPath::Stream => soa::occluded(self.scene.handle(), columns, occluded),
+            QueryPath::Stream => soa::occluded(&self.scene, columns, occluded),
             QueryPath::Single => {
                 for (i, answer) in occluded.iter_mut().enumerate() {
                     *answer = self.occluded1(&column_ray(&columns, i));

@@ -36,11 +36,14 @@ pub struct SceneSettings {
     pub high_quality: bool,
 }
 
-/// A scene being built: geometry can be added, nothing can be queried.
+/// A scene being built: geometry can be added, nothing can be queried. Each kind
+/// of geometry can be attached once (a second call is an error, so the sphere
+/// array Embree reads is never freed while attached).
 pub struct SceneBuilder {
     device: Arc<Device>,
     handle: sys::RTCScene,
     spheres: Option<Box<[Sphere]>>,
+    triangles_attached: bool,
 }
 
 /// A committed scene: immutable, queried from many threads at once.
@@ -77,6 +80,7 @@ impl SceneBuilder {
             device,
             handle,
             spheres: None,
+            triangles_attached: false,
         };
         let mut flags = sys::RTCSceneFlags::RTC_SCENE_FLAG_NONE;
         if settings.robust {
@@ -96,9 +100,25 @@ impl SceneBuilder {
         Ok(builder)
     }
 
-    /// Attach the triangle mesh as geometry [`TRIANGLE_GEOMETRY_ID`]. Indices must
-    /// already be validated (`< positions.len()`); positions must be finite.
+    /// Attach the triangle mesh as geometry [`TRIANGLE_GEOMETRY_ID`] (once).
+    /// Indices out of range (Embree would read past its vertex buffer) are an
+    /// input error; positions should be finite (checked by the caller's validation).
     pub fn add_triangles(&mut self, positions: &[Vec3], triangles: &[[u32; 3]]) -> Result<()> {
+        if self.triangles_attached {
+            return Err(Error::runtime(
+                "the triangle mesh is already attached to this scene",
+            ));
+        }
+        if let Some(bad) = triangles
+            .iter()
+            .position(|t| t.iter().any(|&i| i as usize >= positions.len()))
+        {
+            return Err(Error::input(format!(
+                "triangle {bad} has a vertex index beyond the {} vertices",
+                positions.len()
+            )));
+        }
+        self.triangles_attached = true;
         let device = self.device.handle();
         // SAFETY: `device` is live; the buffers are sized before being written, the
         // vertex buffer with the 16 bytes of padding Embree's SSE loads need past the
@@ -160,8 +180,17 @@ impl SceneBuilder {
         self.device.check("attaching the triangle mesh")
     }
 
-    /// Attach the analytic spheres as user geometry [`SPHERE_GEOMETRY_ID`].
+    /// Attach the analytic spheres as user geometry [`SPHERE_GEOMETRY_ID`] (once:
+    /// the callbacks read the array this builder keeps, which a second call would
+    /// replace while Embree still points at it).
     pub fn add_spheres(&mut self, spheres: &[Sphere]) -> Result<()> {
+        if self.spheres.is_some() {
+            return Err(Error::runtime(
+                "the spheres are already attached to this scene",
+            ));
+        }
+        let count = u32::try_from(spheres.len())
+            .map_err(|_| Error::input(format!("{} spheres: at most 2^32 - 1", spheres.len())))?;
         let data: Box<[Sphere]> = spheres.into();
         let user = data.as_ptr() as *mut c_void;
         // SAFETY: `user` points to the boxed sphere list, kept alive by this builder
@@ -172,7 +201,7 @@ impl SceneBuilder {
                 sys::RTCGeometryType::RTC_GEOMETRY_TYPE_USER,
             );
             self.device.check("rtcNewGeometry(user)")?;
-            sys::rtcSetGeometryUserPrimitiveCount(geometry, spheres.len() as u32);
+            sys::rtcSetGeometryUserPrimitiveCount(geometry, count);
             sys::rtcSetGeometryUserData(geometry, user);
             sys::rtcSetGeometryBoundsFunction(geometry, Some(sphere_bounds), user);
             sys::rtcSetGeometryIntersectFunction(geometry, Some(sphere_intersect));
@@ -335,5 +364,54 @@ unsafe extern "C" fn sphere_occluded(args: *const sys::RTCOccludedFunctionNArgum
                 *base.add(8 * n + lane) = f32::NEG_INFINITY;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn builder() -> SceneBuilder {
+        let device = Arc::new(Device::new("").unwrap());
+        let settings = SceneSettings {
+            robust: true,
+            high_quality: false,
+        };
+        SceneBuilder::new(device, settings).unwrap()
+    }
+
+    #[test]
+    fn geometry_attaches_once_and_the_spheres_stay_alive_for_the_queries() {
+        let mut scene = builder();
+        let first = [Sphere {
+            center: Vec3::ZERO,
+            radius: 1.0,
+        }];
+        scene.add_spheres(&first).unwrap();
+        // A second call would free the array Embree reads: refused.
+        let second = [Sphere {
+            center: Vec3::new(9.0, 0.0, 0.0),
+            radius: 0.5,
+        }];
+        assert!(scene.add_spheres(&second).is_err());
+        let square = [
+            Vec3::new(5.0, -1.0, -1.0),
+            Vec3::new(5.0, 1.0, -1.0),
+            Vec3::new(5.0, 0.0, 1.0),
+        ];
+        scene.add_triangles(&square, &[[0, 1, 2]]).unwrap();
+        assert!(scene.add_triangles(&square, &[[0, 1, 2]]).is_err());
+        let committed = scene.commit().unwrap();
+        assert_eq!(committed.spheres(), &first);
+    }
+
+    #[test]
+    fn out_of_range_indices_are_refused_before_embree_sees_them() {
+        let mut scene = builder();
+        let corners = [Vec3::ZERO, Vec3::X, Vec3::Y];
+        let error = scene.add_triangles(&corners, &[[0, 1, 3]]).unwrap_err();
+        assert_eq!(error.exit_code(), 2);
+        // Nothing was attached: a valid mesh can still be.
+        scene.add_triangles(&corners, &[[0, 1, 2]]).unwrap();
     }
 }

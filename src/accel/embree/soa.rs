@@ -13,6 +13,7 @@
 //! untraceable ray replaced by a harmless one and marked inactive (`tfar <
 //! tnear`, Embree's rule for streams).
 
+use super::scene::CommittedScene;
 use super::{new_context, sys, TNEAR};
 use crate::accel::bvh::validate::MAX_COORDINATE;
 
@@ -53,8 +54,11 @@ fn traceable(columns: &[&[f32]; 6], i: usize) -> bool {
 }
 
 /// Answers for the rays of `columns` (origin x, y, z, direction x, y, z; all
-/// `occluded.len()` long) in `scene`, `rtcOccludedNp` batch by batch.
-pub fn occluded(scene: sys::RTCScene, columns: [&[f32]; 6], occluded: &mut [bool]) {
+/// `occluded.len()` long) in `scene`, `rtcOccludedNp` batch by batch. Takes the
+/// committed scene, not a raw handle, so that a safe call cannot pass Embree a
+/// scene that is not committed or no longer exists.
+pub fn occluded(scene: &CommittedScene, columns: [&[f32]; 6], occluded: &mut [bool]) {
+    let scene = scene.handle();
     assert!(
         columns.iter().all(|c| c.len() == occluded.len()),
         "one answer per ray"
