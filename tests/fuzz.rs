@@ -1,0 +1,404 @@
+//! Fuzzing the four readers of outside data, on stable Rust with proptest: OBJ
+//! meshes ([`mesh::parse_obj`]), TOML scenes ([`format::scene_from_toml_str`]),
+//! `.npz` datasets ([`data::read_npz_from`]) and `.safetensors` models
+//! ([`file::parse`]).
+//!
+//! Each case is arbitrary bytes, or a valid file of that kind changed by a
+//! sequence of structure-aware mutations (lines deleted, duplicated or swapped,
+//! numbers replaced by edge values, `.npy` shapes and dtypes and safetensors
+//! header fields rewritten, then byte flips, truncations and insertions). The
+//! contract: every case is answered with a result or an error, never a panic,
+//! within one second. The default suite runs 12 000 cases (3 000 a reader); for a
+//! longer run, `RAYVIS_FUZZ_CASES=200000 cargo test --release --test fuzz --
+//! --ignored` runs that many per reader.
+
+use proptest::prelude::*;
+use proptest::test_runner::{Config, TestRunner};
+use rayvis::nn::file;
+use rayvis::scene::{format, mesh};
+use rayvis::train::data;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// The longest a reader may take for one input.
+const CASE_LIMIT: Duration = Duration::from_secs(1);
+
+fn repository() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Values that break parsers: edges of the number types, non-finite floats,
+/// absurd counts.
+const EDGE_NUMBERS: [&str; 18] = [
+    "0",
+    "-0",
+    "1",
+    "-1",
+    "nan",
+    "inf",
+    "-inf",
+    "1e39",
+    "-1e39",
+    "1e-45",
+    "3.4e38",
+    "4294967295",
+    "4294967296",
+    "18446744073709551616",
+    "-9223372036854775809",
+    "1e308",
+    "99999999",
+    "0x10",
+];
+
+/// One change to a file.
+#[derive(Clone, Debug)]
+enum Mutation {
+    /// Replace the `k`-th number-like token (mod their count) by an edge value.
+    Number {
+        k: usize,
+        value: usize,
+    },
+    /// Delete, duplicate or swap lines (`k`, `l` mod the line count).
+    DeleteLine(usize),
+    DuplicateLine(usize),
+    SwapLines(usize, usize),
+    /// Flip one bit at `at` (mod the length).
+    FlipBit {
+        at: usize,
+        bit: u8,
+    },
+    /// Overwrite a byte with a value.
+    SetByte {
+        at: usize,
+        value: u8,
+    },
+    /// Cut the file at `at` (mod the length + 1).
+    Truncate(usize),
+    /// Insert bytes at `at`.
+    Insert {
+        at: usize,
+        bytes: Vec<u8>,
+    },
+    /// Copy a range `[at, at + len)` to `to`.
+    Repeat {
+        at: usize,
+        len: usize,
+        to: usize,
+    },
+}
+
+fn mutation() -> impl Strategy<Value = Mutation> {
+    prop_oneof![
+        4 => (any::<usize>(), 0..EDGE_NUMBERS.len()).prop_map(|(k, value)| Mutation::Number { k, value }),
+        1 => any::<usize>().prop_map(Mutation::DeleteLine),
+        1 => any::<usize>().prop_map(Mutation::DuplicateLine),
+        1 => (any::<usize>(), any::<usize>()).prop_map(|(k, l)| Mutation::SwapLines(k, l)),
+        2 => (any::<usize>(), 0u8..8).prop_map(|(at, bit)| Mutation::FlipBit { at, bit }),
+        2 => (any::<usize>(), prop_oneof![Just(0u8), Just(0xFF), Just(0x7F), Just(0x80), Just(b'9'), any::<u8>()])
+            .prop_map(|(at, value)| Mutation::SetByte { at, value }),
+        1 => any::<usize>().prop_map(Mutation::Truncate),
+        1 => (any::<usize>(), proptest::collection::vec(any::<u8>(), 1..16))
+            .prop_map(|(at, bytes)| Mutation::Insert { at, bytes }),
+        1 => (any::<usize>(), 1usize..64, any::<usize>()).prop_map(|(at, len, to)| Mutation::Repeat { at, len, to }),
+    ]
+}
+
+/// Byte ranges of number-like tokens (digits with signs, dots, exponents).
+fn number_tokens(bytes: &[u8]) -> Vec<(usize, usize)> {
+    let mut tokens = Vec::new();
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i].is_ascii_digit() {
+            let start = if i > 0 && bytes[i - 1] == b'-' {
+                i - 1
+            } else {
+                i
+            };
+            let mut end = i;
+            while end < bytes.len()
+                && (bytes[end].is_ascii_digit() || b".eE+-".contains(&bytes[end]))
+            {
+                end += 1;
+            }
+            tokens.push((start, end));
+            i = end;
+        } else {
+            i += 1;
+        }
+    }
+    tokens
+}
+
+/// Line ranges (without the newline).
+fn lines(bytes: &[u8]) -> Vec<(usize, usize)> {
+    let mut ranges = Vec::new();
+    let mut start = 0;
+    for (i, &b) in bytes.iter().enumerate() {
+        if b == b'\n' {
+            ranges.push((start, i + 1));
+            start = i + 1;
+        }
+    }
+    if start < bytes.len() {
+        ranges.push((start, bytes.len()));
+    }
+    ranges
+}
+
+fn apply(bytes: &mut Vec<u8>, change: &Mutation) {
+    let len = bytes.len();
+    match change {
+        Mutation::Number { k, value } => {
+            let tokens = number_tokens(bytes);
+            if !tokens.is_empty() {
+                let (start, end) = tokens[k % tokens.len()];
+                bytes.splice(start..end, EDGE_NUMBERS[*value].bytes());
+            }
+        }
+        Mutation::DeleteLine(k) | Mutation::DuplicateLine(k) => {
+            let all = lines(bytes);
+            if !all.is_empty() {
+                let (start, end) = all[k % all.len()];
+                if matches!(change, Mutation::DeleteLine(_)) {
+                    bytes.drain(start..end);
+                } else {
+                    let copy = bytes[start..end].to_vec();
+                    bytes.splice(end..end, copy);
+                }
+            }
+        }
+        Mutation::SwapLines(k, l) => {
+            let all = lines(bytes);
+            if all.len() >= 2 {
+                let (a, b) = (all[k % all.len()], all[l % all.len()]);
+                let (first, second) = if a.0 <= b.0 { (a, b) } else { (b, a) };
+                if first != second {
+                    let one = bytes[first.0..first.1].to_vec();
+                    let two = bytes[second.0..second.1].to_vec();
+                    bytes.splice(second.0..second.1, one);
+                    bytes.splice(first.0..first.1, two);
+                }
+            }
+        }
+        Mutation::FlipBit { at, bit } if len > 0 => bytes[at % len] ^= 1 << bit,
+        Mutation::SetByte { at, value } if len > 0 => bytes[at % len] = *value,
+        Mutation::Truncate(at) => bytes.truncate(at % (len + 1)),
+        Mutation::Insert { at, bytes: new } => {
+            let at = at % (len + 1);
+            bytes.splice(at..at, new.iter().copied());
+        }
+        Mutation::Repeat { at, len: count, to } if len > 0 => {
+            let start = at % len;
+            let end = (start + count).min(len);
+            let copy = bytes[start..end].to_vec();
+            let to = to % (len + 1);
+            bytes.splice(to..to, copy);
+        }
+        _ => {}
+    }
+}
+
+/// A case: arbitrary bytes, or seed `k` (mod the seeds) with mutations.
+fn case(seeds: usize) -> impl Strategy<Value = (Option<usize>, Vec<u8>, Vec<Mutation>)> {
+    prop_oneof![
+        1 => proptest::collection::vec(any::<u8>(), 0..512).prop_map(|bytes| (None, bytes, Vec::new())),
+        6 => (0..seeds, proptest::collection::vec(mutation(), 1..6)).prop_map(|(k, m)| (Some(k), Vec::new(), m)),
+    ]
+}
+
+/// Run `cases` cases of `reader` over mutations of `seeds`; returns the number of
+/// cases run and how many were answered with a result (the rest were errors).
+fn fuzz(name: &str, seeds: &[Vec<u8>], cases: u32, reader: impl Fn(&[u8]) -> bool) -> (u32, u32) {
+    let mut runner = TestRunner::new(Config {
+        cases,
+        failure_persistence: None,
+        rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha,
+        ..Config::default()
+    });
+    let accepted = std::cell::Cell::new(0u32);
+    let slowest = std::cell::Cell::new(Duration::ZERO);
+    let result = runner.run(&case(seeds.len()), |(seed, raw, mutations)| {
+        let mut bytes = match seed {
+            Some(k) => seeds[k].clone(),
+            None => raw,
+        };
+        for change in &mutations {
+            apply(&mut bytes, change);
+        }
+        let started = Instant::now();
+        let ok = reader(&bytes);
+        let took = started.elapsed();
+        slowest.set(slowest.get().max(took));
+        prop_assert!(took < CASE_LIMIT, "{name}: {took:?} for one input");
+        accepted.set(accepted.get() + ok as u32);
+        Ok(())
+    });
+    if let Err(failure) = result {
+        panic!("{name}: {failure}");
+    }
+    eprintln!(
+        "{name}: {cases} inputs fuzzed, {} read, {} refused with an error, 0 panics, slowest {:?}",
+        accepted.get(),
+        cases - accepted.get(),
+        slowest.get()
+    );
+    (cases, accepted.get())
+}
+
+/// Cases per reader: the default suite's, or `RAYVIS_FUZZ_CASES`.
+fn cases(default: u32) -> u32 {
+    std::env::var("RAYVIS_FUZZ_CASES")
+        .ok()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(default)
+}
+
+fn obj_seeds() -> Vec<Vec<u8>> {
+    let mut seeds: Vec<Vec<u8>> = std::fs::read_dir(repository().join("tests/data/meshes"))
+        .unwrap()
+        .map(|entry| std::fs::read(entry.unwrap().path()).unwrap())
+        .collect();
+    seeds.push(
+        b"v 0 0 0\nv 1 0 0 1\nv 1 1 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nf 1/1/1 2//1 3 -1\nl 1 2\np 3\n"
+            .to_vec(),
+    );
+    seeds
+}
+
+fn toml_seeds() -> Vec<Vec<u8>> {
+    let scenes = ["sphere.toml", "cube.toml", "torus.toml", "bunny_soft.toml"];
+    scenes
+        .iter()
+        .map(|name| std::fs::read(repository().join("scenes").join(name)).unwrap())
+        .collect()
+}
+
+fn npz_seeds() -> Vec<Vec<u8>> {
+    let mut seeds = Vec::new();
+    for rows in [1usize, 5, 64] {
+        let mut writer = ndarray_npy::NpzWriter::new(std::io::Cursor::new(Vec::new()));
+        let x =
+            ndarray::Array2::<f32>::from_shape_fn((rows, 6), |(i, j)| (i * 6 + j) as f32 * 0.25);
+        let y = ndarray::Array1::<u8>::from_shape_fn(rows, |i| (i % 2) as u8);
+        writer.add_array("x", &x).unwrap();
+        writer.add_array("y", &y).unwrap();
+        seeds.push(writer.finish().unwrap().into_inner());
+    }
+    seeds
+}
+
+fn safetensors_seeds() -> Vec<Vec<u8>> {
+    use rayvis::nn::adam::{Adam, AdamConfig};
+    use rayvis::nn::network::Network;
+    use rayvis::nn::spec::Architecture;
+    let directory = tempfile::tempdir().unwrap();
+    let mut seeds = Vec::new();
+    for (hidden, batch_norm) in [(vec![4], true), (vec![3, 5], false)] {
+        let architecture = Architecture {
+            input: 6,
+            hidden,
+            batch_norm,
+        };
+        let network =
+            Network::new(architecture.clone(), rayvis::nn::encoding::Encoding::Raw, 1).unwrap();
+        let metadata = file::ModelMetadata {
+            architecture,
+            encoding: network.encoding,
+            scene_hash: "h".into(),
+            scene_name: "s".into(),
+            normalisation: None,
+            sampling: None,
+            epoch: 1,
+            validation_accuracy: Some(0.5),
+        };
+        let model = directory.path().join("model.safetensors");
+        file::write(&model, &network, &metadata, &[], &[]).unwrap();
+        seeds.push(std::fs::read(&model).unwrap());
+        let adam = Adam::new(AdamConfig::default(), network.parameters.len());
+        let record = rayvis::train::checkpoint::CheckpointRecord {
+            epoch: 1,
+            step: 3,
+            adam: AdamConfig::default(),
+            best_epoch: 1,
+            history: Vec::new(),
+            fingerprint: serde_json::json!({"seed": 0}),
+        };
+        let checkpoint = directory.path().join("checkpoint.safetensors");
+        rayvis::train::checkpoint::save(&checkpoint, &network, &adam, &record, &metadata).unwrap();
+        seeds.push(std::fs::read(&checkpoint).unwrap());
+    }
+    seeds
+}
+
+fn read_obj(bytes: &[u8]) -> bool {
+    mesh::parse_obj(Path::new("fuzz.obj"), bytes).is_ok()
+}
+
+fn read_toml(bytes: &[u8]) -> bool {
+    // Scenes decode their text as the loader does; mesh paths resolve in scenes/.
+    let Ok(text) = mesh::decode_text(Path::new("fuzz.toml"), bytes) else {
+        return false;
+    };
+    format::scene_from_toml_str("fuzz.toml", text, &repository().join("scenes")).is_ok()
+}
+
+fn read_npz(bytes: &[u8]) -> bool {
+    data::read_npz_from(Path::new("fuzz.npz"), std::io::Cursor::new(bytes)).is_ok()
+}
+
+fn read_safetensors(bytes: &[u8]) -> bool {
+    // A model file, then the same bytes as a checkpoint.
+    let model = file::parse(Path::new("fuzz.safetensors"), bytes).is_ok();
+    model && rayvis::train::checkpoint::parse(Path::new("fuzz.safetensors"), bytes).is_ok()
+}
+
+#[test]
+fn obj_reader_answers_every_input() {
+    let (cases, _) = fuzz("OBJ", &obj_seeds(), cases(3000), read_obj);
+    assert!(cases >= 3000);
+}
+
+#[test]
+fn toml_reader_answers_every_input() {
+    fuzz("TOML", &toml_seeds(), cases(3000), read_toml);
+}
+
+#[test]
+fn npz_reader_answers_every_input() {
+    let (_, read) = fuzz(".npz", &npz_seeds(), cases(3000), read_npz);
+    // The seeds themselves read: mutations that keep a file valid exist.
+    assert!(npz_seeds().iter().all(|seed| read_npz(seed)));
+    let _ = read;
+}
+
+#[test]
+fn safetensors_reader_answers_every_input() {
+    fuzz(
+        ".safetensors",
+        &safetensors_seeds(),
+        cases(3000),
+        read_safetensors,
+    );
+    assert!(safetensors_seeds()
+        .iter()
+        .skip(1)
+        .step_by(2)
+        .all(|seed| read_safetensors(seed)));
+}
+
+/// The longer run: `RAYVIS_FUZZ_CASES=200000 cargo test --release --test fuzz --
+/// --ignored` (200 000 cases a reader; about an hour on two cores).
+#[test]
+#[ignore = "long fuzz run; see the module docs for the command"]
+fn long_fuzz_run() {
+    let n = cases(200_000);
+    fuzz("OBJ (long)", &obj_seeds(), n, read_obj);
+    fuzz("TOML (long)", &toml_seeds(), n, read_toml);
+    fuzz(".npz (long)", &npz_seeds(), n, read_npz);
+    fuzz(
+        ".safetensors (long)",
+        &safetensors_seeds(),
+        n,
+        read_safetensors,
+    );
+}
