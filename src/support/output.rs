@@ -11,9 +11,10 @@
 //!   a power loss then leaves nothing (the kernel frees an unlinked inode). Where
 //!   `O_TMPFILE` is refused, and always when the environment variable
 //!   `RAYVIS_NAMED_PARTIALS=1` is set (tests use it), the partial is a hidden file
-//!   `.rayvis-partial-<pid>-<random>` beside the output; a SIGKILL can leave one,
-//!   and the next rayvis that writes into that directory removes every such file
-//!   whose process is gone (Linux: `/proc/<pid>` absent);
+//!   `.rayvis-partial-<random>-<pid>@<host>` beside the output; a SIGKILL can
+//!   leave one, and the next rayvis on the same host that writes into that
+//!   directory removes every such file whose process is gone (Linux: `/proc/<pid>`
+//!   absent; partials of other hosts are left alone);
 //! - [`Existing::Refuse`] (what [`write_atomically`] uses for a name that is free
 //!   when the write begins) never replaces a file that appeared after the up-front
 //!   check ([`check_output_path`]): the name is taken with `linkat` or
@@ -56,14 +57,21 @@ pub fn check_output_path(path: &Path, force: bool) -> Result<()> {
             "output file exists (pass --force to overwrite)",
         ));
     }
-    // Writability: rustix's `access` with W_OK answers for the real user, as
-    // creating the partial file will.
-    rustix::fs::access(&parent, rustix::fs::Access::WRITE_OK).map_err(|e| {
-        Error::in_file(
+    // Writability: create what the write will create, a partial file (nameless
+    // where possible, so that even a SIGKILL here leaves nothing), and drop it.
+    if open_anonymous(&parent).is_some() {
+        return Ok(());
+    }
+    match create_named(&parent) {
+        Ok((_, name)) => {
+            let _ = std::fs::remove_file(name);
+            Ok(())
+        }
+        Err(e) => Err(Error::in_file(
             path,
-            format!("output directory is not writable ({})", io::Error::from(e)),
-        )
-    })
+            format!("output directory is not writable ({e})"),
+        )),
+    }
 }
 
 /// What to do when the output's name is taken at the moment the complete file
@@ -356,13 +364,36 @@ fn open_anonymous(directory: &Path) -> Option<File> {
     named.then_some(file)
 }
 
-/// A fresh hidden name: the prefix, this process's PID, 64 random bits.
+/// A fresh hidden name: the prefix, 64 random bits, this process's PID and host
+/// (`.rayvis-partial-<random>-<pid>@<host>`; the host keeps another machine's
+/// writer into a shared directory safe from this one's sweep).
 fn partial_name() -> String {
     use std::hash::{BuildHasher, Hasher};
     let random = std::collections::hash_map::RandomState::new()
         .build_hasher()
         .finish();
-    format!("{PARTIAL_PREFIX}{}-{random:016x}", std::process::id())
+    partial_name_for(random, std::process::id())
+}
+
+/// The hidden name for `random` and `pid` on this host.
+fn partial_name_for(random: u64, pid: u32) -> String {
+    format!("{PARTIAL_PREFIX}{random:016x}-{pid}@{}", host_name())
+}
+
+/// This machine's host name (Linux: `/proc/sys/kernel/hostname`), with anything
+/// but letters, digits, `.`, `_` and `-` replaced by `_`.
+fn host_name() -> String {
+    let name = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
+    name.trim()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || ".-_".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
 }
 
 /// Create a new hidden partial in `directory` (mode 0666 less the umask).
@@ -440,17 +471,22 @@ fn sweep_stale_partials(directory: &Path) {
     let Ok(entries) = std::fs::read_dir(directory) else {
         return;
     };
+    let host = host_name();
     for entry in entries.flatten() {
         let name = entry.file_name();
-        let Some(pid) = name
+        // `<random>-<pid>@<host>`: only this host's partials can be checked.
+        let Some((pid, owner)) = name
             .to_str()
             .and_then(|n| n.strip_prefix(PARTIAL_PREFIX))
             .and_then(|rest| rest.split_once('-'))
-            .and_then(|(pid, _)| pid.parse::<u32>().ok())
+            .and_then(|(_, rest)| rest.split_once('@'))
         else {
             continue;
         };
-        if pid != std::process::id() && !process_exists(pid) {
+        let Ok(pid) = pid.parse::<u32>() else {
+            continue;
+        };
+        if owner == host && pid != std::process::id() && !process_exists(pid) {
             let _ = std::fs::remove_file(entry.path());
         }
     }
@@ -531,8 +567,13 @@ mod tests {
         let mut child = std::process::Command::new("true").spawn().unwrap();
         let dead = child.id();
         child.wait().unwrap();
-        let stale = directory.path().join(format!("{PARTIAL_PREFIX}{dead}-00"));
+        let stale = directory.path().join(partial_name_for(0, dead));
         std::fs::write(&stale, "stale").unwrap();
+        // The same PID on another host may be alive there: kept.
+        let elsewhere = directory
+            .path()
+            .join(format!("{PARTIAL_PREFIX}00-{dead}@elsewhere"));
+        std::fs::write(&elsewhere, "elsewhere").unwrap();
         let path = directory.path().join("out.txt");
         let (file, name) = create_named(directory.path()).unwrap();
         drop(file);
@@ -546,6 +587,7 @@ mod tests {
         assert!(!name.exists() && path.exists());
         sweep_stale_partials(directory.path());
         assert!(!stale.exists() || process_exists(dead));
+        assert!(elsewhere.exists());
         let (_, other) = create_named(directory.path()).unwrap();
         let error = place_named(&other, &path, Existing::Refuse).unwrap_err();
         assert!(error.to_string().contains("appeared while"), "{error}");
