@@ -21,9 +21,16 @@ K=${SLURM_ARRAY_TASK_COUNT:?run as a job array (sbatch --array=0-<K-1>)}
 I=${SLURM_ARRAY_TASK_ID:?run as a job array}
 
 mkdir -p "$OUT_DIR" logs
-# Zero-padded names sort in shard order. The file appears only when complete
-# (written under a temporary name, then renamed), so a re-queued task can simply
-# run again: --force replaces a finished shard, and a killed one left nothing.
+# Zero-padded names sort in shard order. A shard's file appears only when
+# complete: while it is written it has no name (an O_TMPFILE inode, linked into
+# place at the end), so scancel or preemption (SIGTERM: rayvis removes its
+# partial data and exits 143) and even SIGKILL or a node crash leave nothing
+# under any name. On file systems without O_TMPFILE (some network file systems)
+# the partial is a hidden .rayvis-partial-<pid>-* file, which SIGTERM removes and
+# which, after a SIGKILL, the next rayvis writing into this directory on the same
+# node removes. A re-queued task can simply run again: --force replaces a
+# finished shard; a shard that another copy of the task finishes first while
+# this one runs is kept, and this one fails with a message saying so.
 rayvis sample "$SCENE" -n "$N" --seed "$SEED" --shard "$I/$K" \
     --threads "${SLURM_CPUS_PER_TASK:-0}" --no-reference --force --json \
     -o "$(printf '%s/shard_%05d_of_%05d.npz' "$OUT_DIR" "$I" "$K")"
