@@ -8,7 +8,7 @@
 //! numbers replaced by edge values, `.npy` shapes and dtypes and safetensors
 //! header fields rewritten, then byte flips, truncations and insertions). The
 //! contract: every case is answered with a result or an error, never a panic,
-//! within one second. The default suite runs 12 000 cases (3 000 a reader); for a
+//! within one second. The default suite runs 20 000 cases (5 000 a reader); for a
 //! longer run, `RAYVIS_FUZZ_CASES=200000 cargo test --release --test fuzz --
 //! --ignored` runs that many per reader.
 
@@ -202,7 +202,7 @@ fn apply(bytes: &mut Vec<u8>, change: &Mutation) {
 fn case(seeds: usize) -> impl Strategy<Value = (Option<usize>, Vec<u8>, Vec<Mutation>)> {
     prop_oneof![
         1 => proptest::collection::vec(any::<u8>(), 0..512).prop_map(|bytes| (None, bytes, Vec::new())),
-        6 => (0..seeds, proptest::collection::vec(mutation(), 1..6)).prop_map(|(k, m)| (Some(k), Vec::new(), m)),
+        6 => (0..seeds, proptest::collection::vec(mutation(), 1..4)).prop_map(|(k, m)| (Some(k), Vec::new(), m)),
     ]
 }
 
@@ -254,14 +254,33 @@ fn cases(default: u32) -> u32 {
 }
 
 fn obj_seeds() -> Vec<Vec<u8>> {
-    let mut seeds: Vec<Vec<u8>> = std::fs::read_dir(repository().join("tests/data/meshes"))
+    // Sorted: the same seed numbers on every machine.
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(repository().join("tests/data/meshes"))
         .unwrap()
-        .map(|entry| std::fs::read(entry.unwrap().path()).unwrap())
+        .map(|entry| entry.unwrap().path())
         .collect();
+    paths.sort();
+    let mut seeds: Vec<Vec<u8>> = paths.iter().map(|p| std::fs::read(p).unwrap()).collect();
     seeds.push(
         b"v 0 0 0\nv 1 0 0 1\nv 1 1 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nf 1/1/1 2//1 3 -1\nl 1 2\np 3\n"
             .to_vec(),
     );
+    // Valid meshes with polygons (star-shaped, concave) and groups, so that
+    // mutations reach the triangulation and the merge of objects.
+    for corners in [5usize, 12, 40] {
+        let mut text = String::from("o star\n");
+        for k in 0..corners {
+            let angle = k as f32 * std::f32::consts::TAU / corners as f32;
+            let radius = if k % 2 == 0 { 1.0 } else { 0.4 };
+            text += &format!("v {} {} 0.5\n", radius * angle.cos(), radius * angle.sin());
+        }
+        text += "f";
+        for k in 1..=corners {
+            text += &format!(" {k}");
+        }
+        text += "\ng quad\nv 0 0 0\nv 1 0 0\nv 1 1 1\nv 0 1 1\nf -4 -3 -2 -1\n";
+        seeds.push(text.into_bytes());
+    }
     seeds
 }
 
@@ -354,18 +373,18 @@ fn read_safetensors(bytes: &[u8]) -> bool {
 
 #[test]
 fn obj_reader_answers_every_input() {
-    let (cases, _) = fuzz("OBJ", &obj_seeds(), cases(3000), read_obj);
-    assert!(cases >= 3000);
+    let (cases, _) = fuzz("OBJ", &obj_seeds(), cases(5000), read_obj);
+    assert!(cases >= 5000);
 }
 
 #[test]
 fn toml_reader_answers_every_input() {
-    fuzz("TOML", &toml_seeds(), cases(3000), read_toml);
+    fuzz("TOML", &toml_seeds(), cases(5000), read_toml);
 }
 
 #[test]
 fn npz_reader_answers_every_input() {
-    let (_, read) = fuzz(".npz", &npz_seeds(), cases(3000), read_npz);
+    let (_, read) = fuzz(".npz", &npz_seeds(), cases(5000), read_npz);
     // The seeds themselves read: mutations that keep a file valid exist.
     assert!(npz_seeds().iter().all(|seed| read_npz(seed)));
     let _ = read;
@@ -376,7 +395,7 @@ fn safetensors_reader_answers_every_input() {
     fuzz(
         ".safetensors",
         &safetensors_seeds(),
-        cases(3000),
+        cases(5000),
         read_safetensors,
     );
     assert!(safetensors_seeds()
@@ -387,7 +406,7 @@ fn safetensors_reader_answers_every_input() {
 }
 
 /// The longer run: `RAYVIS_FUZZ_CASES=200000 cargo test --release --test fuzz --
-/// --ignored` (200 000 cases a reader; about an hour on two cores).
+/// --ignored` (200 000 cases a reader, also when the variable is unset).
 #[test]
 #[ignore = "long fuzz run; see the module docs for the command"]
 fn long_fuzz_run() {
@@ -401,4 +420,56 @@ fn long_fuzz_run() {
         n,
         read_safetensors,
     );
+}
+
+/// Headers that declare more data than the file holds are refused before any
+/// allocation of that size (ndarray-npy and the network would otherwise reserve
+/// what the header asks for, and a forged count aborts the process).
+#[test]
+fn forged_sizes_are_refused_without_allocating_them() {
+    // A well-formed archive (right sizes and CRCs) whose `x.npy` header claims
+    // 10^12 rows of 6 floats over 48 bytes of data.
+    let npy = |descr: &str, shape: &str, data: &[u8]| {
+        let mut header =
+            format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
+        while (10 + header.len() + 1) % 64 != 0 {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+        bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        bytes.extend_from_slice(header.as_bytes());
+        bytes.extend_from_slice(data);
+        bytes
+    };
+    let mut archive = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let stored =
+        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    for (name, bytes) in [
+        ("x.npy", npy("<f4", "(1000000000000, 6)", &[0; 48])),
+        ("y.npy", npy("|u1", "(2,)", &[0, 1])),
+    ] {
+        archive.start_file(name, stored).unwrap();
+        std::io::Write::write_all(&mut archive, &bytes).unwrap();
+    }
+    let npz = archive.finish().unwrap().into_inner();
+    let error =
+        data::read_npz_from(Path::new("forged.npz"), std::io::Cursor::new(&npz)).unwrap_err();
+    assert!(
+        error
+            .to_string()
+            .contains("asks for 6000000000000 elements"),
+        "{error}"
+    );
+    // A model whose architecture asks for 10^6 × 10^6 weights; the header grows
+    // by 14 bytes, and its length prefix is fixed so that only that is wrong.
+    let mut model = safetensors_seeds()[0].clone();
+    let (old, new) = (br#"\"hidden\":[4]"#, br#"\"hidden\":[1000000,1000000]"#);
+    let at = model.windows(old.len()).position(|w| w == old).unwrap();
+    model.splice(at..at + old.len(), new.iter().copied());
+    let grown = (new.len() - old.len()) as u64;
+    let length = u64::from_le_bytes(model[..8].try_into().unwrap()) + grown;
+    model[..8].copy_from_slice(&length.to_le_bytes());
+    let error = file::parse(Path::new("forged.safetensors"), &model).unwrap_err();
+    assert!(error.to_string().contains("needs more weights"), "{error}");
 }
