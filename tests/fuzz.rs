@@ -9,8 +9,8 @@
 //! header fields rewritten, then byte flips, truncations and insertions). The
 //! contract: every case is answered with a result or an error, never a panic,
 //! within one second. The default suite runs 20 000 cases (5 000 a reader); for a
-//! longer run, `RAYVIS_FUZZ_CASES=200000 cargo test --release --test fuzz --
-//! --ignored` runs that many per reader.
+//! longer run, `RAYVIS_FUZZ_CASES=200000 cargo test --test fuzz -- --ignored`
+//! runs that many per reader (the test profile is optimised).
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
@@ -405,8 +405,8 @@ fn safetensors_reader_answers_every_input() {
         .all(|seed| read_safetensors(seed)));
 }
 
-/// The longer run: `RAYVIS_FUZZ_CASES=200000 cargo test --release --test fuzz --
-/// --ignored` (200 000 cases a reader, also when the variable is unset).
+/// The longer run: `RAYVIS_FUZZ_CASES=200000 cargo test --test fuzz -- --ignored`
+/// (200 000 cases a reader, also when the variable is unset).
 #[test]
 #[ignore = "long fuzz run; see the module docs for the command"]
 fn long_fuzz_run() {
