@@ -112,7 +112,7 @@ pub fn run(args: &Args) -> Result<()> {
             truth: build_backend(Backend::Embree, &scene.geometry)?,
             others: vec![build_backend(Backend::Bvh, &scene.geometry)?],
         };
-        let bar = progress_bar();
+        let bar = crate::support::progress::spinner();
         let start = std::time::Instant::now();
         let progress = |stage: &str| {
             bar.println(format!("[{:6.1} s] {stage}", start.elapsed().as_secs_f64()));
@@ -137,11 +137,4 @@ pub fn run(args: &Args) -> Result<()> {
         println!("report written to {report}");
     }
     Ok(())
-}
-
-/// A spinner on stderr; stages are printed above it with the elapsed time.
-pub fn progress_bar() -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new_spinner();
-    bar.enable_steady_tick(std::time::Duration::from_millis(200));
-    bar
 }

@@ -100,13 +100,7 @@ pub fn run(args: &Args) -> Result<()> {
         out: args.out.clone(),
     };
     let rows = shard.rows(args.samples);
-    let bar = indicatif::ProgressBar::new(rows.end - rows.start);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} sampling [{bar:40}] {human_pos}/{human_len} rows ({per_sec}, eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = crate::support::progress::bar("sampling", "rows", rows.end - rows.start, true);
     let on_rows = |n: u64| bar.inc(n);
     let geometry = &scene.geometry;
     let summary = with_threads(args.threads, || run_sample_job(&job, geometry, &on_rows))??;

@@ -237,21 +237,7 @@ pub(super) fn render_in_pool(
     let tiles_x = width.div_ceil(TILE_SIZE);
     let tiles_y = height.div_ceil(TILE_SIZE);
     let tile_count = tiles_x as u64 * tiles_y as u64;
-    let progress = if options.progress {
-        let bar = indicatif::ProgressBar::with_draw_target(
-            Some(tile_count),
-            indicatif::ProgressDrawTarget::stderr(),
-        );
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "render {bar:40} {pos}/{len} tiles {elapsed_precise} eta {eta}",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        bar
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    let progress = crate::support::progress::bar("render", "tiles", tile_count, options.progress);
     let tiles: Vec<TileResult> = (0..tile_count)
         .into_par_iter()
         .map(|tile| {

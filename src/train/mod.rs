@@ -299,10 +299,7 @@ pub fn train_from(
     }
     std::fs::create_dir_all(run_dir.join(checkpoint::DIRECTORY))
         .map_err(|e| Error::in_file(run_dir, format!("cannot create the run directory: {e}")))?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.threads)
-        .build()
-        .map_err(|e| Error::runtime(format!("could not start {} threads: {e}", options.threads)))?;
+    let pool = crate::support::threads::pool(options.threads)?;
     let fingerprint = options.fingerprint(&provenance.scene_hash);
     let mut state = match &options.resume {
         Some(from) => resume_state(from, run_dir, &fingerprint)?,
@@ -514,19 +511,8 @@ fn step(
 }
 
 fn progress_bar(options: &TrainOptions, epoch: u64, rows: u64) -> indicatif::ProgressBar {
-    if !options.progress {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(rows);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "epoch {msg} [{bar:40}] {pos}/{len} rows ({per_sec}, eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    bar.set_message(format!("{epoch}/{}", options.epochs));
-    bar
+    let label = format!("epoch {epoch}/{}", options.epochs);
+    crate::support::progress::bar(&label, "rows", rows, options.progress)
 }
 
 /// An epoch of fresh rows `(e−1)·N … e·N − 1`, generated on a producer thread.
@@ -547,11 +533,7 @@ fn train_epoch_generated(
     let pool_threads = rayon::current_num_threads();
     let result = std::thread::scope(|scope| -> Result<()> {
         let (sender, receiver) = std::sync::mpsc::sync_channel::<Rows>(2);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(pool_threads)
-            .build();
-        let pool =
-            pool.map_err(|e| Error::runtime(format!("could not start generation threads: {e}")))?;
+        let pool = crate::support::threads::pool(pool_threads)?;
         scope.spawn(move || {
             let mut offset = 0u64;
             while offset < rows {
