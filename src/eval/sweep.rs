@@ -110,13 +110,10 @@ pub fn light_sweep(
     settings: &SweepSettings,
     dir: &Path,
 ) -> Result<SweepResult> {
-    let intensity = match scene.lights.first() {
-        Some(Light::Point { intensity, .. }) => *intensity,
-        Some(Light::Sphere {
-            radius, radiance, ..
-        }) => *radiance * std::f32::consts::PI * radius * radius,
-        None => Vec3::splat(10.0),
-    };
+    let intensity = scene
+        .lights
+        .first()
+        .map_or(Vec3::splat(10.0), Light::equivalent_intensity);
     let mut rows = Vec::new();
     let mut figures = Vec::new();
     let mut exposures = Vec::new();

@@ -712,11 +712,15 @@ fn validate_light(k: usize, light: &LightFile) -> std::result::Result<Light, Str
             intensity,
         });
     }
-    let area = std::f32::consts::PI * radius * radius;
     let radiance = match (light.radiance, light.intensity) {
         (Some(l), _) => check_rgb(&format!("{name}.radiance"), l)?,
-        (None, Some(i)) => check_rgb(&format!("{name}.intensity"), i)? / area,
-        (None, None) => Vec3::splat(DEFAULT_LIGHT_INTENSITY) / area,
+        (None, Some(i)) => super::sphere_radiance_for_intensity(
+            check_rgb(&format!("{name}.intensity"), i)?,
+            radius,
+        ),
+        (None, None) => {
+            super::sphere_radiance_for_intensity(Vec3::splat(DEFAULT_LIGHT_INTENSITY), radius)
+        }
     };
     Ok(Light::Sphere {
         center: position,

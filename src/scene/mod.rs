@@ -371,19 +371,33 @@ impl Scene {
     }
 }
 
+/// The radiance L of a sphere light of `radius` that has the power of a point
+/// light of intensity I: I = π R² L, the one power conversion of the crate (a
+/// uniformly emitting sphere seen from afar is a disc of area π R²).
+pub fn sphere_radiance_for_intensity(intensity: Vec3, radius: f32) -> Vec3 {
+    intensity / (std::f32::consts::PI * radius * radius)
+}
+
+impl Light {
+    /// The intensity of the point light with this light's power: itself for a
+    /// point light, π R² L for a sphere light (see [`sphere_radiance_for_intensity`]).
+    pub fn equivalent_intensity(&self) -> Vec3 {
+        match *self {
+            Light::Point { intensity, .. } => intensity,
+            Light::Sphere {
+                radius, radiance, ..
+            } => radiance * (std::f32::consts::PI * radius * radius),
+        }
+    }
+}
+
 /// The same light with another radius and the same power: a point light of
 /// intensity I ↔ a sphere light of radiance L with I = π R² L.
 pub fn with_radius(light: Light, radius: f32) -> Light {
-    let (position, intensity) = match light {
-        Light::Point {
-            position,
-            intensity,
-        } => (position, intensity),
-        Light::Sphere {
-            center,
-            radius: r,
-            radiance,
-        } => (center, radiance * std::f32::consts::PI * r * r),
+    let intensity = light.equivalent_intensity();
+    let position = match light {
+        Light::Point { position, .. } => position,
+        Light::Sphere { center, .. } => center,
     };
     if radius == 0.0 {
         Light::Point {
@@ -394,7 +408,42 @@ pub fn with_radius(light: Light, radius: f32) -> Light {
         Light::Sphere {
             center: position,
             radius,
-            radiance: intensity / (std::f32::consts::PI * radius * radius),
+            radiance: sphere_radiance_for_intensity(intensity, radius),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_light_keeps_its_power_through_any_radius() {
+        let point = Light::Point {
+            position: Vec3::new(1.5, 1.0, 2.0),
+            intensity: Vec3::new(10.0, 5.0, 2.5),
+        };
+        let sphere = with_radius(point, 0.5);
+        let Light::Sphere { radiance, .. } = sphere else {
+            panic!("radius 0.5 gives a sphere light");
+        };
+        // Closed form: L = I / (π R²) with R = 0.5.
+        let expected = Vec3::new(10.0, 5.0, 2.5) / (std::f32::consts::PI * 0.25);
+        assert!((radiance - expected).abs().max_element() < 1e-5);
+        let back = with_radius(with_radius(sphere, 2.0), 0.0);
+        assert!(
+            (back.equivalent_intensity() - point.equivalent_intensity())
+                .abs()
+                .max_element()
+                < 1e-4
+        );
+        assert_eq!(light_position(back), Vec3::new(1.5, 1.0, 2.0));
+    }
+
+    fn light_position(light: Light) -> Vec3 {
+        match light {
+            Light::Point { position, .. } => position,
+            Light::Sphere { center, .. } => center,
         }
     }
 }
