@@ -9,9 +9,9 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use rayvis::accel::bvh::{Bvh, BvhBuildParams};
 use rayvis::accel::embree::{Embree, QueryPath};
-use rayvis::crosscheck::meshes::{icosphere, torus};
 use rayvis::crosscheck::{algorithm1_rays, BLOCK};
 use rayvis::geometry::Ray;
+use rayvis::scene::procedural::{icosphere, torus_tilted_about_y};
 use rayvis::scene::{DirectionSampler, Geometry, RadialLaw, SamplingParams, Scene, SceneOverrides};
 use rayvis::visibility::Visibility;
 use std::path::Path;
@@ -82,7 +82,9 @@ fn bench_scene(c: &mut Criterion, name: &str, geometry: &Geometry, params: &Samp
 fn backends(c: &mut Criterion) {
     let (bunny, params) = load("scenes/bunny.toml", || icosphere(0.85, 4));
     bench_scene(c, "bunny", &bunny, &params);
-    let (torus_1m, params) = load("scenes/torus_1m.toml", || torus(0.6, 0.2, 1024, 512, 45.0));
+    let (torus_1m, params) = load("scenes/torus_1m.toml", || {
+        torus_tilted_about_y(0.6, 0.2, 1024, 512, 45.0)
+    });
     bench_scene(c, "torus_1m", &torus_1m, &params);
 }
 

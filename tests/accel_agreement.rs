@@ -7,12 +7,12 @@ use glam::Vec3;
 use rayvis::accel::bvh::Bvh;
 use rayvis::accel::embree::{Embree, EmbreeOptions, QueryPath};
 use rayvis::accel::{brute::BruteForce, Intersector, Tracer};
-use rayvis::crosscheck::meshes::{cube, icosphere, torus};
 use rayvis::crosscheck::{
     algorithm1_rays, crosscheck_backends, edge_distance, CrosscheckOptions, DEFAULT_EDGE_BAND,
 };
 use rayvis::geometry::Ray;
 use rayvis::sampling::rng::{stream, uniform_f32, Domain};
+use rayvis::scene::procedural::{cube, icosphere, torus_tilted_about_y};
 use rayvis::scene::{Camera, DirectionSampler, Geometry, RadialLaw, SamplingParams, Sphere};
 use rayvis::visibility::Visibility;
 
@@ -28,7 +28,7 @@ fn params(sampler: DirectionSampler) -> SamplingParams {
 
 /// The test scenes: each fits inside the unit sphere (r_min = 1).
 fn scenes() -> Vec<(&'static str, Geometry)> {
-    let mut mixed = torus(0.55, 0.15, 40, 20, 45.0);
+    let mut mixed = torus_tilted_about_y(0.55, 0.15, 40, 20, 45.0);
     mixed.spheres.push(Sphere {
         center: Vec3::new(0.0, 0.0, 0.0),
         radius: 0.3,
@@ -38,9 +38,9 @@ fn scenes() -> Vec<(&'static str, Geometry)> {
         radius: 0.1,
     });
     vec![
-        ("cube", cube(0.5)),
+        ("cube", cube(1.0)),
         ("icosphere", icosphere(0.8, 3)),
-        ("torus", torus(0.6, 0.2, 64, 32, 45.0)),
+        ("torus", torus_tilted_about_y(0.6, 0.2, 64, 32, 45.0)),
         (
             "sphere",
             Geometry {
@@ -162,7 +162,7 @@ fn backends_agree_on_closest_hits_of_random_rays() {
 
 #[test]
 fn embree_query_paths_and_non_robust_mode_agree_with_robust_single_rays() {
-    let geometry = torus(0.6, 0.2, 64, 32, 45.0);
+    let geometry = torus_tilted_about_y(0.6, 0.2, 64, 32, 45.0);
     let rays = algorithm1_rays(&params(DirectionSampler::Cone), 11, 5000);
     let robust = Embree::build(&geometry)
         .unwrap()

@@ -61,7 +61,7 @@ fn embree_builds_inside_a_rayon_pool() {
     use rayon::prelude::*;
     use rayvis::accel::embree::Embree;
     use rayvis::accel::Intersector;
-    use rayvis::crosscheck::meshes::icosphere;
+    use rayvis::scene::procedural::icosphere;
     let geometry = icosphere(1.0, 2);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)

@@ -8,9 +8,9 @@ use rand::RngCore;
 use rayvis::accel::bvh::Bvh;
 use rayvis::accel::embree::Embree;
 use rayvis::accel::{brute::BruteForce, surface_point, Hit, Intersector, Tracer};
-use rayvis::crosscheck::meshes::{cube, icosphere, scaled, torus};
 use rayvis::geometry::{spawn_ray, spawn_segment_to, Ray};
 use rayvis::sampling::rng::{stream, uniform_f32, Domain};
+use rayvis::scene::procedural::{cube, icosphere, scaled, torus_tilted_about_y};
 use rayvis::scene::{Geometry, Sphere};
 
 /// Every back end over `geometry`.
@@ -106,9 +106,9 @@ fn edge_and_vertex_targets(geometry: &Geometry) -> Vec<Vec3> {
 #[test]
 fn rays_aimed_at_shared_edges_and_vertices_from_inside_never_escape() {
     let meshes = [
-        ("cube", cube(1.0)),
+        ("cube", cube(2.0)),
         ("icosphere", icosphere(1.0, 1)),
-        ("cube 1e3", scaled(&cube(1.0), 1e3)),
+        ("cube 1e3", scaled(&cube(2.0), 1e3)),
     ];
     for (mesh, geometry) in &meshes {
         let scale = geometry.bounds().half_diagonal();
@@ -136,7 +136,7 @@ fn rays_aimed_at_shared_edges_and_vertices_from_inside_never_escape() {
 
 #[test]
 fn zero_and_negative_zero_direction_components() {
-    let geometry = cube(1.0);
+    let geometry = cube(2.0);
     for backend in backends(&geometry) {
         for sx in [0.0f32, -0.0] {
             for sy in [0.0f32, -0.0] {
@@ -172,7 +172,7 @@ fn zero_and_negative_zero_direction_components() {
 
 #[test]
 fn rays_starting_on_bounding_box_faces() {
-    let geometry = cube(1.0);
+    let geometry = cube(2.0);
     for backend in backends(&geometry) {
         for &(origin, inward) in &[
             (Vec3::new(1.0, 0.3, -0.2), -Vec3::X),
@@ -217,7 +217,7 @@ fn rays_starting_on_bounding_box_faces() {
 
 #[test]
 fn invalid_rays_have_defined_answers() {
-    let mut geometry = cube(1.0);
+    let mut geometry = cube(2.0);
     geometry.spheres.push(Sphere {
         center: Vec3::new(0.0, 0.0, 4.0),
         radius: 0.5,
@@ -270,7 +270,7 @@ fn invalid_rays_have_defined_answers() {
 
 #[test]
 fn degenerate_triangles_build_and_answer_correctly_for_the_others() {
-    let clean = cube(1.0);
+    let clean = cube(2.0);
     let mut geometry = clean.clone();
     let base = geometry.positions.len() as u32;
     geometry.positions.extend([
@@ -348,7 +348,7 @@ fn random_ray(rng: &mut impl RngCore, extent: f32) -> Ray {
 fn tilted_torus_backends_agree_on_axis_rays() {
     // Rays along the coordinate axes (two zero components each) through the hole and
     // the tube of the tilted torus: every back end gives the same closest t.
-    let geometry = torus(0.7, 0.25, 48, 24, 45.0);
+    let geometry = torus_tilted_about_y(0.7, 0.25, 48, 24, 45.0);
     let all = backends(&geometry);
     let mut checked = 0;
     for i in -10..=10 {

@@ -18,8 +18,6 @@
 //! mismatch farther than that from every edge is a bug. Two hits at the same `t` on
 //! different primitives (coincident faces) are *ties*, not outside the band.
 
-pub mod meshes;
-
 use crate::accel::bvh::Bvh;
 use crate::accel::embree::{Embree, EmbreeOptions, QueryPath};
 use crate::accel::{Hit, Intersector};
@@ -249,16 +247,60 @@ pub fn crosscheck_backends(
         ties: 0,
         listed: Vec::new(),
     };
-    // Occlusion of Algorithm-1 rays, each back end timed on the same rays.
     let rays = algorithm1_rays(sampling, options.seed, options.rays);
-    let (embree_answers, embree_seconds) = timed_occlusion(embree, &rays);
-    let (bvh_answers, bvh_seconds) = timed_occlusion(bvh, &rays);
-    let mut occlusion_mismatches = 0;
+    let occlusion = compare_occlusion(geometry, embree, bvh, &rays, &mut tally);
+    let cameras = match camera {
+        Some(camera) => camera_rays(camera, options.rays)?,
+        None => Vec::new(),
+    };
+    let closest = compare_closest_hits(geometry, embree, bvh, &cameras, scale, &mut tally);
+    tally.listed.sort_by_key(|(outside, _)| !outside);
+    tally.listed.truncate(LISTED_MISMATCHES);
+    let throughput = |seconds: f64| rays.len() as f64 / seconds.max(1e-12) / 1e6;
+    Ok(CrosscheckReport {
+        rays: rays.len() + cameras.len(),
+        occlusion_rays: rays.len(),
+        camera_rays: cameras.len(),
+        occluded_fraction: occlusion.occluded as f64 / rays.len().max(1) as f64,
+        mismatches: tally.mismatches,
+        mismatches_outside_edge_band: tally.outside,
+        occlusion_mismatches: occlusion.mismatches,
+        closest_hit_mismatches: closest.mismatches,
+        ties: tally.ties,
+        max_relative_t_difference: closest.max_relative_t_difference,
+        edge_band: tally.band,
+        embree_mrays_per_s: throughput(occlusion.embree_seconds),
+        bvh_mrays_per_s: throughput(occlusion.bvh_seconds),
+        bvh_over_embree_time: occlusion.bvh_seconds / occlusion.embree_seconds.max(1e-12),
+        listed: tally.listed.into_iter().map(|(_, record)| record).collect(),
+    })
+}
+
+/// What the occlusion comparison found and how long each back end took.
+struct OcclusionComparison {
+    mismatches: usize,
+    occluded: usize,
+    embree_seconds: f64,
+    bvh_seconds: f64,
+}
+
+/// Occlusion of the same rays through both back ends (each timed); every
+/// disagreement is recorded with the witness hit's distance to an edge.
+fn compare_occlusion(
+    geometry: &Geometry,
+    embree: &Embree,
+    bvh: &Bvh,
+    rays: &[Ray],
+    tally: &mut Tally,
+) -> OcclusionComparison {
+    let (embree_answers, embree_seconds) = timed_occlusion(embree, rays);
+    let (bvh_answers, bvh_seconds) = timed_occlusion(bvh, rays);
+    let mut mismatches = 0;
     for (index, ray) in rays.iter().enumerate() {
         if embree_answers[index] == bvh_answers[index] {
             continue;
         }
-        occlusion_mismatches += 1;
+        mismatches += 1;
         let (embree_hit, bvh_hit) = (embree.intersect(ray), bvh.intersect(ray));
         // The back end that says "occluded" found a hit: measure its distance to an edge.
         let witness = if embree_answers[index] {
@@ -269,26 +311,48 @@ pub fn crosscheck_backends(
         let distance = witness.map_or(f32::INFINITY, |hit| edge_distance(geometry, ray, &hit));
         tally.record("occlusion", ray, embree_hit, bvh_hit, distance);
     }
-    let occluded = embree_answers.iter().filter(|&&a| a).count();
+    OcclusionComparison {
+        mismatches,
+        occluded: embree_answers.iter().filter(|&&a| a).count(),
+        embree_seconds,
+        bvh_seconds,
+    }
+}
 
-    // Closest hits of camera rays.
-    let cameras = match camera {
-        Some(camera) => camera_rays(camera, options.rays)?,
-        None => Vec::new(),
-    };
-    let hits: Vec<(Option<Hit>, Option<Hit>)> = cameras
+/// What the closest-hit comparison found.
+struct ClosestHitComparison {
+    mismatches: usize,
+    max_relative_t_difference: f32,
+}
+
+/// Closest hits of the same rays through both back ends. Hits on the same
+/// primitive within [`T_TOLERANCE`] agree; the same point on another primitive far
+/// from every edge is a tie (coincident faces); anything else is a mismatch,
+/// recorded with its distance to the nearest edge.
+fn compare_closest_hits(
+    geometry: &Geometry,
+    embree: &Embree,
+    bvh: &Bvh,
+    rays: &[Ray],
+    scale: f32,
+    tally: &mut Tally,
+) -> ClosestHitComparison {
+    let hits: Vec<(Option<Hit>, Option<Hit>)> = rays
         .par_iter()
         .map(|ray| (embree.intersect(ray), bvh.intersect(ray)))
         .collect();
-    let mut closest_hit_mismatches = 0;
-    let mut max_relative_t_difference = 0f32;
-    for (ray, &(a, b)) in cameras.iter().zip(&hits) {
+    let mut found = ClosestHitComparison {
+        mismatches: 0,
+        max_relative_t_difference: 0.0,
+    };
+    for (ray, &(a, b)) in rays.iter().zip(&hits) {
         let distance = match (a, b) {
             (None, None) => continue,
             (Some(a), Some(b)) => {
+                // t compared relative to its size plus the scene's, so t ≈ 0 is fair.
                 let relative = (a.t - b.t).abs() / (a.t.min(b.t) + scale);
                 if a.primitive == b.primitive && relative <= T_TOLERANCE {
-                    max_relative_t_difference = max_relative_t_difference.max(relative);
+                    found.max_relative_t_difference = found.max_relative_t_difference.max(relative);
                     continue;
                 }
                 if relative <= T_TOLERANCE {
@@ -297,7 +361,7 @@ pub fn crosscheck_backends(
                         edge_distance(geometry, ray, &a).min(edge_distance(geometry, ray, &b));
                     if near > tally.band {
                         tally.ties += 1;
-                        closest_hit_mismatches += 1;
+                        found.mismatches += 1;
                         tally.mismatches += 1;
                         continue;
                     }
@@ -309,30 +373,10 @@ pub fn crosscheck_backends(
             }
             (Some(hit), None) | (None, Some(hit)) => edge_distance(geometry, ray, &hit),
         };
-        closest_hit_mismatches += 1;
+        found.mismatches += 1;
         tally.record("closest_hit", ray, a, b, distance);
     }
-
-    tally.listed.sort_by_key(|(outside, _)| !outside);
-    tally.listed.truncate(LISTED_MISMATCHES);
-    let throughput = |seconds: f64| rays.len() as f64 / seconds.max(1e-12) / 1e6;
-    Ok(CrosscheckReport {
-        rays: rays.len() + cameras.len(),
-        occlusion_rays: rays.len(),
-        camera_rays: cameras.len(),
-        occluded_fraction: occluded as f64 / rays.len().max(1) as f64,
-        mismatches: tally.mismatches,
-        mismatches_outside_edge_band: tally.outside,
-        occlusion_mismatches,
-        closest_hit_mismatches,
-        ties: tally.ties,
-        max_relative_t_difference,
-        edge_band: tally.band,
-        embree_mrays_per_s: throughput(embree_seconds),
-        bvh_mrays_per_s: throughput(bvh_seconds),
-        bvh_over_embree_time: bvh_seconds / embree_seconds.max(1e-12),
-        listed: tally.listed.into_iter().map(|(_, record)| record).collect(),
-    })
+    found
 }
 
 /// Build both back ends over the scene's occluder and cross-check them.

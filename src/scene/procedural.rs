@@ -1,5 +1,7 @@
-//! Procedural occluders generated from scene parameters: a box of 12 triangles, a
-//! tessellated torus and a UV sphere, plus the rotation applied to any occluder.
+//! Procedural occluders generated from scene parameters (a box of 12 triangles, a
+//! tessellated torus, a UV sphere) and the closed meshes that tests, benchmarks and
+//! cross-checks build in code (an icosphere, a tilted torus, a scaled copy), plus
+//! the rotation applied to any occluder.
 //!
 //! Conventions: every mesh is closed and watertight (neighbouring triangles share
 //! vertex indices, so a watertight triangle test never leaks between them) and
@@ -9,6 +11,7 @@
 
 use crate::scene::Geometry;
 use glam::{DVec3, Mat3, Vec3};
+use std::collections::HashMap;
 
 /// An axis-aligned box centred at the origin with edge length `size`: 8 vertices,
 /// 12 triangles, two per face.
@@ -84,6 +87,91 @@ pub fn torus(
     }
 }
 
+/// [`torus`] rotated by `tilt_deg` about y (the thesis's torus is tilted 45°).
+pub fn torus_tilted_about_y(
+    major_radius: f32,
+    minor_radius: f32,
+    major_segments: u32,
+    minor_segments: u32,
+    tilt_deg: f32,
+) -> Geometry {
+    let mut geometry = torus(major_radius, minor_radius, major_segments, minor_segments);
+    rotate(&mut geometry, Mat3::from_rotation_y(tilt_deg.to_radians()));
+    geometry
+}
+
+/// An icosphere of `radius` after `subdivisions` loop subdivisions of the
+/// icosahedron (20·4ⁿ triangles), vertices projected onto the sphere.
+pub fn icosphere(radius: f32, subdivisions: u32) -> Geometry {
+    let t = (1.0 + 5f32.sqrt()) / 2.0;
+    let mut positions: Vec<Vec3> = [
+        (-1.0, t, 0.0),
+        (1.0, t, 0.0),
+        (-1.0, -t, 0.0),
+        (1.0, -t, 0.0),
+        (0.0, -1.0, t),
+        (0.0, 1.0, t),
+        (0.0, -1.0, -t),
+        (0.0, 1.0, -t),
+        (t, 0.0, -1.0),
+        (t, 0.0, 1.0),
+        (-t, 0.0, -1.0),
+        (-t, 0.0, 1.0),
+    ]
+    .iter()
+    .map(|&(x, y, z)| Vec3::new(x, y, z).normalize())
+    .collect();
+    let mut triangles: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..subdivisions {
+        let mut midpoints: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut midpoint = |a: u32, b: u32, positions: &mut Vec<Vec3>| {
+            let key = (a.min(b), a.max(b));
+            *midpoints.entry(key).or_insert_with(|| {
+                let p = (positions[a as usize] + positions[b as usize]).normalize();
+                positions.push(p);
+                positions.len() as u32 - 1
+            })
+        };
+        let mut next = Vec::with_capacity(triangles.len() * 4);
+        for [a, b, c] in triangles {
+            let ab = midpoint(a, b, &mut positions);
+            let bc = midpoint(b, c, &mut positions);
+            let ca = midpoint(c, a, &mut positions);
+            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        triangles = next;
+    }
+    for p in &mut positions {
+        *p *= radius;
+    }
+    Geometry {
+        positions,
+        triangles,
+        spheres: Vec::new(),
+    }
+}
+
 /// A UV sphere of radius `radius` centred at the origin: `rings` latitude bands
 /// (≥ 2) and `segments` longitude slices (≥ 3), one vertex per pole;
 /// `2 · segments · (rings − 1)` triangles.
@@ -148,10 +236,22 @@ pub fn rotate(geometry: &mut Geometry, rotation: Mat3) {
     }
 }
 
+/// `geometry` scaled by `factor` about the origin (vertices and spheres).
+pub fn scaled(geometry: &Geometry, factor: f32) -> Geometry {
+    let mut out = geometry.clone();
+    for p in &mut out.positions {
+        *p *= factor;
+    }
+    for s in &mut out.spheres {
+        s.center *= factor;
+        s.radius *= factor;
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::collections::HashMap;
 
     /// Every edge of a closed, consistently wound mesh appears once in each direction.
     fn assert_closed_and_consistent(geometry: &Geometry) {
@@ -204,6 +304,30 @@ mod tests {
         assert_closed_and_consistent(&sphere);
         let exact = 4.0 / 3.0 * std::f64::consts::PI;
         assert!((signed_volume(&sphere) - exact).abs() / exact < 2e-3);
+    }
+
+    #[test]
+    fn icosphere_is_closed_and_inscribed_in_its_sphere() {
+        let sphere = icosphere(1.0, 3);
+        assert_eq!(sphere.triangle_count(), 20 * 64);
+        assert_closed_and_consistent(&sphere);
+        // Inscribed: below 4π/3, and above the inscribed icosahedron's 2.536.
+        let volume = signed_volume(&sphere);
+        assert!(
+            volume > 4.0 && volume < 4.0 / 3.0 * std::f64::consts::PI,
+            "{volume}"
+        );
+    }
+
+    #[test]
+    fn tilted_torus_keeps_its_volume_and_scaling_cubes_it() {
+        let torus = torus_tilted_about_y(1.0, 0.25, 64, 32, 45.0);
+        assert_closed_and_consistent(&torus);
+        // Pappus: V = 2π² R r²; the polygonal torus is slightly smaller.
+        let exact = 2.0 * std::f64::consts::PI.powi(2) * 0.25f64.powi(2);
+        assert!((signed_volume(&torus) - exact).abs() / exact < 0.01);
+        let doubled = scaled(&torus, 2.0);
+        assert!((signed_volume(&doubled) - 8.0 * signed_volume(&torus)).abs() < 1e-3);
     }
 
     #[test]
