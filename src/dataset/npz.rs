@@ -17,6 +17,7 @@
 //! [`NpzStream`] writes to any `Write + Seek`; atomicity (temporary name, rename
 //! on success) is the caller's ([`crate::support::output::write_atomically`]).
 
+use crate::geometry::Ray;
 use crate::{Error, Result};
 use std::io::{BufWriter, Read, Seek, Write};
 use std::path::Path;
@@ -105,7 +106,11 @@ impl<W: Write + Seek> NpzStream<W> {
             member_options().with_alignment(X_DATA_ALIGN as u16),
         )
         .map_err(zip_error)?;
-        zip.write_all(&npy_header_of_length("<f4", &[rows, 6], X_DATA_ALIGN))?;
+        zip.write_all(&npy_header_of_length(
+            "<f4",
+            &[rows, Ray::ROW as u64],
+            X_DATA_ALIGN,
+        ))?;
         Ok(NpzStream {
             zip,
             spill: BufWriter::with_capacity(1 << 20, spill),

@@ -159,17 +159,17 @@ impl ClassBalance {
             let mut groups = rows.chunks_exact(6 * 16);
             for (band16, rows16) in bands.chunks_exact_mut(16).zip(&mut groups) {
                 let mut squared = [0.0f32; 16];
-                for (value, row) in squared.iter_mut().zip(rows16.chunks_exact(6)) {
+                for (value, row) in squared.iter_mut().zip(rows16.chunks_exact(Ray::ROW)) {
                     *value = row[0] * row[0] + row[1] * row[1] + row[2] * row[2];
                 }
                 for (band, &value) in band16.iter_mut().zip(&squared) {
                     *band = band_of(value);
                 }
             }
-            let done = (rows.len() / 6) / 16 * 16;
+            let done = (rows.len() / Ray::ROW) / 16 * 16;
             for (band, row) in bands[done..]
                 .iter_mut()
-                .zip(groups.remainder().chunks_exact(6))
+                .zip(groups.remainder().chunks_exact(Ray::ROW))
             {
                 *band = band_of(row[0] * row[0] + row[1] * row[1] + row[2] * row[2]);
             }

@@ -20,7 +20,7 @@
 use crate::geometry::spawn::SHADOW_SEGMENT_SHRINK;
 use crate::geometry::Ray;
 use crate::scene::Bounds;
-use crate::visibility::neural::{sigmoid, NeuralVisibility, RayClassifier, INPUT_SIZE};
+use crate::visibility::neural::{sigmoid, NeuralVisibility, RayClassifier};
 use crate::visibility::Visibility;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -199,7 +199,7 @@ pub fn box_projection(
 
 /// σ(z) of the network for the ray from `light` toward each segment's origin.
 pub fn raw_output(classifier: &dyn RayClassifier, light: Vec3, segments: &[Ray]) -> Vec<f32> {
-    let mut inputs = Vec::with_capacity(segments.len() * INPUT_SIZE);
+    let mut inputs = Vec::with_capacity(segments.len() * Ray::ROW);
     for segment in segments {
         let omega = (segment.origin - light).normalize();
         inputs.extend_from_slice(&[light.x, light.y, light.z, omega.x, omega.y, omega.z]);

@@ -16,7 +16,7 @@ use crate::geometry::{Frame, Ray};
 use crate::metrics::Confusion;
 use crate::sampling::rng::Domain;
 use crate::scene::SamplingParams;
-use crate::visibility::neural::{RayClassifier, INPUT_SIZE};
+use crate::visibility::neural::RayClassifier;
 use crate::visibility::Visibility;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -60,7 +60,7 @@ pub fn per_ray_accuracy(
     let parts: Vec<(Confusion, Confusion)> = chunks
         .par_iter()
         .map(|&(start, len)| {
-            let mut x = vec![0.0f32; len * INPUT_SIZE];
+            let mut x = vec![0.0f32; len * Ray::ROW];
             let mut y = vec![0u8; len];
             generate_rows(
                 params,
@@ -102,7 +102,7 @@ pub fn per_ray_accuracy(
 pub fn silhouette_band(truth: &dyn Visibility, x: &[f32], y: &[u8], angle: f32) -> Vec<bool> {
     let (sin, cos) = angle.sin_cos();
     let mut probes = Vec::with_capacity(y.len() * BAND_PROBES);
-    for row in x.chunks_exact(INPUT_SIZE) {
+    for row in x.chunks_exact(Ray::ROW) {
         let p = Vec3::new(row[0], row[1], row[2]);
         let omega = Vec3::new(row[3], row[4], row[5]);
         let frame = Frame::from_z(omega);

@@ -18,6 +18,17 @@ pub struct Ray {
 }
 
 impl Ray {
+    /// Floats per *ray row*, the layout of dataset rows, network inputs and the
+    /// sampler's columns: `origin.x, origin.y, origin.z, direction.x, direction.y,
+    /// direction.z` (the thesis's `(p, ω)`).
+    pub const ROW: usize = 6;
+
+    /// This ray as a row of [`Ray::ROW`] floats (its `t_max` is not part of it).
+    pub fn row(&self) -> [f32; Ray::ROW] {
+        let (o, d) = (self.origin, self.direction);
+        [o.x, o.y, o.z, d.x, d.y, d.z]
+    }
+
     /// An unbounded ray.
     pub fn new(origin: Vec3, direction: Vec3) -> Self {
         Ray {

@@ -6,10 +6,8 @@
 //! new variant here plus its `encode` arm; the trainer and the model file only ever
 //! see `input_size()` and the variant's name.
 
+use crate::geometry::Ray;
 use serde::{Deserialize, Serialize};
-
-/// Floats per raw ray row: `p` then `ω`.
-pub const RAW_ROW: usize = 6;
 
 /// A ray parameterisation. Closed set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -51,11 +49,11 @@ impl Encoding {
     /// Encode `raw` (`n × 6`) into `out` (`n × input_size()`).
     pub fn encode(self, raw: &[f32], out: &mut [f32]) {
         let width = self.input_size();
-        debug_assert_eq!(raw.len() / RAW_ROW * width, out.len());
+        debug_assert_eq!(raw.len() / Ray::ROW * width, out.len());
         match self {
             Encoding::Raw => out.copy_from_slice(raw),
             Encoding::Spherical => {
-                for (row, encoded) in raw.chunks_exact(RAW_ROW).zip(out.chunks_exact_mut(width)) {
+                for (row, encoded) in raw.chunks_exact(Ray::ROW).zip(out.chunks_exact_mut(width)) {
                     encoded[..3].copy_from_slice(&row[..3]);
                     // Clamp guards acos against |ω.z| a rounding error above 1.
                     encoded[3] = row[5].clamp(-1.0, 1.0).acos();

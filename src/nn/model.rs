@@ -10,10 +10,11 @@
 //! encoding, runs single-threaded (callers parallelise over batches) and writes one
 //! logit per row; `σ(logit)` is the probability that the ray is occluded (`y = 1`).
 
-use super::encoding::{Encoding, RAW_ROW};
+use super::encoding::Encoding;
 use super::file::{self, ModelMetadata};
 use super::matmul;
 use super::network::Network;
+use crate::geometry::Ray;
 use crate::{Error, Result};
 use std::cell::RefCell;
 use std::path::Path;
@@ -127,7 +128,7 @@ impl Model {
     pub fn logits_batch(&self, x: &[f32], out: &mut [f32]) {
         assert_eq!(
             x.len(),
-            RAW_ROW * out.len(),
+            Ray::ROW * out.len(),
             "logits_batch: x must hold 6 floats per output"
         );
         let widest = self
@@ -141,7 +142,7 @@ impl Model {
             ping.resize(BLOCK_ROWS * widest, 0.0);
             pong.resize(BLOCK_ROWS * widest, 0.0);
             for (raw, logits) in x
-                .chunks(BLOCK_ROWS * RAW_ROW)
+                .chunks(BLOCK_ROWS * Ray::ROW)
                 .zip(out.chunks_mut(BLOCK_ROWS))
             {
                 let rows = logits.len();

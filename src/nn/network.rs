@@ -17,9 +17,10 @@
 //! and running variance 1.
 
 use super::batch_norm;
-use super::encoding::{Encoding, RAW_ROW};
+use super::encoding::Encoding;
 use super::matmul;
 use super::spec::{Architecture, ParameterLayout};
+use crate::geometry::Ray;
 use crate::sampling::rng::{stream, uniform_f32, Domain};
 
 /// A network being trained: architecture, encoding and its flat buffers.
@@ -90,7 +91,7 @@ impl Network {
     /// Logits in inference mode (running statistics), unfolded: the reference the
     /// folded [`crate::nn::model::Model`] is tested against. `raw` is `n × 6`.
     pub fn logits_reference(&self, raw: &[f32]) -> Vec<f32> {
-        let rows = raw.len() / RAW_ROW;
+        let rows = raw.len() / Ray::ROW;
         let mut activation = vec![0.0f32; rows * self.architecture.input];
         self.encoding.encode(raw, &mut activation);
         for layer in &self.layout.layers {

@@ -36,11 +36,11 @@
 //! block) stream from L3 or memory in every phase.
 
 use super::batch_norm::{self, BatchStatistics};
-use super::encoding::RAW_ROW;
 use super::loss;
 use super::matmul;
 use super::network::Network;
 use super::spec::LayerSlots;
+use crate::geometry::Ray;
 use rayon::prelude::*;
 use std::cell::RefCell;
 
@@ -206,7 +206,7 @@ impl Network {
         step: usize,
     ) -> StepResult {
         let rows = labels.len();
-        assert_eq!(raw.len(), rows * RAW_ROW);
+        assert_eq!(raw.len(), rows * Ray::ROW);
         assert_eq!(gradients.len(), self.layout.parameters);
         let step = step.clamp(1, rows.max(1));
         let parallel = threads > 1 && rows > step;
@@ -362,7 +362,7 @@ impl Step<'_> {
     /// The block's encoded input.
     fn encode(&self, block: &mut Block) {
         let network = self.network;
-        let raw = &self.raw[block.first_row * RAW_ROW..(block.first_row + block.rows) * RAW_ROW];
+        let raw = &self.raw[block.first_row * Ray::ROW..(block.first_row + block.rows) * Ray::ROW];
         block
             .input
             .resize(block.rows * network.architecture.input, 0.0);
@@ -663,7 +663,7 @@ mod tests {
 
     fn batch(rows: usize) -> (Vec<f32>, Vec<u8>) {
         let mut rng = stream(5, Domain::Validation, 77);
-        let x = (0..rows * RAW_ROW)
+        let x = (0..rows * Ray::ROW)
             .map(|_| 4.0 * uniform_f32(&mut rng) - 2.0)
             .collect();
         let y = (0..rows).map(|i| ((i * 7) % 3 == 0) as u8).collect();

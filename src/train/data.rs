@@ -12,6 +12,7 @@
 //! labelled while the network trains on the current one.
 
 use crate::dataset::generate_rows;
+use crate::geometry::Ray;
 use crate::sampling::rng::{stream, Domain};
 use crate::scene::SamplingParams;
 use crate::visibility::Visibility;
@@ -70,11 +71,11 @@ impl Generator {
     /// Rows `start … start + count − 1` of `domain`, in parallel on the current pool.
     pub fn rows(&self, domain: Domain, start: u64, count: usize) -> Rows {
         let mut rows = Rows {
-            x: vec![0.0; count * 6],
+            x: vec![0.0; count * Ray::ROW],
             y: vec![0; count],
         };
         rows.x
-            .par_chunks_mut(TASK_ROWS * 6)
+            .par_chunks_mut(TASK_ROWS * Ray::ROW)
             .zip(rows.y.par_chunks_mut(TASK_ROWS))
             .enumerate()
             .for_each(|(task, (x, y))| {
@@ -173,7 +174,7 @@ pub fn read_npz(path: &Path) -> Result<Rows> {
     if let Some(bad) = x.iter().position(|v| !v.is_finite()) {
         return Err(Error::in_file(
             path,
-            format!("array `x` row {} holds a non-finite value", bad / 6),
+            format!("array `x` row {} holds a non-finite value", bad / Ray::ROW),
         ));
     }
     Ok(Rows {

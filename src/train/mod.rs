@@ -24,9 +24,10 @@ pub mod data;
 pub mod metrics;
 pub mod plots;
 
+use crate::geometry::Ray;
 use crate::metrics::Confusion;
 use crate::nn::adam::{Adam, AdamConfig};
-use crate::nn::encoding::{Encoding, RAW_ROW};
+use crate::nn::encoding::Encoding;
 use crate::nn::file::{self, ModelMetadata};
 use crate::nn::loss::binary_cross_entropy;
 use crate::nn::model::Model;
@@ -549,7 +550,7 @@ fn train_epoch_generated(
         for rows in receiver {
             for (x, y) in rows
                 .x
-                .chunks(options.batch * RAW_ROW)
+                .chunks(options.batch * Ray::ROW)
                 .zip(rows.y.chunks(options.batch))
             {
                 step(
@@ -586,7 +587,7 @@ fn train_epoch_fixed(
     let mut workspace = Workspace::default();
     let mut gradients = vec![0.0f32; state.network.layout.parameters];
     let (mut x, mut y) = (
-        Vec::with_capacity(options.batch * RAW_ROW),
+        Vec::with_capacity(options.batch * Ray::ROW),
         Vec::with_capacity(options.batch),
     );
     for (index, batch) in order.chunks(options.batch).enumerate() {
@@ -594,7 +595,7 @@ fn train_epoch_fixed(
         y.clear();
         for &row in batch {
             let row = row as usize;
-            x.extend_from_slice(&rows.x[row * RAW_ROW..(row + 1) * RAW_ROW]);
+            x.extend_from_slice(&rows.x[row * Ray::ROW..(row + 1) * Ray::ROW]);
             y.push(rows.y[row]);
         }
         step(
@@ -620,7 +621,7 @@ fn train_epoch_fixed(
 pub fn validate(model: &Model, rows: &Rows) -> (f64, Confusion) {
     let parts: Vec<(f64, Confusion)> = rows
         .x
-        .par_chunks(VALIDATION_TASK_ROWS * RAW_ROW)
+        .par_chunks(VALIDATION_TASK_ROWS * Ray::ROW)
         .zip(rows.y.par_chunks(VALIDATION_TASK_ROWS))
         .map(|(x, y)| {
             let mut logits = vec![0.0f32; y.len()];

@@ -33,9 +33,6 @@ use glam::Vec3;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
-/// Number of inputs per ray: `(p, ω)`.
-pub const INPUT_SIZE: usize = 6;
-
 /// A binary ray classifier: `logits(x, out)` with `x` of `n × 6` rows `(p, ω)` and
 /// `out` of `n` pre-sigmoid outputs (`z > 0` means occluded). One call must not
 /// start threads (callers parallelise over batches).
@@ -174,7 +171,7 @@ pub(crate) struct PreparedBatch {
 
 pub(crate) fn prepare_batch(segments: &[Ray], r_min: f32, r_max: f32) -> PreparedBatch {
     let mut batch = PreparedBatch::default();
-    batch.inputs.reserve(segments.len() * INPUT_SIZE);
+    batch.inputs.reserve(segments.len() * Ray::ROW);
     for (index, segment) in segments.iter().enumerate() {
         match segment_query(segment, r_min, r_max) {
             SegmentQuery::Visible => batch.skipped += 1,
@@ -325,7 +322,8 @@ impl RayClassifier for crate::nn::model::Model {
 
 /// Classifiers for tests and checks: constants and an analytic-sphere oracle.
 pub mod classifiers {
-    use super::{RayClassifier, INPUT_SIZE};
+    use super::RayClassifier;
+    use crate::geometry::Ray;
     use glam::Vec3;
 
     /// Answers the same logit for every ray (`+∞`-like: always occluded).
@@ -355,7 +353,7 @@ pub mod classifiers {
 
     impl RayClassifier for SphereOracle {
         fn logits(&self, x: &[f32], out: &mut [f32]) {
-            for (row, logit) in x.chunks_exact(INPUT_SIZE).zip(out.iter_mut()) {
+            for (row, logit) in x.chunks_exact(Ray::ROW).zip(out.iter_mut()) {
                 let p = Vec3::new(row[0], row[1], row[2]);
                 let omega = Vec3::new(row[3], row[4], row[5]).normalize();
                 let to_center = self.center - p;
