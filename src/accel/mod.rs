@@ -106,6 +106,20 @@ pub enum Backend {
     Brute,
 }
 
+impl Backend {
+    /// Every geometric back end, the ground truth first.
+    pub const ALL: [Backend; 3] = [Backend::Embree, Backend::Bvh, Backend::Brute];
+
+    /// The name used on the command line, in JSON and by [`Intersector::name`].
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Embree => "embree",
+            Backend::Bvh => "bvh",
+            Backend::Brute => "brute",
+        }
+    }
+}
+
 /// Build the chosen back end over `geometry`.
 pub fn build_backend(
     backend: Backend,

@@ -4,17 +4,20 @@
 //!
 //! Sections, per scene: the geometric back ends on one thread (Embree single rays,
 //! 8- and 16-wide packets, streams, the BVH); the dataset generator against Embree's
-//! plain occlusion rate on the same rays and threads; the renderer's camera samples
-//! per second with the scene's light made soft (radius 0.5) at 4 spp; and the
-//! thesis network's batched inference (untrained weights: the cost does not depend
-//! on their values) against Embree per query.
+//! plain occlusion rate on the same rays and threads; the cost per query of Embree,
+//! the BVH and the thesis network's batched inference (untrained weights: the cost
+//! does not depend on their values); the renderer's camera samples per second with
+//! the scene's light made soft (radius 0.5) at 4 spp. The `--json` object is
+//! [`BenchSummary`].
 
 use crate::accel::bvh::Bvh;
 use crate::accel::embree::Embree;
+use crate::accel::{Backend, Tracer};
 use crate::commands::common::{print_json, SceneArgs};
-use crate::crosscheck::{algorithm1_rays, measure_backends};
+use crate::crosscheck::{algorithm1_rays, measure_backends, BackendThroughput};
 use crate::dataset::generate_rows;
 use crate::dataset::write::measure_occlusion_rate;
+use crate::geometry::Ray;
 use crate::nn::encoding::Encoding;
 use crate::nn::file::ModelMetadata;
 use crate::nn::model::Model;
@@ -24,11 +27,10 @@ use crate::render::{render, RenderOptions, ShadowBackends};
 use crate::sampling::rng::Domain;
 use crate::scene::{with_radius, Scene};
 use crate::support::threads::with_threads;
-use crate::visibility::Visibility;
 use crate::{Error, Result};
 use rayon::prelude::*;
-use serde_json::json;
-use std::path::PathBuf;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Arguments of `rayvis bench`.
@@ -56,6 +58,67 @@ pub struct Args {
     pub scene: SceneArgs,
 }
 
+/// The `--json` object of `rayvis bench`.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchSummary {
+    /// Threads of the multi-threaded sections.
+    pub threads: usize,
+    /// Algorithm-1 rays per measurement.
+    pub rays: usize,
+    /// One entry per scene, in the order given.
+    pub scenes: Vec<SceneBench>,
+}
+
+/// Every measurement of one scene.
+#[derive(Clone, Debug, Serialize)]
+pub struct SceneBench {
+    /// The scene file.
+    pub scene: String,
+    /// Triangles of its occluder.
+    pub triangles: usize,
+    /// The geometric back ends on one thread.
+    pub backends_one_thread: BackendThroughput,
+    /// The multi-threaded sections.
+    pub threaded: ThreadedBench,
+}
+
+/// The sections that run on `--threads` threads.
+#[derive(Clone, Debug, Serialize)]
+pub struct ThreadedBench {
+    /// Dataset generation (Algorithm 1 + Embree labels), rows per second.
+    pub samples_per_s: f64,
+    /// Embree `rtcOccluded1` on the same rays and threads, rays per second.
+    pub raw_embree_rays_per_s: f64,
+    /// `samples_per_s / raw_embree_rays_per_s`.
+    pub samples_over_raw: f64,
+    /// Nanoseconds per shadow query, by back end.
+    pub query_ns: QueryNanoseconds,
+    /// Render throughput per geometric back end (`null` with `--no-render`).
+    pub render: Option<Vec<RenderRate>>,
+}
+
+/// Nanoseconds per query on the same rays and threads.
+#[derive(Clone, Debug, Serialize)]
+pub struct QueryNanoseconds {
+    /// Embree, robust mode.
+    pub embree: f64,
+    /// The pure-Rust BVH.
+    pub bvh: f64,
+    /// The thesis network, batches of 4096.
+    pub neural: f64,
+}
+
+/// Camera samples per second of one render.
+#[derive(Clone, Debug, Serialize)]
+pub struct RenderRate {
+    /// The back end that traced camera and shadow rays.
+    pub visibility: Backend,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Camera samples per second (the renderer's own clock).
+    pub camera_samples_per_s: f64,
+}
+
 /// Run `rayvis bench`.
 pub fn run(args: &Args) -> Result<()> {
     if args.rays == 0 {
@@ -78,39 +141,18 @@ pub fn run(args: &Args) -> Result<()> {
         );
         reports.push(bench_scene(&scene, path, args)?);
     }
-    let summary = json!({ "threads": args.threads, "rays": args.rays, "scenes": reports });
+    let summary = BenchSummary {
+        threads: args.threads,
+        rays: args.rays,
+        scenes: reports,
+    };
     if args.json {
-        print_json(&summary);
+        print_json(&serde_json::to_value(&summary).unwrap_or_default());
     }
     Ok(())
 }
 
-/// Queries per second of `classify` over `rays` batches on the current pool.
-fn inference_rate(model: &Model, inputs: &[f32], repeats: usize) -> f64 {
-    const BATCH: usize = 4096;
-    let rows = inputs.len() / 6;
-    let mut best = f64::INFINITY;
-    for _ in 0..repeats.max(1) {
-        let started = Instant::now();
-        let checksum: f32 = inputs
-            .par_chunks(6 * BATCH)
-            .map_init(
-                || vec![0.0f32; BATCH],
-                |out, chunk| {
-                    let out = &mut out[..chunk.len() / 6];
-                    model.logits_batch(chunk, out);
-                    out.iter().sum::<f32>()
-                },
-            )
-            .sum();
-        std::hint::black_box(checksum);
-        best = best.min(started.elapsed().as_secs_f64());
-    }
-    rows as f64 / best.max(1e-9)
-}
-
-fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<serde_json::Value> {
-    // 1. Back ends, one thread, the same rays.
+fn bench_scene(scene: &Scene, path: &Path, args: &Args) -> Result<SceneBench> {
     let backends = measure_backends(&scene.geometry, &scene.sampling, args.rays, 7, args.repeats)?;
     eprintln!(
         "  back ends (1 thread, Mrays/s): embree single {:.2}, packet8 {:.2}, packet16 {:.2}, stream {:.2}, bvh {:.2}; bvh/embree time {:.2}× (vs single rays {:.2}×)",
@@ -122,115 +164,159 @@ fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<ser
         backends.bvh_over_embree_time,
         backends.bvh_over_embree_single_time
     );
-
     let embree = Embree::build(&scene.geometry)?;
     let bvh = Bvh::build(&scene.geometry)?;
-    let threads = args.threads;
-    let repeats = args.repeats;
-    let rays = args.rays;
-    let section = with_threads(threads, || -> Result<serde_json::Value> {
-        // 2. Dataset generation (sampling + labels) against raw Embree on the same rays.
-        let queries = algorithm1_rays(&scene.sampling, 11, rays);
-        let raw_rate = measure_occlusion_rate(&embree, &queries, repeats);
-        let mut generation_best = f64::INFINITY;
-        const CHUNK: usize = 1 << 16;
-        for _ in 0..repeats.max(1) {
-            let started = Instant::now();
-            let occluded: usize = (0..rays.div_ceil(CHUNK))
-                .into_par_iter()
-                .map_init(
-                    || (vec![0.0f32; 6 * CHUNK], vec![0u8; CHUNK]),
-                    |(x, y), chunk| {
-                        let start = chunk * CHUNK;
-                        let len = CHUNK.min(rays - start);
-                        generate_rows(
-                            &scene.sampling,
-                            &embree,
-                            3,
-                            Domain::Dataset,
-                            start as u64,
-                            &mut x[..6 * len],
-                            &mut y[..len],
-                        );
-                        y[..len].iter().map(|&v| v as usize).sum::<usize>()
-                    },
-                )
-                .sum();
-            std::hint::black_box(occluded);
-            generation_best = generation_best.min(started.elapsed().as_secs_f64());
-        }
-        let samples_rate = rays as f64 / generation_best.max(1e-9);
+    let threaded = with_threads(args.threads, || -> Result<ThreadedBench> {
+        let queries = algorithm1_rays(&scene.sampling, 11, args.rays);
+        let raw_rate = measure_occlusion_rate(&embree, &queries, args.repeats);
+        let samples_rate = generation_rate(scene, &embree, args.rays, args.repeats);
         eprintln!(
-            "  dataset ({threads} threads): {:.2} M samples/s vs raw Embree {:.2} M rays/s = {:.2}×",
+            "  dataset ({} threads): {:.2} M samples/s vs raw Embree {:.2} M rays/s = {:.2}×",
+            args.threads,
             samples_rate / 1e6,
             raw_rate / 1e6,
             samples_rate / raw_rate
         );
-
-        // 3. Neural inference against Embree, per query, same rays and threads.
-        let network = Network::new(Architecture::thesis(6), Encoding::Raw, 1)?;
-        let model = Model::from_network(
-            &network,
-            ModelMetadata::untrained_for_scene(&network, scene),
-        );
-        let inputs: Vec<f32> = queries
-            .iter()
-            .flat_map(|r| {
-                r.origin
-                    .to_array()
-                    .into_iter()
-                    .chain(r.direction.to_array())
-            })
-            .collect();
-        let neural_rate = inference_rate(&model, &inputs, repeats);
-        let bvh_rate = measure_occlusion_rate(&bvh, &queries, repeats);
-        eprintln!(
-            "  per query ({threads} threads, ns): embree {:.1}, bvh {:.1}, network {:.1} (network/embree {:.2}×)",
-            1e9 / raw_rate,
-            1e9 / bvh_rate,
-            1e9 / neural_rate,
-            raw_rate / neural_rate
-        );
-
-        // 4. Rendering throughput with a soft light at 4 spp.
-        let mut render_json = serde_json::Value::Null;
-        if !args.no_render {
-            let mut soft = scene.clone();
-            if let Some(light) = soft.lights.first_mut() {
-                *light = with_radius(*light, 0.5);
-            }
-            let mut entries = Vec::new();
-            for (name, backend) in [("embree", &embree as &dyn Visibility), ("bvh", &bvh)] {
-                let tracer: &dyn crate::accel::Intersector =
-                    if name == "embree" { &embree } else { &bvh };
-                let options = RenderOptions {
-                    spp: 4,
-                    seed: 1,
-                    ..RenderOptions::default()
-                };
-                let output = render(&soft, tracer, &ShadowBackends::same(backend), &options)?;
-                let samples = output.stats.camera_rays as f64;
-                let rate = samples / output.stats.seconds.max(1e-9);
-                eprintln!(
-                    "  render soft light, 4 spp, {name}: {:.2} M camera samples/s",
-                    rate / 1e6
-                );
-                entries.push(json!({"visibility": name, "spp": 4, "camera_samples_per_s": rate}));
-            }
-            render_json = json!(entries);
-        }
-        Ok(json!({
-            "samples_per_s": samples_rate,
-            "raw_embree_rays_per_s": raw_rate,
-            "samples_over_raw": samples_rate / raw_rate,
-            "query_ns": {"embree": 1e9 / raw_rate, "bvh": 1e9 / bvh_rate, "neural": 1e9 / neural_rate},
-            "render": render_json,
-        }))
+        let query_ns = query_costs(scene, &bvh, &queries, raw_rate, args)?;
+        let render = match args.no_render {
+            true => None,
+            false => Some(render_rates(
+                scene,
+                &[(Backend::Embree, &embree), (Backend::Bvh, &bvh)],
+            )?),
+        };
+        Ok(ThreadedBench {
+            samples_per_s: samples_rate,
+            raw_embree_rays_per_s: raw_rate,
+            samples_over_raw: samples_rate / raw_rate,
+            query_ns,
+            render,
+        })
     })??;
-    Ok(json!({
-        "scene": path.display().to_string(),
-        "triangles": scene.geometry.triangle_count(),
-        "backends_one_thread": serde_json::to_value(&backends).unwrap_or_default(),
-        "threaded": section,
-    }))
+    Ok(SceneBench {
+        scene: path.display().to_string(),
+        triangles: scene.geometry.triangle_count(),
+        backends_one_thread: backends,
+        threaded,
+    })
+}
+
+/// Rows per second of dataset generation (sampling + Embree labels) on the
+/// current pool, best of `repeats`.
+fn generation_rate(scene: &Scene, embree: &Embree, rays: usize, repeats: usize) -> f64 {
+    const CHUNK: usize = 1 << 16;
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let started = Instant::now();
+        let occluded: usize = (0..rays.div_ceil(CHUNK))
+            .into_par_iter()
+            .map_init(
+                || (vec![0.0f32; Ray::ROW * CHUNK], vec![0u8; CHUNK]),
+                |(x, y), chunk| {
+                    let start = chunk * CHUNK;
+                    let len = CHUNK.min(rays - start);
+                    generate_rows(
+                        &scene.sampling,
+                        embree,
+                        3,
+                        Domain::Dataset,
+                        start as u64,
+                        &mut x[..Ray::ROW * len],
+                        &mut y[..len],
+                    );
+                    y[..len].iter().map(|&v| v as usize).sum::<usize>()
+                },
+            )
+            .sum();
+        std::hint::black_box(occluded);
+        best = best.min(started.elapsed().as_secs_f64());
+    }
+    rays as f64 / best.max(1e-9)
+}
+
+/// Nanoseconds per query of Embree (from its measured rate), the BVH and the
+/// thesis network on the same rays and the current pool.
+fn query_costs(
+    scene: &Scene,
+    bvh: &Bvh,
+    queries: &[Ray],
+    embree_rate: f64,
+    args: &Args,
+) -> Result<QueryNanoseconds> {
+    let network = Network::new(Architecture::thesis(Ray::ROW), Encoding::Raw, 1)?;
+    let model = Model::from_network(
+        &network,
+        ModelMetadata::untrained_for_scene(&network, scene),
+    );
+    let rows: Vec<f32> = queries.iter().flat_map(Ray::row).collect();
+    let neural_rate = inference_rate(&model, &rows, args.repeats);
+    let bvh_rate = measure_occlusion_rate(bvh, queries, args.repeats);
+    eprintln!(
+        "  per query ({} threads, ns): embree {:.1}, bvh {:.1}, network {:.1} (network/embree {:.2}×)",
+        args.threads,
+        1e9 / embree_rate,
+        1e9 / bvh_rate,
+        1e9 / neural_rate,
+        embree_rate / neural_rate
+    );
+    Ok(QueryNanoseconds {
+        embree: 1e9 / embree_rate,
+        bvh: 1e9 / bvh_rate,
+        neural: 1e9 / neural_rate,
+    })
+}
+
+/// Queries per second of `model` over `rows` (raw rays) in batches of 4096 on
+/// the current pool, best of `repeats`.
+fn inference_rate(model: &Model, rows: &[f32], repeats: usize) -> f64 {
+    const BATCH: usize = 4096;
+    let count = rows.len() / Ray::ROW;
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let started = Instant::now();
+        let checksum: f32 = rows
+            .par_chunks(Ray::ROW * BATCH)
+            .map_init(
+                || vec![0.0f32; BATCH],
+                |out, chunk| {
+                    let out = &mut out[..chunk.len() / Ray::ROW];
+                    model.logits_batch(chunk, out);
+                    out.iter().sum::<f32>()
+                },
+            )
+            .sum();
+        std::hint::black_box(checksum);
+        best = best.min(started.elapsed().as_secs_f64());
+    }
+    count as f64 / best.max(1e-9)
+}
+
+/// Camera samples per second at 4 spp with the scene's light made soft (radius
+/// 0.5), one render per back end, which traces camera and shadow rays alike.
+fn render_rates(scene: &Scene, backends: &[(Backend, &dyn Tracer)]) -> Result<Vec<RenderRate>> {
+    let mut soft = scene.clone();
+    if let Some(light) = soft.lights.first_mut() {
+        *light = with_radius(*light, 0.5);
+    }
+    let options = RenderOptions {
+        spp: 4,
+        seed: 1,
+        ..RenderOptions::default()
+    };
+    let mut rates = Vec::new();
+    for &(backend, tracer) in backends {
+        let output = render(&soft, tracer, &ShadowBackends::same(tracer), &options)?;
+        let rate = output.stats.camera_rays as f64 / output.stats.seconds.max(1e-9);
+        eprintln!(
+            "  render soft light, 4 spp, {}: {:.2} M camera samples/s",
+            backend.name(),
+            rate / 1e6
+        );
+        rates.push(RenderRate {
+            visibility: backend,
+            spp: options.spp,
+            camera_samples_per_s: rate,
+        });
+    }
+    Ok(rates)
 }

@@ -6,6 +6,7 @@
 //! reference image as `OUT.exr`. Every output path is checked before any work.
 
 use super::common::{print_json, SceneArgs};
+use crate::accel::Backend;
 use crate::commands::visibility_choice::{ChosenVisibility, VisibilityChoice};
 use crate::render::film::{
     is_exr, png_beside, write_data_png, write_exr, write_grey_png, write_png,
@@ -31,7 +32,7 @@ pub struct Args {
     pub spp: u32,
     /// Visibility back end for shadow segments (neural/hybrid: camera rays and
     /// self-shadowing are ray traced by Embree).
-    #[arg(long, value_enum, default_value_t = VisibilityChoice::Embree)]
+    #[arg(long, value_enum, default_value_t = VisibilityChoice::Traced(Backend::Embree))]
     pub visibility: VisibilityChoice,
     /// Trained model (.safetensors) for `--visibility neural|hybrid`.
     #[arg(long, value_name = "MODEL")]
@@ -127,7 +128,7 @@ pub fn run(args: &Args) -> Result<()> {
         args.force,
     )?;
     if chosen.learned_counts().is_some() {
-        eprintln!("effect: self-shadowing segments (leaving the occluder) are ray traced by Embree (thesis §6.2.1); receiver segments go to the {:?} back end", args.visibility);
+        eprintln!("effect: self-shadowing segments (leaving the occluder) are ray traced by Embree (thesis §6.2.1); receiver segments go to the {} back end", args.visibility.name());
     }
     let tracer = chosen.tracer.clone();
     let shadows = ShadowBackends {

@@ -14,20 +14,67 @@ use crate::{Error, Result};
 use std::path::Path;
 use std::sync::Arc;
 
-/// Which back end answers shadow segments.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
+/// Which back end answers shadow segments: a geometric [`Backend`] that traces
+/// everything itself, or a learned one that answers receiver segments.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum VisibilityChoice {
-    /// Intel Embree 3, robust mode.
-    Embree,
-    /// The pure-Rust BVH.
-    Bvh,
-    /// Brute force (tiny scenes only).
-    Brute,
+    /// A geometric back end (Embree, the BVH, brute force).
+    Traced(Backend),
     /// The trained network (`--model`), ray tracing self-shadowing.
     Neural,
     /// The network where it is confident (`--confidence τ`), ray tracing the rest.
     Hybrid,
+}
+
+impl VisibilityChoice {
+    /// Every choice, in the order `--help` lists them.
+    pub const ALL: [VisibilityChoice; 5] = [
+        VisibilityChoice::Traced(Backend::Embree),
+        VisibilityChoice::Traced(Backend::Bvh),
+        VisibilityChoice::Traced(Backend::Brute),
+        VisibilityChoice::Neural,
+        VisibilityChoice::Hybrid,
+    ];
+
+    /// The name used on the command line and in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            VisibilityChoice::Traced(backend) => backend.name(),
+            VisibilityChoice::Neural => "neural",
+            VisibilityChoice::Hybrid => "hybrid",
+        }
+    }
+
+    fn help(self) -> &'static str {
+        match self {
+            VisibilityChoice::Traced(Backend::Embree) => "Intel Embree 3, robust mode",
+            VisibilityChoice::Traced(Backend::Bvh) => "the pure-Rust BVH",
+            VisibilityChoice::Traced(Backend::Brute) => "brute force (tiny scenes only)",
+            VisibilityChoice::Neural => "the trained network (--model), ray tracing self-shadowing",
+            VisibilityChoice::Hybrid => {
+                "the network where it is confident (--confidence τ), ray tracing the rest"
+            }
+        }
+    }
+}
+
+impl clap::ValueEnum for VisibilityChoice {
+    fn value_variants<'a>() -> &'a [Self] {
+        &VisibilityChoice::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()).help(self.help()))
+    }
+}
+
+impl serde::Serialize for VisibilityChoice {
+    fn serialize<S: serde::Serializer>(
+        &self,
+        serializer: S,
+    ) -> std::result::Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
 }
 
 /// The back ends a render uses, built from a [`VisibilityChoice`].
@@ -62,9 +109,7 @@ impl ChosenVisibility {
             })
         };
         match choice {
-            VisibilityChoice::Embree => geometric(Backend::Embree),
-            VisibilityChoice::Bvh => geometric(Backend::Bvh),
-            VisibilityChoice::Brute => geometric(Backend::Brute),
+            VisibilityChoice::Traced(backend) => geometric(backend),
             VisibilityChoice::Neural | VisibilityChoice::Hybrid => {
                 let Some(model_path) = model else {
                     return Err(Error::input(
@@ -113,5 +158,23 @@ impl ChosenVisibility {
             .as_ref()
             .map(|n| n.counts())
             .or_else(|| self.hybrid.as_ref().map(|h| h.counts()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    #[test]
+    fn every_choice_parses_back_from_its_name() {
+        for choice in VisibilityChoice::ALL {
+            assert_eq!(VisibilityChoice::from_str(choice.name(), false), Ok(choice));
+            assert_eq!(
+                serde_json::to_value(choice).unwrap(),
+                serde_json::Value::String(choice.name().into())
+            );
+        }
+        assert!(VisibilityChoice::from_str("optix", false).is_err());
     }
 }
