@@ -28,10 +28,10 @@ pub struct Args {
     #[arg(short = 'o', long = "output", value_name = "DIR")]
     pub output: PathBuf,
     /// Hybrid confidences τ ∈ [0, 0.5]; the first is the headline `hybrid` entry.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_values_t = vec![0.1, 0.02, 0.2, 0.3, 0.4, 0.45])]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_values_t = EvalSettings::standard().confidences)]
     pub confidence: Vec<f32>,
     /// Fresh Algorithm-1 rays for per-ray accuracy.
-    #[arg(long, default_value_t = 200_000)]
+    #[arg(long, default_value_t = EvalSettings::standard().per_ray_count)]
     pub rays: usize,
     /// Render size WxH (default: the scene camera's).
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
@@ -40,7 +40,7 @@ pub struct Args {
     #[arg(long)]
     pub quick: bool,
     /// Seed of every random stream.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = EvalSettings::standard().seed)]
     pub seed: u64,
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
