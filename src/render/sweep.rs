@@ -15,6 +15,7 @@ use super::film::{relative_rmse, root_mean_squared_error};
 use super::{render, RenderOptions, RenderOutput, ShadowBackends};
 use crate::accel::Intersector;
 use crate::scene::Scene;
+use crate::support::chart::{draw_chart, Chart, Series, SeriesStyle};
 use crate::support::output::write_atomically;
 use crate::{Error, Result};
 use std::io::Write;
@@ -185,113 +186,49 @@ pub fn write_json(path: &Path, result: &SweepResult) -> Result<()> {
     })
 }
 
-/// Draw the log-log plot of RMSE against seconds, with a −1/2 guide line through
-/// the first point, as PNG (atomic).
+/// Draw the log-log plot of RMSE against seconds, one line per result with a
+/// faded −1/2 guide line through its first point, as PNG (atomic).
 pub fn write_plot(path: &Path, results: &[SweepResult]) -> Result<()> {
-    use plotters::prelude::*;
-    let with_text = crate::support::plot_font::register_plot_font();
-    let (width, height) = (800u32, 560u32);
-    let mut buffer = vec![0u8; (width * height * 3) as usize];
-    let points: Vec<(f64, f64)> = results
+    let points = |result: &SweepResult| -> Vec<(f64, f64)> {
+        result
+            .rows
+            .iter()
+            .map(|row| (row.seconds.max(1e-6), row.rmse.max(1e-12)))
+            .collect()
+    };
+    let last_second = results
         .iter()
-        .flat_map(|r| {
-            r.rows
-                .iter()
-                .map(|row| (row.seconds.max(1e-6), row.rmse.max(1e-12)))
-        })
-        .collect();
-    if points.is_empty() {
+        .flat_map(points)
+        .map(|p| p.0)
+        .fold(f64::NAN, f64::max);
+    if last_second.is_nan() {
         return Err(Error::runtime("nothing to plot"));
     }
-    let (min_x, max_x) = points
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
-    let (min_y, max_y) = points
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
-    let draw = |buffer: &mut [u8]| -> std::result::Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::with_buffer(buffer, (width, height)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let mut builder = ChartBuilder::on(&root);
-        builder.margin(20);
-        if with_text {
-            builder
-                .caption("RMSE against render time (log-log)", ("sans-serif", 24))
-                .x_label_area_size(45)
-                .y_label_area_size(70);
+    let mut series = Vec::new();
+    for (index, result) in results.iter().enumerate() {
+        let measured = points(result);
+        // Guide: RMSE ∝ seconds^(−1/2) through the first point, to the last time.
+        if let Some(&(x0, y0)) = measured.first() {
+            let guide = [x0, last_second].map(|x| (x, y0 * (x / x0).powf(-0.5)));
+            series.push(Series::new("", guide.to_vec(), SeriesStyle::Guide, index));
         }
-        let mut chart = builder.build_cartesian_2d(
-            (min_x / 1.5..max_x * 1.5).log_scale(),
-            (min_y / 1.5..max_y * 1.5).log_scale(),
-        )?;
-        if with_text {
-            chart
-                .configure_mesh()
-                .x_desc("seconds")
-                .y_desc("RMSE")
-                .x_label_formatter(&|v| format!("{v:.3}"))
-                .y_label_formatter(&|v| format!("{v:.1e}"))
-                .draw()?;
-        } else {
-            chart
-                .configure_mesh()
-                .disable_x_mesh()
-                .disable_y_mesh()
-                .x_labels(0)
-                .y_labels(0)
-                .draw()?;
-        }
-        let palette = [RED, BLUE, GREEN, MAGENTA, CYAN, BLACK];
-        for (index, result) in results.iter().enumerate() {
-            let color = palette[index % palette.len()];
-            let series: Vec<(f64, f64)> = result
-                .rows
-                .iter()
-                .map(|r| (r.seconds.max(1e-6), r.rmse.max(1e-12)))
-                .collect();
-            let drawn =
-                chart.draw_series(LineSeries::new(series.clone(), color.stroke_width(2)))?;
-            if with_text {
-                drawn.label(format!(
-                    "{} (slope {:.2})",
-                    result.scene, result.slope_vs_time
-                ));
-                drawn.legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            }
-            chart.draw_series(series.iter().map(|p| Circle::new(*p, 4, color.filled())))?;
-            // Guide: slope −1/2 through the first point.
-            if let Some(&(x0, y0)) = series.first() {
-                let guide: Vec<(f64, f64)> = [x0, max_x]
-                    .iter()
-                    .map(|&x| (x, y0 * (x / x0).powf(-0.5)))
-                    .collect();
-                chart.draw_series(LineSeries::new(guide, color.mix(0.4).stroke_width(1)))?;
-            }
-        }
-        if with_text {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()?;
-        }
-        root.present()?;
-        Ok(())
+        let name = format!("{} (slope {:.2})", result.scene, result.slope_vs_time);
+        series.push(Series::new(
+            name,
+            measured,
+            SeriesStyle::LineAndMarkers,
+            index,
+        ));
+    }
+    let chart = Chart {
+        title: "RMSE against render time (log-log)".into(),
+        x_label: "seconds".into(),
+        y_label: "RMSE".into(),
+        log_x: true,
+        log_y: true,
+        series,
     };
-    draw(&mut buffer).map_err(|e| Error::runtime(format!("cannot draw the plot: {e}")))?;
-    write_atomically(path, |file| {
-        let encoder = image::codecs::png::PngEncoder::new(std::io::BufWriter::new(file));
-        image::ImageEncoder::write_image(
-            encoder,
-            &buffer,
-            width,
-            height,
-            image::ExtendedColorType::Rgb8,
-        )
-        .map_err(|e| Error::runtime(format!("{}: cannot write PNG: {e}", path.display())))
-    })
+    draw_chart(path, &chart, 800, 560)
 }
 
 #[cfg(test)]

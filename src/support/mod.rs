@@ -1,6 +1,8 @@
 //! Bottom-layer helpers that every stage uses and that depend on nothing of the
-//! crate but [`crate::Error`]: atomic output files, the thread pool, progress bars, the plot font.
+//! crate but [`crate::Error`]: atomic output files, the thread pool, progress
+//! bars, the plot font and the one chart builder.
 
+pub mod chart;
 pub mod output;
 pub mod plot_font;
 pub mod progress;

@@ -1,11 +1,13 @@
 //! Training curves (loss and accuracy, train and validation, like the thesis's
 //! Fig. 5.1, plus the occluded fraction per epoch) and the confusion-matrix image.
 //!
-//! Text uses the font of [`crate::support::plot_font`] (DejaVu Sans where installed),
-//! registered at run time; without that file the charts are drawn without text.
+//! The curves are drawn by the crate's one chart builder ([`crate::support::chart`]);
+//! the confusion matrix is a heat map drawn here. Text uses the font of
+//! [`crate::support::plot_font`]; without it the images are drawn without text.
 
 use super::metrics::EpochMetrics;
 use crate::metrics::Confusion;
+use crate::support::chart::{draw_charts, write_png, Chart, Series, SeriesStyle};
 use crate::{Error, Result};
 use plotters::prelude::*;
 use std::path::Path;
@@ -21,108 +23,44 @@ fn plot_error(path: &Path, error: impl std::fmt::Display) -> Error {
     Error::runtime(format!("{}: cannot draw: {error}", path.display()))
 }
 
-/// Draw `training_curves.png`: three panels (loss, accuracy, occluded fraction).
+/// Draw `training_curves.png`: three panels (loss, accuracy, occluded fraction),
+/// train in blue and validation in red, by epoch.
 pub fn training_curves(path: &Path, history: &[EpochMetrics]) -> Result<()> {
-    let text = font_available();
-    let mut pixels = vec![0u8; (WIDE.0 * WIDE.1 * 3) as usize];
-    let mut draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::with_buffer(&mut pixels, (WIDE.0, WIDE.1)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let panels = root.split_evenly((1, 3));
-        let epochs = history.len().max(2) as f64;
-        type Series<'a> = (&'a str, RGBColor, Box<dyn Fn(&EpochMetrics) -> f64>);
-        let charts: [(&str, Vec<Series>); 3] = [
-            (
-                "loss (binary cross-entropy)",
-                vec![
-                    ("train", BLUE, Box::new(|m: &EpochMetrics| m.train_loss)),
-                    ("validation", RED, Box::new(|m: &EpochMetrics| m.val_loss)),
-                ],
-            ),
-            (
-                "accuracy",
-                vec![
-                    ("train", BLUE, Box::new(|m: &EpochMetrics| m.train_accuracy)),
-                    (
-                        "validation",
-                        RED,
-                        Box::new(|m: &EpochMetrics| m.val_accuracy),
-                    ),
-                ],
-            ),
-            (
-                "occluded fraction (class distribution)",
-                vec![
-                    (
-                        "train",
-                        BLUE,
-                        Box::new(|m: &EpochMetrics| m.train_occluded_fraction),
-                    ),
-                    (
-                        "validation",
-                        RED,
-                        Box::new(|m: &EpochMetrics| m.val_occluded_fraction),
-                    ),
-                ],
-            ),
-        ];
-        for (panel, (title, series)) in panels.iter().zip(charts.iter()) {
-            let values: Vec<f64> = series
+    type Metric = fn(&EpochMetrics) -> f64;
+    let panel = |title: &str, train: Metric, validation: Metric| {
+        let series = |name: &str, metric: Metric, colour: usize| {
+            let points = history
                 .iter()
-                .flat_map(|(_, _, f)| history.iter().map(f))
-                .filter(|v| v.is_finite())
+                .map(|m| (m.epoch as f64, metric(m)))
                 .collect();
-            let low = values.iter().cloned().fold(f64::INFINITY, f64::min);
-            let high = values.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-            let (low, high) = if low.is_finite() && high > low {
-                (low, high)
-            } else {
-                (0.0, 1.0)
-            };
-            let margin = 0.05 * (high - low);
-            let mut builder = ChartBuilder::on(panel);
-            builder.margin(15);
-            if text {
-                builder
-                    .caption(*title, ("sans-serif", 20))
-                    .x_label_area_size(35)
-                    .y_label_area_size(55);
-            }
-            let mut chart =
-                builder.build_cartesian_2d(1.0..epochs, (low - margin)..(high + margin))?;
-            let mut mesh = chart.configure_mesh();
-            if text {
-                mesh.x_desc("epoch");
-            } else {
-                mesh.disable_x_axis().disable_y_axis();
-            }
-            mesh.draw()?;
-            for (name, color, value) in series {
-                let points: Vec<(f64, f64)> =
-                    history.iter().map(|m| (m.epoch as f64, value(m))).collect();
-                let drawn =
-                    chart.draw_series(LineSeries::new(points.clone(), color.stroke_width(2)))?;
-                if text {
-                    let color = *color;
-                    drawn
-                        .label(*name)
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
-                }
-                chart.draw_series(points.iter().map(|&p| Circle::new(p, 3, color.filled())))?;
-            }
-            if text {
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .draw()?;
-            }
+            Series::new(name, points, SeriesStyle::LineAndMarkers, colour)
+        };
+        Chart {
+            title: title.to_string(),
+            x_label: "epoch".into(),
+            y_label: String::new(),
+            log_x: false,
+            log_y: false,
+            series: vec![
+                series("train", train, 0),
+                series("validation", validation, 3),
+            ],
         }
-        root.present()?;
-        Ok(())
     };
-    draw().map_err(|e| plot_error(path, e))?;
-    save_png(path, WIDE, &pixels)
+    let charts = [
+        panel(
+            "loss (binary cross-entropy)",
+            |m| m.train_loss,
+            |m| m.val_loss,
+        ),
+        panel("accuracy", |m| m.train_accuracy, |m| m.val_accuracy),
+        panel(
+            "occluded fraction (class distribution)",
+            |m| m.train_occluded_fraction,
+            |m| m.val_occluded_fraction,
+        ),
+    ];
+    draw_charts(path, &charts, WIDE.0, WIDE.1)
 }
 
 /// Draw the row-normalised confusion matrix as a 2 × 2 heat map.
@@ -190,15 +128,5 @@ pub fn confusion_matrix(path: &Path, confusion: &Confusion, title: &str) -> Resu
         Ok(())
     };
     draw().map_err(|e| plot_error(path, e))?;
-    save_png(path, SQUARE, &pixels)
-}
-
-/// Encode an RGB buffer as PNG and write it atomically.
-fn save_png(path: &Path, size: (u32, u32), pixels: &[u8]) -> Result<()> {
-    use image::ImageEncoder;
-    crate::support::output::write_atomically(path, |file| {
-        image::codecs::png::PngEncoder::new(std::io::BufWriter::new(file))
-            .write_image(pixels, size.0, size.1, image::ExtendedColorType::Rgb8)
-            .map_err(|e| plot_error(path, e))
-    })
+    write_png(path, SQUARE.0, SQUARE.1, &pixels)
 }
