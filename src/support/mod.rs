@@ -1,8 +1,10 @@
 //! Bottom-layer helpers that every stage uses and that depend on nothing of the
 //! crate but [`crate::Error`]: atomic output files, clean stops on signals, the
-//! thread pool, the plot font.
+//! thread pool, progress bars, the plot font and the one chart builder.
 
+pub mod chart;
 pub mod interrupt;
 pub mod output;
 pub mod plot_font;
+pub mod progress;
 pub mod threads;

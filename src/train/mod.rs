@@ -24,9 +24,10 @@ pub mod data;
 pub mod metrics;
 pub mod plots;
 
+use crate::geometry::Ray;
 use crate::metrics::Confusion;
 use crate::nn::adam::{Adam, AdamConfig};
-use crate::nn::encoding::{Encoding, RAW_ROW};
+use crate::nn::encoding::Encoding;
 use crate::nn::file::{self, ModelMetadata};
 use crate::nn::loss::binary_cross_entropy;
 use crate::nn::model::Model;
@@ -337,10 +338,7 @@ pub fn train_from(
     check_arrays(source)?;
     std::fs::create_dir_all(run_dir.join(checkpoint::DIRECTORY))
         .map_err(|e| Error::in_file(run_dir, format!("cannot create the run directory: {e}")))?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.threads)
-        .build()
-        .map_err(|e| Error::runtime(format!("could not start {} threads: {e}", options.threads)))?;
+    let pool = crate::support::threads::pool(options.threads)?;
     let run = Run {
         source,
         provenance,
@@ -597,19 +595,8 @@ fn step(
 }
 
 fn progress_bar(options: &TrainOptions, epoch: u64, rows: u64) -> indicatif::ProgressBar {
-    if !options.progress {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(rows);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "epoch {msg} [{bar:40}] {pos}/{len} rows ({per_sec}, eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    bar.set_message(format!("{epoch}/{}", options.epochs));
-    bar
+    let label = format!("epoch {epoch}/{}", options.epochs);
+    crate::support::progress::bar(&label, "rows", rows, options.progress)
 }
 
 /// An epoch of fresh rows `(e−1)·N … e·N − 1`, generated on a producer thread.
@@ -630,11 +617,7 @@ fn train_epoch_generated(
     let pool_threads = rayon::current_num_threads();
     let result = std::thread::scope(|scope| -> Result<()> {
         let (sender, receiver) = std::sync::mpsc::sync_channel::<Rows>(2);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(pool_threads)
-            .build();
-        let pool =
-            pool.map_err(|e| Error::runtime(format!("could not start generation threads: {e}")))?;
+        let pool = crate::support::threads::pool(pool_threads)?;
         scope.spawn(move || {
             let mut offset = 0u64;
             while offset < rows {
@@ -650,7 +633,7 @@ fn train_epoch_generated(
         for rows in receiver {
             for (x, y) in rows
                 .x
-                .chunks(options.batch * RAW_ROW)
+                .chunks(options.batch * Ray::ROW)
                 .zip(rows.y.chunks(options.batch))
             {
                 step(
@@ -687,7 +670,7 @@ fn train_epoch_fixed(
     let mut workspace = Workspace::default();
     let mut gradients = vec![0.0f32; state.network.layout.parameters];
     let (mut x, mut y) = (
-        Vec::with_capacity(options.batch * RAW_ROW),
+        Vec::with_capacity(options.batch * Ray::ROW),
         Vec::with_capacity(options.batch),
     );
     for (index, batch) in order.chunks(options.batch).enumerate() {
@@ -695,7 +678,7 @@ fn train_epoch_fixed(
         y.clear();
         for &row in batch {
             let row = row as usize;
-            x.extend_from_slice(&rows.x[row * RAW_ROW..(row + 1) * RAW_ROW]);
+            x.extend_from_slice(&rows.x[row * Ray::ROW..(row + 1) * Ray::ROW]);
             y.push(rows.y[row]);
         }
         step(
@@ -721,7 +704,7 @@ fn train_epoch_fixed(
 pub fn validate(model: &Model, rows: &Rows) -> (f64, Confusion) {
     let parts: Vec<(f64, Confusion)> = rows
         .x
-        .par_chunks(VALIDATION_TASK_ROWS * RAW_ROW)
+        .par_chunks(VALIDATION_TASK_ROWS * Ray::ROW)
         .zip(rows.y.par_chunks(VALIDATION_TASK_ROWS))
         .map(|(x, y)| {
             let mut logits = vec![0.0f32; y.len()];
