@@ -239,7 +239,7 @@ struct Chunk {
 
 impl Chunk {
     fn new() -> Chunk {
-        let x_storage = vec![0.0f32; 6 * CHUNK_ROWS + ALIGN / 4];
+        let x_storage = vec![0.0f32; Ray::ROW * CHUNK_ROWS + ALIGN / 4];
         let misalignment = x_storage.as_ptr() as usize % ALIGN;
         // A Vec<f32> is 4-byte aligned, so the gap is a whole number of floats.
         let x_offset = (ALIGN - misalignment) % ALIGN / 4;
@@ -253,7 +253,7 @@ impl Chunk {
 
     /// The `x` of the chunk's `y.len()` rows.
     fn x(&self) -> &[f32] {
-        &self.x_storage[self.x_offset..self.x_offset + 6 * self.y.len()]
+        &self.x_storage[self.x_offset..self.x_offset + Ray::ROW * self.y.len()]
     }
 }
 
@@ -280,60 +280,21 @@ pub fn write_dataset(
     write_atomically(path, |file| {
         let writeback = Writeback::new(file);
         let npz = NpzStream::new(DirectSink::new(file, true), count, &spill_dir)?;
+        // Three chunks circulate: one being generated, one queued, one being written.
         let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<Chunk>(1);
         let (free_tx, free_rx) = std::sync::mpsc::channel::<Chunk>();
         for _ in 0..3 {
             let _ = free_tx.send(Chunk::new());
         }
         let (npz, balance) = std::thread::scope(|scope| {
-            let writer = scope.spawn(move || -> Result<_> {
-                let mut npz = npz;
-                let mut balance = ClassBalance::new(params);
-                for mut chunk in full_rx {
-                    if let Some(counts) = chunk.balance.take() {
-                        balance.merge(&counts);
-                    }
-                    npz.write_rows(chunk.x(), &chunk.y)?;
-                    writeback.start();
-                    on_rows(chunk.y.len() as u64);
-                    let _ = free_tx.send(chunk);
-                }
-                Ok((npz, balance))
-            });
-            let mut row = rows.start;
-            while row < rows.end {
-                // Err: the writer stopped (its error is reported by join below).
-                let Ok(mut chunk) = free_rx.recv() else { break };
-                let len = (CHUNK_ROWS as u64).min(rows.end - row) as usize;
-                chunk.y.resize(len, 0);
-                let x_start = chunk.x_offset;
-                let parts = generate_rows_then(
-                    params,
-                    visibility,
-                    seed,
-                    Domain::Dataset,
-                    row,
-                    &mut chunk.x_storage[x_start..x_start + 6 * len],
-                    &mut chunk.y,
-                    |x, y| {
-                        let mut counts = ClassBalance::new(params);
-                        counts.add(x, y);
-                        counts
-                    },
-                );
-                let mut counts = ClassBalance::new(params);
-                parts.iter().for_each(|part| counts.merge(part));
-                chunk.balance = Some(counts);
-                if full_tx.send(chunk).is_err() {
-                    break;
-                }
-                row += len as u64;
-            }
-            drop(full_tx);
+            let writer = scope
+                .spawn(move || write_chunks(npz, params, full_rx, free_tx, &writeback, on_rows));
+            generate_chunks(params, visibility, seed, rows.clone(), free_rx, full_tx);
             writer
                 .join()
                 .map_err(|_| Error::runtime("the dataset writer thread panicked"))?
         })?;
+        // Metadata last: the class balance is known only once every row is counted.
         meta.insert("rows".into(), serde_json::json!(count));
         meta.insert(
             "occluded_fraction".into(),
@@ -351,6 +312,74 @@ pub fn write_dataset(
         balance: balance_out.expect("set when the write succeeded"),
         seconds: started.elapsed().as_secs_f64(),
     })
+}
+
+/// The generating side (the calling thread, generation itself on the rayon pool):
+/// take a free chunk, fill it with rows `row..row + len` and their class-balance
+/// counts, pass it to the writer; stop early when the writer has stopped (its
+/// error is reported when it is joined).
+fn generate_chunks(
+    params: &SamplingParams,
+    visibility: &dyn Visibility,
+    seed: u64,
+    rows: Range<u64>,
+    free: std::sync::mpsc::Receiver<Chunk>,
+    full: std::sync::mpsc::SyncSender<Chunk>,
+) {
+    let mut row = rows.start;
+    while row < rows.end {
+        let Ok(mut chunk) = free.recv() else { break };
+        let len = (CHUNK_ROWS as u64).min(rows.end - row) as usize;
+        chunk.y.resize(len, 0);
+        let x_start = chunk.x_offset;
+        // Each generator task counts its own rows while they are still in cache.
+        let parts = generate_rows_then(
+            params,
+            visibility,
+            seed,
+            Domain::Dataset,
+            row,
+            &mut chunk.x_storage[x_start..x_start + Ray::ROW * len],
+            &mut chunk.y,
+            |x, y| {
+                let mut counts = ClassBalance::new(params);
+                counts.add(x, y);
+                counts
+            },
+        );
+        // Merge the tasks' counts in task order (the same sum on any thread count).
+        let mut counts = ClassBalance::new(params);
+        parts.iter().for_each(|part| counts.merge(part));
+        chunk.balance = Some(counts);
+        if full.send(chunk).is_err() {
+            break;
+        }
+        row += len as u64;
+    }
+}
+
+/// The writing side (its own thread): append each full chunk's rows to the
+/// archive in order, merge its counts, start writeback, report progress and hand
+/// the chunk back; returns the archive (not yet finished) and the whole balance.
+fn write_chunks<W: std::io::Write + std::io::Seek>(
+    mut npz: NpzStream<W>,
+    params: &SamplingParams,
+    full: std::sync::mpsc::Receiver<Chunk>,
+    free: std::sync::mpsc::Sender<Chunk>,
+    writeback: &Writeback,
+    on_rows: &(dyn Fn(u64) + Sync),
+) -> Result<(NpzStream<W>, ClassBalance)> {
+    let mut balance = ClassBalance::new(params);
+    for mut chunk in full {
+        if let Some(counts) = chunk.balance.take() {
+            balance.merge(&counts);
+        }
+        npz.write_rows(chunk.x(), &chunk.y)?;
+        writeback.start();
+        on_rows(chunk.y.len() as u64);
+        let _ = free.send(chunk);
+    }
+    Ok((npz, balance))
 }
 
 /// Starts the kernel writing the output's dirty pages while generation goes on,
