@@ -2,6 +2,9 @@
 //! (occlusion) and random rays (closest hit), over closed meshes, an analytic sphere
 //! and a mix. Disagreements are allowed only inside the edge band of
 //! `crosscheck` (shared-edge ties); closest `t` must agree to 1e-4 relative.
+//! Needs the `embree` feature (the BVH is compared with brute force alone in
+//! `accel_hard_cases` then).
+#![cfg(feature = "embree")]
 
 use glam::Vec3;
 use rayvis::accel::bvh::Bvh;

@@ -1,6 +1,8 @@
 //! `rayvis crosscheck` end to end: JSON summary on the last stdout line with the
 //! documented fields, exit 0 without mismatches outside the edge band, exit 2 on bad
 //! input; and Embree scenes built from inside a rayon pool (commit moved off it).
+//! Needs the `embree` feature (`tests/no_embree.rs` covers the build without it).
+#![cfg(feature = "embree")]
 
 use std::process::Command;
 

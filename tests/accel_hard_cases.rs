@@ -2,10 +2,12 @@
 //! the BVH and brute force: self-intersection of spawned rays across scene scales,
 //! rays aimed exactly at shared edges and vertices of closed meshes, ±0.0 direction
 //! components, origins on bounding-box faces, invalid rays and degenerate triangles.
+//! In a build without the `embree` feature they run over the BVH and brute force.
 
 use glam::Vec3;
 use rand::RngCore;
 use rayvis::accel::bvh::Bvh;
+#[cfg(feature = "embree")]
 use rayvis::accel::embree::Embree;
 use rayvis::accel::{brute::BruteForce, surface_point, Hit, Intersector, Tracer};
 use rayvis::crosscheck::meshes::{cube, icosphere, scaled, torus};
@@ -16,6 +18,7 @@ use rayvis::scene::{Geometry, Sphere};
 /// Every back end over `geometry`.
 fn backends(geometry: &Geometry) -> Vec<Box<dyn Tracer>> {
     vec![
+        #[cfg(feature = "embree")]
         Box::new(Embree::build(geometry).expect("embree builds")),
         Box::new(Bvh::build(geometry).expect("bvh builds")),
         Box::new(BruteForce::new(geometry)),
@@ -359,8 +362,9 @@ fn tilted_torus_backends_agree_on_axis_rays() {
                 Ray::new(Vec3::new(-3.0, a, b), Vec3::X),
                 Ray::new(Vec3::new(a, 3.0, b), -Vec3::Y),
             ] {
+                // Brute force, the last back end, is the reference.
                 let hits: Vec<Option<Hit>> = all.iter().map(|b| b.intersect(&ray)).collect();
-                let reference = hits[2].map(|h| h.t);
+                let reference = hits[hits.len() - 1].map(|h| h.t);
                 for (backend, hit) in all.iter().zip(&hits) {
                     match (reference, hit.map(|h| h.t)) {
                         (Some(r), Some(t)) => {

@@ -84,11 +84,10 @@ fn raw_string_length(text: &str) -> Option<usize> {
 /// `'x'` or `'\n'` (a char literal), as opposed to a lifetime `'a`.
 fn is_char_literal(text: &str) -> bool {
     let mut chars = text.chars().skip(1);
-    match (chars.next(), chars.next()) {
-        (Some('\\'), _) => true,
-        (Some(_), Some('\'')) => true,
-        _ => false,
-    }
+    matches!(
+        (chars.next(), chars.next()),
+        (Some('\\'), _) | (Some(_), Some('\''))
+    )
 }
 
 /// Remove every item annotated `#[cfg(test)]` (up to its matching brace or `;`).

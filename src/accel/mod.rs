@@ -5,7 +5,9 @@
 //! [`crate::visibility::Visibility`] answers "is this segment blocked" in batches
 //! (shadow rays, dataset labels). Back ends: [`embree`] (Intel Embree 3 over FFI,
 //! the ground truth), [`bvh`] (pure Rust on `obvhs`) and [`brute`] (O(n) loops, for
-//! tests). All of them hold only the occluder's [`Geometry`]; they return a minimal
+//! tests). [`embree`] exists only with the cargo feature `embree` (on by default);
+//! without it [`Backend::Embree`] is refused by [`build_backend`] with an input
+//! error, and [`Backend::ground_truth`] is the BVH. All of them hold only the occluder's [`Geometry`]; they return a minimal
 //! [`Hit`] and the one function [`surface_point`] turns it into a point, normal and
 //! error bound, so every back end feeds the integrator identical inputs.
 //!
@@ -14,6 +16,7 @@
 
 pub mod brute;
 pub mod bvh;
+#[cfg(feature = "embree")]
 pub mod embree;
 pub mod primitives;
 
@@ -106,13 +109,39 @@ pub enum Backend {
     Brute,
 }
 
-/// Build the chosen back end over `geometry`.
+/// Whether this build has the Embree back end (the cargo feature `embree`).
+pub const EMBREE_AVAILABLE: bool = cfg!(feature = "embree");
+
+/// The message every Embree-only request gets in a build without Embree.
+pub const EMBREE_MISSING: &str = "this rayvis was built without Embree (cargo feature `embree` \
+     off): use the BVH (`--backend bvh`, `--visibility bvh`), or rebuild with the default \
+     features and libembree-dev installed";
+
+impl Backend {
+    /// The back end that labels datasets and answers ground-truth queries by
+    /// default: Embree when this build has it, otherwise the watertight BVH (which
+    /// `rayvis crosscheck` and the test suite check against Embree in builds that
+    /// have both).
+    pub const fn ground_truth() -> Backend {
+        if EMBREE_AVAILABLE {
+            Backend::Embree
+        } else {
+            Backend::Bvh
+        }
+    }
+}
+
+/// Build the chosen back end over `geometry`. [`Backend::Embree`] in a build
+/// without Embree is an input error ([`EMBREE_MISSING`]).
 pub fn build_backend(
     backend: Backend,
     geometry: &Geometry,
 ) -> crate::Result<std::sync::Arc<dyn Tracer>> {
     Ok(match backend {
+        #[cfg(feature = "embree")]
         Backend::Embree => std::sync::Arc::new(embree::Embree::build(geometry)?),
+        #[cfg(not(feature = "embree"))]
+        Backend::Embree => return Err(crate::Error::input(EMBREE_MISSING)),
         Backend::Bvh => std::sync::Arc::new(bvh::Bvh::build(geometry)?),
         Backend::Brute => std::sync::Arc::new(brute::BruteForce::new(geometry)),
     })

@@ -8,9 +8,15 @@
 //! per second with the scene's light made soft (radius 0.5) at 4 spp; and the
 //! thesis network's batched inference (untrained weights: the cost does not depend
 //! on their values) against Embree per query.
+//!
+//! In a build without Embree the reference of sections 2–4 is the ground-truth
+//! back end, the BVH ([`Backend::ground_truth`]); the keys named after the reference
+//! (`raw_embree_rays_per_s`, `query_ns.embree`) are then named after it
+//! (`raw_bvh_rays_per_s`, …), and the Embree fields of `backends_one_thread` are
+//! `null`.
 
 use crate::accel::bvh::Bvh;
-use crate::accel::embree::Embree;
+use crate::accel::{build_backend, Backend, Intersector};
 use crate::commands::common::{print_json, SceneArgs};
 use crate::crosscheck::{algorithm1_rays, measure_backends};
 use crate::dataset::generate_rows;
@@ -112,18 +118,22 @@ fn inference_rate(model: &Model, inputs: &[f32], repeats: usize) -> f64 {
 fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<serde_json::Value> {
     // 1. Back ends, one thread, the same rays.
     let backends = measure_backends(&scene.geometry, &scene.sampling, args.rays, 7, args.repeats)?;
+    let figure = |value: Option<f64>| value.map_or("n/a".to_string(), |v| format!("{v:.2}"));
     eprintln!(
-        "  back ends (1 thread, Mrays/s): embree single {:.2}, packet8 {:.2}, packet16 {:.2}, stream {:.2}, bvh {:.2}; bvh/embree time {:.2}× (vs single rays {:.2}×)",
-        backends.embree_single_mrays_per_s,
-        backends.embree_packet8_mrays_per_s,
-        backends.embree_packet16_mrays_per_s,
-        backends.embree_stream_mrays_per_s,
+        "  back ends (1 thread, Mrays/s): embree single {}, packet8 {}, packet16 {}, stream {}, bvh {:.2}; bvh/embree time {}× (vs single rays {}×)",
+        figure(backends.embree_single_mrays_per_s),
+        figure(backends.embree_packet8_mrays_per_s),
+        figure(backends.embree_packet16_mrays_per_s),
+        figure(backends.embree_stream_mrays_per_s),
         backends.bvh_mrays_per_s,
-        backends.bvh_over_embree_time,
-        backends.bvh_over_embree_single_time
+        figure(backends.bvh_over_embree_time),
+        figure(backends.bvh_over_embree_single_time)
     );
 
-    let embree = Embree::build(&scene.geometry)?;
+    let reference_backend = Backend::ground_truth();
+    let reference = build_backend(reference_backend, &scene.geometry)?;
+    let reference_name = reference.as_ref() as &dyn Visibility;
+    let reference_name = reference_name.name().to_string();
     let bvh = Bvh::build(&scene.geometry)?;
     let threads = args.threads;
     let repeats = args.repeats;
@@ -131,7 +141,7 @@ fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<ser
     let section = with_threads(threads, || -> Result<serde_json::Value> {
         // 2. Dataset generation (sampling + labels) against raw Embree on the same rays.
         let queries = algorithm1_rays(&scene.sampling, 11, rays);
-        let raw_rate = measure_occlusion_rate(&embree, &queries, repeats);
+        let raw_rate = measure_occlusion_rate(reference.as_ref(), &queries, repeats);
         let mut generation_best = f64::INFINITY;
         const CHUNK: usize = 1 << 16;
         for _ in 0..repeats.max(1) {
@@ -145,7 +155,7 @@ fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<ser
                         let len = CHUNK.min(rays - start);
                         generate_rows(
                             &scene.sampling,
-                            &embree,
+                            reference.as_ref(),
                             3,
                             Domain::Dataset,
                             start as u64,
@@ -161,7 +171,7 @@ fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<ser
         }
         let samples_rate = rays as f64 / generation_best.max(1e-9);
         eprintln!(
-            "  dataset ({threads} threads): {:.2} M samples/s vs raw Embree {:.2} M rays/s = {:.2}×",
+            "  dataset ({threads} threads): {:.2} M samples/s vs raw {reference_name} {:.2} M rays/s = {:.2}×",
             samples_rate / 1e6,
             raw_rate / 1e6,
             samples_rate / raw_rate
@@ -185,7 +195,7 @@ fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<ser
         let neural_rate = inference_rate(&model, &inputs, repeats);
         let bvh_rate = measure_occlusion_rate(&bvh, &queries, repeats);
         eprintln!(
-            "  per query ({threads} threads, ns): embree {:.1}, bvh {:.1}, network {:.1} (network/embree {:.2}×)",
+            "  per query ({threads} threads, ns): {reference_name} {:.1}, bvh {:.1}, network {:.1} (network/{reference_name} {:.2}×)",
             1e9 / raw_rate,
             1e9 / bvh_rate,
             1e9 / neural_rate,
@@ -200,9 +210,15 @@ fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<ser
                 *light = with_radius(*light, 0.5);
             }
             let mut entries = Vec::new();
-            for (name, backend) in [("embree", &embree as &dyn Visibility), ("bvh", &bvh)] {
-                let tracer: &dyn crate::accel::Intersector =
-                    if name == "embree" { &embree } else { &bvh };
+            let mut tracers: Vec<(&str, &dyn Visibility, &dyn Intersector)> = vec![(
+                reference_name.as_str(),
+                reference.as_ref(),
+                reference.as_ref(),
+            )];
+            if reference_backend != Backend::Bvh {
+                tracers.push(("bvh", &bvh, &bvh));
+            }
+            for (name, backend, tracer) in tracers {
                 let options = RenderOptions {
                     spp: 4,
                     seed: 1,
@@ -219,13 +235,18 @@ fn bench_scene(scene: &Scene, path: &std::path::Path, args: &Args) -> Result<ser
             }
             render_json = json!(entries);
         }
-        Ok(json!({
-            "samples_per_s": samples_rate,
-            "raw_embree_rays_per_s": raw_rate,
-            "samples_over_raw": samples_rate / raw_rate,
-            "query_ns": {"embree": 1e9 / raw_rate, "bvh": 1e9 / bvh_rate, "neural": 1e9 / neural_rate},
-            "render": render_json,
-        }))
+        let mut query_ns = serde_json::Map::new();
+        query_ns.insert(reference_name.clone(), json!(1e9 / raw_rate));
+        query_ns.insert("bvh".into(), json!(1e9 / bvh_rate));
+        query_ns.insert("neural".into(), json!(1e9 / neural_rate));
+        let mut section = serde_json::Map::new();
+        section.insert("samples_per_s".into(), json!(samples_rate));
+        section.insert(format!("raw_{reference_name}_rays_per_s"), json!(raw_rate));
+        section.insert("samples_over_raw".into(), json!(samples_rate / raw_rate));
+        section.insert("reference".into(), json!(reference_name));
+        section.insert("query_ns".into(), serde_json::Value::Object(query_ns));
+        section.insert("render".into(), render_json);
+        Ok(serde_json::Value::Object(section))
     })??;
     Ok(json!({
         "scene": path.display().to_string(),

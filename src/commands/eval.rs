@@ -109,7 +109,7 @@ pub fn run(args: &Args) -> Result<()> {
         .map_err(|e| Error::in_file(&args.output, format!("cannot create the folder: {e}")))?;
     let summary = with_threads(args.threads, || -> Result<serde_json::Value> {
         let backends = Backends {
-            truth: build_backend(Backend::Embree, &scene.geometry)?,
+            truth: build_backend(Backend::ground_truth(), &scene.geometry)?,
             others: vec![build_backend(Backend::Bvh, &scene.geometry)?],
         };
         let bar = progress_bar();

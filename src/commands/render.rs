@@ -30,8 +30,9 @@ pub struct Args {
     #[arg(long, default_value_t = 4)]
     pub spp: u32,
     /// Visibility back end for shadow segments (neural/hybrid: camera rays and
-    /// self-shadowing are ray traced by Embree).
-    #[arg(long, value_enum, default_value_t = VisibilityChoice::Embree)]
+    /// self-shadowing are ray traced by the ground truth, Embree, or the BVH in a
+    /// build without Embree).
+    #[arg(long, value_enum, default_value_t = VisibilityChoice::ground_truth())]
     pub visibility: VisibilityChoice,
     /// Trained model (.safetensors) for `--visibility neural|hybrid`.
     #[arg(long, value_name = "MODEL")]

@@ -36,7 +36,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Back end that computes the labels.
-    #[arg(long, value_enum, default_value_t = Backend::Embree)]
+    #[arg(long, value_enum, default_value_t = Backend::ground_truth())]
     pub backend: Backend,
     /// Write only shard I of K (0 ≤ I < K): rows [⌊I·N/K⌋, ⌊(I+1)·N/K⌋).
     #[arg(long, value_name = "I/K")]

@@ -57,7 +57,7 @@ pub struct Flags {
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Ground-truth back end for the labels.
-    #[arg(long, value_enum, default_value_t = crate::accel::Backend::Embree)]
+    #[arg(long, value_enum, default_value_t = crate::accel::Backend::ground_truth())]
     pub backend: crate::accel::Backend,
     /// Continue the run in RUN_DIR from its newest checkpoint.
     #[arg(long, value_name = "RUN_DIR")]

@@ -2,7 +2,7 @@
 //! end (Embree, BVH, brute force) answers everything itself; the learned back ends
 //! (`neural`, `hybrid`) answer the segments that leave a receiver, while segments
 //! leaving the occluder itself (self-shadowing, thesis §6.2.1) and camera rays are
-//! ray traced by Embree.
+//! ray traced by the ground truth ([`Backend::ground_truth`]).
 
 use crate::accel::{build_backend, Backend, Tracer};
 use crate::eval::model_info::load_model;
@@ -28,6 +28,18 @@ pub enum VisibilityChoice {
     Neural,
     /// The network where it is confident (`--confidence τ`), ray tracing the rest.
     Hybrid,
+}
+
+impl VisibilityChoice {
+    /// The default: the ground-truth back end of this build
+    /// ([`Backend::ground_truth`]: Embree, or the BVH without the `embree` feature).
+    pub const fn ground_truth() -> VisibilityChoice {
+        match Backend::ground_truth() {
+            Backend::Embree => VisibilityChoice::Embree,
+            Backend::Bvh => VisibilityChoice::Bvh,
+            Backend::Brute => VisibilityChoice::Brute,
+        }
+    }
 }
 
 /// The back ends a render uses, built from a [`VisibilityChoice`].
@@ -72,7 +84,7 @@ impl ChosenVisibility {
                     ));
                 };
                 let info = load_model(model_path, scene, force, &|w| eprintln!("{w}"))?;
-                let tracer = build_backend(Backend::Embree, &scene.geometry)?;
+                let tracer = build_backend(Backend::ground_truth(), &scene.geometry)?;
                 let fallback: Arc<dyn Visibility> = tracer.clone();
                 let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
                 if choice == VisibilityChoice::Neural {

@@ -21,8 +21,9 @@
 pub mod meshes;
 
 use crate::accel::bvh::Bvh;
+#[cfg(feature = "embree")]
 use crate::accel::embree::{Embree, EmbreeOptions, QueryPath};
-use crate::accel::{Hit, Intersector};
+use crate::accel::{Hit, Intersector, Tracer};
 use crate::geometry::Ray;
 use crate::render::camera::PinholeCamera;
 use crate::sampling::algorithm1::sample_ray;
@@ -231,11 +232,12 @@ impl Tally {
     }
 }
 
-/// Cross-check `embree` against `bvh` over `geometry` with the scene's sampling
+/// Cross-check `embree` (the reference: Embree in `rayvis crosscheck`, any
+/// back end in tests) against `bvh` over `geometry` with the scene's sampling
 /// parameters and (optionally) its camera.
 pub fn crosscheck_backends(
     geometry: &Geometry,
-    embree: &Embree,
+    embree: &dyn Tracer,
     bvh: &Bvh,
     sampling: &SamplingParams,
     camera: Option<&Camera>,
@@ -335,8 +337,24 @@ pub fn crosscheck_backends(
     })
 }
 
-/// Build both back ends over the scene's occluder and cross-check them.
+/// Build both back ends over the scene's occluder and cross-check them. In a build
+/// without Embree this is an input error saying that the cross-check needs it.
 pub fn crosscheck_scene(scene: &Scene, options: &CrosscheckOptions) -> Result<CrosscheckReport> {
+    #[cfg(not(feature = "embree"))]
+    {
+        let _ = (scene, options);
+        Err(crate::Error::input(format!(
+            "crosscheck compares Embree with the BVH and needs Embree; {}",
+            crate::accel::EMBREE_MISSING
+        )))
+    }
+    #[cfg(feature = "embree")]
+    crosscheck_embree_scene(scene, options)
+}
+
+/// [`crosscheck_scene`] with Embree.
+#[cfg(feature = "embree")]
+fn crosscheck_embree_scene(scene: &Scene, options: &CrosscheckOptions) -> Result<CrosscheckReport> {
     let embree = Embree::build(&scene.geometry)?;
     let bvh = Bvh::build(&scene.geometry)?;
     crosscheck_backends(
@@ -350,28 +368,29 @@ pub fn crosscheck_scene(scene: &Scene, options: &CrosscheckOptions) -> Result<Cr
 }
 
 /// Single-thread occlusion throughput of every query path on one fixed query set.
+/// The Embree fields are `None` (JSON `null`) in a build without Embree.
 #[derive(Clone, Debug, Serialize)]
 pub struct BackendThroughput {
     /// Query set size.
     pub rays: usize,
-    /// Fraction of the rays that are occluded.
+    /// Fraction of the rays that are occluded (by the ground truth).
     pub occluded_fraction: f64,
     /// Embree `rtcOccluded1`, millions of rays per second.
-    pub embree_single_mrays_per_s: f64,
+    pub embree_single_mrays_per_s: Option<f64>,
     /// Embree `rtcOccluded8` packets.
-    pub embree_packet8_mrays_per_s: f64,
+    pub embree_packet8_mrays_per_s: Option<f64>,
     /// Embree `rtcOccluded16` packets.
-    pub embree_packet16_mrays_per_s: f64,
+    pub embree_packet16_mrays_per_s: Option<f64>,
     /// Embree `rtcOccluded1M` streams (one per block).
-    pub embree_stream_mrays_per_s: f64,
+    pub embree_stream_mrays_per_s: Option<f64>,
     /// Embree 16-packets with FTZ/DAZ set.
-    pub embree_packet16_ftz_daz_mrays_per_s: f64,
+    pub embree_packet16_ftz_daz_mrays_per_s: Option<f64>,
     /// The BVH.
     pub bvh_mrays_per_s: f64,
     /// BVH time per ray over Embree's default path (streams).
-    pub bvh_over_embree_time: f64,
+    pub bvh_over_embree_time: Option<f64>,
     /// BVH time per ray over Embree single rays.
-    pub bvh_over_embree_single_time: f64,
+    pub bvh_over_embree_single_time: Option<f64>,
 }
 
 /// Seconds for one pass of `backend` over `rays` on the calling thread, best of `repeats`.
@@ -388,8 +407,34 @@ fn single_thread_seconds(backend: &dyn Visibility, rays: &[Ray], repeats: usize)
     best
 }
 
+/// Seconds of Embree's single rays, 8- and 16-packets, streams and FTZ/DAZ
+/// 16-packets on `queries`, and the occluded count.
+#[cfg(feature = "embree")]
+fn embree_seconds(
+    geometry: &Geometry,
+    queries: &[Ray],
+    repeats: usize,
+) -> Result<([f64; 5], usize)> {
+    let embree = Embree::build_with(geometry, EmbreeOptions::default())?;
+    let mut answers = vec![false; queries.len()];
+    embree.occluded(queries, &mut answers);
+    let occluded = answers.iter().filter(|&&a| a).count();
+    let timed = |embree: Embree, path: QueryPath, flush: bool| {
+        let embree = embree.with_query_path(path).with_flush_denormals(flush);
+        let seconds = single_thread_seconds(&embree, queries, repeats);
+        (embree, seconds)
+    };
+    let (embree, single) = timed(embree, QueryPath::Single, false);
+    let (embree, packet8) = timed(embree, QueryPath::Packet8, false);
+    let (embree, packet16) = timed(embree, QueryPath::Packet16, false);
+    let (embree, stream) = timed(embree, QueryPath::Stream, false);
+    let (_, packet16_ftz) = timed(embree, QueryPath::Packet16, true);
+    Ok(([single, packet8, packet16, stream, packet16_ftz], occluded))
+}
+
 /// Measure every query path on the same `rays` Algorithm-1 rays (seeded), on the
-/// calling thread, best of `repeats`: what `rayvis bench` reports.
+/// calling thread, best of `repeats`: what `rayvis bench` reports. The BVH runs
+/// after Embree on the same rays; without Embree only the BVH is measured.
 pub fn measure_backends(
     geometry: &Geometry,
     sampling: &SamplingParams,
@@ -398,34 +443,32 @@ pub fn measure_backends(
     repeats: usize,
 ) -> Result<BackendThroughput> {
     let queries = algorithm1_rays(sampling, seed, rays);
-    let embree = Embree::build_with(geometry, EmbreeOptions::default())?;
     let bvh = Bvh::build(geometry)?;
-    let mut answers = vec![false; queries.len()];
-    embree.occluded(&queries, &mut answers);
-    let occluded = answers.iter().filter(|&&a| a).count();
-    let timed = |embree: Embree, path: QueryPath, flush: bool| {
-        let embree = embree.with_query_path(path).with_flush_denormals(flush);
-        let seconds = single_thread_seconds(&embree, &queries, repeats);
-        (embree, seconds)
+    #[cfg(feature = "embree")]
+    let (embree, occluded) = {
+        let (seconds, occluded) = embree_seconds(geometry, &queries, repeats)?;
+        (Some(seconds), occluded)
     };
-    let (embree, single) = timed(embree, QueryPath::Single, false);
-    let (embree, packet8) = timed(embree, QueryPath::Packet8, false);
-    let (embree, packet16) = timed(embree, QueryPath::Packet16, false);
-    let (embree, stream_seconds) = timed(embree, QueryPath::Stream, false);
-    let (embree, packet16_ftz) = timed(embree, QueryPath::Packet16, true);
-    drop(embree);
+    #[cfg(not(feature = "embree"))]
+    let (embree, occluded): (Option<[f64; 5]>, usize) = {
+        let mut answers = vec![false; queries.len()];
+        bvh.occluded(&queries, &mut answers);
+        (None, answers.iter().filter(|&&a| a).count())
+    };
     let bvh_seconds = single_thread_seconds(&bvh, &queries, repeats);
     let mrays = |seconds: f64| queries.len() as f64 / seconds.max(1e-12) / 1e6;
+    let path = |index: usize| embree.map(|seconds| mrays(seconds[index]));
+    let ratio = |index: usize| embree.map(|seconds| bvh_seconds / seconds[index].max(1e-12));
     Ok(BackendThroughput {
         rays: queries.len(),
         occluded_fraction: occluded as f64 / queries.len().max(1) as f64,
-        embree_single_mrays_per_s: mrays(single),
-        embree_packet8_mrays_per_s: mrays(packet8),
-        embree_packet16_mrays_per_s: mrays(packet16),
-        embree_stream_mrays_per_s: mrays(stream_seconds),
-        embree_packet16_ftz_daz_mrays_per_s: mrays(packet16_ftz),
+        embree_single_mrays_per_s: path(0),
+        embree_packet8_mrays_per_s: path(1),
+        embree_packet16_mrays_per_s: path(2),
+        embree_stream_mrays_per_s: path(3),
+        embree_packet16_ftz_daz_mrays_per_s: path(4),
         bvh_mrays_per_s: mrays(bvh_seconds),
-        bvh_over_embree_time: bvh_seconds / stream_seconds.max(1e-12),
-        bvh_over_embree_single_time: bvh_seconds / single.max(1e-12),
+        bvh_over_embree_time: ratio(3),
+        bvh_over_embree_single_time: ratio(0),
     })
 }

@@ -9,7 +9,7 @@
 //! lights and the camera do not enter a dataset and are left alone.
 //!
 //! The reference rate `raw_embree_rays_per_s` is Embree's plain occlusion, one
-//! `rtcOccluded1` per ray ([`QueryPath::Single`]), in batches of 4096 on the same
+//! `rtcOccluded1` per ray (`QueryPath::Single`), in batches of 4096 on the same
 //! rayon pool, on the first ≤ 2²¹ rays of the same rows, measured after the write
 //! in the same run (best of 3 passes); `raw_embree_packet16_rays_per_s` is the
 //! same for `rtcOccluded16` packets, a second reference (the generator's labels
@@ -17,13 +17,11 @@
 //! columns).
 //! `samples_per_s` counts the whole pipeline (sampling, tracing, writing, rename).
 
-use crate::accel::embree::{Embree, EmbreeOptions, QueryPath};
 use crate::accel::{build_backend, Backend};
 use crate::dataset::generate::{generate_rays, BLOCK_ROWS};
-use crate::dataset::write::{measure_occlusion_rate, write_dataset, ClassBalance, Shard};
+use crate::dataset::write::{write_dataset, ClassBalance, Shard};
 use crate::geometry::Ray;
 use crate::scene::{DirectionSampler, Geometry, RadialLaw, SamplingParams};
-use crate::visibility::Visibility;
 use crate::{Error, Result};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -207,6 +205,31 @@ fn rays_of_rows(params: &SamplingParams, seed: u64, start: u64, rays: &mut [Ray]
         });
 }
 
+/// Embree's single-ray and 16-packet occlusion rates on `rays` (`None` when
+/// Embree cannot be built, or in a build without it).
+#[cfg(feature = "embree")]
+fn raw_embree_rates(geometry: &Geometry, rays: &[Ray]) -> (Option<f64>, Option<f64>) {
+    use crate::accel::embree::{Embree, EmbreeOptions, QueryPath};
+    use crate::dataset::write::measure_occlusion_rate;
+    use crate::visibility::Visibility;
+    let rate = |queries: QueryPath| {
+        let options = EmbreeOptions {
+            queries,
+            ..EmbreeOptions::default()
+        };
+        Embree::build_with(geometry, options)
+            .ok()
+            .map(|embree| measure_occlusion_rate(&embree as &dyn Visibility, rays, 3))
+    };
+    (rate(QueryPath::Single), rate(QueryPath::Packet16))
+}
+
+/// Without Embree there is no reference rate.
+#[cfg(not(feature = "embree"))]
+fn raw_embree_rates(_geometry: &Geometry, _rays: &[Ray]) -> (Option<f64>, Option<f64>) {
+    (None, None)
+}
+
 /// Run `job` over `geometry` on the current rayon pool. `on_rows` receives
 /// progress (rows written per chunk).
 pub fn run_sample_job(
@@ -234,16 +257,7 @@ pub fn run_sample_job(
         let count = samples.min(1 << 21) as usize;
         let mut rays = vec![Ray::new(Vec3::ZERO, Vec3::Z); count];
         rays_of_rows(&job.params, job.seed, rows.start, &mut rays);
-        let rate = |queries: QueryPath| {
-            let options = EmbreeOptions {
-                queries,
-                ..EmbreeOptions::default()
-            };
-            Embree::build_with(geometry, options)
-                .ok()
-                .map(|embree| measure_occlusion_rate(&embree as &dyn Visibility, &rays, 3))
-        };
-        (rate(QueryPath::Single), rate(QueryPath::Packet16))
+        raw_embree_rates(geometry, &rays)
     } else {
         (None, None)
     };

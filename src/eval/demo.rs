@@ -78,7 +78,7 @@ pub fn run_demo(
             total_samples: options.sample_rows,
             seed: options.seed,
             shard: Shard::WHOLE,
-            backend: Backend::Embree,
+            backend: Backend::ground_truth(),
             measure_raw: false,
             out: dir.join("sample.npz"),
         },
@@ -120,7 +120,7 @@ pub fn run_demo(
     say("step 3/4 — evaluating the learned shadows against Embree (light sweep, box projection, IoU by distance, per-ray accuracy, timing)");
     let model = load_model(&training.best_model, scene, false, &|m| say(m))?;
     let backends = Backends {
-        truth: build_backend(Backend::Embree, &scene.geometry)?,
+        truth: build_backend(Backend::ground_truth(), &scene.geometry)?,
         others: vec![build_backend(Backend::Bvh, &scene.geometry)?],
     };
     let report_dir = dir.join("report");

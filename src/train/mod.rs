@@ -111,7 +111,7 @@ impl Default for TrainOptions {
             seed: 0,
             threads: 0,
             fixed_set: false,
-            backend: crate::accel::Backend::Embree,
+            backend: crate::accel::Backend::ground_truth(),
             data: None,
             resume: None,
             progress: false,
