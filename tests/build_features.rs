@@ -6,6 +6,7 @@
 
 use std::process::{Command, Output};
 
+#[cfg(not(feature = "embree"))]
 fn rayvis(arguments: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_rayvis"))
         .args(arguments)

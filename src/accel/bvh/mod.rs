@@ -1,22 +1,24 @@
-//! Pure-Rust BVH back end: an obvhs 0.4 compressed wide BVH (CWBVH, Ylitie et al.
-//! 2017) over primitive boxes, traversed with the shared watertight triangle test
-//! (its per-ray part, [`crate::accel::primitives::ShearedRay`], computed once per ray) and the stable sphere
-//! test of [`crate::accel::primitives`] (obvhs's own triangle test is not watertight).
+//! Pure-Rust BVH back end: obvhs 0.4 builds the tree (PLOC, reinsertion, and its
+//! SAH-driven collapse into a compressed wide BVH, Ylitie et al. 2017), which
+//! [`wide`] turns into an uncompressed 8-wide layout with exact `f32` boxes;
+//! [`traverse`] walks it with a conservative 8-lane slab test and runs the shared
+//! watertight triangle test (its per-ray part, [`ShearedRay`], computed once per
+//! ray) and the stable sphere test of [`crate::accel::primitives`] on the leaves.
 //!
-//! obvhs's node test clamps the entry distance to a fixed `1e-4` and inverts
-//! direction components with a `1/ε` fallback for small ones; neither is scale
-//! free. So the tree lives in a *BVH space*: world points are mapped by
-//! `x' = (x − c)·s` with `c` the centre of the geometry's box and
-//! `s = BVH_SPACE_RADIUS / half_diagonal`, and each ray's direction is scaled by a
-//! power of two `k` (largest component in [1, 2)), so ray parameters map as
-//! `t' = t·s/k`. The fixed `1e-4` then sits ~1e-8 scene radii from the origin, below
-//! f32 resolution. Inverse direction components are `1/d` clamped to `±1e30` (never
-//! infinite, so no `0·∞`), and −0.0 components become +0.0 (obvhs chooses the near
-//! plane by `d < 0` while `1/−0.0 = −∞`: its own rays miss along −0.0). Primitive boxes are inflated by `1e-5` BVH-space radii to
-//! absorb the rounding of the slab tests; primitive tests always run on the
-//! original world-space ray, so box numerics can only cost time, not answers.
+//! Everything is in world space. Primitive boxes are the exact `f32` bounds of
+//! their vertices (a sphere's `centre ± radius`), inflated by
+//! [`BOX_MARGIN`]` · half_diagonal` of the geometry (at least 1e-20) and then one
+//! ulp outwards; the slab test's own rounding is covered by a slack relative to the
+//! distance along the ray ([`traverse`]), so no box the ray touches is culled at
+//! any distance. Primitive tests run on the original ray, so box numerics can only
+//! cost time, never change an answer. The tree's topology is built from the boxes
+//! mapped to a fixed-size frame (`(x − c)·s`, [`BUILD_RADIUS`]): obvhs's builder
+//! quantises and sorts in `f32`, and the frame keeps that independent of the
+//! scene's scale.
 
+pub mod traverse;
 pub mod validate;
+pub mod wide;
 
 use crate::accel::primitives::intersect_sphere;
 use crate::accel::primitives::ShearedRay;
@@ -27,17 +29,17 @@ use crate::visibility::Visibility;
 use crate::Result;
 use glam::{Vec3, Vec3A};
 use obvhs::aabb::Aabb;
-use obvhs::cwbvh::CwBvh;
-use obvhs::ray::{Ray as ObvhsRay, RayHit};
 pub use obvhs::BvhBuildParams;
+use traverse::{BoxRay, Kernel};
 use validate::{is_traceable, validate_geometry};
+use wide::WideBvh;
 
-/// Half-extent of the geometry in BVH space (see the module docs).
-pub const BVH_SPACE_RADIUS: f32 = 1e4;
-/// Inflation of every primitive box, relative to [`BVH_SPACE_RADIUS`].
-const BOX_MARGIN: f32 = 1e-5;
-/// Cap on inverse direction components.
-const MAX_INVERSE: f32 = 1e30;
+/// Half-extent of the geometry in the frame the topology is built in.
+pub const BUILD_RADIUS: f32 = 1e4;
+/// Inflation of every primitive box, relative to the geometry's half-diagonal.
+pub const BOX_MARGIN: f32 = 1e-6;
+/// Smallest absolute inflation (see [`traverse`] for why it must exceed 2⁻⁶⁷).
+const MIN_MARGIN: f32 = 1e-20;
 
 /// One primitive in BVH leaf order.
 #[derive(Clone, Copy, Debug)]
@@ -48,22 +50,26 @@ enum Primitive {
     Sphere(Sphere),
 }
 
-/// A CWBVH over the occluder.
+/// An 8-wide BVH over the occluder.
 pub struct Bvh {
-    tree: CwBvh,
-    /// Primitives in the order of `tree.primitive_indices` (cache locality).
+    tree: WideBvh,
+    kernel: Kernel,
+    /// Primitives in leaf order (cache locality).
     primitives: Vec<Primitive>,
     /// Primitive id (triangles first, then spheres) of each entry of `primitives`.
     ids: Vec<u32>,
-    center: Vec3,
-    scale: f32,
+}
+
+/// The inflated world-space box of `low..high`.
+fn inflated(low: Vec3, high: Vec3, margin: f32) -> Aabb {
+    let low = (low - Vec3::splat(margin)).to_array().map(f32::next_down);
+    let high = (high + Vec3::splat(margin)).to_array().map(f32::next_up);
+    Aabb::new(Vec3A::from_array(low), Vec3A::from_array(high))
 }
 
 impl Bvh {
     /// Build a BVH over `geometry` with obvhs's `slow_build` parameters (wider PLOC
-    /// search, more reinsertion): in `benches/backends.rs` its traversal matched
-    /// `medium_build` on the bunny (within noise) and beat it by ~40 % on the
-    /// 1M-triangle torus (1.80 vs 1.27 M rays/s, one thread, loaded machine).
+    /// search, more reinsertion; see `docs/bvh.md` for the measurements).
     /// Empty or invalid geometry is [`crate::Error::Input`].
     pub fn build(geometry: &Geometry) -> Result<Bvh> {
         Bvh::build_with(geometry, BvhBuildParams::slow_build())
@@ -74,65 +80,77 @@ impl Bvh {
     pub fn build_with(geometry: &Geometry, params: BvhBuildParams) -> Result<Bvh> {
         validate_geometry(geometry)?;
         let bounds = geometry.bounds();
-        let center = bounds.center();
         let half_diagonal = bounds.half_diagonal();
-        let scale = if half_diagonal > 0.0 && (BVH_SPACE_RADIUS / half_diagonal).is_finite() {
-            BVH_SPACE_RADIUS / half_diagonal
-        } else {
-            1.0
-        };
-        let margin = Vec3A::splat(BOX_MARGIN * BVH_SPACE_RADIUS);
-        let to_bvh = |point: Vec3| Vec3A::from((point - center) * scale);
+        let margin = (BOX_MARGIN * half_diagonal).max(MIN_MARGIN);
+        // World boxes for the traversal, and the same boxes in the build frame.
         let mut boxes = Vec::with_capacity(geometry.primitive_count());
         let mut all = Vec::with_capacity(geometry.primitive_count());
         for index in 0..geometry.triangles.len() {
             let vertices = geometry.triangle(index);
-            let low = to_bvh(vertices[0].min(vertices[1]).min(vertices[2]));
-            let high = to_bvh(vertices[0].max(vertices[1]).max(vertices[2]));
-            boxes.push(Aabb::new(low - margin, high + margin));
+            let low = vertices[0].min(vertices[1]).min(vertices[2]);
+            let high = vertices[0].max(vertices[1]).max(vertices[2]);
+            boxes.push(inflated(low, high, margin));
             all.push(Primitive::Triangle(vertices));
         }
         for sphere in &geometry.spheres {
             let extent = Vec3::splat(sphere.radius);
-            let low = to_bvh(sphere.center - extent);
-            let high = to_bvh(sphere.center + extent);
-            boxes.push(Aabb::new(low - margin, high + margin));
+            boxes.push(inflated(
+                sphere.center - extent,
+                sphere.center + extent,
+                margin,
+            ));
             all.push(Primitive::Sphere(*sphere));
         }
+        let center = Vec3A::from(bounds.center());
+        let scale = if half_diagonal > 0.0 && (BUILD_RADIUS / half_diagonal).is_finite() {
+            BUILD_RADIUS / half_diagonal
+        } else {
+            1.0
+        };
+        let frame: Vec<Aabb> = boxes
+            .iter()
+            .map(|b| Aabb::new((b.min - center) * scale, (b.max - center) * scale))
+            .collect();
         let mut build_time = std::time::Duration::ZERO;
-        let tree = obvhs::cwbvh::builder::build_cwbvh(&boxes, params, &mut build_time);
-        let ids: Vec<u32> = tree.primitive_indices.clone();
+        let cwbvh = obvhs::cwbvh::builder::build_cwbvh(&frame, params, &mut build_time);
+        let ids: Vec<u32> = cwbvh.primitive_indices.clone();
+        let leaf_boxes: Vec<Aabb> = ids.iter().map(|&id| boxes[id as usize]).collect();
+        let tree = WideBvh::from_cwbvh(&cwbvh, &leaf_boxes)?;
         let primitives = ids.iter().map(|&id| all[id as usize]).collect();
         Ok(Bvh {
             tree,
+            kernel: Kernel::detect(),
             primitives,
             ids,
-            center,
-            scale,
         })
     }
 
-    /// The obvhs ray for `ray` and the factor mapping world `t` to BVH-space `t'`.
-    #[inline]
-    fn bvh_ray(&self, ray: &Ray) -> (ObvhsRay, f32) {
-        let largest = ray.direction.abs().max_element();
-        // k = 2^(−floor(log2 largest)): exact scaling, largest component in [1, 2).
-        let exponent = ((largest.to_bits() >> 23) & 0xff) as i32 - 127;
-        let k = f32::from_bits(((127 - exponent.clamp(-126, 126)) as u32) << 23);
-        // `+ 0.0` turns −0.0 into +0.0: obvhs picks near/far planes by `d < 0`, so a
-        // −0.0 component with a −∞ inverse would invert that slab.
-        let direction = Vec3A::from(ray.direction * k + Vec3::ZERO);
-        let inverse = Vec3A::ONE / direction;
-        let inverse = inverse.clamp(Vec3A::splat(-MAX_INVERSE), Vec3A::splat(MAX_INVERSE));
-        let factor = self.scale / k;
-        let bvh_ray = ObvhsRay {
-            origin: Vec3A::from((ray.origin - self.center) * self.scale),
-            direction,
-            inv_direction: inverse,
-            tmin: 0.0,
-            tmax: ray.t_max * factor,
-        };
-        (bvh_ray, factor)
+    /// The same tree traversed with another kernel (tests compare them).
+    pub fn with_kernel(mut self, kernel: Kernel) -> Bvh {
+        if kernel == Kernel::Portable || Kernel::detect() == kernel {
+            self.kernel = kernel;
+        }
+        self
+    }
+
+    /// Check the tree's invariants ([`WideBvh::validate`]) against fresh
+    /// primitive boxes; describes the first violation.
+    pub fn validate(&self, geometry: &Geometry) -> std::result::Result<(), String> {
+        let margin = (BOX_MARGIN * geometry.bounds().half_diagonal()).max(MIN_MARGIN);
+        let boxes: Vec<Aabb> = self
+            .primitives
+            .iter()
+            .map(|primitive| match primitive {
+                Primitive::Triangle([a, b, c]) => {
+                    inflated(a.min(*b).min(*c), a.max(*b).max(*c), margin)
+                }
+                Primitive::Sphere(sphere) => {
+                    let extent = Vec3::splat(sphere.radius);
+                    inflated(sphere.center - extent, sphere.center + extent, margin)
+                }
+            })
+            .collect();
+        self.tree.validate(&boxes)
     }
 
     /// Does `ray` (prepared as `sheared`) hit primitive slot `slot` in `(0, ray.t_max]`?
@@ -164,14 +182,12 @@ impl Bvh {
         if !is_traceable(segment) {
             return false;
         }
-        let (bvh_ray, _) = self.bvh_ray(segment);
+        let box_ray = BoxRay::new(segment);
         let sheared = ShearedRay::new(segment);
-        !self.tree.ray_traverse_miss(bvh_ray, |_, slot| {
-            if self.intersect_slot(segment, &sheared, slot).is_some() {
-                f32::NEG_INFINITY
-            } else {
-                f32::INFINITY
-            }
+        traverse::occluded(&self.tree, self.kernel, &box_ray, |range| {
+            range
+                .into_iter()
+                .any(|slot| self.intersect_slot(segment, &sheared, slot).is_some())
         })
     }
 }
@@ -185,21 +201,20 @@ impl Intersector for Bvh {
         if !is_traceable(ray) {
             return None;
         }
-        let (bvh_ray, factor) = self.bvh_ray(ray);
-        let mut query = *ray;
+        let box_ray = BoxRay::new(ray);
         let sheared = ShearedRay::new(ray);
+        let mut query = *ray;
         let mut best: Option<Hit> = None;
-        let mut record = RayHit::none();
-        self.tree.ray_traverse(bvh_ray, &mut record, |_, slot| {
-            match self.intersect_slot(&query, &sheared, slot) {
-                Some(hit) => {
+        traverse::closest(&self.tree, self.kernel, &box_ray, |range| {
+            let mut closer = None;
+            for slot in range {
+                if let Some(hit) = self.intersect_slot(&query, &sheared, slot) {
                     query.t_max = hit.t;
                     best = Some(hit);
-                    // Round the pruning bound up so that no box touching the hit is culled.
-                    (hit.t * factor) * (1.0 + f32::EPSILON)
+                    closer = Some(hit.t);
                 }
-                None => f32::INFINITY,
             }
+            closer
         });
         best
     }

@@ -1,0 +1,61 @@
+//! Single-ray occlusion of the BVH against Embree's `rtcOccluded1` on the same
+//! seeded Algorithm-1 rays, one thread, for profiling the BVH's traversal.
+//!
+//! `cargo run --release --example bvh_profile -- SCENE [RAYS] [ROUNDS] [bvh|embree|both]`
+//! prints each round's rays per second and the BVH-over-Embree time ratio
+//! (rounds alternate the two back ends so that load changes hit both alike). With
+//! `bvh` or `embree` only that back end runs: the form to use under `perf record`
+//! or `valgrind --tool=callgrind`.
+
+use rayvis::accel::bvh::Bvh;
+use rayvis::accel::embree::{Embree, QueryPath};
+use rayvis::crosscheck::algorithm1_rays;
+use rayvis::scene::{Scene, SceneOverrides};
+use rayvis::visibility::Visibility;
+use std::time::Instant;
+
+/// Seconds for one pass over `rays` in batches of 4096, and the occluded count.
+fn pass(backend: &dyn Visibility, rays: &[rayvis::geometry::Ray]) -> (f64, usize) {
+    let mut answers = vec![false; 4096];
+    let mut occluded = 0;
+    let started = Instant::now();
+    for chunk in rays.chunks(4096) {
+        backend.occluded(chunk, &mut answers[..chunk.len()]);
+        occluded += answers[..chunk.len()].iter().filter(|&&a| a).count();
+    }
+    (started.elapsed().as_secs_f64(), occluded)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let scene_path = args.get(1).map_or("scenes/bunny.toml", |s| s.as_str());
+    let count: usize = args.get(2).map_or(1_000_000, |s| s.parse().expect("RAYS"));
+    let rounds: usize = args.get(3).map_or(5, |s| s.parse().expect("ROUNDS"));
+    let which = args.get(4).map_or("both", |s| s.as_str());
+    let scene = Scene::load(std::path::Path::new(scene_path), &SceneOverrides::default())
+        .expect("scene loads");
+    let rays = algorithm1_rays(&scene.sampling, 7, count);
+    let bvh = Bvh::build(&scene.geometry).expect("bvh builds");
+    let embree = Embree::build(&scene.geometry)
+        .expect("embree builds")
+        .with_query_path(QueryPath::Single);
+    for round in 0..rounds {
+        let (bvh_seconds, bvh_hits) = if which != "embree" {
+            pass(&bvh, &rays)
+        } else {
+            (0.0, 0)
+        };
+        let (embree_seconds, embree_hits) = if which != "bvh" {
+            pass(&embree, &rays)
+        } else {
+            (0.0, 0)
+        };
+        let rate = |seconds: f64| count as f64 / seconds.max(1e-12) / 1e6;
+        println!(
+            "round {round}: bvh {:.2} M rays/s ({bvh_hits} occluded), embree {:.2} M rays/s ({embree_hits}), bvh/embree time {:.3}",
+            rate(bvh_seconds),
+            rate(embree_seconds),
+            bvh_seconds / embree_seconds.max(1e-12)
+        );
+    }
+}

@@ -1,0 +1,214 @@
+//! The BVH's node layout: an uncompressed 8-wide tree with the topology of obvhs's
+//! CWBVH (its SAH-driven BVH2 → BVH8 collapse) and exact `f32` child boxes.
+//!
+//! obvhs stores child boxes quantised to 8 bits per plane relative to the node,
+//! which suits a GPU's bandwidth; on a CPU, turning those bytes back into floats
+//! dominated the traversal (see `docs/bvh.md`). Here each [`WideNode`] holds its
+//! eight children's boxes as six rows of eight floats (`lo x, lo y, lo z, hi x,
+//! hi y, hi z`), so one 8-lane load per plane tests all eight children.
+//!
+//! Contract of the layout, checked by [`WideBvh::validate`]:
+//! * node 0 is the root; every internal child has a larger index than its parent;
+//! * a child slot is an internal node (bit set in [`WideNode::inner`]), a leaf (bit
+//!   set in [`WideNode::leaves`]) or empty (neither; its box is empty: `lo = +∞`,
+//!   `hi = −∞`, so every slab test misses it);
+//! * a leaf's entry in [`WideNode::children`] packs its first primitive (bits
+//!   0–27) and its primitive count minus one (bits 28–30), primitives being
+//!   indices into the leaf-ordered primitive arrays;
+//! * every child box contains the boxes of everything below it, and each leaf's box
+//!   contains its primitives' boxes (which the caller has already inflated).
+
+use crate::{Error, Result};
+use obvhs::aabb::Aabb;
+use obvhs::cwbvh::CwBvh;
+
+/// Children per node.
+pub const WIDTH: usize = 8;
+/// Row of the lower x planes in [`WideNode::bounds`]; y and z follow, then the
+/// upper planes (row `3 + axis`).
+pub const LOWER: usize = 0;
+/// Row of the upper x planes.
+pub const UPPER: usize = 3;
+/// Largest primitive count of one leaf (3 bits of the packed entry).
+pub const MAX_LEAF_PRIMITIVES: usize = 8;
+/// Largest number of primitives a tree can address (28 bits).
+pub const MAX_PRIMITIVES: usize = 1 << 28;
+
+/// One node: the boxes of its eight children and what each child is.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+pub struct WideNode {
+    /// `bounds[row][slot]`: rows `LOWER + axis` and `UPPER + axis`.
+    pub bounds: [[f32; WIDTH]; 6],
+    /// Internal node index, or a packed leaf (see the module docs).
+    pub children: [u32; WIDTH],
+    /// Bit `slot` set: that child is a leaf.
+    pub leaves: u32,
+    /// Bit `slot` set: that child is an internal node.
+    pub inner: u32,
+}
+
+impl WideNode {
+    /// A node with eight empty slots.
+    fn empty() -> WideNode {
+        let mut bounds = [[f32::INFINITY; WIDTH]; 6];
+        for row in &mut bounds[UPPER..] {
+            *row = [f32::NEG_INFINITY; WIDTH];
+        }
+        WideNode {
+            bounds,
+            children: [0; WIDTH],
+            leaves: 0,
+            inner: 0,
+        }
+    }
+
+    /// Set slot `slot`'s box.
+    fn set_box(&mut self, slot: usize, aabb: &Aabb) {
+        for axis in 0..3 {
+            self.bounds[LOWER + axis][slot] = aabb.min[axis];
+            self.bounds[UPPER + axis][slot] = aabb.max[axis];
+        }
+    }
+
+    /// The box of slot `slot`.
+    pub fn child_box(&self, slot: usize) -> Aabb {
+        let mut aabb = Aabb::empty();
+        for axis in 0..3 {
+            aabb.min[axis] = self.bounds[LOWER + axis][slot];
+            aabb.max[axis] = self.bounds[UPPER + axis][slot];
+        }
+        aabb
+    }
+}
+
+/// Pack a leaf's first primitive and count.
+#[inline]
+pub fn pack_leaf(first: usize, count: usize) -> u32 {
+    debug_assert!(first < MAX_PRIMITIVES && (1..=MAX_LEAF_PRIMITIVES).contains(&count));
+    first as u32 | ((count as u32 - 1) << 28)
+}
+
+/// The primitive range of a packed leaf.
+#[inline(always)]
+pub fn unpack_leaf(entry: u32) -> std::ops::Range<usize> {
+    let first = (entry & (MAX_PRIMITIVES as u32 - 1)) as usize;
+    let count = ((entry >> 28) & 7) as usize + 1;
+    first..first + count
+}
+
+/// The 8-wide tree over primitives in leaf order.
+#[derive(Clone, Debug)]
+pub struct WideBvh {
+    /// Nodes; node 0 is the root.
+    pub nodes: Vec<WideNode>,
+    /// Depth of the tree (1 for a root whose children are all leaves).
+    pub depth: usize,
+}
+
+impl WideBvh {
+    /// Convert obvhs's CWBVH: `boxes[i]` is the (inflated) box of the primitive in
+    /// leaf slot `i`, i.e. of `cwbvh.primitive_indices[i]`.
+    pub fn from_cwbvh(cwbvh: &CwBvh, boxes: &[Aabb]) -> Result<WideBvh> {
+        if boxes.len() >= MAX_PRIMITIVES || boxes.len() != cwbvh.primitive_indices.len() {
+            return Err(Error::input(format!(
+                "the BVH holds at most {} primitives, got {}",
+                MAX_PRIMITIVES - 1,
+                boxes.len()
+            )));
+        }
+        let mut nodes = vec![WideNode::empty(); cwbvh.nodes.len()];
+        let mut node_boxes = vec![Aabb::empty(); cwbvh.nodes.len()];
+        let mut depths = vec![1usize; cwbvh.nodes.len()];
+        // Children have larger indices than their parents, so one pass from the last
+        // node up sees every child's box before its parent needs it.
+        for index in (0..cwbvh.nodes.len()).rev() {
+            let source = &cwbvh.nodes[index];
+            let node = &mut nodes[index];
+            let mut total = Aabb::empty();
+            let mut inner_rank = 0;
+            for slot in 0..WIDTH {
+                let meta = source.child_meta[slot];
+                if meta == 0 {
+                    continue;
+                }
+                let child_box = if source.imask & (1 << slot) != 0 {
+                    // Internal child: the nodes below are numbered in slot order.
+                    let child = source.child_base_idx as usize + inner_rank;
+                    inner_rank += 1;
+                    if child <= index || child >= cwbvh.nodes.len() {
+                        return Err(Error::runtime(format!(
+                            "BVH node {index} refers to child {child} out of order"
+                        )));
+                    }
+                    node.children[slot] = child as u32;
+                    node.inner |= 1 << slot;
+                    depths[index] = depths[index].max(depths[child] + 1);
+                    node_boxes[child]
+                } else {
+                    // Leaf child: low 5 bits offset, high 3 bits the count in unary.
+                    let first = source.primitive_base_idx as usize + (meta & 0x1f) as usize;
+                    let count = (meta >> 5).count_ones() as usize;
+                    if first + count > boxes.len() {
+                        return Err(Error::runtime(format!(
+                            "BVH node {index} refers to primitives past the end"
+                        )));
+                    }
+                    node.children[slot] = pack_leaf(first, count);
+                    node.leaves |= 1 << slot;
+                    boxes[first..first + count]
+                        .iter()
+                        .fold(Aabb::empty(), |sum, b| sum.union(b))
+                };
+                node.set_box(slot, &child_box);
+                total = total.union(&child_box);
+            }
+            node_boxes[index] = total;
+        }
+        let depth = depths.first().copied().unwrap_or(1);
+        Ok(WideBvh { nodes, depth })
+    }
+
+    /// Check the layout's contract (module docs) against the primitive boxes; the
+    /// first violation is described in the error.
+    pub fn validate(&self, boxes: &[Aabb]) -> std::result::Result<(), String> {
+        let mut seen = vec![false; boxes.len()];
+        for (index, node) in self.nodes.iter().enumerate() {
+            if node.leaves & node.inner != 0 {
+                return Err(format!("node {index}: a slot is both leaf and inner"));
+            }
+            for slot in 0..WIDTH {
+                let bounds = node.child_box(slot);
+                let contains = |inner: &Aabb| {
+                    (bounds.min.cmple(inner.min) & bounds.max.cmpge(inner.max)).all()
+                };
+                if node.inner & (1 << slot) != 0 {
+                    let child = node.children[slot] as usize;
+                    if child <= index || child >= self.nodes.len() {
+                        return Err(format!("node {index} slot {slot}: child {child}"));
+                    }
+                    let below = &self.nodes[child];
+                    for inner_slot in 0..WIDTH {
+                        let used = (below.leaves | below.inner) & (1 << inner_slot) != 0;
+                        if used && !contains(&below.child_box(inner_slot)) {
+                            return Err(format!("node {index} slot {slot} misses a grandchild"));
+                        }
+                    }
+                } else if node.leaves & (1 << slot) != 0 {
+                    for primitive in unpack_leaf(node.children[slot]) {
+                        if primitive >= boxes.len() || !contains(&boxes[primitive]) {
+                            return Err(format!("node {index} slot {slot}: primitive {primitive}"));
+                        }
+                        seen[primitive] = true;
+                    }
+                } else if bounds.min.x != f32::INFINITY || bounds.max.x != f32::NEG_INFINITY {
+                    return Err(format!("node {index} slot {slot}: empty slot with a box"));
+                }
+            }
+        }
+        match seen.iter().position(|&s| !s) {
+            Some(missing) => Err(format!("primitive {missing} is in no leaf")),
+            None => Ok(()),
+        }
+    }
+}
