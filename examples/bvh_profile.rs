@@ -2,8 +2,9 @@
 //! seeded Algorithm-1 rays, one thread, for profiling the BVH's traversal.
 //!
 //! `cargo run --release --example bvh_profile -- SCENE [RAYS] [ROUNDS] [bvh|embree|both]`
-//! prints each round's rays per second and the BVH-over-Embree time ratio
-//! (rounds alternate the two back ends so that load changes hit both alike). With
+//! prints each round's rays per second and the BVH-over-Embree time ratio, in wall
+//! time and in this thread's CPU time (the figure to trust on a loaded machine;
+//! rounds alternate the two back ends so that load changes hit both alike). With
 //! `bvh` or `embree` only that back end runs: the form to use under `perf record`
 //! or `valgrind --tool=callgrind`.
 
@@ -14,16 +15,34 @@ use rayvis::scene::{Scene, SceneOverrides};
 use rayvis::visibility::Visibility;
 use std::time::Instant;
 
-/// Seconds for one pass over `rays` in batches of 4096, and the occluded count.
-fn pass(backend: &dyn Visibility, rays: &[rayvis::geometry::Ray]) -> (f64, usize) {
+/// CPU seconds this thread has run (unlike wall time, not inflated while other
+/// processes hold the core).
+fn thread_cpu_seconds() -> f64 {
+    let mut now = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `now` is a valid timespec for the call to fill.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut now) };
+    now.tv_sec as f64 + now.tv_nsec as f64 * 1e-9
+}
+
+/// Wall and thread-CPU seconds for one pass over `rays` in batches of 4096, and
+/// the occluded count.
+fn pass(backend: &dyn Visibility, rays: &[rayvis::geometry::Ray]) -> (f64, f64, usize) {
     let mut answers = vec![false; 4096];
     let mut occluded = 0;
     let started = Instant::now();
+    let cpu = thread_cpu_seconds();
     for chunk in rays.chunks(4096) {
         backend.occluded(chunk, &mut answers[..chunk.len()]);
         occluded += answers[..chunk.len()].iter().filter(|&&a| a).count();
     }
-    (started.elapsed().as_secs_f64(), occluded)
+    (
+        started.elapsed().as_secs_f64(),
+        thread_cpu_seconds() - cpu,
+        occluded,
+    )
 }
 
 fn main() {
@@ -39,23 +58,34 @@ fn main() {
     let embree = Embree::build(&scene.geometry)
         .expect("embree builds")
         .with_query_path(QueryPath::Single);
+    let (mut best_bvh, mut best_embree) = (f64::INFINITY, f64::INFINITY);
     for round in 0..rounds {
-        let (bvh_seconds, bvh_hits) = if which != "embree" {
+        let skip = (0.0, 0.0, 0);
+        let (bvh_seconds, bvh_cpu, bvh_hits) = if which != "embree" {
             pass(&bvh, &rays)
         } else {
-            (0.0, 0)
+            skip
         };
-        let (embree_seconds, embree_hits) = if which != "bvh" {
+        let (embree_seconds, embree_cpu, embree_hits) = if which != "bvh" {
             pass(&embree, &rays)
         } else {
-            (0.0, 0)
+            skip
         };
         let rate = |seconds: f64| count as f64 / seconds.max(1e-12) / 1e6;
         println!(
-            "round {round}: bvh {:.2} M rays/s ({bvh_hits} occluded), embree {:.2} M rays/s ({embree_hits}), bvh/embree time {:.3}",
+            "round {round}: bvh {:.2} M rays/s ({bvh_hits} occluded), embree {:.2} M rays/s ({embree_hits}); bvh/embree wall time {:.3}, thread CPU time {:.3}",
             rate(bvh_seconds),
             rate(embree_seconds),
-            bvh_seconds / embree_seconds.max(1e-12)
+            bvh_seconds / embree_seconds.max(1e-12),
+            bvh_cpu / embree_cpu.max(1e-12)
         );
+        best_bvh = best_bvh.min(bvh_cpu);
+        best_embree = best_embree.min(embree_cpu);
     }
+    println!(
+        "best of {rounds} rounds, thread CPU time: bvh {:.2} M rays/s, embree {:.2} M rays/s, bvh/embree {:.3}",
+        count as f64 / best_bvh.max(1e-12) / 1e6,
+        count as f64 / best_embree.max(1e-12) / 1e6,
+        best_bvh / best_embree.max(1e-12)
+    );
 }

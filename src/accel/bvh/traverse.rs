@@ -182,6 +182,25 @@ mod avx2 {
     }
 }
 
+/// Ask the cache for the four lines of node `index` (a hint: no effect on answers).
+#[inline(always)]
+fn prefetch_node(bvh: &WideBvh, index: u32) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(node) = bvh.nodes.get(index as usize) {
+        let base = (node as *const WideNode).cast::<i8>();
+        for line in 0..std::mem::size_of::<WideNode>() / 64 {
+            // SAFETY: prefetching is a hint and never faults; the address is in `node`.
+            unsafe {
+                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                    base.add(64 * line),
+                )
+            };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (bvh, index);
+}
+
 /// Any-hit traversal: true as soon as `leaf` reports a hit in one of the leaves
 /// whose boxes the ray touches. `stack` must hold `7·depth + 1` entries.
 #[inline(always)]
@@ -201,6 +220,13 @@ where
     loop {
         let node = &bvh.nodes[current as usize];
         let hits = kernel(node, ray.t_max);
+        // Start fetching the inner children hit while the leaves are tested.
+        let mut inner = hits & node.inner;
+        let mut pending = inner;
+        while pending != 0 {
+            prefetch_node(bvh, node.children[pending.trailing_zeros() as usize]);
+            pending &= pending - 1;
+        }
         // Leaves first: an occluder found there ends the walk.
         let mut leaves = hits & node.leaves;
         while leaves != 0 {
@@ -211,7 +237,6 @@ where
             }
         }
         // Descend into one inner child, push the others.
-        let mut inner = hits & node.inner;
         if inner != 0 {
             let slot = inner.trailing_zeros() as usize;
             inner &= inner - 1;
