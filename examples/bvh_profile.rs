@@ -29,6 +29,7 @@ fn thread_cpu_seconds() -> f64 {
 
 /// Wall and thread-CPU seconds for one pass over `rays` in batches of 4096, and
 /// the occluded count.
+#[inline(never)]
 fn pass(backend: &dyn Visibility, rays: &[rayvis::geometry::Ray]) -> (f64, f64, usize) {
     let mut answers = vec![false; 4096];
     let mut occluded = 0;

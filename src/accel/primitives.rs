@@ -34,15 +34,18 @@ pub fn intersect_triangle(ray: &Ray, v0: Vec3, v1: Vec3, v2: Vec3) -> Option<Tri
 }
 
 /// A ray prepared for many watertight triangle tests.
+///
+/// Woop et al.'s permutation (the largest direction component becomes z) and
+/// shear are folded into three row vectors, so that a vertex `a` relative to the
+/// origin maps to `(rows[0]·a, rows[1]·a, rows[2]·a)`: row 0 is `e_kx − sx·e_kz`,
+/// row 1 `e_ky − sy·e_kz`, row 2 `sz·e_kz`. The other entries are exact zeros and
+/// ones, so each dot product rounds exactly as `a[kx] − sx·a[kz]` (and
+/// `sz·a[kz]`) does, up to the sign of a zero result; the test never depends on
+/// that sign (zeros take the f64 path, and `< 0`, `> 0`, `== 0` ignore it).
 #[derive(Clone, Copy, Debug)]
 pub struct ShearedRay {
     origin: Vec3,
-    kx: usize,
-    ky: usize,
-    kz: usize,
-    sx: f32,
-    sy: f32,
-    sz: f32,
+    rows: [Vec3; 3],
 }
 
 impl ShearedRay {
@@ -67,31 +70,29 @@ impl ShearedRay {
         if dir[kz] < 0.0 {
             std::mem::swap(&mut kx, &mut ky);
         }
+        let (sx, sy, sz) = (dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]);
+        let unit = |axis: usize| Vec3::AXES[axis];
         ShearedRay {
             origin: ray.origin,
-            kx,
-            ky,
-            kz,
-            sx: dir[kx] / dir[kz],
-            sy: dir[ky] / dir[kz],
-            sz: 1.0 / dir[kz],
+            rows: [
+                unit(kx) - sx * unit(kz),
+                unit(ky) - sy * unit(kz),
+                sz * unit(kz),
+            ],
         }
     }
 
     /// Watertight hit of the triangle `v0 v1 v2` with `0 < t ≤ t_max`.
     #[inline(always)]
     pub fn intersect(&self, t_max: f32, v0: Vec3, v1: Vec3, v2: Vec3) -> Option<TriangleHit> {
-        let (kx, ky, kz) = (self.kx, self.ky, self.kz);
-        let (sx, sy) = (self.sx, self.sy);
+        let [row_x, row_y, row_z] = self.rows;
+        // Vertices relative to the origin, sheared so that the ray is +z.
         let a = v0 - self.origin;
         let b = v1 - self.origin;
         let c = v2 - self.origin;
-        let ax = a[kx] - sx * a[kz];
-        let ay = a[ky] - sy * a[kz];
-        let bx = b[kx] - sx * b[kz];
-        let by = b[ky] - sy * b[kz];
-        let cx = c[kx] - sx * c[kz];
-        let cy = c[ky] - sy * c[kz];
+        let (ax, ay) = (row_x.dot(a), row_y.dot(a));
+        let (bx, by) = (row_x.dot(b), row_y.dot(b));
+        let (cx, cy) = (row_x.dot(c), row_y.dot(c));
         // Scaled barycentrics; exact zeros are settled in f64 (Woop et al. §4).
         let mut e0 = cx * by - cy * bx;
         let mut e1 = ax * cy - ay * cx;
@@ -109,9 +110,9 @@ impl ShearedRay {
             return None;
         }
         // Scaled distance compared against t_max·det before dividing.
-        let az = self.sz * a[kz];
-        let bz = self.sz * b[kz];
-        let cz = self.sz * c[kz];
+        let az = row_z.dot(a);
+        let bz = row_z.dot(b);
+        let cz = row_z.dot(c);
         let t_scaled = e0 * az + e1 * bz + e2 * cz;
         if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
             return None;

@@ -183,11 +183,13 @@ impl Bvh {
             return false;
         }
         let box_ray = BoxRay::new(segment);
-        let sheared = ShearedRay::new(segment);
+        // Prepared at the first leaf: about half of Algorithm-1 rays reach none.
+        let mut sheared = None;
         traverse::occluded(&self.tree, self.kernel, &box_ray, |range| {
+            let sheared = sheared.get_or_insert_with(|| ShearedRay::new(segment));
             range
                 .into_iter()
-                .any(|slot| self.intersect_slot(segment, &sheared, slot).is_some())
+                .any(|slot| self.intersect_slot(segment, sheared, slot).is_some())
         })
     }
 }

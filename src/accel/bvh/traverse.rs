@@ -25,6 +25,7 @@
 
 use super::wide::{unpack_leaf, WideBvh, WideNode, LOWER, UPPER, WIDTH};
 use crate::geometry::Ray;
+use std::mem::MaybeUninit;
 use std::ops::Range;
 
 /// `1 + 2γ₃`, the relative slack of the far distance (γₙ = nε/(1 − nε), ε = 2⁻²⁴).
@@ -39,10 +40,11 @@ pub struct BoxRay {
     pub origin: [f32; 3],
     /// `1/d'` per axis (±∞ for zero components).
     pub inverse: [f32; 3],
-    /// Row of each axis's near plane in [`WideNode::bounds`].
-    pub near: [usize; 3],
-    /// Row of each axis's far plane.
-    pub far: [usize; 3],
+    /// Row of each axis's near plane in [`WideNode::bounds`] (always < 6: the
+    /// kernels index rows with it unchecked, so only [`BoxRay::new`] sets it).
+    near: [usize; 3],
+    /// Row of each axis's far plane (always < 6).
+    far: [usize; 3],
     /// `1/2^e`: box-space `t' = t·to_box`.
     pub to_box: f32,
     /// The segment's end in box space.
@@ -58,16 +60,12 @@ impl BoxRay {
         let exponent = ((largest.to_bits() >> 23) & 0xff) as i32 - 127;
         let scale = f32::from_bits(((127 - exponent.clamp(-126, 126)) as u32) << 23);
         let to_box = f32::from_bits(((127 + exponent.clamp(-126, 126)) as u32) << 23);
-        let mut inverse = [0.0; 3];
-        let mut near = [0; 3];
-        let mut far = [0; 3];
-        for axis in 0..3 {
-            let component = ray.direction[axis] * scale;
-            inverse[axis] = 1.0 / component;
-            let negative = component.is_sign_negative();
-            near[axis] = if negative { UPPER } else { LOWER } + axis;
-            far[axis] = if negative { LOWER } else { UPPER } + axis;
-        }
+        let direction = (ray.direction * scale).to_array();
+        let inverse = direction.map(|component| 1.0 / component);
+        // A set sign bit (−0.0 included) makes the upper plane the near one.
+        let negative = direction.map(|component| (component.to_bits() >> 31) as usize);
+        let near = [0, 1, 2].map(|axis| LOWER + axis + (UPPER - LOWER) * negative[axis]);
+        let far = [0, 1, 2].map(|axis| UPPER + axis - (UPPER - LOWER) * negative[axis]);
         BoxRay {
             origin: ray.origin.to_array(),
             inverse,
@@ -115,15 +113,17 @@ mod avx2 {
     //! The node kernel and both traversals compiled for AVX2.
     use super::{BoxRay, WideNode, ROBUST_FAR, WIDTH};
     use std::arch::x86_64::*;
+    use std::mem::MaybeUninit;
 
     /// [`super::node_hits_portable`] on 8 lanes: same operations, same rounding.
     #[target_feature(enable = "avx2")]
     #[inline]
     pub fn node_hits(node: &WideNode, ray: &BoxRay, t_max: f32) -> (u32, __m256) {
         let row = |index: usize| {
-            // SAFETY: `bounds` rows are 32 floats apart in a 64-byte aligned node,
-            // so each row is 32-byte aligned and 8 floats long.
-            unsafe { _mm256_load_ps(node.bounds[index].as_ptr()) }
+            // SAFETY: `index < 6` (`BoxRay::new` only stores rows LOWER/UPPER + axis);
+            // rows are 32 bytes apart in a 64-byte aligned node, so each is 32-byte
+            // aligned and 8 floats long.
+            unsafe { _mm256_load_ps(node.bounds.get_unchecked(index).as_ptr()) }
         };
         let mut entry = _mm256_setzero_ps();
         let mut exit = _mm256_set1_ps(t_max);
@@ -146,7 +146,7 @@ mod avx2 {
     pub fn occluded<L: FnMut(std::ops::Range<usize>) -> bool>(
         bvh: &super::WideBvh,
         ray: &BoxRay,
-        stack: &mut [u32],
+        stack: &mut [MaybeUninit<u32>],
         leaf: L,
     ) -> bool {
         super::occluded_with(
@@ -163,7 +163,7 @@ mod avx2 {
     pub fn closest<L: FnMut(std::ops::Range<usize>) -> Option<f32>>(
         bvh: &super::WideBvh,
         ray: &BoxRay,
-        stack: &mut [(u32, f32)],
+        stack: &mut [MaybeUninit<(u32, f32)>],
         leaf: L,
     ) {
         super::closest_with(
@@ -186,13 +186,17 @@ mod avx2 {
 #[inline(always)]
 fn prefetch_node(bvh: &WideBvh, index: u32) {
     #[cfg(target_arch = "x86_64")]
-    if let Some(node) = bvh.nodes.get(index as usize) {
-        let base = (node as *const WideNode).cast::<i8>();
+    {
+        let base = bvh
+            .nodes()
+            .as_ptr()
+            .wrapping_add(index as usize)
+            .cast::<i8>();
         for line in 0..std::mem::size_of::<WideNode>() / 64 {
-            // SAFETY: prefetching is a hint and never faults; the address is in `node`.
+            // SAFETY: prefetching is a hint that never faults, whatever the address.
             unsafe {
                 std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                    base.add(64 * line),
+                    base.wrapping_add(64 * line),
                 )
             };
         }
@@ -207,7 +211,7 @@ fn prefetch_node(bvh: &WideBvh, index: u32) {
 fn occluded_with<K, L>(
     bvh: &WideBvh,
     ray: &BoxRay,
-    stack: &mut [u32],
+    stack: &mut [MaybeUninit<u32>],
     kernel: K,
     mut leaf: L,
 ) -> bool
@@ -218,19 +222,22 @@ where
     let mut top = 0;
     let mut current = 0u32;
     loop {
-        let node = &bvh.nodes[current as usize];
+        let node = bvh.node(current);
         let hits = kernel(node, ray.t_max);
         // Start fetching the inner children hit while the leaves are tested.
         let mut inner = hits & node.inner;
         let mut pending = inner;
         while pending != 0 {
-            prefetch_node(bvh, node.children[pending.trailing_zeros() as usize]);
+            prefetch_node(
+                bvh,
+                node.children[pending.trailing_zeros() as usize & (WIDTH - 1)],
+            );
             pending &= pending - 1;
         }
         // Leaves first: an occluder found there ends the walk.
         let mut leaves = hits & node.leaves;
         while leaves != 0 {
-            let slot = leaves.trailing_zeros() as usize;
+            let slot = leaves.trailing_zeros() as usize & (WIDTH - 1);
             leaves &= leaves - 1;
             if leaf(unpack_leaf(node.children[slot])) {
                 return true;
@@ -238,11 +245,11 @@ where
         }
         // Descend into one inner child, push the others.
         if inner != 0 {
-            let slot = inner.trailing_zeros() as usize;
+            let slot = inner.trailing_zeros() as usize & (WIDTH - 1);
             inner &= inner - 1;
             current = node.children[slot];
             while inner != 0 {
-                stack[top] = node.children[inner.trailing_zeros() as usize];
+                stack[top].write(node.children[inner.trailing_zeros() as usize & (WIDTH - 1)]);
                 top += 1;
                 inner &= inner - 1;
             }
@@ -252,7 +259,8 @@ where
             return false;
         }
         top -= 1;
-        current = stack[top];
+        // SAFETY: every entry below the old `top` was written by a push.
+        current = unsafe { stack[top].assume_init() };
     }
 }
 
@@ -261,26 +269,32 @@ where
 /// of entry distance, and any whose entry lies beyond the current bound (with the
 /// same slack as the slab test) is skipped. `stack` must hold `7·depth + 1` entries.
 #[inline(always)]
-fn closest_with<K, L>(bvh: &WideBvh, ray: &BoxRay, stack: &mut [(u32, f32)], kernel: K, mut leaf: L)
-where
+fn closest_with<K, L>(
+    bvh: &WideBvh,
+    ray: &BoxRay,
+    stack: &mut [MaybeUninit<(u32, f32)>],
+    kernel: K,
+    mut leaf: L,
+) where
     K: Fn(&WideNode, f32) -> (u32, [f32; WIDTH]),
     L: FnMut(Range<usize>) -> Option<f32>,
 {
     let mut t_max = ray.t_max;
     let mut top = 0;
-    stack[0] = (0, 0.0);
+    stack[0].write((0, 0.0));
     top += 1;
     while top > 0 {
         top -= 1;
-        let (current, entry) = stack[top];
+        // SAFETY: every entry below the old `top` was written by a push.
+        let (current, entry) = unsafe { stack[top].assume_init() };
         if entry > t_max * ROBUST_FAR {
             continue;
         }
-        let node = &bvh.nodes[current as usize];
+        let node = bvh.node(current);
         let (hits, distances) = kernel(node, t_max);
         let mut leaves = hits & node.leaves;
         while leaves != 0 {
-            let slot = leaves.trailing_zeros() as usize;
+            let slot = leaves.trailing_zeros() as usize & (WIDTH - 1);
             leaves &= leaves - 1;
             if let Some(t) = leaf(unpack_leaf(node.children[slot])) {
                 t_max = t_max.min(t * ray.to_box);
@@ -290,15 +304,16 @@ where
         let first = top;
         let mut inner = hits & node.inner;
         while inner != 0 {
-            let slot = inner.trailing_zeros() as usize;
+            let slot = inner.trailing_zeros() as usize & (WIDTH - 1);
             inner &= inner - 1;
             let item = (node.children[slot], distances[slot]);
             let mut position = top;
-            while position > first && stack[position - 1].1 < item.1 {
+            // SAFETY (both reads): `first ≤ position − 1 < top`, written entries.
+            while position > first && unsafe { stack[position - 1].assume_init().1 } < item.1 {
                 stack[position] = stack[position - 1];
                 position -= 1;
             }
-            stack[position] = item;
+            stack[position].write(item);
             top += 1;
         }
     }
@@ -333,12 +348,13 @@ pub fn occluded<L: FnMut(Range<usize>) -> bool>(
     ray: &BoxRay,
     leaf: L,
 ) -> bool {
-    let mut array = [0u32; STACK_SIZE];
+    // Uninitialised: clearing 1 KiB per ray cost a tenth of the traversal.
+    let mut array = [MaybeUninit::<u32>::uninit(); STACK_SIZE];
     let mut heap = Vec::new();
-    let stack: &mut [u32] = if 7 * bvh.depth < STACK_SIZE {
+    let stack: &mut [MaybeUninit<u32>] = if 7 * bvh.depth < STACK_SIZE {
         &mut array
     } else {
-        heap.resize(7 * bvh.depth + 1, 0);
+        heap.resize(7 * bvh.depth + 1, MaybeUninit::uninit());
         &mut heap
     };
     match kernel {
@@ -364,12 +380,12 @@ pub fn closest<L: FnMut(Range<usize>) -> Option<f32>>(
     ray: &BoxRay,
     leaf: L,
 ) {
-    let mut array = [(0u32, 0f32); STACK_SIZE];
+    let mut array = [MaybeUninit::<(u32, f32)>::uninit(); STACK_SIZE];
     let mut heap = Vec::new();
-    let stack: &mut [(u32, f32)] = if 7 * bvh.depth < STACK_SIZE {
+    let stack: &mut [MaybeUninit<(u32, f32)>] = if 7 * bvh.depth < STACK_SIZE {
         &mut array
     } else {
-        heap.resize(7 * bvh.depth + 1, (0, 0.0));
+        heap.resize(7 * bvh.depth + 1, MaybeUninit::uninit());
         &mut heap
     };
     match kernel {

@@ -100,13 +100,28 @@ pub fn unpack_leaf(entry: u32) -> std::ops::Range<usize> {
 /// The 8-wide tree over primitives in leaf order.
 #[derive(Clone, Debug)]
 pub struct WideBvh {
-    /// Nodes; node 0 is the root.
-    pub nodes: Vec<WideNode>,
+    /// Nodes; node 0 is the root. Private: every inner child index is checked to
+    /// be in range when the tree is built, which [`WideBvh::node`] relies on.
+    nodes: Vec<WideNode>,
     /// Depth of the tree (1 for a root whose children are all leaves).
     pub depth: usize,
 }
 
 impl WideBvh {
+    /// All nodes, root first.
+    pub fn nodes(&self) -> &[WideNode] {
+        &self.nodes
+    }
+
+    /// Node `index`: the root (0) or an inner child index read from a node.
+    #[inline(always)]
+    pub fn node(&self, index: u32) -> &WideNode {
+        debug_assert!((index as usize) < self.nodes.len());
+        // SAFETY: `from_cwbvh` checked every inner child index against the node
+        // count, the root exists (a CWBVH always has one), and `nodes` is private.
+        unsafe { self.nodes.get_unchecked(index as usize) }
+    }
+
     /// Convert obvhs's CWBVH: `boxes[i]` is the (inflated) box of the primitive in
     /// leaf slot `i`, i.e. of `cwbvh.primitive_indices[i]`.
     pub fn from_cwbvh(cwbvh: &CwBvh, boxes: &[Aabb]) -> Result<WideBvh> {
@@ -116,6 +131,9 @@ impl WideBvh {
                 MAX_PRIMITIVES - 1,
                 boxes.len()
             )));
+        }
+        if cwbvh.nodes.is_empty() {
+            return Err(Error::runtime("obvhs built a BVH without a root node"));
         }
         let mut nodes = vec![WideNode::empty(); cwbvh.nodes.len()];
         let mut node_boxes = vec![Aabb::empty(); cwbvh.nodes.len()];
