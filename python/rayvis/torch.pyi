@@ -1,0 +1,27 @@
+from typing import Iterator, Optional, Sequence, Tuple
+
+import torch
+from torch.utils.data import IterableDataset
+
+class VisibilityDataset(IterableDataset[Tuple[torch.Tensor, torch.Tensor]]):
+    path: str
+    batch_size: int
+    batches_per_epoch: int
+    seed: int
+    backend: Optional[str]
+    threads: Optional[int]
+    epoch: int
+    def __init__(
+        self,
+        path: str,
+        batch_size: int = ...,
+        batches_per_epoch: int = ...,
+        seed: int = ...,
+        backend: Optional[str] = ...,
+        threads: Optional[int] = ...,
+        light_pos: Optional[Sequence[float]] = ...,
+        light_radius: Optional[float] = ...,
+    ) -> None: ...
+    def set_epoch(self, epoch: int) -> None: ...
+    def __len__(self) -> int: ...
+    def __iter__(self) -> Iterator[Tuple[torch.Tensor, torch.Tensor]]: ...

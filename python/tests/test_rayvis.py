@@ -1,0 +1,205 @@
+"""The Python package against the command line: the same arrays, the same labels,
+the same error messages. ``RAYVIS_BIN`` names the ``rayvis`` binary (scripts/test
+sets it); the tests run from the repository root's scenes."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rayvis
+from rayvis._stream import worker_batches
+
+ROOT = Path(__file__).resolve().parents[2]
+CUBE = ROOT / "scenes" / "cube.toml"
+SPHERE = ROOT / "scenes" / "sphere.toml"
+
+
+def rayvis_cli(*arguments: str) -> subprocess.CompletedProcess:
+    binary = os.environ.get("RAYVIS_BIN")
+    if not binary:
+        pytest.fail("RAYVIS_BIN must name the rayvis binary (scripts/test sets it)")
+    return subprocess.run([binary, *arguments], cwd=ROOT, capture_output=True, text=True)
+
+
+def cli_sample(tmp_path: Path, *arguments: str):
+    out = tmp_path / "d.npz"
+    run = rayvis_cli("sample", *arguments, "-o", str(out), "--threads", "2", "--force")
+    assert run.returncode == 0, run.stderr
+    with np.load(out) as archive:
+        return archive["x"], archive["y"]
+
+
+def test_sample_equals_the_cli_file_for_the_same_arguments(tmp_path):
+    scene = rayvis.load_scene(CUBE)
+    for shard in [(0, 1), (1, 3)]:
+        x, y = scene.sample(10_000, seed=5, shard=shard)
+        file_x, file_y = cli_sample(
+            tmp_path, str(CUBE), "-n", "10000", "--seed", "5", "--shard", f"{shard[0]}/{shard[1]}"
+        )
+        assert x.dtype == np.float32 and x.shape == file_x.shape and x.shape[1] == 6
+        assert y.dtype == np.uint8 and y.shape == file_y.shape
+        assert x.tobytes() == file_x.tobytes()
+        assert y.tobytes() == file_y.tobytes()
+    # A light override changes nothing in a dataset (only the occluder enters it).
+    moved = rayvis.load_scene(CUBE, light_pos=(0.0, 3.0, 2.0), light_radius=0.5)
+    assert moved.sample(2000, seed=5)[0].tobytes() == scene.sample(2000, seed=5)[0].tobytes()
+
+
+def test_rows_are_functions_of_their_index_on_any_thread_count():
+    scene = rayvis.load_scene(CUBE)
+    x, y = scene.sample(9000, seed=2, threads=1)
+    part_x, part_y = scene.sample_rows(4000, 3000, seed=2, threads=2)
+    assert part_x.tobytes() == x[4000:7000].tobytes()
+    assert part_y.tobytes() == y[4000:7000].tobytes()
+    other_x, _ = scene.sample(9000, seed=3)
+    assert other_x.tobytes() != x.tobytes()
+
+
+def test_occluded_equals_the_cli_labels(tmp_path):
+    file_x, file_y = cli_sample(tmp_path, str(SPHERE), "-n", "20000", "--seed", "9")
+    scene = rayvis.load_scene(SPHERE)
+    for backend in [None, "bvh"]:
+        answers = scene.occluded(file_x[:, :3], file_x[:, 3:], backend=backend)
+        assert answers.dtype == np.bool_ and answers.shape == (20000,)
+        assert np.array_equal(answers.astype(np.uint8), file_y), backend
+    # Float64 input is converted; segments shorter than every hit are unoccluded.
+    short = scene.occluded(file_x[:, :3].astype(np.float64), file_x[:, 3:], t_max=1e-3)
+    assert not short.any()
+    # Closed form for the analytic sphere, normalised so that (1 + α)·half-diagonal
+    # of its box = r·√3·1.15 = 1, centred at the origin: a ray from (0, 0, 3) down −z
+    # reaches its surface at t = 3 − r.
+    radius = 1.0 / (1.15 * np.sqrt(3.0))
+    origin = np.array([[0.0, 0.0, 3.0]] * 3)
+    down = np.array([[0.0, 0.0, -1.0]] * 3)
+    ends = np.array([3.0 - radius - 0.01, 3.0 - radius + 0.01, np.inf])
+    assert list(scene.occluded(origin, down, t_max=ends)) == [False, True, True]
+
+
+def test_bad_input_raises_the_cli_message_and_never_crashes(tmp_path):
+    assert issubclass(rayvis.RayvisError, ValueError)
+    missing = tmp_path / "no_such_scene.toml"
+    with pytest.raises(rayvis.RayvisError) as caught:
+        rayvis.load_scene(missing)
+    assert str(missing) in str(caught.value)
+    bad = ROOT / "tests" / "data" / "scenes" / "unknown_key.toml"
+    with pytest.raises(rayvis.RayvisError) as caught:
+        rayvis.load_scene(bad)
+    cli = rayvis_cli("info", str(bad))
+    assert cli.returncode == 2
+    assert cli.stderr.strip() == f"rayvis: error: {caught.value}"
+    scene = rayvis.load_scene(CUBE)
+    for origins, directions in [
+        (np.zeros((4, 2)), np.zeros((4, 3))),
+        (np.zeros((4, 3)), np.zeros((5, 3))),
+        (np.zeros(3), np.zeros(3)),
+        ([["a", "b", "c"]], [[0, 0, 1]]),
+    ]:
+        with pytest.raises(rayvis.RayvisError):
+            scene.occluded(origins, directions)
+    with pytest.raises(rayvis.RayvisError):
+        scene.occluded(np.zeros((2, 3)), np.ones((2, 3)), t_max=np.ones(3))
+    with pytest.raises(rayvis.RayvisError, match="backend"):
+        scene.sample(10, backend="optix")
+    with pytest.raises(rayvis.RayvisError, match="--shard"):
+        scene.sample(10, shard=(3, 2))
+    with pytest.raises(rayvis.RayvisError, match="-n"):
+        scene.sample(0)
+    with pytest.raises(rayvis.RayvisError, match="light_pos"):
+        rayvis.load_scene(CUBE, light_pos=(1.0, 2.0))
+    with pytest.raises(rayvis.RayvisError, match="no such model file"):
+        rayvis.Model.load(tmp_path / "missing.safetensors")
+    garbage = tmp_path / "garbage.safetensors"
+    garbage.write_bytes(b"\x00" * 64)
+    with pytest.raises(rayvis.RayvisError):
+        rayvis.Model.load(garbage)
+    # NaN rays are answered "not occluded", as the contract says.
+    assert not scene.occluded(np.full((2, 3), np.nan), np.ones((2, 3))).any()
+
+
+def test_render_shape_backends_and_seed(tmp_path):
+    scene = rayvis.load_scene(CUBE)
+    width, height = scene.resolution
+    image = scene.render(spp=1, seed=3)
+    assert image.dtype == np.float32 and image.shape == (height, width, 3)
+    assert np.isfinite(image).all() and (image >= 0).all() and image.max() > 0
+    assert np.array_equal(image, scene.render(spp=1, seed=3))
+    # The BVH renders the same image up to hit-point rounding (relative RMSE, as
+    # tests/render_backends.rs checks it).
+    bvh = scene.render(spp=1, seed=3, visibility="bvh")
+    assert np.sqrt(np.mean((bvh - image) ** 2) / np.mean(image**2)) < 1e-3
+    assert not np.array_equal(image, scene.render(spp=1, seed=4))
+    with pytest.raises(rayvis.RayvisError, match="--model"):
+        scene.render(visibility="neural")
+
+
+def test_model_logits_probabilities_and_labels(tmp_path):
+    run = tmp_path / "run"
+    cli = rayvis_cli(
+        "train", str(SPHERE), "-o", str(run), "--epochs", "1", "--train-samples", "8192",
+        "--val-samples", "2048", "--threads", "2",
+    )
+    assert cli.returncode == 0, cli.stderr
+    model = rayvis.Model.load(run / "best.safetensors")
+    assert model.scene == "sphere"
+    scene = rayvis.load_scene(SPHERE)
+    x, y = scene.sample(4096, seed=1)
+    logits = model.logits(x)
+    assert logits.dtype == np.float32 and logits.shape == (4096,)
+    np.testing.assert_allclose(model.probabilities(x), 1.0 / (1.0 + np.exp(-logits)), rtol=1e-5, atol=1e-6)
+    assert np.array_equal(model.predict(x), (logits >= 0).astype(np.uint8))
+    with pytest.raises(rayvis.RayvisError, match=r"\(n, 6\)"):
+        model.logits(x[:, :5])
+    image = scene.render(spp=1, visibility="neural", model=run / "best.safetensors")
+    assert image.shape[2] == 3 and np.isfinite(image).all()
+
+
+def test_worker_batches_partition_each_epoch_without_repeats():
+    for workers in [1, 2, 3, 5]:
+        drawn = [list(worker_batches(2, 7, 100, w, workers)) for w in range(workers)]
+        rows = sorted(start for batches in drawn for start, _ in batches)
+        assert rows == [1400 + 100 * b for b in range(7)], workers
+    assert next(worker_batches(0, 1, 10, 0, 1)) == (0, 10)
+    with pytest.raises(ValueError):
+        list(worker_batches(0, 1, 10, 2, 2))
+
+
+def test_help_explains_the_label_convention():
+    assert "1 means the ray hits the object (occluded)" in rayvis.Scene.sample.__doc__
+    assert "occluded" in rayvis.LABEL_CONVENTION
+
+
+try:
+    import torch  # noqa: F401
+
+    HAVE_TORCH = True
+except ImportError:
+    HAVE_TORCH = False
+
+
+@pytest.mark.skipif(not HAVE_TORCH, reason="torch is not installed: rayvis.torch is untested here")
+def test_torch_dataset_streams_disjoint_reproducible_batches():
+    import torch
+    from torch.utils.data import DataLoader
+
+    import rayvis.torch as rt
+
+    data = rt.VisibilityDataset(CUBE, batch_size=512, batches_per_epoch=6, seed=4)
+    scene = rayvis.load_scene(CUBE)
+    expected_x, expected_y = scene.sample_rows(0, 6 * 512, seed=4)
+    for workers in [0, 2]:
+        batches = list(DataLoader(data, batch_size=None, num_workers=workers))
+        assert len(batches) == 6
+        x = torch.cat([b[0] for b in batches]).numpy()
+        y = torch.cat([b[1] for b in batches]).numpy()
+        order = np.lexsort(x.T[::-1])
+        expected_order = np.lexsort(expected_x.T[::-1])
+        assert np.array_equal(x[order], expected_x[expected_order]), workers
+        assert np.array_equal(y[order], expected_y[expected_order].astype(np.float32))
+    data.set_epoch(1)
+    fresh = next(iter(data))[0].numpy()
+    assert fresh.tobytes() == scene.sample_rows(6 * 512, 512, seed=4)[0].tobytes()
