@@ -18,6 +18,11 @@ use rayvis::visibility::Visibility;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
+/// Flat `x` (`6·n` float32) and `y` (`n` uint8) of dataset rows.
+type Rows<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<u8>>);
+/// Flat linear RGB (`3·H·W` float32) and `(H, W)`.
+type Image<'py> = (Bound<'py, PyArray1<f32>>, (u32, u32));
+
 /// Rays per batched occlusion call.
 const BATCH: usize = 4096;
 
@@ -132,7 +137,7 @@ impl Scene {
             return Err(bad_argument("rows: start + count overflows 64 bits"));
         }
         let count = usize::try_from(count).map_err(|_| bad_argument("count: too large"))?;
-        let mut x = zeroed::<f32>(count.checked_mul(6).unwrap_or(usize::MAX), "x")?;
+        let mut x = zeroed::<f32>(count.saturating_mul(6), "x")?;
         let mut y = zeroed::<u8>(count, "y")?;
         let tracer = self.tracer(py, backend)?;
         let params = self.scene.sampling;
@@ -189,7 +194,7 @@ impl Scene {
         shard: (u64, u64),
         backend: Option<&str>,
         threads: Option<usize>,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<u8>>)> {
+    ) -> PyResult<Rows<'py>> {
         if n == 0 {
             return Err(raise(rayvis::Error::input(
                 "-n: the number of samples must be at least 1",
@@ -219,7 +224,7 @@ impl Scene {
         seed: u64,
         backend: Option<&str>,
         threads: Option<usize>,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<u8>>)> {
+    ) -> PyResult<Rows<'py>> {
         let backend = parse_backend(backend)?;
         let (x, y) = self.rows(py, start, count, seed, backend, threads)?;
         Ok((PyArray1::from_vec(py, x), PyArray1::from_vec(py, y)))
@@ -291,7 +296,7 @@ impl Scene {
         seed: u64,
         confidence: f32,
         threads: Option<usize>,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, (u32, u32))> {
+    ) -> PyResult<Image<'py>> {
         let choice = parse_visibility(visibility)?;
         let scene = &self.scene;
         let output = run_detached(py, threads, || {
