@@ -286,6 +286,44 @@ mod tests {
         }
     }
 
+    /// `count` seeded random triangles in the unit cube.
+    fn triangle_soup(count: usize) -> Geometry {
+        let mut rng = crate::sampling::rng::stream(9, crate::sampling::rng::Domain::Evaluation, 1);
+        let mut uniform = || crate::sampling::rng::uniform_f32(&mut rng);
+        let positions: Vec<Vec3> = (0..3 * count)
+            .map(|_| Vec3::new(uniform(), uniform(), uniform()))
+            .collect();
+        let triangles = (0..count as u32)
+            .map(|i| [3 * i, 3 * i + 1, 3 * i + 2])
+            .collect();
+        Geometry {
+            positions,
+            triangles,
+            spheres: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn trees_satisfy_their_layout_contract_and_a_broken_one_is_caught() {
+        for geometry in [quad_and_sphere(1.0), triangle_soup(5000)] {
+            let bvh = Bvh::build(&geometry).unwrap();
+            assert_eq!(bvh.validate(&geometry), Ok(()));
+            assert!(bvh.tree.depth >= 1);
+        }
+        // Moving one vertex outside its leaf's box must be reported.
+        let geometry = triangle_soup(500);
+        let bvh = Bvh::build(&geometry).unwrap();
+        let mut moved = geometry.clone();
+        moved.positions[7] += Vec3::splat(3.0);
+        let mut shifted = Bvh::build(&geometry).unwrap();
+        shifted.primitives = bvh
+            .ids
+            .iter()
+            .map(|&id| Primitive::Triangle(moved.triangle(id as usize)))
+            .collect();
+        assert!(shifted.validate(&moved).is_err());
+    }
+
     #[test]
     fn empty_and_infinite_geometry_are_input_errors() {
         assert_eq!(
