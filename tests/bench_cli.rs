@@ -38,13 +38,20 @@ fn bench_json_has_every_section() {
     let ratio = one_thread["bvh_over_embree_single_time"].as_f64().unwrap();
     assert!(ratio > 0.0 && ratio.is_finite(), "{one_thread}");
     let threaded = &scene["threaded"];
+    let reference = threaded["reference"].as_str().unwrap();
+    let expected = if cfg!(feature = "embree") {
+        "embree"
+    } else {
+        "bvh"
+    };
+    assert_eq!(reference, expected);
     let (samples, raw) = (
         threaded["samples_per_s"].as_f64().unwrap(),
-        threaded["raw_embree_rays_per_s"].as_f64().unwrap(),
+        threaded["raw_reference_rays_per_s"].as_f64().unwrap(),
     );
     let over = threaded["samples_over_raw"].as_f64().unwrap();
     assert!((over - samples / raw).abs() < 1e-9 * over.abs().max(1.0));
-    for key in ["embree", "bvh", "neural"] {
+    for key in [reference, "bvh", "neural"] {
         let ns = threaded["query_ns"][key].as_f64().unwrap();
         assert!(ns > 0.0 && ns.is_finite(), "query_ns.{key} = {ns}");
     }
@@ -53,7 +60,12 @@ fn bench_json_has_every_section() {
         .iter()
         .map(|r| r["visibility"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["embree", "bvh"]);
+    let expected: &[&str] = if cfg!(feature = "embree") {
+        &["embree", "bvh"]
+    } else {
+        &["bvh"]
+    };
+    assert_eq!(names, expected);
     assert!(renders
         .iter()
         .all(|r| r["camera_samples_per_s"].as_f64().unwrap() > 0.0));

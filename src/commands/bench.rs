@@ -9,10 +9,13 @@
 //! does not depend on their values); the renderer's camera samples per second with
 //! the scene's light made soft (radius 0.5) at 4 spp. The `--json` object is
 //! [`BenchSummary`].
+//!
+//! The multi-threaded sections measure against the build's ground-truth back end
+//! ([`Backend::ground_truth`]: Embree, or the BVH in a build without Embree),
+//! named in `threaded.reference`; Embree's fields are then `null`.
 
 use crate::accel::bvh::Bvh;
-use crate::accel::embree::Embree;
-use crate::accel::{Backend, Tracer};
+use crate::accel::{build_backend, Backend, Tracer};
 use crate::commands::common::{print_json, SceneArgs};
 use crate::crosscheck::{algorithm1_rays, measure_backends, BackendThroughput};
 use crate::dataset::generate_rows;
@@ -85,11 +88,13 @@ pub struct SceneBench {
 /// The sections that run on `--threads` threads.
 #[derive(Clone, Debug, Serialize)]
 pub struct ThreadedBench {
-    /// Dataset generation (Algorithm 1 + Embree labels), rows per second.
+    /// The ground-truth back end the sections measure against.
+    pub reference: Backend,
+    /// Dataset generation (Algorithm 1 + the reference's labels), rows per second.
     pub samples_per_s: f64,
-    /// Embree `rtcOccluded1` on the same rays and threads, rays per second.
-    pub raw_embree_rays_per_s: f64,
-    /// `samples_per_s / raw_embree_rays_per_s`.
+    /// The reference's plain occlusion on the same rays and threads, rays per second.
+    pub raw_reference_rays_per_s: f64,
+    /// `samples_per_s / raw_reference_rays_per_s`.
     pub samples_over_raw: f64,
     /// Nanoseconds per shadow query, by back end.
     pub query_ns: QueryNanoseconds,
@@ -100,8 +105,8 @@ pub struct ThreadedBench {
 /// Nanoseconds per query on the same rays and threads.
 #[derive(Clone, Debug, Serialize)]
 pub struct QueryNanoseconds {
-    /// Embree, robust mode.
-    pub embree: f64,
+    /// Embree, robust mode (`null` in a build without Embree).
+    pub embree: Option<f64>,
     /// The pure-Rust BVH.
     pub bvh: f64,
     /// The thesis network, batches of 4096.
@@ -154,40 +159,47 @@ pub fn run(args: &Args) -> Result<()> {
 
 fn bench_scene(scene: &Scene, path: &Path, args: &Args) -> Result<SceneBench> {
     let backends = measure_backends(&scene.geometry, &scene.sampling, args.rays, 7, args.repeats)?;
+    let figure = |value: Option<f64>| value.map_or("n/a".to_string(), |v| format!("{v:.2}"));
     eprintln!(
-        "  back ends (1 thread, Mrays/s): embree single {:.2}, packet8 {:.2}, packet16 {:.2}, stream {:.2}, bvh {:.2}; bvh/embree time {:.2}× (vs single rays {:.2}×)",
-        backends.embree_single_mrays_per_s,
-        backends.embree_packet8_mrays_per_s,
-        backends.embree_packet16_mrays_per_s,
-        backends.embree_stream_mrays_per_s,
+        "  back ends (1 thread, Mrays/s): embree single {}, packet8 {}, packet16 {}, stream {}, bvh {:.2}; bvh/embree time {}× (vs single rays {}×)",
+        figure(backends.embree_single_mrays_per_s),
+        figure(backends.embree_packet8_mrays_per_s),
+        figure(backends.embree_packet16_mrays_per_s),
+        figure(backends.embree_stream_mrays_per_s),
         backends.bvh_mrays_per_s,
-        backends.bvh_over_embree_time,
-        backends.bvh_over_embree_single_time
+        figure(backends.bvh_over_embree_time),
+        figure(backends.bvh_over_embree_single_time)
     );
-    let embree = Embree::build(&scene.geometry)?;
+    let reference_backend = Backend::ground_truth();
+    let reference = build_backend(reference_backend, &scene.geometry)?;
     let bvh = Bvh::build(&scene.geometry)?;
     let threaded = with_threads(args.threads, || -> Result<ThreadedBench> {
         let queries = algorithm1_rays(&scene.sampling, 11, args.rays);
-        let raw_rate = measure_occlusion_rate(&embree, &queries, args.repeats);
-        let samples_rate = generation_rate(scene, &embree, args.rays, args.repeats);
+        let raw_rate = measure_occlusion_rate(reference.as_ref(), &queries, args.repeats);
+        let samples_rate = generation_rate(scene, reference.as_ref(), args.rays, args.repeats);
         eprintln!(
-            "  dataset ({} threads): {:.2} M samples/s vs raw Embree {:.2} M rays/s = {:.2}×",
+            "  dataset ({} threads): {:.2} M samples/s vs raw {} {:.2} M rays/s = {:.2}×",
             args.threads,
             samples_rate / 1e6,
+            reference_backend.name(),
             raw_rate / 1e6,
             samples_rate / raw_rate
         );
-        let query_ns = query_costs(scene, &bvh, &queries, raw_rate, args)?;
+        let query_ns = query_costs(scene, reference_backend, &bvh, &queries, raw_rate, args)?;
+        // The BVH renders beside the reference, unless it is the reference.
+        let mut tracers: Vec<(Backend, &dyn Tracer)> =
+            vec![(reference_backend, reference.as_ref())];
+        if reference_backend != Backend::Bvh {
+            tracers.push((Backend::Bvh, &bvh));
+        }
         let render = match args.no_render {
             true => None,
-            false => Some(render_rates(
-                scene,
-                &[(Backend::Embree, &embree), (Backend::Bvh, &bvh)],
-            )?),
+            false => Some(render_rates(scene, &tracers)?),
         };
         Ok(ThreadedBench {
+            reference: reference_backend,
             samples_per_s: samples_rate,
-            raw_embree_rays_per_s: raw_rate,
+            raw_reference_rays_per_s: raw_rate,
             samples_over_raw: samples_rate / raw_rate,
             query_ns,
             render,
@@ -201,9 +213,9 @@ fn bench_scene(scene: &Scene, path: &Path, args: &Args) -> Result<SceneBench> {
     })
 }
 
-/// Rows per second of dataset generation (sampling + Embree labels) on the
+/// Rows per second of dataset generation (sampling + `labels`' answers) on the
 /// current pool, best of `repeats`.
-fn generation_rate(scene: &Scene, embree: &Embree, rays: usize, repeats: usize) -> f64 {
+fn generation_rate(scene: &Scene, labels: &dyn Tracer, rays: usize, repeats: usize) -> f64 {
     const CHUNK: usize = 1 << 16;
     let mut best = f64::INFINITY;
     for _ in 0..repeats.max(1) {
@@ -217,7 +229,7 @@ fn generation_rate(scene: &Scene, embree: &Embree, rays: usize, repeats: usize) 
                     let len = CHUNK.min(rays - start);
                     generate_rows(
                         &scene.sampling,
-                        embree,
+                        labels,
                         3,
                         Domain::Dataset,
                         start as u64,
@@ -234,13 +246,14 @@ fn generation_rate(scene: &Scene, embree: &Embree, rays: usize, repeats: usize) 
     rays as f64 / best.max(1e-9)
 }
 
-/// Nanoseconds per query of Embree (from its measured rate), the BVH and the
-/// thesis network on the same rays and the current pool.
+/// Nanoseconds per query of the reference (from its measured rate), the BVH and
+/// the thesis network on the same rays and the current pool.
 fn query_costs(
     scene: &Scene,
+    reference: Backend,
     bvh: &Bvh,
     queries: &[Ray],
-    embree_rate: f64,
+    reference_rate: f64,
     args: &Args,
 ) -> Result<QueryNanoseconds> {
     let network = Network::new(Architecture::thesis(Ray::ROW), Encoding::Raw, 1)?;
@@ -250,17 +263,22 @@ fn query_costs(
     );
     let rows: Vec<f32> = queries.iter().flat_map(Ray::row).collect();
     let neural_rate = inference_rate(&model, &rows, args.repeats);
-    let bvh_rate = measure_occlusion_rate(bvh, queries, args.repeats);
+    let bvh_rate = match reference {
+        Backend::Bvh => reference_rate,
+        _ => measure_occlusion_rate(bvh, queries, args.repeats),
+    };
     eprintln!(
-        "  per query ({} threads, ns): embree {:.1}, bvh {:.1}, network {:.1} (network/embree {:.2}×)",
+        "  per query ({} threads, ns): {} {:.1}, bvh {:.1}, network {:.1} (network/{} {:.2}×)",
         args.threads,
-        1e9 / embree_rate,
+        reference.name(),
+        1e9 / reference_rate,
         1e9 / bvh_rate,
         1e9 / neural_rate,
-        embree_rate / neural_rate
+        reference.name(),
+        reference_rate / neural_rate
     );
     Ok(QueryNanoseconds {
-        embree: 1e9 / embree_rate,
+        embree: (reference == Backend::Embree).then(|| 1e9 / reference_rate),
         bvh: 1e9 / bvh_rate,
         neural: 1e9 / neural_rate,
     })

@@ -6,7 +6,6 @@
 //! reference image as `OUT.exr`. Every output path is checked before any work.
 
 use super::common::{print_json, SceneArgs};
-use crate::accel::Backend;
 use crate::commands::visibility_choice::{ChosenVisibility, VisibilityChoice};
 use crate::render::film::{
     is_exr, png_beside, write_data_png, write_exr, write_grey_png, write_png,
@@ -31,8 +30,9 @@ pub struct Args {
     #[arg(long, default_value_t = 4)]
     pub spp: u32,
     /// Visibility back end for shadow segments (neural/hybrid: camera rays and
-    /// self-shadowing are ray traced by Embree).
-    #[arg(long, value_enum, default_value_t = VisibilityChoice::Traced(Backend::Embree))]
+    /// self-shadowing are ray traced by the ground truth, Embree, or the BVH in a
+    /// build without Embree).
+    #[arg(long, value_enum, default_value_t = VisibilityChoice::ground_truth())]
     pub visibility: VisibilityChoice,
     /// Trained model (.safetensors) for `--visibility neural|hybrid`.
     #[arg(long, value_name = "MODEL")]
