@@ -5,11 +5,11 @@
 
 use glam::Vec3;
 use rayvis::accel::brute::BruteForce;
-use rayvis::accel::Tracer;
+use rayvis::accel::{Backend, Tracer};
 use rayvis::eval::evaluate::evaluate;
 use rayvis::eval::fixtures::{analytic_sphere_scene, normalised_sphere_radius};
 use rayvis::eval::image::Rgb8Image;
-use rayvis::eval::settings::{Backends, EvalSettings, ModelInfo};
+use rayvis::eval::settings::{Backends, EvalSettings, GeometricBackend, ModelInfo};
 use rayvis::visibility::neural::classifiers::SphereOracle;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -55,14 +55,21 @@ fn tiny_report(dir: &Path) -> serde_json::Value {
         &scene,
         &model,
         &Backends {
-            truth: brute.clone(),
-            others: vec![brute],
+            truth: GeometricBackend {
+                kind: Backend::Brute,
+                tracer: brute.clone(),
+            },
+            others: vec![GeometricBackend {
+                kind: Backend::Brute,
+                tracer: brute,
+            }],
         },
         &settings,
         &out,
         &|_| {},
     )
     .unwrap()
+    .to_json()
 }
 
 fn attribute(dom: &str, name: &str) -> Option<String> {

@@ -7,10 +7,11 @@
 //! [0, 0.5], an output path that is a file.
 
 use super::common::{print_json, SceneArgs};
-use crate::accel::{build_backend, Backend};
+use crate::accel::Backend;
 use crate::eval::evaluate::evaluate;
 use crate::eval::model_info::load_model;
 use crate::eval::settings::{Backends, EvalSettings};
+use crate::eval::summary::EvalSummary;
 use crate::support::threads::with_threads;
 use crate::visibility::hybrid::validate_confidence;
 use crate::{Error, Result};
@@ -107,11 +108,8 @@ pub fn run(args: &Args) -> Result<()> {
     settings.command_line = std::env::args().collect::<Vec<_>>().join(" ");
     std::fs::create_dir_all(&args.output)
         .map_err(|e| Error::in_file(&args.output, format!("cannot create the folder: {e}")))?;
-    let summary = with_threads(args.threads, || -> Result<serde_json::Value> {
-        let backends = Backends {
-            truth: build_backend(Backend::Embree, &scene.geometry)?,
-            others: vec![build_backend(Backend::Bvh, &scene.geometry)?],
-        };
+    let summary = with_threads(args.threads, || -> Result<EvalSummary> {
+        let backends = Backends::build(Backend::Embree, &[Backend::Bvh], &scene.geometry)?;
         let bar = progress_bar();
         let start = std::time::Instant::now();
         let progress = |stage: &str| {
@@ -129,12 +127,11 @@ pub fn run(args: &Args) -> Result<()> {
         bar.finish_and_clear();
         result
     })??;
-    let report = summary["report"].as_str().unwrap_or_default().to_string();
-    eprintln!("report: {report}");
+    eprintln!("report: {}", summary.report);
     if args.json {
-        print_json(&summary);
+        print_json(&summary.to_json());
     } else {
-        println!("report written to {report}");
+        println!("report written to {}", summary.report);
     }
     Ok(())
 }

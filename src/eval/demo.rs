@@ -11,7 +11,7 @@
 use super::evaluate::evaluate;
 use super::model_info::load_model;
 use super::settings::{Backends, EvalSettings};
-use crate::accel::{build_backend, Backend};
+use crate::accel::Backend;
 use crate::dataset::job::{run_sample_job, SampleJob};
 use crate::dataset::write::Shard;
 use crate::scene::Scene;
@@ -119,10 +119,7 @@ pub fn run_demo(
     ));
     say("step 3/4 — evaluating the learned shadows against Embree (light sweep, box projection, IoU by distance, per-ray accuracy, timing)");
     let model = load_model(&training.best_model, scene, false, &|m| say(m))?;
-    let backends = Backends {
-        truth: build_backend(Backend::Embree, &scene.geometry)?,
-        others: vec![build_backend(Backend::Bvh, &scene.geometry)?],
-    };
+    let backends = Backends::build(Backend::Embree, &[Backend::Bvh], &scene.geometry)?;
     let report_dir = dir.join("report");
     std::fs::create_dir_all(&report_dir).map_err(|e| {
         crate::Error::in_file(&report_dir, format!("cannot create the folder: {e}"))
@@ -135,13 +132,10 @@ pub fn run_demo(
         &report_dir,
         &|stage| say(&format!("        {stage}")),
     )?;
-    say(&format!(
-        "step 4/4 — report written: {}",
-        summary["report"].as_str().unwrap_or_default()
-    ));
+    say(&format!("step 4/4 — report written: {}", summary.report));
     Ok(json!({
         "training": training.to_json(),
-        "evaluation": summary,
-        "report": summary["report"],
+        "evaluation": summary.to_json(),
+        "report": summary.report,
     }))
 }

@@ -16,8 +16,9 @@ use super::per_ray::per_ray_accuracy;
 use super::plot::{plot, PlotSpec, Series};
 use super::report::Report;
 use super::settings::{Backends, EvalSettings, ModelInfo};
+use super::summary::{mean, query_ns, ConfusionSummary, EvalSummary};
 use super::sweep::light_sweep;
-use super::timing::{disagreement, time_queries, TimingRow};
+use super::timing::{disagreement, time_queries, TimedBackend, TimingRow};
 use crate::metrics::Confusion;
 use crate::scene::{Receiver, Scene};
 use crate::visibility::hybrid::HybridVisibility;
@@ -25,7 +26,6 @@ use crate::visibility::neural::NeuralVisibility;
 use crate::visibility::Visibility;
 use crate::{Error, Result};
 use glam::Vec3;
-use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -40,14 +40,14 @@ pub fn evaluate(
     settings: &EvalSettings,
     dir: &Path,
     progress: Progress,
-) -> Result<Value> {
+) -> Result<EvalSummary> {
     settings.validate()?;
     let mut scene = scene.clone();
     if let Some((w, h)) = settings.image_size {
         scene.camera.width = w;
         scene.camera.height = h;
     }
-    let truth: Arc<dyn Visibility> = backends.truth.clone();
+    let truth: Arc<dyn Visibility> = backends.truth.tracer.clone();
     let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
     let neural = NeuralVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max);
     let mut report = Report::new(format!("rayvis evaluation — {}", scene.name));
@@ -99,7 +99,7 @@ pub fn evaluate(
     neural.reset_counts();
     let sweep = light_sweep(
         &scene,
-        backends.truth.as_ref(),
+        backends.truth.tracer.as_ref(),
         &neural,
         &settings.sweep,
         dir,
@@ -108,22 +108,27 @@ pub fn evaluate(
 
     progress("timing every back end on the same shadow segments");
     let timing = timing_table(&scene, model, backends, settings, &ground)?;
-    let time_points = |name: &str| -> Vec<(f64, f64)> {
+    let time_points = |backend: TimedBackend| -> Vec<(f64, f64)> {
         timing
             .iter()
-            .filter(|r| r.backend == name)
+            .filter(|r| r.backend == backend)
             .map(|r| (r.ns_per_query, r.mask_mse))
             .collect()
     };
-    let series: Vec<Series> = ["embree", "bvh", "neural", "hybrid"]
-        .iter()
-        .filter(|n| !time_points(n).is_empty())
-        .map(|&n| Series {
-            name: n.to_string(),
-            points: time_points(n),
-            line: n == "hybrid",
-        })
-        .collect();
+    let series: Vec<Series> = [
+        TimedBackend::Embree,
+        TimedBackend::Bvh,
+        TimedBackend::Neural,
+        TimedBackend::Hybrid,
+    ]
+    .into_iter()
+    .filter(|&b| !time_points(b).is_empty())
+    .map(|b| Series {
+        name: b.name().to_string(),
+        points: time_points(b),
+        line: b == TimedBackend::Hybrid,
+    })
+    .collect();
     plot(
         &dir.join("error_vs_time.png"),
         &PlotSpec {
@@ -149,46 +154,33 @@ pub fn evaluate(
         .map(|r| r.mse)
         .collect();
     let soft: Vec<&super::sweep::SweepRow> = sweep.rows.iter().filter(|r| r.radius > 0.0).collect();
-    let mean = |v: &[f64]| {
-        if v.is_empty() {
-            0.0
-        } else {
-            v.iter().sum::<f64>() / v.len() as f64
-        }
-    };
     let soft_mse: Vec<f64> = soft.iter().map(|r| r.mse).collect();
     let flip_soft = mean(&soft.iter().map(|r| r.flip as f64).collect::<Vec<_>>());
-    let mut query_ns = serde_json::Map::new();
-    for row in &timing {
-        let key = row.backend.clone();
-        query_ns.entry(key).or_insert(json!(row.ns_per_query));
-    }
     let report_path = dir.join("index.html");
-    let summary = json!({
-        "scene": scene.name,
-        "model": model.path.display().to_string(),
-        "iou_by_distance": ious.iter().map(|r| (format!("{}", r.distance), json!(r.iou))).collect::<serde_json::Map<_, _>>(),
-        "silhouette_accuracy": per_ray.band.accuracy(),
-        "other_accuracy": per_ray.other.accuracy(),
-        "false_negative_rate": per_ray.confusion.false_negative_rate(),
-        "false_positive_rate": per_ray.confusion.false_positive_rate(),
-        "flip_soft": flip_soft,
-        "mse": mean(&[mean(&hard), mean(&soft_mse)]),
-        "mse_hard": mean(&hard),
-        "mse_soft": mean(&soft_mse),
-        "confusion": {
-            "counts": per_ray.confusion,
-            "normalised": per_ray.confusion.normalised(),
-            "class_distribution": per_ray.confusion.class_distribution(),
-        },
-        "accuracy": per_ray.confusion.accuracy(),
-        "query_ns": query_ns,
-        "hybrid_confidence": settings.confidences[0],
-        "timing": timing,
-        "sweep": sweep.rows,
-        "sweep_query_counts": sweep_counts,
-        "report": report_path.display().to_string(),
-    });
+    let summary = EvalSummary {
+        scene: scene.name.clone(),
+        model: model.path.display().to_string(),
+        iou_by_distance: ious
+            .iter()
+            .map(|r| (format!("{}", r.distance), r.iou))
+            .collect(),
+        silhouette_accuracy: per_ray.band.accuracy(),
+        other_accuracy: per_ray.other.accuracy(),
+        false_negative_rate: per_ray.confusion.false_negative_rate(),
+        false_positive_rate: per_ray.confusion.false_positive_rate(),
+        flip_soft,
+        mse: mean(&[mean(&hard), mean(&soft_mse)]),
+        mse_hard: mean(&hard),
+        mse_soft: mean(&soft_mse),
+        confusion: ConfusionSummary::of(&per_ray.confusion),
+        accuracy: per_ray.confusion.accuracy(),
+        query_ns: query_ns(&timing),
+        hybrid_confidence: settings.confidences[0],
+        timing: timing.clone(),
+        sweep: sweep.rows.clone(),
+        sweep_query_counts: sweep_counts,
+        report: report_path.display().to_string(),
+    };
 
     super::report_text::fill(
         &mut report,
@@ -207,7 +199,7 @@ pub fn evaluate(
         },
     );
     report.write(dir)?;
-    let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
+    let text = serde_json::to_string_pretty(&summary.to_json()).unwrap_or_default();
     crate::support::output::write_atomically(&dir.join("summary.json"), |file| {
         use std::io::Write;
         file.write_all(text.as_bytes())
@@ -298,20 +290,19 @@ fn timing_table(
         .flat_map(|&x| segments_to(&points, Vec3::new(x, settings.sweep.y, settings.sweep.z)))
         .collect();
     let repeats = settings.timing_repeats;
-    let truth: Arc<dyn Visibility> = backends.truth.clone();
+    let truth: Arc<dyn Visibility> = backends.truth.tracer.clone();
     let (ns, reference) = time_queries(truth.as_ref(), &segments, repeats);
     let mut rows = vec![TimingRow {
-        backend: truth.name().to_string(),
+        backend: backends.truth.kind.into(),
         confidence: None,
         ns_per_query: ns,
         mask_mse: 0.0,
         traced_fraction: None,
     }];
     for other in &backends.others {
-        let other: Arc<dyn Visibility> = other.clone();
-        let (ns, answers) = time_queries(other.as_ref(), &segments, repeats);
+        let (ns, answers) = time_queries(other.tracer.as_ref(), &segments, repeats);
         rows.push(TimingRow {
-            backend: other.name().to_string(),
+            backend: other.kind.into(),
             confidence: None,
             ns_per_query: ns,
             mask_mse: disagreement(&reference, &answers),
@@ -323,7 +314,7 @@ fn timing_table(
     let (ns, answers) = time_queries(&neural, &segments, repeats);
     let counts = neural.counts();
     rows.push(TimingRow {
-        backend: "neural".into(),
+        backend: TimedBackend::Neural,
         confidence: None,
         ns_per_query: ns,
         mask_mse: disagreement(&reference, &answers),
@@ -342,7 +333,7 @@ fn timing_table(
         let (ns, answers) = time_queries(&hybrid, &segments, repeats);
         let counts = hybrid.counts();
         rows.push(TimingRow {
-            backend: "hybrid".into(),
+            backend: TimedBackend::Hybrid,
             confidence: Some(tau),
             ns_per_query: ns,
             mask_mse: disagreement(&reference, &answers),

@@ -15,5 +15,6 @@ pub mod plot;
 pub mod report;
 pub mod report_text;
 pub mod settings;
+pub mod summary;
 pub mod sweep;
 pub mod timing;

@@ -6,12 +6,12 @@ use super::ground::DistanceIou;
 use super::per_ray::PerRayAccuracy;
 use super::report::{number, Block, Report};
 use super::settings::{EvalSettings, ModelInfo};
+use super::summary::EvalSummary;
 use super::sweep::SweepResult;
 use super::timing::TimingRow;
 use crate::metrics::{iou, mse};
 use crate::render::effects::EffectPlan;
 use crate::scene::Scene;
-use serde_json::Value;
 
 /// Everything the report shows.
 pub struct Measurements<'a> {
@@ -35,8 +35,8 @@ pub struct Measurements<'a> {
     pub timing: &'a [TimingRow],
     /// Figures copied from the model's run folder.
     pub model_figures: &'a [(String, String)],
-    /// The JSON summary.
-    pub summary: &'a Value,
+    /// The summary (the `--json` record).
+    pub summary: &'a EvalSummary,
 }
 
 fn percent(value: f64) -> String {
@@ -54,14 +54,9 @@ pub fn fill(report: &mut Report, m: &Measurements) {
         m.scene.geometry.triangle_count(),
         m.scene.geometry.spheres.len(),
         m.model.path.display(),
-        m.timing.first().map_or("embree", |r| r.backend.as_str()),
+        m.timing.first().map_or("embree", |r| r.backend.name()),
     )));
-    let get = |key: &str| {
-        m.summary
-            .get(key)
-            .and_then(Value::as_f64)
-            .unwrap_or(f64::NAN)
-    };
+    let summary = m.summary;
     s.push(Block::Table {
         caption: "Headline numbers".into(),
         header: vec!["measure".into(), "value".into()],
@@ -72,24 +67,24 @@ pub fn fill(report: &mut Report, m: &Measurements) {
             ],
             vec![
                 "silhouette-band accuracy".into(),
-                percent(get("silhouette_accuracy")),
+                percent(summary.silhouette_accuracy),
             ],
-            vec!["accuracy elsewhere".into(), percent(get("other_accuracy"))],
+            vec!["accuracy elsewhere".into(), percent(summary.other_accuracy)],
             vec![
                 "false-negative rate (light leaks)".into(),
-                percent(get("false_negative_rate")),
+                percent(summary.false_negative_rate),
             ],
             vec![
                 "false-positive rate (phantom shadow)".into(),
-                percent(get("false_positive_rate")),
+                percent(summary.false_positive_rate),
             ],
             vec![
                 "MSE of the renders (mean of hard and soft)".into(),
-                number(get("mse")),
+                number(summary.mse),
             ],
             vec![
                 "FLIP of the soft-shadow renders".into(),
-                number(get("flip_soft")),
+                number(summary.flip_soft),
             ],
         ],
     });
@@ -317,7 +312,7 @@ pub fn fill(report: &mut Report, m: &Measurements) {
             .iter()
             .map(|r| {
                 vec![
-                    r.backend.clone(),
+                    r.backend.name().to_string(),
                     r.confidence.map_or("–".into(), |t| format!("{t}")),
                     number(r.ns_per_query),
                     number(r.mask_mse),

@@ -4,19 +4,52 @@
 
 use super::box_projection::BoxProjectionSettings;
 use super::sweep::SweepSettings;
-use crate::accel::Tracer;
+use crate::accel::{build_backend, Backend, Tracer};
+use crate::scene::Geometry;
 use crate::visibility::hybrid::validate_confidence;
 use crate::visibility::neural::RayClassifier;
 use crate::{Error, Result};
 use std::path::PathBuf;
 use std::sync::Arc;
 
+/// A geometric back end and which one it is.
+#[derive(Clone)]
+pub struct GeometricBackend {
+    /// Which back end.
+    pub kind: Backend,
+    /// The back end, built over the scene's occluder.
+    pub tracer: Arc<dyn Tracer>,
+}
+
+impl GeometricBackend {
+    /// Build `kind` over `geometry`.
+    pub fn build(kind: Backend, geometry: &Geometry) -> Result<Self> {
+        Ok(GeometricBackend {
+            kind,
+            tracer: build_backend(kind, geometry)?,
+        })
+    }
+}
+
 /// The back ends: ground truth first, then the others to time against it.
 pub struct Backends {
     /// Ground truth (Embree in the command).
-    pub truth: Arc<dyn Tracer>,
+    pub truth: GeometricBackend,
     /// Other geometric back ends to time (the BVH in the command).
-    pub others: Vec<Arc<dyn Tracer>>,
+    pub others: Vec<GeometricBackend>,
+}
+
+impl Backends {
+    /// Ground truth `truth` and the `others`, built over `geometry`.
+    pub fn build(truth: Backend, others: &[Backend], geometry: &Geometry) -> Result<Self> {
+        Ok(Backends {
+            truth: GeometricBackend::build(truth, geometry)?,
+            others: others
+                .iter()
+                .map(|&kind| GeometricBackend::build(kind, geometry))
+                .collect::<Result<_>>()?,
+        })
+    }
 }
 
 /// The model under evaluation.

@@ -22,7 +22,7 @@ use glam::Vec3;
 use std::path::Path;
 
 /// One pair of renders.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct SweepRow {
     /// Light position (centre for a sphere light).
     pub light: [f32; 3],

@@ -9,6 +9,7 @@
 //! (the fraction that disagree), i.e. the MSE of the shadow-mask image the segments
 //! form.
 
+use crate::accel::Backend;
 use crate::geometry::Ray;
 use crate::visibility::Visibility;
 use rayon::prelude::*;
@@ -17,11 +18,51 @@ use std::time::Instant;
 /// Segments per `occluded` call when timing.
 pub const TIMING_BATCH: usize = 4096;
 
+/// A back end the evaluation times: a geometric one, the network, or the hybrid.
+/// Serialised (and used as a JSON key) by its lowercase name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TimedBackend {
+    /// Intel Embree 3.
+    Embree,
+    /// The pure-Rust BVH.
+    Bvh,
+    /// Brute force.
+    Brute,
+    /// The learned back end (network, skips, traced fallbacks).
+    Neural,
+    /// The network where confident, ray tracing the rest.
+    Hybrid,
+}
+
+impl TimedBackend {
+    /// The lowercase name (`"embree"`, …, `"hybrid"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            TimedBackend::Embree => "embree",
+            TimedBackend::Bvh => "bvh",
+            TimedBackend::Brute => "brute",
+            TimedBackend::Neural => "neural",
+            TimedBackend::Hybrid => "hybrid",
+        }
+    }
+}
+
+impl From<Backend> for TimedBackend {
+    fn from(backend: Backend) -> Self {
+        match backend {
+            Backend::Embree => TimedBackend::Embree,
+            Backend::Bvh => TimedBackend::Bvh,
+            Backend::Brute => TimedBackend::Brute,
+        }
+    }
+}
+
 /// One back end's cost and error.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct TimingRow {
-    /// Back end name (`embree`, `bvh`, `neural`, `hybrid`).
-    pub backend: String,
+    /// Which back end.
+    pub backend: TimedBackend,
     /// Hybrid confidence τ, if any.
     pub confidence: Option<f32>,
     /// Nanoseconds per query (best pass).
