@@ -15,7 +15,7 @@ use crate::accel::Backend;
 use crate::dataset::job::{run_sample_job, SampleJob};
 use crate::dataset::write::Shard;
 use crate::scene::Scene;
-use crate::train::{train, TrainOptions};
+use crate::train::{train, TrainOptions, TrainSummary};
 use crate::Result;
 use serde_json::{json, Value};
 use std::path::Path;
@@ -55,7 +55,8 @@ impl Default for DemoOptions {
     }
 }
 
-/// Run the demo on `scene` into `dir` (created); returns the evaluation summary.
+/// Run the demo on `scene` into `dir` (created); returns the demo's JSON record
+/// (`training`, `evaluation`, `report`).
 pub fn run_demo(
     scene: &Scene,
     options: &DemoOptions,
@@ -64,6 +65,33 @@ pub fn run_demo(
 ) -> Result<Value> {
     std::fs::create_dir_all(dir)
         .map_err(|e| crate::Error::in_file(dir, format!("cannot create the folder: {e}")))?;
+    sample_step(scene, options, dir, say)?;
+    let training = train_step(scene, options, dir, say)?;
+    say("step 3/4 — evaluating the learned shadows against Embree (light sweep, box projection, IoU by distance, per-ray accuracy, timing)");
+    let model = load_model(&training.best_model, scene, false, &|m| say(m))?;
+    let backends = Backends::build(Backend::Embree, &[Backend::Bvh], &scene.geometry)?;
+    let report_dir = dir.join("report");
+    std::fs::create_dir_all(&report_dir).map_err(|e| {
+        crate::Error::in_file(&report_dir, format!("cannot create the folder: {e}"))
+    })?;
+    let summary = evaluate(
+        scene,
+        &model,
+        &backends,
+        &options.eval,
+        &report_dir,
+        &|stage| say(&format!("        {stage}")),
+    )?;
+    say(&format!("step 4/4 — report written: {}", summary.report));
+    Ok(json!({
+        "training": training.to_json(),
+        "evaluation": summary.to_json(),
+        "report": summary.report,
+    }))
+}
+
+/// Step 1: a small Algorithm-1 dataset, `dir/sample.npz`, labelled by Embree.
+fn sample_step(scene: &Scene, options: &DemoOptions, dir: &Path, say: &dyn Fn(&str)) -> Result<()> {
     say(&format!(
         "step 1/4 — sampling {} Algorithm-1 rays around {} (Embree labels) → {}",
         options.sample_rows,
@@ -89,6 +117,16 @@ pub fn run_demo(
         "        {} rays at {:.0} rays/s",
         sample.samples, sample.samples_per_s
     ));
+    Ok(())
+}
+
+/// Step 2: the thesis network trained on fresh samples per epoch into `dir/run`.
+fn train_step(
+    scene: &Scene,
+    options: &DemoOptions,
+    dir: &Path,
+    say: &dyn Fn(&str),
+) -> Result<TrainSummary> {
     say(&format!(
         "step 2/4 — training the thesis network (6 → 128 → 128 → 1, batch norm, Adam) for {} epochs of {} fresh samples → {}",
         options.epochs,
@@ -117,25 +155,5 @@ pub fn run_demo(
         "        best validation accuracy {best:.4} (epoch {}), {:.0} training samples/s",
         training.best_epoch, training.train_samples_per_s
     ));
-    say("step 3/4 — evaluating the learned shadows against Embree (light sweep, box projection, IoU by distance, per-ray accuracy, timing)");
-    let model = load_model(&training.best_model, scene, false, &|m| say(m))?;
-    let backends = Backends::build(Backend::Embree, &[Backend::Bvh], &scene.geometry)?;
-    let report_dir = dir.join("report");
-    std::fs::create_dir_all(&report_dir).map_err(|e| {
-        crate::Error::in_file(&report_dir, format!("cannot create the folder: {e}"))
-    })?;
-    let summary = evaluate(
-        scene,
-        &model,
-        &backends,
-        &options.eval,
-        &report_dir,
-        &|stage| say(&format!("        {stage}")),
-    )?;
-    say(&format!("step 4/4 — report written: {}", summary.report));
-    Ok(json!({
-        "training": training.to_json(),
-        "evaluation": summary.to_json(),
-        "report": summary.report,
-    }))
+    Ok(training)
 }

@@ -5,6 +5,7 @@
 pub mod box_projection;
 pub mod demo;
 pub mod evaluate;
+pub mod figures;
 pub mod fixtures;
 pub mod flip;
 pub mod ground;

@@ -8,6 +8,7 @@
 
 use super::image::Rgb8Image;
 use crate::{Error, Result};
+use plotters::coord::ranged1d::ValueFormatter;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -71,6 +72,71 @@ fn padded_range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     }
 }
 
+/// The drawable points of `series` on the axes of `spec` (finite, and positive
+/// on a logarithmic axis).
+fn drawable(series: &Series, spec: &PlotSpec) -> Vec<(f64, f64)> {
+    series
+        .points
+        .iter()
+        .copied()
+        .filter(|p| {
+            p.0.is_finite()
+                && p.1.is_finite()
+                && (!spec.log_x || p.0 > 0.0)
+                && (!spec.log_y || p.1 > 0.0)
+        })
+        .collect()
+}
+
+/// Draw the mesh, every series (lines, markers, legend entries) and the legend
+/// into a chart with axes of any scale.
+fn draw_chart<'a, X, Y>(
+    mut chart: ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+    spec: &PlotSpec,
+    series: &[Series],
+    text: bool,
+    failure: &dyn Fn(&dyn std::fmt::Display) -> Error,
+) -> Result<()>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let mut mesh = chart.configure_mesh();
+    if text {
+        mesh.x_desc(spec.x_label).y_desc(spec.y_label);
+    } else {
+        mesh.x_labels(0).y_labels(0);
+    }
+    mesh.draw().map_err(|e| failure(&e))?;
+    for (index, s) in series.iter().enumerate() {
+        let colour = COLOURS[index % COLOURS.len()];
+        let points = drawable(s, spec);
+        if s.line {
+            chart
+                .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
+                .map_err(|e| failure(&e))?;
+        }
+        let drawn = chart
+            .draw_series(points.iter().map(|&p| Circle::new(p, 4, colour.filled())))
+            .map_err(|e| failure(&e))?;
+        if text {
+            drawn
+                .label(s.name.clone())
+                .legend(move |(x, y)| Circle::new((x + 8, y), 4, colour.filled()));
+        }
+    }
+    if text {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(|e| failure(&e))?;
+    }
+    Ok(())
+}
+
 /// Draw `series` and write the PNG to `path` (`width × height` pixels).
 pub fn plot(
     path: &Path,
@@ -80,6 +146,7 @@ pub fn plot(
     height: u32,
 ) -> Result<()> {
     let text = fonts_available();
+    // Axis ranges padded around every finite point (positive ones on a log axis).
     let (x0, x1) = padded_range(
         series.iter().flat_map(|s| s.points.iter().map(|p| p.0)),
         spec.log_x,
@@ -104,69 +171,31 @@ pub fn plot(
         } else {
             builder.x_label_area_size(4).y_label_area_size(4);
         }
-        macro_rules! draw {
-            ($chart:expr) => {{
-                let mut chart = $chart;
-                {
-                    let mut mesh = chart.configure_mesh();
-                    if text {
-                        mesh.x_desc(spec.x_label).y_desc(spec.y_label);
-                    } else {
-                        mesh.x_labels(0).y_labels(0);
-                    }
-                    mesh.draw().map_err(|e| failure(&e))?;
-                }
-                for (index, s) in series.iter().enumerate() {
-                    let colour = COLOURS[index % COLOURS.len()];
-                    let points: Vec<(f64, f64)> = s
-                        .points
-                        .iter()
-                        .copied()
-                        .filter(|p| {
-                            p.0.is_finite()
-                                && p.1.is_finite()
-                                && (!spec.log_x || p.0 > 0.0)
-                                && (!spec.log_y || p.1 > 0.0)
-                        })
-                        .collect();
-                    if s.line {
-                        chart
-                            .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
-                            .map_err(|e| failure(&e))?;
-                    }
-                    let drawn = chart
-                        .draw_series(points.iter().map(|&p| Circle::new(p, 4, colour.filled())))
-                        .map_err(|e| failure(&e))?;
-                    if text {
-                        drawn
-                            .label(s.name.clone())
-                            .legend(move |(x, y)| Circle::new((x + 8, y), 4, colour.filled()));
-                    }
-                }
-                if text {
-                    chart
-                        .configure_series_labels()
-                        .background_style(WHITE.mix(0.85))
-                        .border_style(BLACK)
-                        .label_font(("sans-serif", 13))
-                        .draw()
-                        .map_err(|e| failure(&e))?;
-                }
-            }};
-        }
+        // One chart type per combination of axis scales.
+        let built = |e| failure(&e);
         match (spec.log_x, spec.log_y) {
-            (false, false) => draw!(builder
-                .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(|e| failure(&e))?),
-            (true, false) => draw!(builder
-                .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
-                .map_err(|e| failure(&e))?),
-            (false, true) => draw!(builder
-                .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
-                .map_err(|e| failure(&e))?),
-            (true, true) => draw!(builder
-                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
-                .map_err(|e| failure(&e))?),
+            (false, false) => {
+                let chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(built)?;
+                draw_chart(chart, spec, series, text, &failure)?
+            }
+            (true, false) => {
+                let chart = builder
+                    .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+                    .map_err(built)?;
+                draw_chart(chart, spec, series, text, &failure)?
+            }
+            (false, true) => {
+                let chart = builder
+                    .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                    .map_err(built)?;
+                draw_chart(chart, spec, series, text, &failure)?
+            }
+            (true, true) => {
+                let chart = builder
+                    .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+                    .map_err(built)?;
+                draw_chart(chart, spec, series, text, &failure)?
+            }
         }
         root.present().map_err(|e| failure(&e))?;
     }

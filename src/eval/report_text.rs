@@ -45,6 +45,18 @@ fn percent(value: f64) -> String {
 
 /// Fill `report` with every section.
 pub fn fill(report: &mut Report, m: &Measurements) {
+    summary_section(report, m);
+    sweep_section(report, m);
+    box_projection_section(report, m);
+    ground_section(report, m);
+    per_ray_section(report, m);
+    timing_section(report, m);
+    model_section(report, m);
+    provenance_section(report, m);
+}
+
+/// The summary: what was compared and the headline numbers.
+fn summary_section(report: &mut Report, m: &Measurements) {
     let s = report.section("Summary");
     s.push(Block::Paragraph(format!(
         "Scene {} ({} triangles, {} spheres), model {}. Ground truth: {} ray tracing. \
@@ -88,7 +100,10 @@ pub fn fill(report: &mut Report, m: &Measurements) {
             ],
         ],
     });
+}
 
+/// The light sweep (thesis Fig. 5.2): figures and the error of each pair.
+fn sweep_section(report: &mut Report, m: &Measurements) {
     let s = report.section("Light sweep (thesis Fig. 5.2)");
     s.push(Block::Paragraph(format!(
         "Point light at p_x ∈ {{{}}}, p_y = {}, p_z = {}, then a sphere light of radius {} of equal power; \
@@ -131,7 +146,10 @@ pub fn fill(report: &mut Report, m: &Measurements) {
             })
             .collect(),
     });
+}
 
+/// The box projection (thesis §4.3.3): figures and per-wall IoU and MSE.
+fn box_projection_section(report: &mut Report, m: &Measurements) {
     let s = report.section("Box projection (thesis §4.3.3)");
     s.push(Block::Paragraph(format!(
         "Shadows on the six inner walls of a {0}×{0}×{0} box, light on the axis opposite each wall at light \
@@ -181,7 +199,10 @@ pub fn fill(report: &mut Report, m: &Measurements) {
             })
             .collect(),
     });
+}
 
+/// Shadow-mask IoU on the ground plane by light distance.
+fn ground_section(report: &mut Report, m: &Measurements) {
     let s = report.section("Shadow-mask IoU by light distance");
     s.push(Block::Paragraph(
         "IoU of the learned shadow mask against the ray-traced one on the ground plane, lights at each distance \
@@ -220,7 +241,10 @@ pub fn fill(report: &mut Report, m: &Measurements) {
             })
             .collect(),
     });
+}
 
+/// Per-ray accuracy, the confusion matrix and the class distribution.
+fn per_ray_section(report: &mut Report, m: &Measurements) {
     let s = report.section(
         "Per-ray accuracy, confusion matrix and class distribution (thesis Fig. 6.1, 6.2)",
     );
@@ -286,7 +310,10 @@ pub fn fill(report: &mut Report, m: &Measurements) {
             vec!["occluded (y = 1)".into(), percent(d[1])],
         ],
     });
+}
 
+/// What accuracy costs in time: the timing table and its plot.
+fn timing_section(report: &mut Report, m: &Measurements) {
     let s = report.section("What accuracy costs in time");
     s.push(Block::Paragraph(format!(
         "Every back end answers the same {} shadow segments (a {}² grid on the ground plane to each of the five \
@@ -327,7 +354,10 @@ pub fn fill(report: &mut Report, m: &Measurements) {
             "Shadow-mask error against ns per query (log scale); the hybrid's points run over τ."
                 .into(),
     });
+}
 
+/// The model: its metadata and the figures of its training run.
+fn model_section(report: &mut Report, m: &Measurements) {
     let s = report.section("The model");
     let mut rows = vec![vec!["file".into(), m.model.path.display().to_string()]];
     rows.extend(
@@ -352,7 +382,10 @@ pub fn fill(report: &mut Report, m: &Measurements) {
             caption: caption.clone(),
         });
     }
+}
 
+/// How the report was made: command, versions, seed, effect plan.
+fn provenance_section(report: &mut Report, m: &Measurements) {
     let s = report.section("How this was made");
     let mut plan = EffectPlan::for_scene(m.scene).lines();
     plan.push("learned visibility: receiver segments → network; occluder segments (self-shadowing) → ray traced".into());

@@ -102,6 +102,106 @@ fn exposure_for(image: &RenderOutput) -> f32 {
     }
 }
 
+/// The ray-traced and the learned render for one light.
+struct RenderPair {
+    position: Vec3,
+    truth: RenderOutput,
+    test: RenderOutput,
+}
+
+/// The point-light intensity of the sweep: the scene's first light's (a sphere
+/// light's equal-power intensity I = π R² L), or 10 W/sr without a light.
+fn sweep_intensity(scene: &Scene) -> Vec3 {
+    match scene.lights.first() {
+        Some(Light::Point { intensity, .. }) => *intensity,
+        Some(Light::Sphere {
+            radius, radiance, ..
+        }) => *radiance * std::f32::consts::PI * radius * radius,
+        None => Vec3::splat(10.0),
+    }
+}
+
+/// Both renders for every sweep position, with a light of `radius` (0 = point).
+fn render_pairs(
+    scene: &Scene,
+    tracer: &dyn Tracer,
+    learned: &dyn Visibility,
+    settings: &SweepSettings,
+    radius: f32,
+) -> Result<Vec<RenderPair>> {
+    let intensity = sweep_intensity(scene);
+    let options = RenderOptions {
+        spp: settings.spp,
+        seed: settings.seed,
+        ..RenderOptions::default()
+    };
+    let mut pairs = Vec::new();
+    for &x in &settings.x_positions {
+        let position = Vec3::new(x, settings.y, settings.z);
+        let mut lit = scene.clone();
+        let point = Light::Point {
+            position,
+            intensity,
+        };
+        lit.lights = vec![with_radius(point, radius)];
+        // Same seed for both: the same camera and light samples.
+        let truth = render(&lit, tracer, &ShadowBackends::same(tracer), &options)?;
+        // Learned shadows on the receiver; self-shadowing stays ray traced.
+        let shadows = ShadowBackends {
+            receiver: learned,
+            occluder: tracer,
+        };
+        let test = render(&lit, tracer, &shadows, &options)?;
+        pairs.push(RenderPair {
+            position,
+            truth,
+            test,
+        });
+    }
+    Ok(pairs)
+}
+
+/// The rows of one light type and its panel (rows: truth, learned, squared error
+/// over `[0, max]` of the type, FLIP over `[0, 1]`; one column per light).
+fn sweep_panel(pairs: &[RenderPair], radius: f32, exposure: f32) -> (Vec<SweepRow>, Rgb8Image) {
+    let maps: Vec<Vec<f32>> = pairs
+        .iter()
+        .map(|p| squared_error_map(&flat(&p.truth), &flat(&p.test), 3))
+        .collect();
+    let map_max = maps
+        .iter()
+        .flat_map(|m| m.iter().copied())
+        .fold(0.0f32, f32::max)
+        .max(1e-12);
+    let mut rows = Vec::new();
+    let (mut truth_row, mut test_row, mut mse_row, mut flip_row) = (vec![], vec![], vec![], vec![]);
+    for (pair, map) in pairs.iter().zip(&maps) {
+        let (w, h) = (pair.truth.width, pair.truth.height);
+        // FLIP compares what a viewer sees: both renders in sRGB at one exposure.
+        let a = linear_to_srgb8(w, h, &pair.truth.rgb, exposure);
+        let b = linear_to_srgb8(w, h, &pair.test.rgb, exposure);
+        let f = flip(&a, &b);
+        rows.push(SweepRow {
+            light: pair.position.to_array(),
+            radius,
+            mse: mse(&flat(&pair.truth), &flat(&pair.test)),
+            flip: f.mean,
+        });
+        mse_row.push(MAGMA.apply(w, h, map, 0.0, map_max));
+        flip_row.push(MAGMA.apply(w, h, &f.error, 0.0, 1.0));
+        truth_row.push(a);
+        test_row.push(b);
+    }
+    let columns = truth_row.len();
+    let tiles: Vec<Rgb8Image> = truth_row
+        .into_iter()
+        .chain(test_row)
+        .chain(mse_row)
+        .chain(flip_row)
+        .collect();
+    (rows, grid(&tiles, columns, 4))
+}
+
 /// Render the sweep, write its two figures into `dir`, return the rows.
 pub fn light_sweep(
     scene: &Scene,
@@ -110,96 +210,31 @@ pub fn light_sweep(
     settings: &SweepSettings,
     dir: &Path,
 ) -> Result<SweepResult> {
-    let intensity = match scene.lights.first() {
-        Some(Light::Point { intensity, .. }) => *intensity,
-        Some(Light::Sphere {
-            radius, radiance, ..
-        }) => *radiance * std::f32::consts::PI * radius * radius,
-        None => Vec3::splat(10.0),
-    };
     let mut rows = Vec::new();
-    let mut figures = Vec::new();
     let mut exposures = Vec::new();
-    for (radius, name) in [
-        (0.0f32, "sweep_hard.png"),
-        (settings.soft_radius, "sweep_soft.png"),
-    ] {
-        let mut pairs = Vec::new();
-        for &x in &settings.x_positions {
-            let position = Vec3::new(x, settings.y, settings.z);
-            let mut lit = scene.clone();
-            lit.lights = vec![with_radius(
-                Light::Point {
-                    position,
-                    intensity,
-                },
-                radius,
-            )];
-            let options = RenderOptions {
-                spp: settings.spp,
-                seed: settings.seed,
-                ..RenderOptions::default()
-            };
-            let truth = render(&lit, tracer, &ShadowBackends::same(tracer), &options)?;
-            // Learned shadows on the receiver; self-shadowing stays ray traced.
-            let shadows = ShadowBackends {
-                receiver: learned,
-                occluder: tracer,
-            };
-            let test = render(&lit, tracer, &shadows, &options)?;
-            pairs.push((position, truth, test));
-        }
+    for (radius, name) in [(0.0f32, HARD_FIGURE), (settings.soft_radius, SOFT_FIGURE)] {
+        let pairs = render_pairs(scene, tracer, learned, settings, radius)?;
         // One exposure per light type, from the centre light's ground truth.
         let centre = pairs
             .iter()
-            .min_by(|a, b| a.0.x.abs().total_cmp(&b.0.x.abs()))
-            .map(|p| exposure_for(&p.1))
+            .min_by(|a, b| a.position.x.abs().total_cmp(&b.position.x.abs()))
+            .map(|p| exposure_for(&p.truth))
             .unwrap_or(1.0);
-        let maps: Vec<Vec<f32>> = pairs
-            .iter()
-            .map(|(_, a, b)| squared_error_map(&flat(a), &flat(b), 3))
-            .collect();
-        let map_max = maps
-            .iter()
-            .flat_map(|m| m.iter().copied())
-            .fold(0.0f32, f32::max)
-            .max(1e-12);
-        let mut truth_row = Vec::new();
-        let mut test_row = Vec::new();
-        let mut mse_row = Vec::new();
-        let mut flip_row = Vec::new();
-        for ((position, truth, test), map) in pairs.iter().zip(&maps) {
-            let (w, h) = (truth.width, truth.height);
-            let a = linear_to_srgb8(w, h, &truth.rgb, centre);
-            let b = linear_to_srgb8(w, h, &test.rgb, centre);
-            let f = flip(&a, &b);
-            rows.push(SweepRow {
-                light: position.to_array(),
-                radius,
-                mse: mse(&flat(truth), &flat(test)),
-                flip: f.mean,
-            });
-            mse_row.push(MAGMA.apply(w, h, map, 0.0, map_max));
-            flip_row.push(MAGMA.apply(w, h, &f.error, 0.0, 1.0));
-            truth_row.push(a);
-            test_row.push(b);
-        }
-        let columns = truth_row.len();
-        let tiles: Vec<Rgb8Image> = truth_row
-            .into_iter()
-            .chain(test_row)
-            .chain(mse_row)
-            .chain(flip_row)
-            .collect();
-        grid(&tiles, columns, 4).write_png(&dir.join(name))?;
-        figures.push(name.to_string());
+        let (type_rows, panel) = sweep_panel(&pairs, radius, centre);
+        panel.write_png(&dir.join(name))?;
+        rows.extend(type_rows);
         exposures.push(centre);
     }
     Ok(SweepResult {
         rows,
-        hard_figure: figures[0].clone(),
-        soft_figure: figures[1].clone(),
+        hard_figure: HARD_FIGURE.into(),
+        soft_figure: SOFT_FIGURE.into(),
         hard_exposure: exposures[0],
         soft_exposure: exposures[1],
     })
 }
+
+/// File of the point-light panel.
+const HARD_FIGURE: &str = "sweep_hard.png";
+/// File of the sphere-light panel.
+const SOFT_FIGURE: &str = "sweep_soft.png";

@@ -9,10 +9,18 @@
 //! (the fraction that disagree), i.e. the MSE of the shadow-mask image the segments
 //! form.
 
+use super::ground::{segments_to, GroundSettings};
+use super::settings::{Backends, EvalSettings, ModelInfo};
 use crate::accel::Backend;
 use crate::geometry::Ray;
+use crate::scene::Scene;
+use crate::visibility::hybrid::HybridVisibility;
+use crate::visibility::neural::NeuralVisibility;
 use crate::visibility::Visibility;
+use crate::Result;
+use glam::Vec3;
 use rayon::prelude::*;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Segments per `occluded` call when timing.
@@ -101,6 +109,81 @@ pub fn disagreement(a: &[bool], b: &[bool]) -> f64 {
     a.iter().zip(b).filter(|(x, y)| x != y).count() as f64 / a.len() as f64
 }
 
+/// The timing query set: a `timing_resolution²` grid on the ground plane of
+/// `ground` to each of the sweep's point lights, light after light.
+pub fn timing_segments(ground: &GroundSettings, settings: &EvalSettings) -> Vec<Ray> {
+    let mut grid = ground.clone();
+    grid.resolution = settings.timing_resolution;
+    let points = grid.points();
+    let sweep = &settings.sweep;
+    sweep
+        .x_positions
+        .iter()
+        .flat_map(|&x| segments_to(&points, Vec3::new(x, sweep.y, sweep.z)))
+        .collect()
+}
+
+/// The hybrid's confidences, each once: the first τ given first (so that
+/// `query_ns.hybrid` is its time), then the others in increasing order.
+pub fn ordered_confidences(confidences: &[f32]) -> Vec<f32> {
+    let Some(&first) = confidences.first() else {
+        return Vec::new();
+    };
+    let mut rest: Vec<f32> = confidences.to_vec();
+    rest.sort_by(|a, b| a.total_cmp(b));
+    rest.dedup();
+    rest.retain(|&t| t != first);
+    std::iter::once(first).chain(rest).collect()
+}
+
+/// Every back end on the timing query set ([`timing_segments`]): the ground truth
+/// (error 0 by definition), the other geometric back ends, the learned back end,
+/// then the hybrid at each τ of [`ordered_confidences`].
+pub fn timing_table(
+    scene: &Scene,
+    model: &ModelInfo,
+    backends: &Backends,
+    settings: &EvalSettings,
+    ground: &GroundSettings,
+) -> Result<Vec<TimingRow>> {
+    let segments = timing_segments(ground, settings);
+    let repeats = settings.timing_repeats;
+    let truth: Arc<dyn Visibility> = backends.truth.tracer.clone();
+    let (ns, reference) = time_queries(truth.as_ref(), &segments, repeats);
+    let row = |backend, confidence, (ns, answers): (f64, Vec<bool>), traced| TimingRow {
+        backend,
+        confidence,
+        ns_per_query: ns,
+        mask_mse: disagreement(&reference, &answers),
+        traced_fraction: traced,
+    };
+    let mut rows = vec![row(
+        backends.truth.kind.into(),
+        None,
+        (ns, reference.clone()),
+        None,
+    )];
+    for other in &backends.others {
+        let timed = time_queries(other.tracer.as_ref(), &segments, repeats);
+        rows.push(row(other.kind.into(), None, timed, None));
+    }
+    // The learned back end: its traced fraction counts segments with an end inside
+    // the bounding sphere (over every pass; the fraction is the same per pass).
+    let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
+    let neural = NeuralVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max);
+    let timed = time_queries(&neural, &segments, repeats);
+    let traced = neural.counts().traced_fraction();
+    rows.push(row(TimedBackend::Neural, None, timed, Some(traced)));
+    for tau in ordered_confidences(&settings.confidences) {
+        let hybrid =
+            HybridVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max, tau)?;
+        let timed = time_queries(&hybrid, &segments, repeats);
+        let traced = hybrid.counts().traced_fraction();
+        rows.push(row(TimedBackend::Hybrid, Some(tau), timed, Some(traced)));
+    }
+    Ok(rows)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -131,5 +214,14 @@ mod tests {
         assert_eq!(answers, expected);
         assert_eq!(disagreement(&answers, &expected), 0.0);
         assert_eq!(disagreement(&[true, false], &[false, false]), 0.5);
+    }
+
+    #[test]
+    fn the_first_confidence_comes_first_and_the_rest_in_order_once() {
+        assert_eq!(
+            ordered_confidences(&[0.1, 0.02, 0.4, 0.1, 0.2, 0.02]),
+            vec![0.1, 0.02, 0.2, 0.4]
+        );
+        assert!(ordered_confidences(&[]).is_empty());
     }
 }
