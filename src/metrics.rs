@@ -16,6 +16,7 @@ pub fn mse(reference: &[f32], test: &[f32]) -> f64 {
     if reference.is_empty() {
         return 0.0;
     }
+    // Sum in f64: a frame has millions of values and f32 sums would drift.
     let sum: f64 = reference
         .iter()
         .zip(test)
@@ -44,6 +45,7 @@ pub fn squared_error_map(reference: &[f32], test: &[f32], channels: usize) -> Ve
 /// Intersection over union of two masks; 1 when both are empty (they agree).
 pub fn iou(reference: &[bool], test: &[bool]) -> f64 {
     assert_eq!(reference.len(), test.len(), "masks of equal size");
+    // |A ∩ B| and |A ∪ B| in one pass.
     let mut intersection = 0u64;
     let mut union = 0u64;
     for (&a, &b) in reference.iter().zip(test) {

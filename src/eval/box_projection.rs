@@ -79,6 +79,8 @@ impl Wall {
 
     /// The point of pixel `(i, j)` of an `n × n` sampling of the wall.
     pub fn point(self, half_size: f32, n: u32, i: u32, j: u32) -> Vec3 {
+        // Pixel centres: u along the first tangent axis left to right, v along the
+        // second from the top; the wall's own axis is fixed at side · h.
         let (axis, side) = self.axis_and_side();
         let pixel = 2.0 * half_size / n as f32;
         let u = -half_size + (i as f32 + 0.5) * pixel;
@@ -95,6 +97,8 @@ impl Wall {
         let (axis, side) = self.axis_and_side();
         // The light sits on the side opposite the wall: direction −side·e_a.
         let toward_light = -side;
+        // b: the distance from the origin to the bounding box along the light's
+        // axis direction; the light sits δ beyond it (eq. 4.6 for an axis light).
         let extent = if toward_light > 0.0 {
             bounds.max[axis]
         } else {
@@ -150,6 +154,7 @@ pub fn wall_segments(wall: Wall, light: Vec3, settings: &BoxProjectionSettings) 
     (0..n * n)
         .map(|k| {
             let point = wall.point(settings.half_size, n, k % n, k / n);
+            // Toward the light, shortened as every shadow segment is.
             let to_light = light - point;
             let distance = to_light.length();
             Ray::with_t_max(point, to_light / distance, distance * SHADOW_SEGMENT_SHRINK)
@@ -172,12 +177,15 @@ pub fn box_projection(
         .collect();
     jobs.par_iter()
         .map(|&(wall, depth)| {
+            // The traced umbra: one batch of the wall's segments.
             let light = wall.light(bounds, depth);
             let segments = wall_segments(wall, light, settings);
             let mut traced = vec![false; segments.len()];
             tracer.occluded(&segments, &mut traced);
             let (raw, learned) = match neural {
                 Some(neural) => {
+                    // The raw σ(z) of every wall ray, and the umbra as rendering
+                    // answers it (skips and traced ends included).
                     let raw = raw_output(neural.classifier().as_ref(), light, &segments);
                     let mut learned = vec![false; segments.len()];
                     neural.occluded(&segments, &mut learned);
@@ -199,6 +207,8 @@ pub fn box_projection(
 
 /// σ(z) of the network for the ray from `light` toward each segment's origin.
 pub fn raw_output(classifier: &dyn RayClassifier, light: Vec3, segments: &[Ray]) -> Vec<f32> {
+    // Rows (p, ω) with p the light and ω toward the wall point: the ray the
+    // thesis shows, whether or not its line meets the bounding sphere.
     let mut inputs = Vec::with_capacity(segments.len() * INPUT_SIZE);
     for segment in segments {
         let omega = (segment.origin - light).normalize();

@@ -25,6 +25,8 @@ pub fn flip(reference: &Rgb8Image, test: &Rgb8Image) -> FlipResult {
         (test.width, test.height),
         "images of equal size"
     );
+    // The per-pixel LDR-FLIP error map at the default viewing condition, then
+    // its mean (FLIP's pooled statistic).
     let a = nv_flip::FlipImageRgb8::with_data(reference.width, reference.height, &reference.data);
     let b = nv_flip::FlipImageRgb8::with_data(test.width, test.height, &test.data);
     let error = nv_flip::flip(a, b, nv_flip::DEFAULT_PIXELS_PER_DEGREE);

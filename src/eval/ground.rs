@@ -57,6 +57,8 @@ impl GroundSettings {
 
     /// Unit direction of `(elevation, azimuth)` in degrees.
     pub fn direction(&self, elevation: f32, azimuth: f32) -> Vec3 {
+        // Spherical coordinates in the plane's frame: z along the normal, so the
+        // elevation is the angle above the plane.
         let frame = Frame::from_z(self.plane_normal);
         let (se, ce) = elevation.to_radians().sin_cos();
         let (sa, ca) = azimuth.to_radians().sin_cos();
@@ -69,6 +71,7 @@ impl GroundSettings {
         let frame = Frame::from_z(normal);
         // Foot of the origin on the plane.
         let centre = normal * self.plane_point.dot(normal);
+        // Pixel centres of an n × n grid over [−extent, extent]², row 0 at +v.
         let n = self.resolution;
         let pixel = 2.0 * self.extent / n as f32;
         (0..n * n)
@@ -86,6 +89,8 @@ pub fn segments_to(points: &[Vec3], light: Vec3) -> Vec<Ray> {
     points
         .iter()
         .map(|&point| {
+            // Unit direction and the distance shortened so that the light's own
+            // surface never occludes (see `SHADOW_SEGMENT_SHRINK`).
             let to_light = light - point;
             let distance = to_light.length();
             Ray::with_t_max(point, to_light / distance, distance * SHADOW_SEGMENT_SHRINK)
@@ -122,7 +127,9 @@ pub fn iou_by_distance(
         .distances
         .iter()
         .map(|&distance| {
+            // A light on or inside the bounding sphere moves just outside it.
             let effective = distance.max(r_min * (1.0 + 1e-3));
+            // Per direction: both masks over the same segments, their IoU and sizes.
             let results: Vec<(f64, u64, u64)> = settings
                 .directions
                 .par_iter()
@@ -137,6 +144,7 @@ pub fn iou_by_distance(
                     (iou(&a, &b), count(&a), count(&b))
                 })
                 .collect();
+            // The distance's IoU is the unweighted mean over directions.
             let per_direction: Vec<f64> = results.iter().map(|r| r.0).collect();
             DistanceIou {
                 distance,

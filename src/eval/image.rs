@@ -94,6 +94,7 @@ pub fn grid(tiles: &[Rgb8Image], columns: usize, gap: u32) -> Rgb8Image {
 
 /// The sRGB transfer function on [0, 1].
 pub fn srgb_encode(linear: f32) -> f32 {
+    // IEC 61966-2-1: a linear toe below 0.0031308, a 1/2.4 power above.
     let v = linear.clamp(0.0, 1.0);
     if v <= 0.003_130_8 {
         12.92 * v
@@ -160,6 +161,7 @@ impl ColourMap {
         if value.is_nan() {
             return [128, 128, 128];
         }
+        // Position t on the stops' scale, then linear between stops i and i + 1.
         let stops = self.0;
         let span = if high > low { high - low } else { 1.0 };
         let t = ((value - low) / span).clamp(0.0, 1.0) * (stops.len() - 1) as f32;

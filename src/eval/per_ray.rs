@@ -53,6 +53,8 @@ pub fn per_ray_accuracy(
     count: usize,
     band_angle: f32,
 ) -> PerRayAccuracy {
+    // Fixed chunks of rows, so the rows (keyed by index) and the sums do not
+    // depend on the thread count.
     let chunks: Vec<(usize, usize)> = (0..count)
         .step_by(CHUNK)
         .map(|start| (start, CHUNK.min(count - start)))
@@ -71,6 +73,7 @@ pub fn per_ray_accuracy(
                 &mut x,
                 &mut y,
             );
+            // The network's answers (z > 0: occluded), then each ray's region.
             let mut logits = vec![0.0f32; len];
             classifier.logits(&x, &mut logits);
             let in_band = silhouette_band(truth, &x, &y, band_angle);
@@ -83,6 +86,7 @@ pub fn per_ray_accuracy(
             (band, other)
         })
         .collect();
+    // Merge in chunk order.
     let (band, other) = parts.into_iter().fold(
         (Confusion::default(), Confusion::default()),
         |(a, b), (c, d)| (a.merged(c), b.merged(d)),
@@ -100,6 +104,7 @@ pub fn per_ray_accuracy(
 /// For each row `(p, ω)` of `x` with label `y`: does a probe turned by `angle`
 /// change the ground-truth label?
 pub fn silhouette_band(truth: &dyn Visibility, x: &[f32], y: &[u8], angle: f32) -> Vec<bool> {
+    // Probe k: ω turned by `angle` toward azimuth 2πk/K in ω's own frame.
     let (sin, cos) = angle.sin_cos();
     let mut probes = Vec::with_capacity(y.len() * BAND_PROBES);
     for row in x.chunks_exact(INPUT_SIZE) {
@@ -112,6 +117,8 @@ pub fn silhouette_band(truth: &dyn Visibility, x: &[f32], y: &[u8], angle: f32) 
             probes.push(Ray::new(p, frame.to_world(local).normalize()));
         }
     }
+    // One batch of every probe; a ray is in the band when any probe's label
+    // differs from its own.
     let mut answers = vec![false; probes.len()];
     truth.occluded(&probes, &mut answers);
     y.iter()

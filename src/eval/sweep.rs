@@ -83,6 +83,8 @@ fn flat(image: &RenderOutput) -> Vec<f32> {
     image.rgb.iter().flat_map(|p| p.iter().copied()).collect()
 }
 
+/// 0.85 over the 99th percentile of the brightest channel of the lit pixels, so
+/// that highlights do not set the exposure (1 for a black image).
 fn exposure_for(image: &RenderOutput) -> f32 {
     let mut values: Vec<f32> = image
         .rgb
@@ -164,6 +166,7 @@ fn render_pairs(
 /// The rows of one light type and its panel (rows: truth, learned, squared error
 /// over `[0, max]` of the type, FLIP over `[0, 1]`; one column per light).
 fn sweep_panel(pairs: &[RenderPair], radius: f32, exposure: f32) -> (Vec<SweepRow>, Rgb8Image) {
+    // Per-pixel squared error (mean over RGB), one colour scale for the type.
     let maps: Vec<Vec<f32>> = pairs
         .iter()
         .map(|p| squared_error_map(&flat(&p.truth), &flat(&p.test), 3))

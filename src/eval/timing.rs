@@ -89,6 +89,7 @@ pub fn time_queries(
 ) -> (f64, Vec<bool>) {
     let mut answers = vec![false; segments.len()];
     let mut best = f64::INFINITY;
+    // Best of the passes: the least disturbed by other work on the machine.
     for _ in 0..repeats.max(1) {
         let start = Instant::now();
         answers
