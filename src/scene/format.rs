@@ -20,6 +20,7 @@
 //! # cube = { size = 1 }                              box of 12 triangles
 //! # torus = { major_radius = 1, minor_radius = 0.4, major_segments = 64, minor_segments = 32 }
 //! # sphere_mesh = { radius = 1, rings = 32, segments = 64 }
+//! # lattice = { cells = 2, rod_radius = 0.04, sides = 8 }  thin rods on a cubic grid
 //! rotation_deg = [0, 45, 0]       # optional, about x then y then z, before normalisation
 //!
 //! [sampling]                      # Algorithm 1 (thesis Table 4.1)
@@ -38,6 +39,8 @@
 //! type = "plane"
 //! point = [0, 0, -1]
 //! normal = [0, 0, 1]
+//! # touch_object = true           # instead of `point`: the plane rests the
+//! #                               # normalised object on it (touches its lowest point)
 //!
 //! [camera]                        # default frames the object and its shadow
 //! eye = [2.5, -5.5, 2.5]
@@ -160,6 +163,8 @@ pub struct OccluderFile {
     pub torus: Option<TorusFile>,
     /// Procedural UV sphere mesh.
     pub sphere_mesh: Option<SphereMeshFile>,
+    /// Procedural lattice of thin rods.
+    pub lattice: Option<LatticeFile>,
     /// Euler angles (degrees) about x, then y, then z, applied before normalisation.
     pub rotation_deg: Option<[f32; 3]>,
 }
@@ -218,6 +223,23 @@ pub struct SphereMeshFile {
     pub segments: u32,
 }
 
+/// `occluder.lattice`: the grid lines of `cells³` cubes filling the unit cube, as
+/// rods (see [`procedural::lattice`]).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatticeFile {
+    /// Cubes along each edge (default 2, ≥ 1).
+    #[serde(default = "default_lattice_cells")]
+    pub cells: u32,
+    /// Rod radius in units of the cube's edge (default 0.04), below a quarter cell
+    /// so that the holes between rods stay open.
+    #[serde(default = "default_rod_radius")]
+    pub rod_radius: f32,
+    /// Sides of each rod's cross-section (default 8, ≥ 3).
+    #[serde(default = "default_rod_sides")]
+    pub sides: u32,
+}
+
 /// `[sampling]`.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -274,10 +296,14 @@ pub struct ReceiverFile {
     /// Kind (default "plane").
     #[serde(default, rename = "type")]
     pub kind: ReceiverKind,
-    /// A point on the plane.
-    pub point: [f32; 3],
+    /// A point on the plane (required unless `touch_object`).
+    pub point: Option<[f32; 3]>,
     /// Normal (normalised on load).
     pub normal: [f32; 3],
+    /// Place the plane where it touches the normalised occluder's lowest point
+    /// along the normal, so the object rests on it (instead of `point`).
+    #[serde(default)]
+    pub touch_object: bool,
 }
 
 /// `[camera]`; every field defaults to the framing camera.
@@ -342,6 +368,15 @@ fn default_major_segments() -> u32 {
 }
 fn default_minor_segments() -> u32 {
     32
+}
+fn default_lattice_cells() -> u32 {
+    2
+}
+fn default_rod_radius() -> f32 {
+    0.04
+}
+fn default_rod_sides() -> u32 {
+    8
 }
 
 /// The camera used when a scene gives none: from the front right, above, looking
@@ -507,7 +542,7 @@ pub fn build_scene(
         Some(receivers) => receivers
             .iter()
             .enumerate()
-            .map(|(k, receiver)| validate_receiver(k, receiver))
+            .map(|(k, receiver)| validate_receiver(k, receiver, &geometry))
             .collect::<std::result::Result<_, _>>()
             .map_err(field)?,
     };
@@ -593,11 +628,12 @@ fn build_occluder(
         occluder.cube.is_some(),
         occluder.torus.is_some(),
         occluder.sphere_mesh.is_some(),
+        occluder.lattice.is_some(),
     ];
     let given = shapes.iter().filter(|&&s| s).count();
     if given != 1 {
         return Err(field(format!(
-            "occluder: give exactly one of `mesh`, `sphere`, `cube`, `torus`, `sphere_mesh` (got {given})"
+            "occluder: give exactly one of `mesh`, `sphere`, `cube`, `torus`, `sphere_mesh`, `lattice` (got {given})"
         )));
     }
     let mut geometry = if let Some(mesh_path) = &occluder.mesh {
@@ -636,6 +672,8 @@ fn build_occluder(
         let triangles = 2 * sphere.segments as u64 * (sphere.rings as u64 - 1);
         check_triangle_budget("occluder.sphere_mesh", triangles).map_err(field)?;
         procedural::uv_sphere(radius, sphere.rings, sphere.segments)
+    } else if let Some(lattice) = &occluder.lattice {
+        build_lattice(lattice).map_err(field)?
     } else {
         unreachable!("exactly one shape was checked above")
     };
@@ -648,6 +686,22 @@ fn build_occluder(
         procedural::rotate(&mut geometry, procedural::rotation_from_degrees(degrees));
     }
     Ok(geometry)
+}
+
+/// Check `occluder.lattice` and generate it.
+fn build_lattice(lattice: &LatticeFile) -> std::result::Result<Geometry, String> {
+    check_segments("occluder.lattice.cells", lattice.cells, 1)?;
+    check_segments("occluder.lattice.sides", lattice.sides, 3)?;
+    let radius = positive("occluder.lattice.rod_radius", lattice.rod_radius)?;
+    let quarter_cell = 0.25 / lattice.cells as f32;
+    if radius >= quarter_cell {
+        return Err(format!(
+            "occluder.lattice.rod_radius: must be below a quarter cell (1 / (4 · cells) = {quarter_cell}) so the lattice keeps its holes, got {radius}"
+        ));
+    }
+    let rods = 3 * (lattice.cells as u64 + 1).pow(2);
+    check_triangle_budget("occluder.lattice", rods * (4 * lattice.sides as u64 - 4))?;
+    Ok(procedural::lattice(lattice.cells, radius, lattice.sides))
 }
 
 fn check_segments(name: &str, value: u32, least: u32) -> std::result::Result<(), String> {
@@ -725,15 +779,33 @@ fn validate_light(k: usize, light: &LightFile) -> std::result::Result<Light, Str
     })
 }
 
-fn validate_receiver(k: usize, receiver: &ReceiverFile) -> std::result::Result<Receiver, String> {
+/// Check one receiver; `geometry` is the normalised occluder (for `touch_object`).
+fn validate_receiver(
+    k: usize,
+    receiver: &ReceiverFile,
+    geometry: &Geometry,
+) -> std::result::Result<Receiver, String> {
     let name = format!("receivers[{k}]");
-    let point = finite_point(&format!("{name}.point"), receiver.point)?;
     let normal = finite_point(&format!("{name}.normal"), receiver.normal)?;
     if normal.length_squared() == 0.0 || !normal.length_squared().is_finite() {
         return Err(format!(
             "{name}.normal: must be a non-zero vector, got {normal}"
         ));
     }
+    let point = match (receiver.point, receiver.touch_object) {
+        (Some(point), false) => finite_point(&format!("{name}.point"), point)?,
+        (None, true) => normalise::touching_plane_point(geometry, normal),
+        (Some(_), true) => {
+            return Err(format!(
+                "{name}: give `point` or `touch_object = true`, not both"
+            ))
+        }
+        (None, false) => {
+            return Err(format!(
+                "{name}.point: missing (or set `touch_object = true`)"
+            ))
+        }
+    };
     match receiver.kind {
         ReceiverKind::Plane => Ok(Receiver::Plane {
             point,

@@ -15,7 +15,7 @@
 
 use crate::scene::{Bounds, Geometry, Normalisation};
 use crate::{Error, Result};
-use glam::DVec3;
+use glam::{DVec3, Vec3};
 
 /// Centre and scale `geometry` in place for expansion factor `alpha` ∈ [0, 1).
 /// Errors (input) when the geometry is empty, not finite, or a single point.
@@ -65,6 +65,23 @@ pub fn normalised_bounds(source: Bounds, normalisation: &Normalisation) -> Bound
         min: source.min * normalisation.scale + normalisation.translation,
         max: source.max * normalisation.scale + normalisation.translation,
     }
+}
+
+/// The point where a plane of unit `normal` touches `geometry` from the side
+/// `normal` points to: the foot, on the line through the origin along `normal`,
+/// of the plane through the occluder's lowest point along `normal` (its vertices
+/// and sphere surfaces), so that the object rests on the plane.
+pub fn touching_plane_point(geometry: &Geometry, normal: Vec3) -> Vec3 {
+    let n = normal.normalize().as_dvec3();
+    // The support function in direction −n: min over vertices of v·n, and over
+    // spheres of c·n − r.
+    let vertices = geometry.positions.iter().map(|p| p.as_dvec3().dot(n));
+    let spheres = geometry
+        .spheres
+        .iter()
+        .map(|s| s.center.as_dvec3().dot(n) - s.radius as f64);
+    let lowest = vertices.chain(spheres).fold(f64::INFINITY, f64::min);
+    (n * lowest).as_vec3()
 }
 
 #[cfg(test)]

@@ -1,11 +1,14 @@
 //! Procedural occluders generated from scene parameters: a box of 12 triangles, a
-//! tessellated torus and a UV sphere, plus the rotation applied to any occluder.
+//! tessellated torus, a UV sphere and a lattice of thin rods, plus the rotation
+//! applied to any occluder.
 //!
 //! Conventions: every mesh is closed and watertight (neighbouring triangles share
 //! vertex indices, so a watertight triangle test never leaks between them) and
 //! wound counter-clockwise seen from outside (the geometric normal
-//! `(b − a) × (c − a)` points outward). The torus's axis is z; the UV sphere's
-//! poles are on z. Sizes are in source units: normalisation rescales them anyway.
+//! `(b − a) × (c − a)` points outward). The lattice is a union of closed rods that
+//! pass through each other at the joints (each rod closed on its own; occlusion
+//! needs nothing more). The torus's axis is z; the UV sphere's poles are on z.
+//! Sizes are in source units: normalisation rescales them anyway.
 
 use crate::scene::Geometry;
 use glam::{DVec3, Mat3, Vec3};
@@ -131,6 +134,62 @@ pub fn uv_sphere(radius: f32, rings: u32, segments: u32) -> Geometry {
     }
 }
 
+/// A cubic lattice of thin rods: the grid lines of `cells × cells × cells` cubes
+/// filling the unit cube `[−½, ½]³`, `3 (cells + 1)²` rods in all, each a closed
+/// prism with a regular `sides`-gon cross-section of circumradius `rod_radius`,
+/// running the cube's full length plus `rod_radius` at each end (so the corners
+/// close). `(4 · sides − 4)` triangles per rod.
+pub fn lattice(cells: u32, rod_radius: f32, sides: u32) -> Geometry {
+    let (cells, sides) = (cells.max(1), sides.max(3));
+    let mut geometry = Geometry::default();
+    for axis in 0..3 {
+        for i in 0..=cells {
+            for j in 0..=cells {
+                // The rod's line: coordinates along the two other axes on the grid.
+                let at = |k: u32| -0.5 + k as f32 / cells as f32;
+                push_rod(&mut geometry, axis, [at(i), at(j)], rod_radius, sides);
+            }
+        }
+    }
+    geometry
+}
+
+/// Append one closed prism along `axis` through `(u, v)` on the two axes after it
+/// (cyclic order, so the tangent axes and `axis` form a right-handed frame).
+fn push_rod(geometry: &mut Geometry, axis: usize, uv: [f32; 2], radius: f32, sides: u32) {
+    let (b, c) = ((axis + 1) % 3, (axis + 2) % 3);
+    let half_length = 0.5 + radius;
+    let first = geometry.positions.len() as u32;
+    // Vertex 2k at the −axis end, 2k + 1 at the +axis end, k counter-clockwise
+    // about +axis.
+    for k in 0..sides {
+        let phi = std::f64::consts::TAU * k as f64 / sides as f64;
+        for end in [-half_length, half_length] {
+            let mut p = [0.0f32; 3];
+            p[axis] = end;
+            p[b] = uv[0] + (radius as f64 * phi.cos()) as f32;
+            p[c] = uv[1] + (radius as f64 * phi.sin()) as f32;
+            geometry.positions.push(Vec3::from_array(p));
+        }
+    }
+    let bottom = |k: u32| first + 2 * (k % sides);
+    let top = |k: u32| first + 2 * (k % sides) + 1;
+    for k in 0..sides {
+        // Side quad: (e_φ) × (e_axis) = e_r points outward.
+        geometry
+            .triangles
+            .push([bottom(k), bottom(k + 1), top(k + 1)]);
+        geometry.triangles.push([bottom(k), top(k + 1), top(k)]);
+    }
+    for k in 1..sides - 1 {
+        // Caps as fans: counter-clockwise seen from +axis on top, reversed below.
+        geometry.triangles.push([top(0), top(k), top(k + 1)]);
+        geometry
+            .triangles
+            .push([bottom(0), bottom(k + 1), bottom(k)]);
+    }
+}
+
 /// The rotation by Euler angles in degrees, applied about x, then y, then z
 /// (`R = Rz · Ry · Rx`), right-handed.
 pub fn rotation_from_degrees(degrees: [f32; 3]) -> Mat3 {
@@ -204,6 +263,29 @@ mod tests {
         assert_closed_and_consistent(&sphere);
         let exact = 4.0 / 3.0 * std::f64::consts::PI;
         assert!((signed_volume(&sphere) - exact).abs() / exact < 2e-3);
+    }
+
+    #[test]
+    fn lattice_rods_are_closed_outward_prisms_of_the_closed_form_volume() {
+        let (cells, radius, sides) = (2u32, 0.04f32, 8u32);
+        let lattice = lattice(cells, radius, sides);
+        let rods = 3 * (cells + 1).pow(2) as usize;
+        assert_eq!(lattice.triangle_count(), rods * (4 * sides as usize - 4));
+        assert_closed_and_consistent(&lattice);
+        // Each rod: a regular n-gon of circumradius r (area n/2 · r² · sin(2π/n))
+        // times its length 1 + 2r; the signed volume counts overlaps once per rod.
+        let (n, r) = (sides as f64, radius as f64);
+        let area = 0.5 * n * r * r * (std::f64::consts::TAU / n).sin();
+        let exact = rods as f64 * area * (1.0 + 2.0 * r);
+        let volume = signed_volume(&lattice);
+        assert!(
+            (volume - exact).abs() < 1e-6 * exact.max(1.0),
+            "{volume} vs {exact}"
+        );
+        // The rods reach r past the unit cube on every side.
+        let bounds = lattice.bounds();
+        assert!((bounds.max - Vec3::splat(0.5 + radius)).abs().max_element() < 1e-6);
+        assert!((bounds.min + Vec3::splat(0.5 + radius)).abs().max_element() < 1e-6);
     }
 
     #[test]
