@@ -46,6 +46,7 @@ fn tiny_report(dir: &Path) -> serde_json::Value {
         path: run_dir.join("best.safetensors"),
         metadata: vec![("kind".into(), "analytic oracle <test>".into())],
         run_dir: Some(run_dir),
+        training: Default::default(),
     };
     let out = dir.join("report");
     std::fs::create_dir_all(&out).unwrap();
@@ -94,6 +95,12 @@ fn tiny_report_has_every_json_field_and_its_images_exist() {
         "confusion",
         "query_ns",
         "report",
+        "mask_false_negative_rate",
+        "mask_false_positive_rate",
+        "network_query_ns",
+        "band_accuracy",
+        "flip_shadow",
+        "preset",
     ] {
         assert!(summary.get(key).is_some(), "missing {key}");
     }

@@ -15,7 +15,11 @@
 //! Per wall: the ray-traced umbra (mask), and with a classifier the raw network
 //! output σ(z) for the ray from the light toward every wall point (thesis: "raw
 //! pre-thresholded output"), and the learned umbra as the neural back end answers it
-//! (rays that miss the bounding sphere are visible without the network).
+//! (rays that miss the bounding sphere are visible without the network). Most of a
+//! wall's rays never reach the network in rendering (they miss the bounding
+//! sphere); `asked` marks those that do, and `asked_raw` is the network's σ(z) for
+//! exactly the query rendering makes there (`NaN` elsewhere), so that the raw map
+//! and its MSE can be restricted to the rays the network is ever asked.
 
 use crate::geometry::spawn::SHADOW_SEGMENT_SHRINK;
 use crate::geometry::Ray;
@@ -146,6 +150,42 @@ pub struct WallProjection {
     pub raw: Option<Vec<f32>>,
     /// The learned umbra as the neural back end answers it.
     pub learned: Option<Vec<bool>>,
+    /// σ(z) of the network query the neural back end makes for each segment,
+    /// `NaN` where it asks none (skipped or traced).
+    pub asked_raw: Option<Vec<f32>>,
+}
+
+impl WallProjection {
+    /// MSE of the raw output against the traced umbra (0/1), over every pixel.
+    pub fn raw_mse(&self) -> Option<f64> {
+        let raw = self.raw.as_ref()?;
+        Some(masked_mse(&self.traced, raw, |_| true))
+    }
+
+    /// The same over the pixels whose segment the network is asked.
+    pub fn asked_mse(&self) -> Option<f64> {
+        let asked = self.asked_raw.as_ref()?;
+        Some(masked_mse(&self.traced, asked, |k| !asked[k].is_nan()))
+    }
+
+    /// Pixels whose segment the network is asked.
+    pub fn asked_pixels(&self) -> Option<u64> {
+        let asked = self.asked_raw.as_ref()?;
+        Some(asked.iter().filter(|v| !v.is_nan()).count() as u64)
+    }
+}
+
+/// Mean of (σ − truth)² over the pixels `keep` selects (0 for none).
+fn masked_mse(traced: &[bool], raw: &[f32], keep: impl Fn(usize) -> bool) -> f64 {
+    let (sum, count) = (0..traced.len())
+        .filter(|&k| keep(k))
+        .map(|k| (raw[k] as f64 - traced[k] as u8 as f64).powi(2))
+        .fold((0.0, 0u64), |(s, n), e| (s + e, n + 1));
+    if count == 0 {
+        0.0
+    } else {
+        sum / count as f64
+    }
 }
 
 /// The shadow segments from every pixel of `wall` to `light`.
@@ -182,16 +222,19 @@ pub fn box_projection(
             let segments = wall_segments(wall, light, settings);
             let mut traced = vec![false; segments.len()];
             tracer.occluded(&segments, &mut traced);
-            let (raw, learned) = match neural {
+            let (raw, learned, asked_raw) = match neural {
                 Some(neural) => {
-                    // The raw σ(z) of every wall ray, and the umbra as rendering
-                    // answers it (skips and traced ends included).
+                    // The raw σ(z) of every wall ray, the umbra as rendering
+                    // answers it (skips and traced ends included), and σ(z) of
+                    // the queries rendering makes.
                     let raw = raw_output(neural.classifier().as_ref(), light, &segments);
                     let mut learned = vec![false; segments.len()];
                     neural.occluded(&segments, &mut learned);
-                    (Some(raw), Some(learned))
+                    let mut asked = vec![f32::NAN; segments.len()];
+                    neural.probabilities(&segments, &mut asked);
+                    (Some(raw), Some(learned), Some(asked))
                 }
-                None => (None, None),
+                None => (None, None, None),
             };
             WallProjection {
                 wall,
@@ -200,6 +243,7 @@ pub fn box_projection(
                 traced,
                 raw,
                 learned,
+                asked_raw,
             }
         })
         .collect()
@@ -257,6 +301,25 @@ mod tests {
         // δ of eq. 4.6: |p| − (distance to the box along p/|p|).
         let p = Wall::NegativeY.light(&bounds, 1.5);
         assert!((p.length() - 0.4 - 1.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn raw_mse_over_all_and_over_asked_pixels_by_hand() {
+        // Four pixels, traced (1, 0, 1, 0); raw σ everywhere, the network asked on
+        // the first two only.
+        let wall = WallProjection {
+            wall: Wall::NegativeZ,
+            depth: 1.0,
+            light: Vec3::Z,
+            traced: vec![true, false, true, false],
+            raw: Some(vec![0.5, 0.25, 0.0, 1.0]),
+            learned: None,
+            asked_raw: Some(vec![0.5, 0.25, f32::NAN, f32::NAN]),
+        };
+        // All: (0.25 + 0.0625 + 1 + 1) / 4; asked: (0.25 + 0.0625) / 2.
+        assert_eq!(wall.raw_mse(), Some(2.3125 / 4.0));
+        assert_eq!(wall.asked_mse(), Some(0.3125 / 2.0));
+        assert_eq!(wall.asked_pixels(), Some(2));
     }
 
     #[test]

@@ -13,19 +13,28 @@ use super::box_projection::{box_projection, WallProjection};
 use super::figures::{
     box_figures, confusion_figure, copy_model_figures, error_vs_time_plot, iou_plot,
 };
-use super::ground::{iou_by_distance, DistanceIou, GroundSettings};
+use super::ground::{iou_by_distance, mask_confusion, DistanceIou, GroundSettings};
+use super::hybrid_sweep::{hybrid_sweep, HybridPoint};
 use super::per_ray::{per_ray_accuracy, PerRayAccuracy};
+use super::query_end::{query_end_study, QueryEndStudy};
 use super::report::Report;
 use super::report_text::{fill, Measurements};
 use super::settings::{Backends, EvalSettings, ModelInfo};
-use super::summary::{mean, query_ns, ConfusionSummary, EvalSummary};
-use super::sweep::{light_sweep, SweepResult};
-use super::timing::{timing_table, TimingRow};
+use super::summary::{
+    mean, query_ns, BoxProjectionMse, ConfusionSummary, CrossingSummary, EvalSummary,
+    ShadowRegionSummary,
+};
+use super::sweep::{light_sweep, SweepResult, SweepRow};
+use super::timing::{
+    crossing_segments, ordered_confidences, time_classifier, timing_segments, timing_table,
+    TimedBackend, TimingRow,
+};
 use crate::scene::{Receiver, Scene};
 use crate::visibility::neural::{NeuralVisibility, QueryCounts};
 use crate::visibility::Visibility;
 use crate::{Error, Result};
 use glam::Vec3;
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -33,15 +42,25 @@ use std::sync::Arc;
 pub type Progress<'a> = &'a dyn Fn(&str);
 
 /// Everything measured, before it is summarised and reported.
-struct Measured {
-    per_ray: PerRayAccuracy,
-    walls: Vec<WallProjection>,
-    box_figures: Vec<(f32, String)>,
-    ious: Vec<DistanceIou>,
-    sweep: SweepResult,
-    sweep_counts: QueryCounts,
-    timing: Vec<TimingRow>,
-    model_figures: Vec<(String, String)>,
+pub(crate) struct Measured {
+    pub(crate) per_ray: PerRayAccuracy,
+    pub(crate) walls: Vec<WallProjection>,
+    pub(crate) box_figures: Vec<(f32, String)>,
+    pub(crate) ground: GroundMeasures,
+    pub(crate) sweep: SweepResult,
+    pub(crate) sweep_counts: QueryCounts,
+    pub(crate) timing: Vec<TimingRow>,
+    pub(crate) crossing: CrossingSummary,
+    pub(crate) network_query_ns: f64,
+    pub(crate) model_figures: Vec<(String, String)>,
+}
+
+/// The measurements on the ground masks.
+pub(crate) struct GroundMeasures {
+    pub(crate) ious: Vec<DistanceIou>,
+    pub(crate) hybrid: Vec<HybridPoint>,
+    pub(crate) reference_iou: BTreeMap<TimedBackend, f64>,
+    pub(crate) query_end: QueryEndStudy,
 }
 
 /// Run the whole evaluation into `dir`; returns the `--json` summary.
@@ -67,7 +86,7 @@ pub fn evaluate(
             per_ray: &measured.per_ray,
             walls: &measured.walls,
             box_figures: &measured.box_figures,
-            ious: &measured.ious,
+            ious: &measured.ground.ious,
             sweep: &measured.sweep,
             timing: &measured.timing,
             model_figures: &measured.model_figures,
@@ -102,14 +121,14 @@ fn measure(
     let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
     let neural = NeuralVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max);
 
-    progress("per-ray accuracy on fresh Algorithm-1 rays (silhouette band vs the rest)");
+    progress("per-ray accuracy on fresh Algorithm-1 rays (silhouette bands vs the rest)");
     let per_ray = per_ray_accuracy(
         &scene.sampling,
         truth.as_ref(),
         model.classifier.as_ref(),
         settings.seed,
         settings.per_ray_count,
-        settings.band_angle,
+        (settings.band_angle, &settings.band_widths),
     );
 
     progress("box projection on the six walls of the 5×5×5 box");
@@ -121,10 +140,9 @@ fn measure(
     );
     let box_figures = box_figures(&walls, &settings.box_projection, dir)?;
 
-    progress("shadow-mask IoU on the ground plane by light distance");
     let ground = ground_settings(scene, settings);
-    let ious = iou_by_distance(&ground, r_min, truth.as_ref(), &neural);
-    iou_plot(&ious, dir)?;
+    let ground_measures = measure_ground(scene, model, backends, settings, &ground, progress)?;
+    iou_plot(&ground_measures.ious, dir)?;
 
     progress("light sweep: ray traced vs learned renders (point light, then sphere light)");
     neural.reset_counts();
@@ -132,9 +150,14 @@ fn measure(
     let sweep = light_sweep(scene, tracer, &neural, &settings.sweep, dir)?;
     let sweep_counts = neural.counts();
 
-    progress("timing every back end on the same shadow segments");
-    let timing = timing_table(scene, model, backends, settings, &ground)?;
+    progress(
+        "timing every back end on the same shadow segments, then on those the network answers",
+    );
+    let segments = timing_segments(&ground, settings);
+    let timing = timing_table(scene, model, backends, settings, &segments)?;
     error_vs_time_plot(&timing, dir)?;
+    let (crossing, network_query_ns) =
+        measure_crossing(scene, model, backends, settings, &segments)?;
 
     confusion_figure(&per_ray.confusion, &dir.join("confusion.png"))?;
     let model_figures = copy_model_figures(model, dir)?;
@@ -142,12 +165,79 @@ fn measure(
         per_ray,
         walls,
         box_figures,
-        ious,
+        ground: ground_measures,
         sweep,
         sweep_counts,
         timing,
+        crossing,
+        network_query_ns,
         model_figures,
     })
+}
+
+/// IoU by distance for the learned back end, the hybrid at every τ, the other
+/// geometric back ends, and both query ends.
+fn measure_ground(
+    scene: &Scene,
+    model: &ModelInfo,
+    backends: &Backends,
+    settings: &EvalSettings,
+    ground: &GroundSettings,
+    progress: Progress,
+) -> Result<GroundMeasures> {
+    let truth: Arc<dyn Visibility> = backends.truth.tracer.clone();
+    let radii = (scene.normalisation.r_min, scene.sampling.r_max);
+    let classifier = model.classifier.clone();
+    progress("shadow-mask IoU on the ground plane by light distance");
+    let neural = NeuralVisibility::new(classifier.clone(), truth.clone(), radii.0, radii.1);
+    let ious = iou_by_distance(ground, radii, truth.as_ref(), &neural);
+    progress("the same masks with the hybrid at every τ and with the other back ends");
+    let confidences = ordered_confidences(&settings.confidences);
+    let hybrid = hybrid_sweep(
+        ground,
+        radii,
+        truth.clone(),
+        classifier.clone(),
+        &confidences,
+    )?;
+    let reference_iou = backends
+        .others
+        .iter()
+        .map(|other| {
+            let rows = iou_by_distance(ground, radii, truth.as_ref(), other.tracer.as_ref());
+            let iou = mean(&rows.iter().map(|r| r.iou).collect::<Vec<_>>());
+            (TimedBackend::from(other.kind), iou)
+        })
+        .collect();
+    progress("the network asked from the light end against from the shading point");
+    let query_end = query_end_study(ground, radii, truth, classifier);
+    Ok(GroundMeasures {
+        ious,
+        hybrid,
+        reference_iou,
+        query_end,
+    })
+}
+
+/// Every back end on the crossing set of `segments`, and the classifier alone.
+fn measure_crossing(
+    scene: &Scene,
+    model: &ModelInfo,
+    backends: &Backends,
+    settings: &EvalSettings,
+    segments: &[crate::geometry::Ray],
+) -> Result<(CrossingSummary, f64)> {
+    let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
+    let (crossing, inputs) = crossing_segments(segments, r_min, r_max);
+    let routing = super::ground::routing(segments, r_min, r_max);
+    let timing = timing_table(scene, model, backends, settings, &crossing)?;
+    let network = time_classifier(model.classifier.as_ref(), &inputs, settings.timing_repeats);
+    let summary = CrossingSummary {
+        routing,
+        query_ns: query_ns(&timing),
+        timing,
+    };
+    Ok((summary, network))
 }
 
 /// The ground-plane masks of the thesis set-up at the settings' resolution and
@@ -167,6 +257,16 @@ fn ground_plane(scene: &Scene) -> (Vec3, Vec3) {
     }
 }
 
+/// Mean of `value` over the sweep rows of one light type (soft: radius > 0).
+fn sweep_mean(rows: &[SweepRow], soft: bool, value: fn(&SweepRow) -> f64) -> f64 {
+    let values: Vec<f64> = rows
+        .iter()
+        .filter(|r| (r.radius > 0.0) == soft)
+        .map(value)
+        .collect();
+    mean(&values)
+}
+
 /// The `--json` record of the measurements.
 fn summarise(
     scene: &Scene,
@@ -175,31 +275,24 @@ fn summarise(
     measured: &Measured,
     dir: &Path,
 ) -> EvalSummary {
-    let (per_ray, sweep) = (&measured.per_ray, &measured.sweep);
-    // Sweep errors by light type: point lights have radius 0.
-    let of_type = |soft: bool, value: fn(&super::sweep::SweepRow) -> f64| -> Vec<f64> {
-        sweep
-            .rows
-            .iter()
-            .filter(|r| (r.radius > 0.0) == soft)
-            .map(value)
-            .collect()
-    };
-    let mse_hard = mean(&of_type(false, |r| r.mse));
-    let mse_soft = mean(&of_type(true, |r| r.mse));
+    let (per_ray, rows) = (&measured.per_ray, &measured.sweep.rows);
+    let ious = &measured.ground.ious;
+    let (mse_hard, mse_soft) = (
+        sweep_mean(rows, false, |r| r.mse),
+        sweep_mean(rows, true, |r| r.mse),
+    );
+    let masks = mask_confusion(ious);
+    let iou_values: Vec<f64> = ious.iter().map(|r| r.iou).collect();
+    let distance_key = |r: &DistanceIou| format!("{}", r.distance);
     EvalSummary {
         scene: scene.name.clone(),
         model: model.path.display().to_string(),
-        iou_by_distance: measured
-            .ious
-            .iter()
-            .map(|r| (format!("{}", r.distance), r.iou))
-            .collect(),
+        iou_by_distance: ious.iter().map(|r| (distance_key(r), r.iou)).collect(),
         silhouette_accuracy: per_ray.band.accuracy(),
         other_accuracy: per_ray.other.accuracy(),
         false_negative_rate: per_ray.confusion.false_negative_rate(),
         false_positive_rate: per_ray.confusion.false_positive_rate(),
-        flip_soft: mean(&of_type(true, |r| r.flip as f64)),
+        flip_soft: sweep_mean(rows, true, |r| r.flip as f64),
         mse: mean(&[mse_hard, mse_soft]),
         mse_hard,
         mse_soft,
@@ -208,10 +301,67 @@ fn summarise(
         query_ns: query_ns(&measured.timing),
         hybrid_confidence: settings.confidences[0],
         timing: measured.timing.clone(),
-        sweep: sweep.rows.clone(),
+        sweep: rows.clone(),
         sweep_query_counts: measured.sweep_counts,
         report: dir.join("index.html").display().to_string(),
+        mask_false_negative_rate: masks.false_negative_rate(),
+        mask_false_positive_rate: masks.false_positive_rate(),
+        network_query_ns: measured.network_query_ns,
+        band_accuracy: per_ray
+            .widths
+            .iter()
+            .map(|w| (format!("{}", w.angle), w.band.accuracy()))
+            .collect(),
+        flip_shadow: sweep_mean(rows, true, |r| r.flip_shadow),
+        preset: model.training.preset.clone(),
+        iou_min: iou_values.iter().copied().fold(f64::INFINITY, f64::min),
+        iou_mean: mean(&iou_values),
+        shadow_region: ShadowRegionSummary {
+            dilation: settings.sweep.shadow_dilation,
+            mse_hard: sweep_mean(rows, false, |r| r.mse_shadow),
+            mse_soft: sweep_mean(rows, true, |r| r.mse_shadow),
+            flip_hard: sweep_mean(rows, false, |r| r.flip_shadow),
+            flip_soft: sweep_mean(rows, true, |r| r.flip_shadow),
+        },
+        ground_routing: ious.iter().map(|r| (distance_key(r), r.routing)).collect(),
+        crossing: measured.crossing.clone(),
+        band_by_radius: per_ray.by_radius.clone(),
+        box_projection_mse: box_projection_mse(&measured.walls),
+        hybrid_sweep: with_crossing_ns(&measured.ground.hybrid, &measured.crossing.timing),
+        reference_iou: measured.ground.reference_iou.clone(),
+        query_end: measured.ground.query_end.clone(),
+        training: model.training.clone(),
     }
+}
+
+/// Mean raw-output MSE over the walls, over all pixels and over the asked ones.
+fn box_projection_mse(walls: &[WallProjection]) -> BoxProjectionMse {
+    let of = |f: fn(&WallProjection) -> Option<f64>| -> f64 {
+        mean(&walls.iter().filter_map(f).collect::<Vec<_>>())
+    };
+    let pixels: u64 = walls.iter().map(|w| w.traced.len() as u64).sum();
+    let asked: u64 = walls.iter().filter_map(WallProjection::asked_pixels).sum();
+    BoxProjectionMse {
+        all: of(WallProjection::raw_mse),
+        asked: of(WallProjection::asked_mse),
+        asked_fraction: asked as f64 / pixels.max(1) as f64,
+    }
+}
+
+/// The hybrid points with each τ's ns per query on the crossing set.
+fn with_crossing_ns(points: &[HybridPoint], crossing: &[TimingRow]) -> Vec<HybridPoint> {
+    points
+        .iter()
+        .map(|point| {
+            let row = crossing.iter().find(|r| {
+                r.backend == TimedBackend::Hybrid && r.confidence == Some(point.confidence)
+            });
+            HybridPoint {
+                crossing_ns: row.map(|r| r.ns_per_query),
+                ..point.clone()
+            }
+        })
+        .collect()
 }
 
 /// `dir/summary.json`, pretty-printed, written atomically.

@@ -74,8 +74,10 @@ pub fn error_vs_time_plot(timing: &[TimingRow], dir: &Path) -> Result<()> {
     )
 }
 
-/// The box-projection figures, `box_projection_delta{δ}.png`, one per depth: one panel of two rows (raw σ in viridis; traced umbra grey with the
-/// learned umbra outlined red), six walls each.
+/// The box-projection figures, `box_projection_delta{δ}.png`, one per depth: one
+/// panel of three rows, six walls each: raw σ of every wall ray in viridis; σ of
+/// the queries the neural back end makes (grey where it asks none); the traced
+/// umbra grey with the learned umbra outlined red.
 pub fn box_figures(
     walls: &[WallProjection],
     settings: &BoxProjectionSettings,
@@ -83,26 +85,18 @@ pub fn box_figures(
 ) -> Result<Vec<(f32, String)>> {
     let n = settings.resolution;
     let factor = (192 / n.max(1)).max(1);
+    let unknown = vec![f32::NAN; (n * n) as usize];
+    let field = |values: &Option<Vec<f32>>| {
+        upscale(
+            &VIRIDIS.apply(n, n, values.as_deref().unwrap_or(&unknown), 0.0, 1.0),
+            factor,
+        )
+    };
     let mut figures = Vec::new();
     for &depth in &settings.depths {
         let of_depth: Vec<&WallProjection> = walls.iter().filter(|w| w.depth == depth).collect();
-        let mut tiles: Vec<Rgb8Image> = of_depth
-            .iter()
-            .map(|w| {
-                upscale(
-                    &VIRIDIS.apply(
-                        n,
-                        n,
-                        w.raw
-                            .as_deref()
-                            .unwrap_or(&vec![f32::NAN; (n * n) as usize]),
-                        0.0,
-                        1.0,
-                    ),
-                    factor,
-                )
-            })
-            .collect();
+        let mut tiles: Vec<Rgb8Image> = of_depth.iter().map(|w| field(&w.raw)).collect();
+        tiles.extend(of_depth.iter().map(|w| field(&w.asked_raw)));
         for w in &of_depth {
             let learned = w
                 .learned

@@ -10,10 +10,18 @@
 //! per distance is the mean over directions. A distance at or inside the bounding
 //! sphere is moved just outside it (`r_min · (1 + 10⁻³)`), where the network still
 //! answers (Algorithm-1 radii start at `r_min`).
+//!
+//! Beside the IoU, per distance: the image-space confusion of the learned mask
+//! against the traced one (pixels summed over directions; a false negative is a
+//! pixel of traced shadow the learned mask lights, a light leak; a false positive
+//! a phantom shadow pixel), and how the learned back end routes the distance's
+//! segments ([`crate::visibility::neural::segment_query`]: to the network,
+//! skipped as visible, or traced), so that no IoU is propped up by tracing.
 
 use crate::geometry::spawn::SHADOW_SEGMENT_SHRINK;
 use crate::geometry::{Frame, Ray};
-use crate::metrics::iou;
+use crate::metrics::{iou, Confusion};
+use crate::visibility::neural::{segment_query, QueryCounts, SegmentQuery};
 use crate::visibility::Visibility;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -113,12 +121,45 @@ pub struct DistanceIou {
     pub traced_shadow_pixels: u64,
     /// Shadow pixels of the learned masks.
     pub learned_shadow_pixels: u64,
+    /// Learned against traced mask pixels, summed over directions.
+    pub confusion: Confusion,
+    /// How the learned back end routes the segments, summed over directions.
+    pub routing: QueryCounts,
 }
 
-/// IoU of `learned` against `truth` at every distance of `settings`.
+/// How the learned back end routes `segments` (bounding sphere `r_min`, training
+/// region `r_max`): to the network, visible without it, or ray traced.
+pub fn routing(segments: &[Ray], r_min: f32, r_max: f32) -> QueryCounts {
+    let mut counts = QueryCounts::default();
+    for segment in segments {
+        match segment_query(segment, r_min, r_max) {
+            SegmentQuery::Network { .. } => counts.queried += 1,
+            SegmentQuery::Visible => counts.skipped += 1,
+            SegmentQuery::Trace => counts.traced += 1,
+        }
+    }
+    counts
+}
+
+/// Image-space false-negative rate (light leaks) and false-positive rate (phantom
+/// shadow) of the learned masks, over every distance and direction.
+pub fn mask_confusion(rows: &[DistanceIou]) -> Confusion {
+    rows.iter()
+        .fold(Confusion::default(), |sum, row| sum.merged(row.confusion))
+}
+
+/// The masks of one light: IoU, confusion (learned against traced) and routing.
+struct LightMasks {
+    iou: f64,
+    confusion: Confusion,
+    routing: QueryCounts,
+}
+
+/// IoU of `learned` against `truth` at every distance of `settings`; `r_min` and
+/// `r_max` are the bounding sphere and the training region of the learned back end.
 pub fn iou_by_distance(
     settings: &GroundSettings,
-    r_min: f32,
+    (r_min, r_max): (f32, f32),
     truth: &dyn Visibility,
     learned: &dyn Visibility,
 ) -> Vec<DistanceIou> {
@@ -129,8 +170,8 @@ pub fn iou_by_distance(
         .map(|&distance| {
             // A light on or inside the bounding sphere moves just outside it.
             let effective = distance.max(r_min * (1.0 + 1e-3));
-            // Per direction: both masks over the same segments, their IoU and sizes.
-            let results: Vec<(f64, u64, u64)> = settings
+            // Per direction: both masks over the same segments.
+            let lights: Vec<LightMasks> = settings
                 .directions
                 .par_iter()
                 .map(|&(elevation, azimuth)| {
@@ -140,22 +181,47 @@ pub fn iou_by_distance(
                     let mut b = vec![false; segments.len()];
                     truth.occluded(&segments, &mut a);
                     learned.occluded(&segments, &mut b);
-                    let count = |m: &[bool]| m.iter().filter(|&&o| o).count() as u64;
-                    (iou(&a, &b), count(&a), count(&b))
+                    light_masks(&a, &b, routing(&segments, r_min, r_max))
                 })
                 .collect();
-            // The distance's IoU is the unweighted mean over directions.
-            let per_direction: Vec<f64> = results.iter().map(|r| r.0).collect();
-            DistanceIou {
-                distance,
-                effective_distance: effective,
-                iou: per_direction.iter().sum::<f64>() / per_direction.len().max(1) as f64,
-                per_direction,
-                traced_shadow_pixels: results.iter().map(|r| r.1).sum(),
-                learned_shadow_pixels: results.iter().map(|r| r.2).sum(),
-            }
+            distance_row(distance, effective, &lights)
         })
         .collect()
+}
+
+/// Compare one light's learned mask with its traced one.
+fn light_masks(traced: &[bool], learned: &[bool], routing: QueryCounts) -> LightMasks {
+    LightMasks {
+        iou: iou(traced, learned),
+        confusion: Confusion::from_labels(traced, learned),
+        routing,
+    }
+}
+
+/// One distance's row from its lights' masks.
+fn distance_row(distance: f32, effective: f32, lights: &[LightMasks]) -> DistanceIou {
+    // The distance's IoU is the unweighted mean over directions; counts are sums.
+    let per_direction: Vec<f64> = lights.iter().map(|l| l.iou).collect();
+    let confusion = lights
+        .iter()
+        .fold(Confusion::default(), |sum, l| sum.merged(l.confusion));
+    let routing = lights
+        .iter()
+        .fold(QueryCounts::default(), |sum, l| QueryCounts {
+            queried: sum.queried + l.routing.queried,
+            skipped: sum.skipped + l.routing.skipped,
+            traced: sum.traced + l.routing.traced,
+        });
+    DistanceIou {
+        distance,
+        effective_distance: effective,
+        iou: per_direction.iter().sum::<f64>() / per_direction.len().max(1) as f64,
+        per_direction,
+        traced_shadow_pixels: confusion.true_positive + confusion.false_negative,
+        learned_shadow_pixels: confusion.true_positive + confusion.false_positive,
+        confusion,
+        routing,
+    }
 }
 
 #[cfg(test)]
@@ -207,14 +273,77 @@ mod tests {
             7.0,
         );
         let settings = small();
-        for row in iou_by_distance(&settings, 1.0, tracer.as_ref(), &oracle) {
+        let pixels = settings.directions.len() as u64 * 32 * 32;
+        for row in iou_by_distance(&settings, (1.0, 7.0), tracer.as_ref(), &oracle) {
             assert_eq!(row.iou, 1.0, "distance {}", row.distance);
             assert!(row.traced_shadow_pixels > 0);
+            assert_eq!(
+                row.confusion.false_negative + row.confusion.false_positive,
+                0
+            );
+            assert_eq!(row.routing.total(), pixels);
+            assert!(row.routing.queried > 0 && row.routing.skipped > 0);
         }
         let visible = NeuralVisibility::new(Arc::new(Constant(-1.0)), tracer.clone(), 1.0, 7.0);
-        for row in iou_by_distance(&settings, 1.0, tracer.as_ref(), &visible) {
+        let rows = iou_by_distance(&settings, (1.0, 7.0), tracer.as_ref(), &visible);
+        for row in &rows {
             assert_eq!(row.iou, 0.0);
             assert_eq!(row.learned_shadow_pixels, 0);
         }
+        // "Always visible" leaks every shadow pixel and makes no phantom.
+        let masks = mask_confusion(&rows);
+        assert_eq!(masks.false_negative_rate(), 1.0);
+        assert_eq!(masks.false_positive_rate(), 0.0);
+    }
+
+    fn mask(text: &str) -> Vec<bool> {
+        text.chars()
+            .filter(|c| !c.is_whitespace())
+            .map(|c| c == '#')
+            .collect()
+    }
+
+    #[test]
+    fn image_space_rates_of_hand_made_masks() {
+        // Light 1: traced A (4 px), learned B (5 px): TP 3, FN 1, FP 2, TN 10,
+        // IoU 3/6. Light 2: learned = traced: TP 4, TN 12, IoU 1.
+        let a = mask("##.. ##.. .... ....");
+        let b = mask("#... ###. .... ...#");
+        let counts = QueryCounts {
+            queried: 5,
+            skipped: 10,
+            traced: 1,
+        };
+        let lights = [light_masks(&a, &b, counts), light_masks(&a, &a, counts)];
+        let row = distance_row(3.0, 3.0, &lights);
+        assert_eq!(row.per_direction, vec![0.5, 1.0]);
+        assert_eq!(row.iou, 0.75);
+        assert_eq!(
+            (row.traced_shadow_pixels, row.learned_shadow_pixels),
+            (8, 9)
+        );
+        let total = mask_confusion(&[row.clone(), row]);
+        // Over both rows: FN 2 of 16 shadow pixels, FP 4 of 48 lit ones.
+        assert_eq!(total.false_negative_rate(), 2.0 / 16.0);
+        assert_eq!(total.false_positive_rate(), 4.0 / 48.0);
+    }
+
+    #[test]
+    fn routing_counts_each_way_a_segment_is_answered() {
+        let segment = |from: Vec3, to: Vec3| {
+            let d = to - from;
+            Ray::with_t_max(from, d.normalize(), d.length())
+        };
+        let segments = [
+            // Misses the unit sphere: visible without the network.
+            segment(Vec3::new(-3.0, 0.0, 2.0), Vec3::new(3.0, 0.0, 2.0)),
+            // Crosses it with both ends outside: the network.
+            segment(Vec3::new(0.0, 0.0, -2.0), Vec3::new(0.0, 0.5, 3.0)),
+            segment(Vec3::new(2.0, 0.0, -1.0), Vec3::new(-2.0, 0.1, 1.0)),
+            // Starts inside it: traced.
+            segment(Vec3::new(0.0, 0.0, 0.5), Vec3::new(0.0, 0.0, 3.0)),
+        ];
+        let counts = routing(&segments, 1.0, 7.0);
+        assert_eq!((counts.queried, counts.skipped, counts.traced), (2, 1, 1));
     }
 }

@@ -3,8 +3,14 @@
 //! encoding produces, is an input error (from [`Model::load`]); a model trained on
 //! another scene (scene hash in its metadata) is refused unless `force`, and
 //! warned about either way.
+//!
+//! How the model was trained ([`TrainingRecord`]: preset, samples, epochs,
+//! seconds) is read from the file's safetensors metadata keys `preset`,
+//! `training_samples`, `training_epochs` and `training_seconds` when present
+//! (values as text, JSON strings and numbers accepted); files that predate them
+//! give `None`, shown as "—".
 
-use super::settings::ModelInfo;
+use super::settings::{ModelInfo, TrainingRecord};
 use crate::nn::model::Model;
 use crate::scene::Scene;
 use crate::{Error, Result};
@@ -50,6 +56,8 @@ pub fn load_model(
         ("scene hash".to_string(), metadata.scene_hash.clone()),
         ("epoch".to_string(), metadata.epoch.to_string()),
     ];
+    let training = training_record(path)?;
+    lines.extend(training.lines());
     if let Some(accuracy) = metadata.validation_accuracy {
         lines.push(("validation accuracy".to_string(), format!("{accuracy:.4}")));
     }
@@ -58,6 +66,29 @@ pub fn load_model(
         path: path.to_path_buf(),
         metadata: lines,
         run_dir: path.parent().map(Path::to_path_buf),
+        training,
+    })
+}
+
+/// The training record of the model file at `path` (see the module docs).
+pub fn training_record(path: &Path) -> Result<TrainingRecord> {
+    let bytes =
+        std::fs::read(path).map_err(|e| Error::in_file(path, format!("cannot read: {e}")))?;
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
+        .map_err(|e| Error::in_file(path, format!("not a safetensors file ({e})")))?;
+    let info = header.metadata().clone().unwrap_or_default();
+    // A value as plain text: a JSON string loses its quotes, anything else is kept.
+    let text = |key: &str| {
+        info.get(key)
+            .map(|v| serde_json::from_str::<String>(v).unwrap_or_else(|_| v.trim().to_string()))
+    };
+    let number = |key: &str| text(key).and_then(|v| v.parse::<f64>().ok());
+    Ok(TrainingRecord {
+        preset: text("preset").filter(|p| !p.is_empty()),
+        samples: number("training_samples").map(|v| v as u64),
+        epochs: number("training_epochs").map(|v| v as u64),
+        seconds: number("training_seconds"),
+        model_bytes: bytes.len() as u64,
     })
 }
 

@@ -205,6 +205,11 @@ impl Report {
     }
 }
 
+/// Format a fraction as a percentage with two decimals.
+pub fn percent(value: f64) -> String {
+    format!("{:.2} %", 100.0 * value)
+}
+
 /// Format a number for a table: 4 significant digits, scientific when tiny.
 pub fn number(value: f64) -> String {
     if !value.is_finite() {

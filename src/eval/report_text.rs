@@ -4,12 +4,13 @@
 use super::box_projection::WallProjection;
 use super::ground::DistanceIou;
 use super::per_ray::PerRayAccuracy;
-use super::report::{number, Block, Report};
+use super::report::{number, percent, Block, Report};
+use super::report_cost::{query_end_section, timing_section};
 use super::settings::{EvalSettings, ModelInfo};
 use super::summary::EvalSummary;
 use super::sweep::SweepResult;
 use super::timing::TimingRow;
-use crate::metrics::{iou, mse};
+use crate::metrics::iou;
 use crate::render::effects::EffectPlan;
 use crate::scene::Scene;
 
@@ -39,10 +40,6 @@ pub struct Measurements<'a> {
     pub summary: &'a EvalSummary,
 }
 
-fn percent(value: f64) -> String {
-    format!("{:.2} %", 100.0 * value)
-}
-
 /// Fill `report` with every section.
 pub fn fill(report: &mut Report, m: &Measurements) {
     summary_section(report, m);
@@ -50,7 +47,8 @@ pub fn fill(report: &mut Report, m: &Measurements) {
     box_projection_section(report, m);
     ground_section(report, m);
     per_ray_section(report, m);
-    timing_section(report, m);
+    timing_section(report, m.settings, m.summary);
+    query_end_section(report, m.summary);
     model_section(report, m);
     provenance_section(report, m);
 }
@@ -68,38 +66,73 @@ fn summary_section(report: &mut Report, m: &Measurements) {
         m.model.path.display(),
         m.timing.first().map_or("embree", |r| r.backend.name()),
     )));
-    let summary = m.summary;
     s.push(Block::Table {
         caption: "Headline numbers".into(),
         header: vec!["measure".into(), "value".into()],
-        rows: vec![
-            vec![
-                "per-ray accuracy (all)".into(),
-                percent(m.per_ray.confusion.accuracy()),
-            ],
-            vec![
-                "silhouette-band accuracy".into(),
-                percent(summary.silhouette_accuracy),
-            ],
-            vec!["accuracy elsewhere".into(), percent(summary.other_accuracy)],
-            vec![
-                "false-negative rate (light leaks)".into(),
-                percent(summary.false_negative_rate),
-            ],
-            vec![
-                "false-positive rate (phantom shadow)".into(),
-                percent(summary.false_positive_rate),
-            ],
-            vec![
-                "MSE of the renders (mean of hard and soft)".into(),
-                number(summary.mse),
-            ],
-            vec![
-                "FLIP of the soft-shadow renders".into(),
-                number(summary.flip_soft),
-            ],
-        ],
+        rows: headline_rows(m.summary),
     });
+}
+
+/// The headline table: image-space shadow errors first, per-ray figures after.
+fn headline_rows(summary: &EvalSummary) -> Vec<Vec<String>> {
+    let row = |name: &str, value: String| vec![name.to_string(), value];
+    let mut rows = vec![
+        row(
+            "ground-shadow IoU, lowest over distances",
+            number(summary.iou_min),
+        ),
+        row(
+            "ground-shadow IoU, mean over distances",
+            number(summary.iou_mean),
+        ),
+        row(
+            "light leak (image space: lit pixels of the traced shadow)",
+            percent(summary.mask_false_negative_rate),
+        ),
+        row(
+            "phantom shadow (image space)",
+            percent(summary.mask_false_positive_rate),
+        ),
+    ];
+    for (width, accuracy) in &summary.band_accuracy {
+        rows.push(row(
+            &format!("silhouette-band accuracy at {width} rad"),
+            percent(*accuracy),
+        ));
+    }
+    rows.extend([
+        row("accuracy elsewhere", percent(summary.other_accuracy)),
+        row("per-ray accuracy (all)", percent(summary.accuracy)),
+        row(
+            "per-ray false-negative rate",
+            percent(summary.false_negative_rate),
+        ),
+        row(
+            "per-ray false-positive rate",
+            percent(summary.false_positive_rate),
+        ),
+        row(
+            "FLIP of the soft-shadow renders, shadow region",
+            number(summary.flip_shadow),
+        ),
+        row(
+            "FLIP of the soft-shadow renders, whole frame",
+            number(summary.flip_soft),
+        ),
+        row(
+            "MSE of the renders (mean of hard and soft)",
+            number(summary.mse),
+        ),
+        row(
+            "ns per network query (classifier alone)",
+            number(summary.network_query_ns),
+        ),
+        row(
+            "preset",
+            summary.preset.clone().unwrap_or_else(|| "—".into()),
+        ),
+    ]);
+    rows
 }
 
 /// The light sweep (thesis Fig. 5.2): figures and the error of each pair.
@@ -108,30 +141,45 @@ fn sweep_section(report: &mut Report, m: &Measurements) {
     s.push(Block::Paragraph(format!(
         "Point light at p_x ∈ {{{}}}, p_y = {}, p_z = {}, then a sphere light of radius {} of equal power; \
          {} samples per pixel. Rows: ray traced, learned, per-pixel squared error (magma, 0 to the largest \
-         error of the sweep), FLIP error (magma, 0 to 1).",
+         error of the light type), FLIP error (magma, 0 to 1). Each pair is shown, and its FLIP measured, at its own \
+         exposure (0.85 over the 99th percentile of its ray-traced render). The shadow region of a pair is the \
+         receiver pixels within {} pixels of a pixel in shadow in either render; its MSE and FLIP are not diluted by \
+         the pixels no shadow touches.",
         m.settings.sweep.x_positions.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(", "),
         m.settings.sweep.y,
         m.settings.sweep.z,
         m.settings.sweep.soft_radius,
         m.settings.sweep.spp,
+        m.settings.sweep.shadow_dilation,
     )));
     s.push(Block::Figure {
         source: m.sweep.hard_figure.clone(),
         caption: format!(
-            "Hard shadows, point light; columns left to right p_x = {:?}; exposure {:.3}, sRGB.",
-            m.settings.sweep.x_positions, m.sweep.hard_exposure
+            "Hard shadows, point light; columns left to right p_x = {:?}; sRGB.",
+            m.settings.sweep.x_positions
         ),
     });
     s.push(Block::Figure {
         source: m.sweep.soft_figure.clone(),
         caption: format!(
-            "Soft shadows, sphere light of radius {}; exposure {:.3}, sRGB.",
-            m.settings.sweep.soft_radius, m.sweep.soft_exposure
+            "Soft shadows, sphere light of radius {}; sRGB.",
+            m.settings.sweep.soft_radius
         ),
     });
     s.push(Block::Table {
         caption: "Error of each learned render against ray tracing".into(),
-        header: vec!["light".into(), "radius".into(), "MSE".into(), "FLIP".into()],
+        header: [
+            "light",
+            "radius",
+            "exposure",
+            "MSE",
+            "FLIP",
+            "shadow px",
+            "MSE (shadow)",
+            "FLIP (shadow)",
+        ]
+        .map(String::from)
+        .to_vec(),
         rows: m
             .sweep
             .rows
@@ -140,8 +188,12 @@ fn sweep_section(report: &mut Report, m: &Measurements) {
                 vec![
                     format!("({}, {}, {})", r.light[0], r.light[1], r.light[2]),
                     format!("{}", r.radius),
+                    number(r.exposure as f64),
                     number(r.mse),
                     number(r.flip as f64),
+                    format!("{}", r.shadow_pixels),
+                    number(r.mse_shadow),
+                    number(r.flip_shadow),
                 ]
             })
             .collect(),
@@ -154,9 +206,15 @@ fn box_projection_section(report: &mut Report, m: &Measurements) {
     s.push(Block::Paragraph(format!(
         "Shadows on the six inner walls of a {0}×{0}×{0} box, light on the axis opposite each wall at light \
          depth δ (eq. 4.6) from the object's bounding box. Top row: raw network output σ(z) for the ray from the \
-         light to each wall point (viridis, 0 = visible to 1 = occluded). Bottom row: ray-traced umbra in grey, \
-         the learned umbra (as the neural back end answers it) outlined in red.",
-        2.0 * m.settings.box_projection.half_size
+         light to each wall point (viridis, 0 = visible to 1 = occluded), as the thesis shows it. Middle row: σ(z) \
+         only where rendering asks the network ({1} of the wall pixels; grey elsewhere: those segments miss the \
+         bounding sphere and are visible without the network, or have an end inside it and are traced). Bottom \
+         row: ray-traced umbra in grey, the learned umbra (as the neural back end answers it) outlined in red. \
+         Raw-output MSE against the traced umbra, mean over walls: {2} over every pixel, {3} over the asked ones.",
+        2.0 * m.settings.box_projection.half_size,
+        percent(m.summary.box_projection_mse.asked_fraction),
+        number(m.summary.box_projection_mse.all),
+        number(m.summary.box_projection_mse.asked),
     )));
     for (depth, name) in m.box_figures {
         s.push(Block::Figure {
@@ -168,37 +226,32 @@ fn box_projection_section(report: &mut Report, m: &Measurements) {
     }
     s.push(Block::Table {
         caption:
-            "Per wall: IoU of the learned umbra, MSE of the raw output against the traced umbra"
+            "Per wall: IoU of the learned umbra, MSE of the raw output against the traced umbra (all pixels, asked pixels)"
                 .into(),
-        header: vec![
-            "δ".into(),
-            "wall".into(),
-            "light".into(),
-            "IoU".into(),
-            "MSE(raw)".into(),
-        ],
-        rows: m
-            .walls
-            .iter()
-            .map(|w| {
-                let learned = w.learned.clone().unwrap_or_default();
-                let truth: Vec<f32> = w.traced.iter().map(|&t| t as u8 as f32).collect();
-                vec![
-                    format!("{}", w.depth),
-                    w.wall.label().into(),
-                    format!("({:.2}, {:.2}, {:.2})", w.light.x, w.light.y, w.light.z),
-                    if learned.len() == w.traced.len() {
-                        number(iou(&w.traced, &learned))
-                    } else {
-                        "–".into()
-                    },
-                    w.raw
-                        .as_ref()
-                        .map_or("–".into(), |raw| number(mse(&truth, raw))),
-                ]
-            })
-            .collect(),
+        header: ["δ", "wall", "light", "IoU", "MSE(raw)", "asked px", "MSE(raw, asked)"]
+            .map(String::from)
+            .to_vec(),
+        rows: m.walls.iter().map(wall_row).collect(),
     });
+}
+
+/// One wall's row of the box-projection table.
+fn wall_row(w: &WallProjection) -> Vec<String> {
+    let learned = w.learned.clone().unwrap_or_default();
+    let dash = || "–".to_string();
+    vec![
+        format!("{}", w.depth),
+        w.wall.label().into(),
+        format!("({:.2}, {:.2}, {:.2})", w.light.x, w.light.y, w.light.z),
+        if learned.len() == w.traced.len() {
+            number(iou(&w.traced, &learned))
+        } else {
+            dash()
+        },
+        w.raw_mse().map_or_else(dash, number),
+        w.asked_pixels().map_or_else(dash, |n| n.to_string()),
+        w.asked_mse().map_or_else(dash, number),
+    ]
 }
 
 /// Shadow-mask IoU on the ground plane by light distance.
@@ -207,7 +260,11 @@ fn ground_section(report: &mut Report, m: &Measurements) {
     s.push(Block::Paragraph(
         "IoU of the learned shadow mask against the ray-traced one on the ground plane, lights at each distance \
          from the object's centre in six directions (elevations 45° and 70°), averaged. The thesis saw no learned \
-         shadow for lights beyond a radius of about 3."
+         shadow for lights beyond a radius of about 3. Light leak and phantom are image-space rates over the same \
+         masks (the fraction of traced shadow pixels the learned mask lights, and of lit pixels it darkens). The \
+         last three columns say how the learned back end answered the distance's segments: by the network, as \
+         visible without it (the line misses the bounding sphere), or by ray tracing (an end inside the bounding \
+         sphere), so that no IoU is propped up by tracing unnoticed."
             .into(),
     ));
     s.push(Block::Figure {
@@ -216,31 +273,39 @@ fn ground_section(report: &mut Report, m: &Measurements) {
     });
     s.push(Block::Table {
         caption: "IoU by distance".into(),
-        header: vec![
-            "distance".into(),
-            "mean IoU".into(),
-            "per direction".into(),
-            "traced shadow px".into(),
-            "learned shadow px".into(),
-        ],
-        rows: m
-            .ious
-            .iter()
-            .map(|r| {
-                vec![
-                    format!("{}", r.distance),
-                    number(r.iou),
-                    r.per_direction
-                        .iter()
-                        .map(|v| number(*v))
-                        .collect::<Vec<_>>()
-                        .join(" "),
-                    format!("{}", r.traced_shadow_pixels),
-                    format!("{}", r.learned_shadow_pixels),
-                ]
-            })
-            .collect(),
+        header: [
+            "distance",
+            "mean IoU",
+            "per direction",
+            "traced shadow px",
+            "learned shadow px",
+            "light leak",
+            "phantom",
+            "network",
+            "skipped",
+            "traced",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: m.ious.iter().map(distance_row).collect(),
     });
+}
+
+/// One distance's row of the IoU table.
+fn distance_row(r: &DistanceIou) -> Vec<String> {
+    let per_direction: Vec<String> = r.per_direction.iter().map(|v| number(*v)).collect();
+    vec![
+        format!("{}", r.distance),
+        number(r.iou),
+        per_direction.join(" "),
+        format!("{}", r.traced_shadow_pixels),
+        format!("{}", r.learned_shadow_pixels),
+        percent(r.confusion.false_negative_rate()),
+        percent(r.confusion.false_positive_rate()),
+        format!("{}", r.routing.queried),
+        format!("{}", r.routing.skipped),
+        format!("{}", r.routing.traced),
+    ]
 }
 
 /// Per-ray accuracy, the confusion matrix and the class distribution.
@@ -301,6 +366,7 @@ fn per_ray_section(report: &mut Report, m: &Measurements) {
         source: "confusion.png".into(),
         caption: "The same matrix in magma (0 dark to 1 light): top row truth visible, bottom row truth occluded; left column predicted visible.".into(),
     });
+    band_tables(s, m.per_ray);
     let d = c.class_distribution();
     s.push(Block::Table {
         caption: "Class distribution of the evaluation rays".into(),
@@ -312,47 +378,52 @@ fn per_ray_section(report: &mut Report, m: &Measurements) {
     });
 }
 
-/// What accuracy costs in time: the timing table and its plot.
-fn timing_section(report: &mut Report, m: &Measurements) {
-    let s = report.section("What accuracy costs in time");
-    s.push(Block::Paragraph(format!(
-        "Every back end answers the same {} shadow segments (a {}² grid on the ground plane to each of the five \
-         sweep lights) in batches of 4096 on the run's thread pool ({} threads); best of {} passes. The error is the \
-         fraction of answers that differ from the ground truth's (the MSE of the binary shadow-mask image). The \
-         hybrid uses the network where |σ(z) − 0.5| ≥ τ and ray traces the rest.",
-        m.settings.sweep.x_positions.len() as u64 * (m.settings.timing_resolution as u64).pow(2),
-        m.settings.timing_resolution,
-        rayon::current_num_threads(),
-        m.settings.timing_repeats,
-    )));
+/// The silhouette band at every width, and accuracy by radius band.
+fn band_tables(s: &mut Vec<Block>, per_ray: &PerRayAccuracy) {
     s.push(Block::Table {
-        caption: "ns per query and error, measured in the same run".into(),
-        header: vec![
-            "back end".into(),
-            "τ".into(),
-            "ns / query".into(),
-            "mask MSE".into(),
-            "traced fraction".into(),
-        ],
-        rows: m
-            .timing
+        caption: "The silhouette band at several widths (the same rays)".into(),
+        header: [
+            "band width (rad)",
+            "band rays",
+            "band accuracy",
+            "accuracy elsewhere",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: per_ray
+            .widths
             .iter()
-            .map(|r| {
+            .map(|w| {
                 vec![
-                    r.backend.name().to_string(),
-                    r.confidence.map_or("–".into(), |t| format!("{t}")),
-                    number(r.ns_per_query),
-                    number(r.mask_mse),
-                    r.traced_fraction.map_or("–".into(), percent),
+                    format!("{}", w.angle),
+                    format!("{}", w.band.total()),
+                    percent(w.band.accuracy()),
+                    percent(w.other.accuracy()),
                 ]
             })
             .collect(),
     });
-    s.push(Block::Figure {
-        source: "error_vs_time.png".into(),
-        caption:
-            "Shadow-mask error against ns per query (log scale); the hybrid's points run over τ."
-                .into(),
+    s.push(Block::Table {
+        caption: format!(
+            "By radius band of the ray's start |p| (silhouette band at {} rad)",
+            per_ray.band_angle
+        ),
+        header: ["|p|", "rays", "accuracy", "band rays", "band accuracy"]
+            .map(String::from)
+            .to_vec(),
+        rows: per_ray
+            .by_radius
+            .iter()
+            .map(|r| {
+                vec![
+                    format!("[{}, {})", r.from, r.to),
+                    format!("{}", r.all.total()),
+                    percent(r.all.accuracy()),
+                    format!("{}", r.band.total()),
+                    percent(r.band.accuracy()),
+                ]
+            })
+            .collect(),
     });
 }
 

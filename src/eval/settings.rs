@@ -62,6 +62,47 @@ pub struct ModelInfo {
     pub metadata: Vec<(String, String)>,
     /// The training run folder (curves and confusion matrix PNGs are copied).
     pub run_dir: Option<PathBuf>,
+    /// How it was trained, where the file says.
+    pub training: TrainingRecord,
+}
+
+/// How a model was trained, from its file's metadata (`None` where the file
+/// predates the key), and the file's size.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct TrainingRecord {
+    /// Training preset name.
+    pub preset: Option<String>,
+    /// Training samples seen (every epoch's).
+    pub samples: Option<u64>,
+    /// Epochs trained.
+    pub epochs: Option<u64>,
+    /// Wall-clock training time, seconds.
+    pub seconds: Option<f64>,
+    /// Size of the model file in bytes.
+    pub model_bytes: u64,
+}
+
+impl TrainingRecord {
+    /// Report lines: every known value, "—" for the unknown.
+    pub fn lines(&self) -> Vec<(String, String)> {
+        let or_dash = |v: Option<String>| v.unwrap_or_else(|| "—".into());
+        vec![
+            ("preset".into(), or_dash(self.preset.clone())),
+            (
+                "training samples".into(),
+                or_dash(self.samples.map(|v| v.to_string())),
+            ),
+            (
+                "training epochs".into(),
+                or_dash(self.epochs.map(|v| v.to_string())),
+            ),
+            (
+                "training time".into(),
+                or_dash(self.seconds.map(|v| format!("{v:.1} s"))),
+            ),
+            ("model file".into(), format!("{} bytes", self.model_bytes)),
+        ]
+    }
 }
 
 /// What to measure and how much.
@@ -83,6 +124,8 @@ pub struct EvalSettings {
     pub per_ray_count: usize,
     /// Silhouette-band probe angle (radians).
     pub band_angle: f32,
+    /// Further band widths (radians) reported beside it (`band_accuracy`).
+    pub band_widths: Vec<f32>,
     /// Hybrid confidences τ to time; the first is the `hybrid` entry of `query_ns`.
     pub confidences: Vec<f32>,
     /// Ground-plane resolution of the timing query set (× 5 sweep lights).
@@ -105,6 +148,7 @@ impl EvalSettings {
             distances: (1..=7).map(|d| d as f32).collect(),
             per_ray_count: 200_000,
             band_angle: 0.01,
+            band_widths: vec![0.003, 0.01, 0.03],
             confidences: vec![0.1, 0.02, 0.2, 0.3, 0.4, 0.45],
             timing_resolution: 160,
             timing_repeats: 3,

@@ -8,6 +8,10 @@
 //! prints the same bytes. A rate over an empty set is 0 (see
 //! [`crate::metrics::Confusion`]); a value that could not be measured is `null`.
 
+use super::hybrid_sweep::HybridPoint;
+use super::per_ray::RadiusBand;
+use super::query_end::QueryEndStudy;
+use super::settings::TrainingRecord;
 use super::sweep::SweepRow;
 use super::timing::{TimedBackend, TimingRow};
 use crate::metrics::Confusion;
@@ -78,6 +82,81 @@ pub struct EvalSummary {
     pub sweep_query_counts: QueryCounts,
     /// Path of the report page.
     pub report: String,
+
+    /// Image-space false-negative (light leak) rate of the ground shadow masks.
+    pub mask_false_negative_rate: f64,
+    /// Image-space false-positive (phantom shadow) rate of the ground shadow masks.
+    pub mask_false_positive_rate: f64,
+    /// ns per network query: the classifier alone, batched, on the crossing set.
+    pub network_query_ns: f64,
+    /// Silhouette-band accuracy per band width (key: the width in radians as text).
+    pub band_accuracy: BTreeMap<String, f64>,
+    /// Mean FLIP over the shadow regions of the soft-shadow sweep.
+    pub flip_shadow: f64,
+    /// The model's training preset, when its file records one.
+    pub preset: Option<String>,
+
+    /// Lowest mean IoU over the distances.
+    pub iou_min: f64,
+    /// Mean IoU over the distances.
+    pub iou_mean: f64,
+    /// The sweep's errors over the shadow regions.
+    pub shadow_region: ShadowRegionSummary,
+    /// How the learned back end routed the ground segments, per distance.
+    pub ground_routing: BTreeMap<String, QueryCounts>,
+    /// Every back end on the crossing set (the segments the network answers).
+    pub crossing: CrossingSummary,
+    /// Per-ray accuracy by radius band of the ray's start.
+    pub band_by_radius: Vec<RadiusBand>,
+    /// Box-projection raw-output MSE, over every wall pixel and over those the
+    /// network is asked.
+    pub box_projection_mse: BoxProjectionMse,
+    /// The hybrid swept over τ on the ground masks.
+    pub hybrid_sweep: Vec<HybridPoint>,
+    /// Mean ground-shadow IoU of the other geometric back ends against the truth.
+    pub reference_iou: BTreeMap<TimedBackend, f64>,
+    /// Querying the network from the light end against from the shading point.
+    pub query_end: QueryEndStudy,
+    /// How the model was trained (preset, samples, epochs, seconds, file size).
+    pub training: TrainingRecord,
+}
+
+/// The sweep's errors over the shadow regions (see [`super::shadow_region`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ShadowRegionSummary {
+    /// Dilation of the region, pixels.
+    pub dilation: u32,
+    /// Mean region MSE of the point-light pairs.
+    pub mse_hard: f64,
+    /// Mean region MSE of the sphere-light pairs.
+    pub mse_soft: f64,
+    /// Mean region FLIP of the point-light pairs.
+    pub flip_hard: f64,
+    /// Mean region FLIP of the sphere-light pairs (= `flip_shadow`).
+    pub flip_soft: f64,
+}
+
+/// The crossing set: how the timing set was routed, and every back end on the
+/// part of it the network answers.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CrossingSummary {
+    /// How the learned back end routes the timing set.
+    pub routing: QueryCounts,
+    /// ns per query on the crossing set (the hybrid at the first τ).
+    pub query_ns: BTreeMap<TimedBackend, f64>,
+    /// Every back end on the crossing set.
+    pub timing: Vec<TimingRow>,
+}
+
+/// Box-projection raw-output MSE against the traced umbra, mean over walls.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct BoxProjectionMse {
+    /// Over every wall pixel.
+    pub all: f64,
+    /// Over the wall pixels whose segment the network is asked.
+    pub asked: f64,
+    /// Fraction of wall pixels whose segment the network is asked.
+    pub asked_fraction: f64,
 }
 
 impl EvalSummary {

@@ -5,13 +5,19 @@
 //! Conventions. Both renders of a pair use the same seed (same camera and light
 //! samples), the ground truth with ray-traced shadows everywhere, the learned one
 //! with the neural back end for segments leaving the receiver and ray tracing for
-//! the occluder's self-shadowing (thesis §6.2.1). Images are shown with one
-//! exposure per light type (0.85 over the 99th percentile of the ground truth at
-//! `p_x = 0`), MSE maps per pixel (mean over RGB, linear radiance) in magma over
-//! `[0, max]` of the sweep, FLIP maps in magma over `[0, 1]`.
+//! the occluder's self-shadowing (thesis §6.2.1). Each pair is shown, and its
+//! FLIP measured, at its own exposure (0.85 over the 99th percentile of its ground
+//! truth), so that a dim light's shadows are judged as brightly as a bright one's;
+//! MSE maps per pixel (mean over RGB, linear radiance) in magma over `[0, max]` of
+//! the light type, FLIP maps in magma over `[0, 1]`.
+//!
+//! Every pair is also measured over its shadow region only
+//! ([`super::shadow_region`]: receiver pixels near a shadow pixel of either render,
+//! dilated by `shadow_dilation` pixels): `mse_shadow` and `flip_shadow`.
 
 use super::flip::flip;
 use super::image::{grid, linear_to_srgb8, Rgb8Image, MAGMA};
+use super::shadow_region::{receiver_pixels, region_mean, shadow_region};
 use crate::accel::Tracer;
 use crate::metrics::{mse, squared_error_map};
 use crate::render::{render, RenderOptions, RenderOutput, ShadowBackends};
@@ -32,6 +38,14 @@ pub struct SweepRow {
     pub mse: f64,
     /// Mean FLIP of the two sRGB images.
     pub flip: f32,
+    /// The pair's exposure (both images, and their FLIP).
+    pub exposure: f32,
+    /// Pixels of the shadow region.
+    pub shadow_pixels: u64,
+    /// MSE over the shadow region (linear radiance).
+    pub mse_shadow: f64,
+    /// Mean FLIP over the shadow region.
+    pub flip_shadow: f64,
 }
 
 /// The sweep's rows and figure files.
@@ -43,10 +57,6 @@ pub struct SweepResult {
     pub hard_figure: String,
     /// Figure file of the sphere-light sweep.
     pub soft_figure: String,
-    /// Exposure used for the point-light images.
-    pub hard_exposure: f32,
-    /// Exposure used for the sphere-light images.
-    pub soft_exposure: f32,
 }
 
 /// Sweep settings.
@@ -64,6 +74,8 @@ pub struct SweepSettings {
     pub spp: u32,
     /// Seed of the renders.
     pub seed: u64,
+    /// Dilation of the shadow region, pixels.
+    pub shadow_dilation: u32,
 }
 
 impl Default for SweepSettings {
@@ -75,6 +87,7 @@ impl Default for SweepSettings {
             soft_radius: 0.5,
             spp: 4,
             seed: 1,
+            shadow_dilation: 2,
         }
     }
 }
@@ -135,6 +148,7 @@ fn render_pairs(
     let options = RenderOptions {
         spp: settings.spp,
         seed: settings.seed,
+        want_mask: true,
         ..RenderOptions::default()
     };
     let mut pairs = Vec::new();
@@ -164,9 +178,14 @@ fn render_pairs(
 }
 
 /// The rows of one light type and its panel (rows: truth, learned, squared error
-/// over `[0, max]` of the type, FLIP over `[0, 1]`; one column per light).
-fn sweep_panel(pairs: &[RenderPair], radius: f32, exposure: f32) -> (Vec<SweepRow>, Rgb8Image) {
-    // Per-pixel squared error (mean over RGB), one colour scale for the type.
+/// over `[0, max]` of the type, FLIP over `[0, 1]`; one column per light);
+/// `receiver` marks the receiver pixels.
+fn sweep_panel(
+    pairs: &[RenderPair],
+    radius: f32,
+    receiver: &[bool],
+    dilation: u32,
+) -> (Vec<SweepRow>, Rgb8Image) {
     let maps: Vec<Vec<f32>> = pairs
         .iter()
         .map(|p| squared_error_map(&flat(&p.truth), &flat(&p.test), 3))
@@ -180,15 +199,23 @@ fn sweep_panel(pairs: &[RenderPair], radius: f32, exposure: f32) -> (Vec<SweepRo
     let (mut truth_row, mut test_row, mut mse_row, mut flip_row) = (vec![], vec![], vec![], vec![]);
     for (pair, map) in pairs.iter().zip(&maps) {
         let (w, h) = (pair.truth.width, pair.truth.height);
-        // FLIP compares what a viewer sees: both renders in sRGB at one exposure.
+        // FLIP compares what a viewer sees: both renders in sRGB at the pair's
+        // exposure.
+        let exposure = exposure_for(&pair.truth);
         let a = linear_to_srgb8(w, h, &pair.truth.rgb, exposure);
         let b = linear_to_srgb8(w, h, &pair.test.rgb, exposure);
         let f = flip(&a, &b);
+        // The same errors over the pair's shadow region only.
+        let region = pair_region(pair, receiver, dilation);
         rows.push(SweepRow {
             light: pair.position.to_array(),
             radius,
             mse: mse(&flat(&pair.truth), &flat(&pair.test)),
             flip: f.mean,
+            exposure,
+            shadow_pixels: region.iter().filter(|&&r| r).count() as u64,
+            mse_shadow: region_mean(map, &region),
+            flip_shadow: region_mean(&f.error, &region),
         });
         mse_row.push(MAGMA.apply(w, h, map, 0.0, map_max));
         flip_row.push(MAGMA.apply(w, h, &f.error, 0.0, 1.0));
@@ -205,6 +232,15 @@ fn sweep_panel(pairs: &[RenderPair], radius: f32, exposure: f32) -> (Vec<SweepRo
     (rows, grid(&tiles, columns, 4))
 }
 
+/// The shadow region of a pair from both renders' visibility masks.
+fn pair_region(pair: &RenderPair, receiver: &[bool], dilation: u32) -> Vec<bool> {
+    let size = (pair.truth.width, pair.truth.height);
+    match (&pair.truth.visibility_mask, &pair.test.visibility_mask) {
+        (Some(truth), Some(test)) => shadow_region(receiver, truth, test, size, dilation),
+        _ => vec![false; receiver.len()],
+    }
+}
+
 /// Render the sweep, write its two figures into `dir`, return the rows.
 pub fn light_sweep(
     scene: &Scene,
@@ -213,27 +249,18 @@ pub fn light_sweep(
     settings: &SweepSettings,
     dir: &Path,
 ) -> Result<SweepResult> {
+    let receiver = receiver_pixels(scene, tracer)?;
     let mut rows = Vec::new();
-    let mut exposures = Vec::new();
     for (radius, name) in [(0.0f32, HARD_FIGURE), (settings.soft_radius, SOFT_FIGURE)] {
         let pairs = render_pairs(scene, tracer, learned, settings, radius)?;
-        // One exposure per light type, from the centre light's ground truth.
-        let centre = pairs
-            .iter()
-            .min_by(|a, b| a.position.x.abs().total_cmp(&b.position.x.abs()))
-            .map(|p| exposure_for(&p.truth))
-            .unwrap_or(1.0);
-        let (type_rows, panel) = sweep_panel(&pairs, radius, centre);
+        let (type_rows, panel) = sweep_panel(&pairs, radius, &receiver, settings.shadow_dilation);
         panel.write_png(&dir.join(name))?;
         rows.extend(type_rows);
-        exposures.push(centre);
     }
     Ok(SweepResult {
         rows,
         hard_figure: HARD_FIGURE.into(),
         soft_figure: SOFT_FIGURE.into(),
-        hard_exposure: exposures[0],
-        soft_exposure: exposures[1],
     })
 }
 
@@ -241,3 +268,31 @@ pub fn light_sweep(
 const HARD_FIGURE: &str = "sweep_hard.png";
 /// File of the sphere-light panel.
 const SOFT_FIGURE: &str = "sweep_soft.png";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::RenderStats;
+
+    #[test]
+    fn exposure_puts_the_99th_percentile_of_the_brightest_channel_at_0_85() {
+        // Brightest channels 1 … 100 (and a black pixel, ignored): the 99th
+        // percentile by index ⌊99 · 0.99⌋ = 98 is 99.
+        let mut rgb: Vec<[f32; 3]> = (1..=100).map(|v| [0.0, v as f32, 0.5]).collect();
+        rgb.push([0.0; 3]);
+        let image = RenderOutput {
+            width: 101,
+            height: 1,
+            rgb,
+            visibility_mask: None,
+            normals: None,
+            stats: RenderStats::default(),
+        };
+        assert_eq!(exposure_for(&image), 0.85 / 99.0);
+        let black = RenderOutput {
+            rgb: vec![[0.0; 3]; 101],
+            ..image
+        };
+        assert_eq!(exposure_for(&black), 1.0);
+    }
+}

@@ -8,6 +8,15 @@
 //! the mean squared error of the binary answers against the reference back end's
 //! (the fraction that disagree), i.e. the MSE of the shadow-mask image the segments
 //! form.
+//!
+//! Two query sets. The *timing set* (a ground grid to every sweep light) is what a
+//! render asks: most of its segments miss the bounding sphere and the learned back
+//! end answers them without the network. The *crossing set* is the part of it the
+//! learned back end routes to the network (both ends outside the bounding sphere,
+//! the chord inside the segment): every back end is timed on it too, so that ns per
+//! query compares the network with ray tracing on the queries the network actually
+//! answers. The network's own cost (`network_query_ns`) is the classifier alone on
+//! the crossing set's inputs, batched like the rest.
 
 use super::ground::{segments_to, GroundSettings};
 use super::settings::{Backends, EvalSettings, ModelInfo};
@@ -15,7 +24,7 @@ use crate::accel::Backend;
 use crate::geometry::Ray;
 use crate::scene::Scene;
 use crate::visibility::hybrid::HybridVisibility;
-use crate::visibility::neural::NeuralVisibility;
+use crate::visibility::neural::{segment_query, NeuralVisibility, RayClassifier, SegmentQuery};
 use crate::visibility::Visibility;
 use crate::Result;
 use glam::Vec3;
@@ -137,20 +146,19 @@ pub fn ordered_confidences(confidences: &[f32]) -> Vec<f32> {
     std::iter::once(first).chain(rest).collect()
 }
 
-/// Every back end on the timing query set ([`timing_segments`]): the ground truth
-/// (error 0 by definition), the other geometric back ends, the learned back end,
-/// then the hybrid at each τ of [`ordered_confidences`].
+/// Every back end on `segments` (the timing or the crossing set): the ground
+/// truth (error 0 by definition), the other geometric back ends, the learned back
+/// end, then the hybrid at each τ of [`ordered_confidences`].
 pub fn timing_table(
     scene: &Scene,
     model: &ModelInfo,
     backends: &Backends,
     settings: &EvalSettings,
-    ground: &GroundSettings,
+    segments: &[Ray],
 ) -> Result<Vec<TimingRow>> {
-    let segments = timing_segments(ground, settings);
     let repeats = settings.timing_repeats;
     let truth: Arc<dyn Visibility> = backends.truth.tracer.clone();
-    let (ns, reference) = time_queries(truth.as_ref(), &segments, repeats);
+    let (ns, reference) = time_queries(truth.as_ref(), segments, repeats);
     let row = |backend, confidence, (ns, answers): (f64, Vec<bool>), traced| TimingRow {
         backend,
         confidence,
@@ -165,24 +173,66 @@ pub fn timing_table(
         None,
     )];
     for other in &backends.others {
-        let timed = time_queries(other.tracer.as_ref(), &segments, repeats);
+        let timed = time_queries(other.tracer.as_ref(), segments, repeats);
         rows.push(row(other.kind.into(), None, timed, None));
     }
     // The learned back end: its traced fraction counts segments with an end inside
     // the bounding sphere (over every pass; the fraction is the same per pass).
     let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
     let neural = NeuralVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max);
-    let timed = time_queries(&neural, &segments, repeats);
+    let timed = time_queries(&neural, segments, repeats);
     let traced = neural.counts().traced_fraction();
     rows.push(row(TimedBackend::Neural, None, timed, Some(traced)));
     for tau in ordered_confidences(&settings.confidences) {
         let hybrid =
             HybridVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max, tau)?;
-        let timed = time_queries(&hybrid, &segments, repeats);
+        let timed = time_queries(&hybrid, segments, repeats);
         let traced = hybrid.counts().traced_fraction();
         rows.push(row(TimedBackend::Hybrid, Some(tau), timed, Some(traced)));
     }
     Ok(rows)
+}
+
+/// The crossing set of `segments` (those the learned back end sends to the
+/// network) and the network's input rows for them.
+pub fn crossing_segments(segments: &[Ray], r_min: f32, r_max: f32) -> (Vec<Ray>, Vec<f32>) {
+    let mut crossing = Vec::new();
+    let mut inputs = Vec::new();
+    for segment in segments {
+        if let SegmentQuery::Network { p, omega } = segment_query(segment, r_min, r_max) {
+            crossing.push(*segment);
+            inputs.extend_from_slice(&[p.x, p.y, p.z, omega.x, omega.y, omega.z]);
+        }
+    }
+    (crossing, inputs)
+}
+
+/// Fewest rows one timing pass of the classifier runs (the inputs are repeated up
+/// to it), so that a small crossing set still keeps every thread busy for a while.
+pub const MIN_CLASSIFIER_ROWS: usize = 1 << 18;
+
+/// ns per network query: `classifier` alone over `inputs` (rows of 6, repeated to
+/// at least [`MIN_CLASSIFIER_ROWS`]), in batches of [`TIMING_BATCH`] on the current
+/// pool, best of `repeats` passes. 0 for no inputs.
+pub fn time_classifier(classifier: &dyn RayClassifier, inputs: &[f32], repeats: usize) -> f64 {
+    let rows = inputs.len() / 6;
+    if rows == 0 {
+        return 0.0;
+    }
+    let copies = MIN_CLASSIFIER_ROWS.div_ceil(rows);
+    let tiled: Vec<f32> = inputs[..rows * 6].repeat(copies);
+    let mut logits = vec![0.0f32; rows * copies];
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let start = Instant::now();
+        logits
+            .par_chunks_mut(TIMING_BATCH)
+            .zip(tiled.par_chunks(TIMING_BATCH * 6))
+            .for_each(|(out, batch)| classifier.logits(batch, out));
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    std::hint::black_box(&logits);
+    best * 1e9 / logits.len() as f64
 }
 
 #[cfg(test)]
@@ -224,5 +274,41 @@ mod tests {
             vec![0.1, 0.02, 0.2, 0.4]
         );
         assert!(ordered_confidences(&[]).is_empty());
+    }
+
+    #[test]
+    fn the_crossing_set_is_what_the_network_is_asked_and_the_classifier_sees_all_of_it() {
+        use crate::visibility::neural::RayClassifier;
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let segment = |from: Vec3, to: Vec3| {
+            let d = to - from;
+            Ray::with_t_max(from, d.normalize(), d.length())
+        };
+        let crossing = segment(Vec3::new(0.0, 0.0, -2.0), Vec3::new(0.2, 0.1, 3.0));
+        let segments = [
+            segment(Vec3::new(-3.0, 0.0, 2.0), Vec3::new(3.0, 0.0, 2.0)),
+            crossing,
+            segment(Vec3::new(0.0, 0.0, 0.5), Vec3::new(0.0, 0.0, 3.0)),
+        ];
+        let (subset, inputs) = crossing_segments(&segments, 1.0, 7.0);
+        assert_eq!(subset, vec![crossing]);
+        let SegmentQuery::Network { p, omega } = segment_query(&crossing, 1.0, 7.0) else {
+            panic!("a network query");
+        };
+        assert_eq!(inputs, vec![p.x, p.y, p.z, omega.x, omega.y, omega.z]);
+        // A classifier that counts its rows: every pass covers the tiled set.
+        struct Counting(AtomicUsize);
+        impl RayClassifier for Counting {
+            fn logits(&self, x: &[f32], out: &mut [f32]) {
+                assert_eq!(x.len(), 6 * out.len());
+                self.0.fetch_add(out.len(), Ordering::Relaxed);
+                out.fill(0.0);
+            }
+        }
+        let counting = Counting(AtomicUsize::new(0));
+        let ns = time_classifier(&counting, &inputs, 2);
+        assert!(ns > 0.0 && ns.is_finite());
+        assert_eq!(counting.0.load(Ordering::Relaxed), 2 * MIN_CLASSIFIER_ROWS);
+        assert_eq!(time_classifier(&counting, &[], 2), 0.0);
     }
 }

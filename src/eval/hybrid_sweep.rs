@@ -1,0 +1,112 @@
+//! The hybrid back end swept over its confidence τ: the ground-shadow accuracy it
+//! reaches and the share of the network's work it hands back to ray tracing.
+//!
+//! Contract. For each τ, the hybrid ([`crate::visibility::hybrid`]) answers the
+//! ground masks of [`super::ground`]; its IoU and image-space rates are measured
+//! against the ground truth as the learned back end's are. `handed_back` is the
+//! fraction of the segments routed to the network that the hybrid ray traces
+//! because `|σ(z) − 0.5| < τ`; `traced_fraction` the fraction of all ground
+//! segments ray traced (those with an end inside the bounding sphere included).
+
+use super::ground::{iou_by_distance, mask_confusion, GroundSettings};
+use crate::visibility::hybrid::HybridVisibility;
+use crate::visibility::neural::RayClassifier;
+use crate::visibility::Visibility;
+use crate::Result;
+use serde::Serialize;
+use std::sync::Arc;
+
+/// The hybrid at one τ.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct HybridPoint {
+    /// Confidence τ.
+    pub confidence: f32,
+    /// Lowest mean IoU over the distances.
+    pub min_iou: f64,
+    /// Mean IoU over the distances.
+    pub mean_iou: f64,
+    /// Image-space false-negative (light leak) rate.
+    pub mask_false_negative_rate: f64,
+    /// Image-space false-positive (phantom) rate.
+    pub mask_false_positive_rate: f64,
+    /// Fraction of the network's segments ray traced as unconfident.
+    pub handed_back: f64,
+    /// Fraction of every ground segment ray traced.
+    pub traced_fraction: f64,
+    /// ns per query on the crossing set (filled from the timing, when measured).
+    pub crossing_ns: Option<f64>,
+}
+
+/// The hybrid at each of `confidences` on the ground masks of `ground`.
+pub fn hybrid_sweep(
+    ground: &GroundSettings,
+    (r_min, r_max): (f32, f32),
+    truth: Arc<dyn Visibility>,
+    classifier: Arc<dyn RayClassifier>,
+    confidences: &[f32],
+) -> Result<Vec<HybridPoint>> {
+    let mut points = Vec::new();
+    for &tau in confidences {
+        let hybrid = HybridVisibility::new(classifier.clone(), truth.clone(), r_min, r_max, tau)?;
+        let rows = iou_by_distance(ground, (r_min, r_max), truth.as_ref(), &hybrid);
+        let masks = mask_confusion(&rows);
+        // Routing is the learned back end's; the hybrid traces those with an end
+        // inside the sphere and, beyond them, its unconfident network answers.
+        let routed = rows.iter().fold((0u64, 0u64), |(queried, traced), r| {
+            (queried + r.routing.queried, traced + r.routing.traced)
+        });
+        let counts = hybrid.counts();
+        let unconfident = counts.traced.saturating_sub(routed.1);
+        points.push(HybridPoint {
+            confidence: tau,
+            min_iou: rows.iter().map(|r| r.iou).fold(f64::INFINITY, f64::min),
+            mean_iou: rows.iter().map(|r| r.iou).sum::<f64>() / rows.len().max(1) as f64,
+            mask_false_negative_rate: masks.false_negative_rate(),
+            mask_false_positive_rate: masks.false_positive_rate(),
+            handed_back: unconfident as f64 / routed.0.max(1) as f64,
+            traced_fraction: counts.traced_fraction(),
+            crossing_ns: None,
+        });
+    }
+    Ok(points)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::brute::BruteForce;
+    use crate::scene::{Geometry, Sphere};
+    use crate::visibility::neural::classifiers::Constant;
+    use glam::Vec3;
+
+    #[test]
+    fn tracing_everything_is_exact_and_hands_everything_back() {
+        let geometry = Geometry {
+            spheres: vec![Sphere {
+                center: Vec3::ZERO,
+                radius: 0.5,
+            }],
+            ..Geometry::default()
+        };
+        let truth: Arc<dyn Visibility> = Arc::new(BruteForce::new(&geometry));
+        let mut ground = GroundSettings::thesis(Vec3::new(0.0, 0.0, -1.0), Vec3::Z);
+        ground.resolution = 16;
+        ground.distances = vec![2.0, 6.0];
+        // A logit of 0.1 is confident at τ = 0 (kept: always occluded) and not at
+        // τ = 0.45 (every network segment traced: exact masks).
+        let points = hybrid_sweep(
+            &ground,
+            (1.0, 7.0),
+            truth,
+            Arc::new(Constant(0.1)),
+            &[0.0, 0.45],
+        )
+        .unwrap();
+        assert_eq!(points[0].handed_back, 0.0);
+        assert_eq!(points[0].mask_false_negative_rate, 0.0);
+        assert!(points[0].mask_false_positive_rate > 0.0);
+        assert_eq!(points[1].handed_back, 1.0);
+        assert_eq!((points[1].min_iou, points[1].mean_iou), (1.0, 1.0));
+        assert!(points[1].traced_fraction > 0.0 && points[1].traced_fraction < 1.0);
+    }
+}

@@ -1,0 +1,157 @@
+//! The report's sections on cost and on the query end: every back end's ns per
+//! query on the timing set and on the crossing set, the network alone, the hybrid
+//! swept over τ, and the network asked from either end of a segment. Every number
+//! comes from the run's [`EvalSummary`].
+
+use super::report::{number, percent, Block, Report};
+use super::settings::EvalSettings;
+use super::summary::EvalSummary;
+use super::timing::{TimedBackend, TimingRow};
+
+/// The rows of a timing table.
+fn timing_rows(timing: &[TimingRow]) -> Vec<Vec<String>> {
+    timing
+        .iter()
+        .map(|r| {
+            vec![
+                r.backend.name().to_string(),
+                r.confidence.map_or("–".into(), |t| format!("{t}")),
+                number(r.ns_per_query),
+                number(r.mask_mse),
+                r.traced_fraction.map_or("–".into(), percent),
+            ]
+        })
+        .collect()
+}
+
+fn timing_header() -> Vec<String> {
+    ["back end", "τ", "ns / query", "mask MSE", "traced fraction"]
+        .map(String::from)
+        .to_vec()
+}
+
+/// What accuracy costs in time: both timing tables, the network alone, the hybrid.
+pub fn timing_section(report: &mut Report, settings: &EvalSettings, summary: &EvalSummary) {
+    let s = report.section("What accuracy costs in time");
+    let routing = summary.crossing.routing;
+    s.push(Block::Paragraph(format!(
+        "Every back end answers the same {} shadow segments (a {}² grid on the ground plane to each of the five \
+         sweep lights) in batches of 4096 on the run's thread pool ({} threads); best of {} passes. The error is the \
+         fraction of answers that differ from the ground truth's (the MSE of the binary shadow-mask image). The \
+         hybrid uses the network where |σ(z) − 0.5| ≥ τ and ray traces the rest. Of these segments the learned \
+         back end sends {} to the network, answers {} as visible without it (their line misses the bounding \
+         sphere) and ray traces {} (an end inside it): its ns per query below is mostly the cost of skipping.",
+        routing.total(),
+        settings.timing_resolution,
+        rayon::current_num_threads(),
+        settings.timing_repeats,
+        routing.queried,
+        routing.skipped,
+        routing.traced,
+    )));
+    s.push(Block::Table {
+        caption: "All segments: ns per query and error, measured in the same run".into(),
+        header: timing_header(),
+        rows: timing_rows(&summary.timing),
+    });
+    s.push(Block::Figure {
+        source: "error_vs_time.png".into(),
+        caption:
+            "Shadow-mask error against ns per query (log scale); the hybrid's points run over τ."
+                .into(),
+    });
+    let embree = summary
+        .crossing
+        .query_ns
+        .get(&TimedBackend::Embree)
+        .copied();
+    s.push(Block::Paragraph(format!(
+        "The crossing set: the {} segments the network answers, every back end on them alone. The network by \
+         itself (the classifier's batched forward pass, no routing) costs {} ns per query{}.",
+        routing.queried,
+        number(summary.network_query_ns),
+        embree.map_or(String::new(), |e| format!(
+            ", against {} ns for Embree on the same segments",
+            number(e)
+        )),
+    )));
+    s.push(Block::Table {
+        caption: "Crossing set: ns per query and error".into(),
+        header: timing_header(),
+        rows: timing_rows(&summary.crossing.timing),
+    });
+    hybrid_table(s, summary);
+}
+
+/// The hybrid over τ on the ground masks, with its cost on the crossing set.
+fn hybrid_table(s: &mut Vec<Block>, summary: &EvalSummary) {
+    s.push(Block::Table {
+        caption: "The hybrid over τ on the ground masks (IoU and image-space rates) and its ns per query on the crossing set"
+            .into(),
+        header: [
+            "τ",
+            "lowest IoU",
+            "mean IoU",
+            "light leak",
+            "phantom",
+            "handed back to tracing",
+            "ns / query (crossing)",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: summary
+            .hybrid_sweep
+            .iter()
+            .map(|p| {
+                vec![
+                    format!("{}", p.confidence),
+                    number(p.min_iou),
+                    number(p.mean_iou),
+                    percent(p.mask_false_negative_rate),
+                    percent(p.mask_false_positive_rate),
+                    percent(p.handed_back),
+                    p.crossing_ns.map_or("–".into(), number),
+                ]
+            })
+            .collect(),
+    });
+}
+
+/// The network asked from the light end against from the shading point.
+pub fn query_end_section(report: &mut Report, summary: &EvalSummary) {
+    let s = report.section("Which end of the segment the network is asked from");
+    let study = &summary.query_end;
+    s.push(Block::Paragraph(format!(
+        "The learned back end asks the network about the ray from the light end toward the shading point; the \
+         thesis's eq. 4.5 asks from the shading point toward the light. On a segment with both ends outside the \
+         bounding sphere both rays cross the same chord, so they have the same true answer. On the {} network \
+         segments of the ground masks, the two answers differ on {} of them.",
+        study.network_segments,
+        percent(study.disagreement),
+    )));
+    let row = |name: &str, end: &super::query_end::EndResult| {
+        vec![
+            name.to_string(),
+            number(end.min_iou),
+            number(end.mean_iou),
+            percent(end.mask_false_negative_rate),
+            percent(end.mask_false_positive_rate),
+        ]
+    };
+    s.push(Block::Table {
+        caption: "Ground shadows by query end".into(),
+        header: [
+            "asked from",
+            "lowest IoU",
+            "mean IoU",
+            "light leak",
+            "phantom",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: vec![
+            row("light end (rendering today)", &study.light_end),
+            row("shading point (eq. 4.5)", &study.shading_point),
+        ],
+    });
+}
