@@ -33,6 +33,8 @@ pub enum Command {
     Render(commands::render::Args),
     /// Evaluate a trained model against ray tracing and write a report.
     Eval(commands::eval::Args),
+    /// Every trained model against ray tracing on one accuracy–time frontier.
+    Frontier(commands::frontier::Args),
     /// Throughput of every back end on fixed query sets.
     Bench(commands::bench::Args),
     /// Sample, train, evaluate and report on the bunny, in a few minutes.
@@ -48,6 +50,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Train(args) => commands::train::run(&args),
         Command::Render(args) => commands::render::run(&args),
         Command::Eval(args) => commands::eval::run(&args),
+        Command::Frontier(args) => commands::frontier::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
     }

@@ -126,6 +126,17 @@ fn quick_eval_of_a_model_for_another_scene_with_force_writes_the_report_and_json
         );
     }
     assert_eq!(summary["iou_by_distance"].as_object().unwrap().len(), 3);
+    // The keys issue 11 adds: image-space rates, the network's own cost, the band
+    // at three widths, shadow-region FLIP, and the preset (absent in this file).
+    for key in ["mask_false_negative_rate", "mask_false_positive_rate", "flip_shadow"] {
+        let value = summary[key].as_f64().unwrap_or_else(|| panic!("{key}"));
+        assert!((0.0..=1.0).contains(&value), "{key} = {value}");
+    }
+    assert!(summary["network_query_ns"].as_f64().unwrap() > 0.0);
+    let bands = summary["band_accuracy"].as_object().unwrap();
+    let widths: Vec<&str> = bands.keys().map(String::as_str).collect();
+    assert_eq!(widths, vec!["0.003", "0.01", "0.03"]);
+    assert!(summary["preset"].is_null());
     assert!(out.join("index.html").is_file());
     assert!(out.join("summary.json").is_file());
 }

@@ -8,6 +8,7 @@ pub mod evaluate;
 pub mod figures;
 pub mod fixtures;
 pub mod flip;
+pub mod frontier;
 pub mod ground;
 pub mod hybrid_sweep;
 pub mod image;

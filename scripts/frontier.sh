@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# The accuracy–time frontier: train every preset on every scene, then place every
+# model on one frontier with `rayvis frontier` (CSV, JSON, plots, index.html).
+#
+# Usage: scripts/frontier.sh [OUT_DIR]            (default frontier-out)
+# Environment (all optional):
+#   SCENES="sphere cube bunny torus lattice"   scene names under scenes/
+#   PRESETS="..."       presets to train (default: every preset `rayvis train --help`
+#                       lists; "default" when this rayvis has no --preset)
+#   THREADS=2           threads for training and for the timed queries
+#   TRAIN_ARGS="..."    extra `rayvis train` arguments (e.g. "--epochs 2
+#                       --train-samples 2000000" for a quick pass)
+#   FRONTIER_ARGS="..." extra `rayvis frontier` arguments (e.g. "--quick")
+# Runs already trained (OUT_DIR/runs/<scene>-<preset>/best.safetensors) are kept;
+# delete a run folder to retrain it. Builds the release binary first.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+out="${1:-frontier-out}"
+scenes="${SCENES:-sphere cube bunny torus lattice}"
+threads="${THREADS:-2}"
+cargo build --release --quiet
+bin="${CARGO_TARGET_DIR:-target}/release/rayvis"
+
+# Presets: the names in `rayvis train --help`'s --preset list, when it has one.
+if "$bin" train --help | grep -q -- '--preset'; then
+  listed="$("$bin" train --help | awk '/--preset/ {on = 1; next} on && /^ +--/ {on = 0}
+    on && /^ +- [A-Za-z0-9_-]+/ {sub(/:.*/, "", $2); print $2}' | tr '\n' ' ')"
+  presets="${PRESETS:-$listed}"
+  [ -n "$presets" ] || { echo "frontier.sh: could not read the presets from rayvis train --help; set PRESETS" >&2; exit 2; }
+  preset_flag=1
+else
+  presets="${PRESETS:-default}"
+  preset_flag=0
+  echo "frontier.sh: this rayvis has no --preset; training its defaults only" >&2
+fi
+
+mkdir -p "$out/runs"
+scene_args=()
+model_args=()
+for scene in $scenes; do
+  scene_args+=(--scene "scenes/$scene.toml")
+  for preset in $presets; do
+    run="$out/runs/$scene-$preset"
+    if [ ! -f "$run/best.safetensors" ]; then
+      flag=()
+      [ "$preset_flag" = 1 ] && flag=(--preset "$preset")
+      echo "== training $preset on $scene → $run" >&2
+      # shellcheck disable=SC2086
+      "$bin" train "scenes/$scene.toml" -o "$run" "${flag[@]}" --threads "$threads" ${TRAIN_ARGS:-}
+    fi
+    model_args+=(--model "$run")
+  done
+done
+
+# shellcheck disable=SC2086
+"$bin" frontier "${scene_args[@]}" "${model_args[@]}" -o "$out/frontier" --threads "$threads" ${FRONTIER_ARGS:-}
+echo "frontier: $out/frontier/index.html, frontier.csv, frontier.json"

@@ -1,0 +1,164 @@
+//! `rayvis frontier --scene SCENE… --model M… -o DIR`: every model on the scene it
+//! was trained for, against Embree, the BVH and its own hybrid, on one set of
+//! axes (accuracy against ns per query). The work is
+//! [`crate::eval::frontier::run_frontier`]; each model also gets its full
+//! evaluation report under `DIR/<scene>/<label>/`.
+//!
+//! A `--model` may be a model file or a training run folder (its
+//! `best.safetensors`). Each model goes to the `--scene` whose content hash its
+//! file records. Bad input (exit 2, before any work): a model that is missing or
+//! not a model, a model trained on none of the scenes given, τ outside [0, 0.5],
+//! an output path that is a file.
+
+use super::common::print_json;
+use super::eval::{parse_size, progress_bar};
+use crate::eval::frontier::{match_scenes, run_frontier, FrontierModel};
+use crate::eval::model_info::load_model;
+use crate::eval::settings::EvalSettings;
+use crate::nn::model::Model;
+use crate::scene::{Scene, SceneOverrides};
+use crate::support::threads::with_threads;
+use crate::visibility::hybrid::validate_confidence;
+use crate::{Error, Result};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `rayvis frontier`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Scenes the models were trained on (.toml), repeated.
+    #[arg(long = "scene", value_name = "SCENE", required = true)]
+    pub scenes: Vec<PathBuf>,
+    /// Trained models (.safetensors) or run folders (their best.safetensors), repeated.
+    #[arg(long = "model", value_name = "M", required = true)]
+    pub models: Vec<PathBuf>,
+    /// Output folder (created if missing).
+    #[arg(short = 'o', long = "output", value_name = "DIR")]
+    pub output: PathBuf,
+    /// Hybrid confidences τ ∈ [0, 0.5] to sweep.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_values_t = vec![0.1, 0.02, 0.2, 0.3, 0.4, 0.45])]
+    pub confidence: Vec<f32>,
+    /// Fresh Algorithm-1 rays per model for per-ray accuracy.
+    #[arg(long, default_value_t = 200_000)]
+    pub rays: usize,
+    /// Render size WxH (default: the scene camera's).
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Small, fast evaluations (smoke checks).
+    #[arg(long)]
+    pub quick: bool,
+    /// Seed of every random stream.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Worker threads (0 = all cores); ns per query is measured on these.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Print one JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A `--model` path: the file itself, or a run folder's `best.safetensors`.
+fn model_file(path: &Path) -> Result<PathBuf> {
+    if path.is_dir() {
+        let best = path.join("best.safetensors");
+        if !best.is_file() {
+            return Err(Error::in_file(
+                path,
+                "--model: a folder without best.safetensors (not a training run)",
+            ));
+        }
+        return Ok(best);
+    }
+    if !path.is_file() {
+        return Err(Error::in_file(path, "--model: no such file or folder"));
+    }
+    Ok(path.to_path_buf())
+}
+
+/// The evaluation settings the arguments ask for.
+fn settings(args: &Args) -> Result<EvalSettings> {
+    for &tau in &args.confidence {
+        validate_confidence(tau)?;
+    }
+    if args.confidence.is_empty() {
+        return Err(Error::input("--confidence: give at least one τ"));
+    }
+    let mut settings = if args.quick {
+        EvalSettings::tiny()
+    } else {
+        EvalSettings::standard()
+    };
+    settings.seed = args.seed;
+    settings.confidences = args.confidence.clone();
+    if !args.quick {
+        settings.per_ray_count = args.rays;
+    }
+    if args.size.is_some() {
+        settings.image_size = args.size;
+    }
+    settings.command_line = std::env::args().collect::<Vec<_>>().join(" ");
+    Ok(settings)
+}
+
+/// Run `rayvis frontier`.
+pub fn run(args: &Args) -> Result<()> {
+    let settings = settings(args)?;
+    if args.output.exists() && !args.output.is_dir() {
+        return Err(Error::in_file(
+            &args.output,
+            "-o: exists and is not a folder",
+        ));
+    }
+    let scenes: Vec<Scene> = args
+        .scenes
+        .iter()
+        .map(|path| Scene::load(path, &SceneOverrides::default()))
+        .collect::<Result<_>>()?;
+    // Each model's scene, by the content hash its file records.
+    let files: Vec<PathBuf> = args
+        .models
+        .iter()
+        .map(|p| model_file(p))
+        .collect::<Result<_>>()?;
+    let hashes: Vec<(PathBuf, String)> = files
+        .iter()
+        .map(|file| {
+            Ok((
+                file.clone(),
+                Model::load(file)?.metadata().scene_hash.clone(),
+            ))
+        })
+        .collect::<Result<_>>()?;
+    let matched = match_scenes(&scenes, &hashes)?;
+    let models: Vec<FrontierModel> = files
+        .iter()
+        .zip(matched)
+        .map(|(file, scene)| {
+            let model = load_model(file, scene, false, &|m| eprintln!("{m}"))?;
+            Ok(FrontierModel { scene, model })
+        })
+        .collect::<Result<_>>()?;
+    std::fs::create_dir_all(&args.output)
+        .map_err(|e| Error::in_file(&args.output, format!("cannot create the folder: {e}")))?;
+    let result = with_threads(args.threads, || {
+        let bar = progress_bar();
+        let start = std::time::Instant::now();
+        let progress = |stage: &str| {
+            bar.println(format!("[{:6.1} s] {stage}", start.elapsed().as_secs_f64()));
+            bar.set_message(stage.to_string());
+        };
+        let result = run_frontier(&models, &settings, &args.output, &progress);
+        bar.finish_and_clear();
+        result
+    })??;
+    eprintln!("frontier: {} points; {}", result.rows.len(), result.report);
+    if args.json {
+        print_json(&serde_json::to_value(&result).unwrap_or_default());
+    } else {
+        println!(
+            "frontier written to {} ({}, {})",
+            result.report, result.csv, result.json
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,585 @@
+//! The accuracy–time frontier: every trained model on its scene, with the ray
+//! tracers and the hybrid on the same axes (`rayvis frontier`).
+//!
+//! Contract. [`run_frontier`] evaluates each model with [`evaluate`] on the scene
+//! whose content hash its file records (a full report per model under
+//! `dir/<scene>/<label>/`), then writes `dir/frontier.csv`, `dir/frontier.json`,
+//! one plot per scene `dir/frontier_<scene>.png` (lowest ground-shadow IoU over
+//! the light distances against ns per query, log x) and `dir/index.html`.
+//!
+//! One row per point: a model's network (`network`: ns per query is the classifier
+//! alone on the crossing set, [`super::timing`]), the same model's hybrid at every
+//! τ (`hybrid`: ns per query on the crossing set, which includes tracing what it
+//! hands back), and per scene the geometric back ends on that crossing set
+//! (`embree`, the ground truth, IoU 1 by definition; `bvh`, its IoU measured), all
+//! timed in the model's own run so that ratios are side by side. A value not
+//! measured for a kind of point, or not recorded in an older model file, is empty
+//! in the CSV, `null` in the JSON and "—" in the page.
+
+use super::evaluate::{evaluate, Progress};
+use super::plot::{plot, PlotSpec, Series};
+use super::report::{number, percent, Block, Report};
+use super::settings::{Backends, EvalSettings, ModelInfo};
+use super::summary::EvalSummary;
+use super::timing::TimedBackend;
+use crate::scene::Scene;
+use crate::support::output::write_atomically;
+use crate::{Error, Result};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// What kind of point a row is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PointKind {
+    /// A model's network alone.
+    Network,
+    /// A model's hybrid at one τ.
+    Hybrid,
+    /// Embree (the ground truth).
+    Embree,
+    /// The pure-Rust BVH.
+    Bvh,
+}
+
+impl PointKind {
+    fn name(self) -> &'static str {
+        match self {
+            PointKind::Network => "network",
+            PointKind::Hybrid => "hybrid",
+            PointKind::Embree => "embree",
+            PointKind::Bvh => "bvh",
+        }
+    }
+}
+
+/// One point of the frontier.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FrontierRow {
+    /// Scene name.
+    pub scene: String,
+    /// The model's label (its preset, else its run folder's name); the back
+    /// end's name for a geometric point.
+    pub label: String,
+    /// Kind of point.
+    pub kind: PointKind,
+    /// Training preset, when recorded.
+    pub preset: Option<String>,
+    /// Hybrid confidence τ.
+    pub confidence: Option<f32>,
+    /// Lowest mean ground-shadow IoU over the light distances.
+    pub min_iou: Option<f64>,
+    /// Mean ground-shadow IoU over the light distances.
+    pub mean_iou: Option<f64>,
+    /// Silhouette-band accuracy at 0.01 rad.
+    pub band_accuracy: Option<f64>,
+    /// Image-space light leak rate.
+    pub mask_false_negative_rate: Option<f64>,
+    /// Image-space phantom-shadow rate.
+    pub mask_false_positive_rate: Option<f64>,
+    /// Shadow-region FLIP of the soft sweep.
+    pub flip_shadow: Option<f64>,
+    /// ns per query (see the module docs).
+    pub ns_per_query: Option<f64>,
+    /// Embree's ns per query on the same crossing set, same run.
+    pub embree_ns: Option<f64>,
+    /// Fraction of the network's segments handed back to ray tracing (hybrid).
+    pub handed_back: Option<f64>,
+    /// Model file size in bytes.
+    pub model_bytes: Option<u64>,
+    /// Training time, seconds.
+    pub training_seconds: Option<f64>,
+    /// Training samples.
+    pub training_samples: Option<u64>,
+    /// The model's evaluation report.
+    pub report: Option<String>,
+}
+
+/// A model to place on the frontier, with its scene.
+pub struct FrontierModel<'a> {
+    /// The scene it was trained for.
+    pub scene: &'a Scene,
+    /// The loaded model.
+    pub model: ModelInfo,
+}
+
+/// Everything a frontier run wrote.
+#[derive(Clone, Debug, Serialize)]
+pub struct FrontierResult {
+    /// Every point, model by model.
+    pub rows: Vec<FrontierRow>,
+    /// `frontier.csv`.
+    pub csv: String,
+    /// `frontier.json`.
+    pub json: String,
+    /// The plots, one per scene.
+    pub plots: Vec<String>,
+    /// `index.html`.
+    pub report: String,
+}
+
+/// A label for each model: its preset, else its run folder, else its file stem;
+/// a repeated label within a scene gets `-2`, `-3`, ….
+pub fn model_labels(models: &[FrontierModel]) -> Vec<String> {
+    let base = |m: &FrontierModel| {
+        let path = &m.model.path;
+        let folder = path.parent().and_then(|p| p.file_name());
+        let name = m.model.training.preset.clone().or_else(|| {
+            folder
+                .or(path.file_stem())
+                .map(|n| n.to_string_lossy().into_owned())
+        });
+        sanitise(&name.unwrap_or_else(|| "model".into()))
+    };
+    let mut labels: Vec<String> = Vec::new();
+    for (k, m) in models.iter().enumerate() {
+        let label = base(m);
+        let same = (0..k)
+            .filter(|&j| models[j].scene.name == m.scene.name && base(&models[j]) == label)
+            .count();
+        labels.push(if same == 0 {
+            label
+        } else {
+            format!("{label}-{}", same + 1)
+        });
+    }
+    labels
+}
+
+/// Letters, digits, `-` and `_` kept; anything else becomes `_`.
+fn sanitise(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// Evaluate every model and write the frontier into `dir` (created beforehand).
+pub fn run_frontier(
+    models: &[FrontierModel],
+    settings: &EvalSettings,
+    dir: &Path,
+    progress: Progress,
+) -> Result<FrontierResult> {
+    let labels = model_labels(models);
+    let mut rows = Vec::new();
+    for (entry, label) in models.iter().zip(&labels) {
+        let scene = entry.scene;
+        progress(&format!(
+            "{} / {label}: evaluating {}",
+            scene.name,
+            entry.model.path.display()
+        ));
+        let out = dir.join(sanitise(&scene.name)).join(label);
+        std::fs::create_dir_all(&out)
+            .map_err(|e| Error::in_file(&out, format!("cannot create the folder: {e}")))?;
+        let backends = Backends::build(
+            crate::accel::Backend::Embree,
+            &[crate::accel::Backend::Bvh],
+            &scene.geometry,
+        )?;
+        let summary = evaluate(scene, &entry.model, &backends, settings, &out, &|stage| {
+            progress(&format!("  {stage}"))
+        })?;
+        rows.extend(model_rows(&summary, label));
+        rows.extend(geometric_rows(&summary));
+    }
+    write_outputs(rows, dir)
+}
+
+/// The network point and the hybrid points of one model's evaluation.
+fn model_rows(summary: &EvalSummary, label: &str) -> Vec<FrontierRow> {
+    let embree_ns = summary
+        .crossing
+        .query_ns
+        .get(&TimedBackend::Embree)
+        .copied();
+    let training = &summary.training;
+    let base = FrontierRow {
+        scene: summary.scene.clone(),
+        label: label.to_string(),
+        kind: PointKind::Network,
+        preset: summary.preset.clone(),
+        confidence: None,
+        min_iou: Some(summary.iou_min),
+        mean_iou: Some(summary.iou_mean),
+        band_accuracy: summary.band_accuracy.get("0.01").copied(),
+        mask_false_negative_rate: Some(summary.mask_false_negative_rate),
+        mask_false_positive_rate: Some(summary.mask_false_positive_rate),
+        flip_shadow: Some(summary.flip_shadow),
+        ns_per_query: Some(summary.network_query_ns),
+        embree_ns,
+        handed_back: None,
+        model_bytes: Some(training.model_bytes),
+        training_seconds: training.seconds,
+        training_samples: training.samples,
+        report: Some(summary.report.clone()),
+    };
+    let hybrid = summary.hybrid_sweep.iter().map(|point| FrontierRow {
+        kind: PointKind::Hybrid,
+        confidence: Some(point.confidence),
+        min_iou: Some(point.min_iou),
+        mean_iou: Some(point.mean_iou),
+        band_accuracy: None,
+        mask_false_negative_rate: Some(point.mask_false_negative_rate),
+        mask_false_positive_rate: Some(point.mask_false_positive_rate),
+        flip_shadow: None,
+        ns_per_query: point.crossing_ns,
+        handed_back: Some(point.handed_back),
+        ..base.clone()
+    });
+    std::iter::once(base.clone()).chain(hybrid).collect()
+}
+
+/// Embree and the BVH on the model run's crossing set.
+fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
+    let embree_ns = summary
+        .crossing
+        .query_ns
+        .get(&TimedBackend::Embree)
+        .copied();
+    [
+        (PointKind::Embree, TimedBackend::Embree),
+        (PointKind::Bvh, TimedBackend::Bvh),
+    ]
+    .into_iter()
+    .filter_map(|(kind, backend)| {
+        let ns = summary.crossing.query_ns.get(&backend).copied()?;
+        // The truth agrees with itself; another tracer's IoU is measured.
+        let iou = match kind {
+            PointKind::Embree => Some(1.0),
+            _ => summary.reference_iou.get(&backend).copied(),
+        };
+        Some(FrontierRow {
+            scene: summary.scene.clone(),
+            label: kind.name().into(),
+            kind,
+            preset: None,
+            confidence: None,
+            min_iou: iou,
+            mean_iou: iou,
+            band_accuracy: None,
+            mask_false_negative_rate: None,
+            mask_false_positive_rate: None,
+            flip_shadow: None,
+            ns_per_query: Some(ns),
+            embree_ns,
+            handed_back: None,
+            model_bytes: None,
+            training_seconds: None,
+            training_samples: None,
+            report: None,
+        })
+    })
+    .collect()
+}
+
+/// The CSV header, in the order of [`csv_cells`].
+pub const CSV_HEADER: [&str; 18] = [
+    "scene",
+    "label",
+    "kind",
+    "preset",
+    "confidence",
+    "min_iou",
+    "mean_iou",
+    "band_accuracy_0.01",
+    "mask_false_negative_rate",
+    "mask_false_positive_rate",
+    "flip_shadow",
+    "ns_per_query",
+    "embree_ns_same_run",
+    "handed_back",
+    "model_bytes",
+    "training_seconds",
+    "training_samples",
+    "report",
+];
+
+/// A row's cells, empty where the value is absent.
+pub fn csv_cells(row: &FrontierRow) -> Vec<String> {
+    let f = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
+    let u = |v: Option<u64>| v.map_or(String::new(), |v| v.to_string());
+    vec![
+        row.scene.clone(),
+        row.label.clone(),
+        row.kind.name().into(),
+        row.preset.clone().unwrap_or_default(),
+        row.confidence.map_or(String::new(), |t| format!("{t}")),
+        f(row.min_iou),
+        f(row.mean_iou),
+        f(row.band_accuracy),
+        f(row.mask_false_negative_rate),
+        f(row.mask_false_positive_rate),
+        f(row.flip_shadow),
+        f(row.ns_per_query),
+        f(row.embree_ns),
+        f(row.handed_back),
+        u(row.model_bytes),
+        f(row.training_seconds),
+        u(row.training_samples),
+        row.report.clone().unwrap_or_default(),
+    ]
+}
+
+/// One CSV field: quoted when it holds a comma, a quote or a line break.
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
+}
+
+/// The whole CSV text.
+pub fn to_csv(rows: &[FrontierRow]) -> String {
+    let line = |cells: Vec<String>| {
+        let fields: Vec<String> = cells.iter().map(|c| csv_field(c)).collect();
+        fields.join(",") + "\n"
+    };
+    let mut text = line(CSV_HEADER.iter().map(|h| h.to_string()).collect());
+    for row in rows {
+        text.push_str(&line(csv_cells(row)));
+    }
+    text
+}
+
+/// Write the CSV, the JSON, the plots and the page.
+fn write_outputs(rows: Vec<FrontierRow>, dir: &Path) -> Result<FrontierResult> {
+    let write_text = |name: &str, text: String| -> Result<String> {
+        let path = dir.join(name);
+        write_atomically(&path, |file| {
+            use std::io::Write;
+            file.write_all(text.as_bytes())
+                .map_err(|e| Error::in_file(&path, format!("cannot write: {e}")))
+        })?;
+        Ok(path.display().to_string())
+    };
+    let csv = write_text("frontier.csv", to_csv(&rows))?;
+    let json_text = serde_json::to_string_pretty(&rows).unwrap_or_else(|_| "[]".into());
+    let json = write_text("frontier.json", json_text)?;
+    let mut plots = Vec::new();
+    for scene in scene_names(&rows) {
+        let name = format!("frontier_{}.png", sanitise(&scene));
+        frontier_plot(&rows, &scene, &dir.join(&name))?;
+        plots.push(name);
+    }
+    let report = frontier_page(&rows, &plots).write(dir)?;
+    Ok(FrontierResult {
+        rows,
+        csv,
+        json,
+        plots,
+        report: report.display().to_string(),
+    })
+}
+
+/// Scene names in order of first appearance.
+fn scene_names(rows: &[FrontierRow]) -> Vec<String> {
+    let mut names: Vec<String> = Vec::new();
+    for row in rows {
+        if !names.contains(&row.scene) {
+            names.push(row.scene.clone());
+        }
+    }
+    names
+}
+
+/// One scene's plot: lowest IoU against ns per query (log x); one series per
+/// model's network, one line per model's hybrid, the geometric back ends.
+fn frontier_plot(rows: &[FrontierRow], scene: &str, path: &Path) -> Result<()> {
+    let of_scene: Vec<&FrontierRow> = rows.iter().filter(|r| r.scene == scene).collect();
+    let point = |r: &FrontierRow| Some((r.ns_per_query?, r.min_iou?));
+    let mut series: Vec<Series> = Vec::new();
+    let mut labels: Vec<&str> = Vec::new();
+    for r in &of_scene {
+        if r.kind == PointKind::Network && !labels.contains(&r.label.as_str()) {
+            labels.push(&r.label);
+        }
+    }
+    for label in labels {
+        let of = |kind| {
+            of_scene
+                .iter()
+                .filter(move |r| r.label == label && r.kind == kind)
+        };
+        series.push(Series {
+            name: format!("{label}: network"),
+            points: of(PointKind::Network).filter_map(|r| point(r)).collect(),
+            line: false,
+        });
+        let mut hybrid: Vec<(f64, f64)> = of(PointKind::Hybrid).filter_map(|r| point(r)).collect();
+        hybrid.sort_by(|a, b| a.0.total_cmp(&b.0));
+        series.push(Series {
+            name: format!("{label}: hybrid over τ"),
+            points: hybrid,
+            line: true,
+        });
+    }
+    for kind in [PointKind::Embree, PointKind::Bvh] {
+        let points: Vec<(f64, f64)> = of_scene
+            .iter()
+            .filter(|r| r.kind == kind)
+            .filter_map(|r| point(r))
+            .collect();
+        series.push(Series {
+            name: kind.name().into(),
+            points,
+            line: false,
+        });
+    }
+    plot(
+        path,
+        &PlotSpec {
+            title: &format!("Accuracy against time — {scene}"),
+            x_label: "ns per query on the segments the network answers (2 threads, batched)",
+            y_label: "lowest ground-shadow IoU over distances",
+            log_x: true,
+            log_y: false,
+        },
+        &series,
+        720,
+        440,
+    )
+}
+
+/// `index.html`: the table and the plots.
+fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
+    let mut report = Report::new("rayvis frontier: what accuracy costs in time");
+    let s = report.section("The frontier");
+    s.push(Block::Paragraph(
+        "Each model on its scene: its network alone (the classifier's batched forward pass on the segments it \
+         answers), its hybrid over τ, and Embree and the BVH on the same segments, timed in the same run. IoU is \
+         the ground-shadow IoU by light distance (lowest and mean over the distances); light leak and phantom are \
+         image-space rates over the same masks; FLIP is over the soft sweep's shadow regions. Each model's full \
+         evaluation report is linked in the JSON and CSV."
+            .into(),
+    ));
+    for name in plots {
+        s.push(Block::Figure {
+            source: name.clone(),
+            caption: format!("{name}: lowest IoU against ns per query (log scale)."),
+        });
+    }
+    let dash = |v: Option<String>| v.unwrap_or_else(|| "—".into());
+    s.push(Block::Table {
+        caption: "Every point".into(),
+        header: [
+            "scene",
+            "label",
+            "kind",
+            "τ",
+            "lowest IoU",
+            "mean IoU",
+            "band acc. 0.01",
+            "light leak",
+            "phantom",
+            "FLIP (shadow)",
+            "ns / query",
+            "Embree ns",
+            "handed back",
+            "model bytes",
+            "training s",
+            "training samples",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: rows
+            .iter()
+            .map(|r| {
+                vec![
+                    r.scene.clone(),
+                    r.label.clone(),
+                    r.kind.name().into(),
+                    dash(r.confidence.map(|t| format!("{t}"))),
+                    dash(r.min_iou.map(number)),
+                    dash(r.mean_iou.map(number)),
+                    dash(r.band_accuracy.map(percent)),
+                    dash(r.mask_false_negative_rate.map(percent)),
+                    dash(r.mask_false_positive_rate.map(percent)),
+                    dash(r.flip_shadow.map(number)),
+                    dash(r.ns_per_query.map(number)),
+                    dash(r.embree_ns.map(number)),
+                    dash(r.handed_back.map(percent)),
+                    dash(r.model_bytes.map(|b| b.to_string())),
+                    dash(r.training_seconds.map(number)),
+                    dash(r.training_samples.map(|n| n.to_string())),
+                ]
+            })
+            .collect(),
+    });
+    report
+}
+
+/// The scene of each model: the one whose content hash the model records.
+/// Errors (input) name the model when no scene or several match.
+pub fn match_scenes<'a>(
+    scenes: &'a [Scene],
+    models: &[(PathBuf, String)],
+) -> Result<Vec<&'a Scene>> {
+    models
+        .iter()
+        .map(|(path, hash)| {
+            let matching: Vec<&Scene> = scenes.iter().filter(|s| &s.content_hash == hash).collect();
+            match matching.as_slice() {
+                [one] => Ok(*one),
+                [] => Err(Error::in_file(
+                    path,
+                    format!(
+                        "--model: trained on no scene given (its scene hash {} matches none of {}); add its --scene",
+                        &hash[..hash.len().min(12)],
+                        scenes.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(", ")
+                    ),
+                )),
+                [first, ..] => Ok(*first),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_fields_are_quoted_only_when_needed_and_absent_values_are_empty() {
+        assert_eq!(csv_field("plain"), "plain");
+        assert_eq!(csv_field("a,b"), "\"a,b\"");
+        assert_eq!(csv_field("say \"hi\""), "\"say \"\"hi\"\"\"");
+        let row = FrontierRow {
+            scene: "s".into(),
+            label: "l".into(),
+            kind: PointKind::Embree,
+            preset: None,
+            confidence: None,
+            min_iou: Some(1.0),
+            mean_iou: Some(1.0),
+            band_accuracy: None,
+            mask_false_negative_rate: None,
+            mask_false_positive_rate: None,
+            flip_shadow: None,
+            ns_per_query: Some(25.5),
+            embree_ns: Some(25.5),
+            handed_back: None,
+            model_bytes: None,
+            training_seconds: None,
+            training_samples: None,
+            report: None,
+        };
+        let text = to_csv(&[row]);
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0].split(',').count(), CSV_HEADER.len());
+        assert_eq!(lines[1], "s,l,embree,,,1,1,,,,,25.5,25.5,,,,,");
+    }
+
+    #[test]
+    fn labels_and_names_are_file_safe() {
+        assert_eq!(sanitise("bunny thesis/1"), "bunny_thesis_1");
+        assert_eq!(sanitise("fast-1_a"), "fast-1_a");
+    }
+}

@@ -1,0 +1,177 @@
+//! `rayvis frontier` end to end on tiny settings: two (untrained) models of the
+//! analytic sphere, one recording its preset and training figures and one that
+//! predates them, given as a file and as a run folder. The CSV, JSON, plot and
+//! page are written with a network point and hybrid points per model and Embree
+//! and BVH points; absent training figures stay empty. Bad input exits 2 naming
+//! the model, before any output.
+
+use rayvis::nn::encoding::Encoding;
+use rayvis::nn::file::{write, ModelMetadata};
+use rayvis::nn::network::Network;
+use rayvis::nn::spec::Architecture;
+use rayvis::scene::{Scene, SceneOverrides};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn scene_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name)
+}
+
+fn write_model(path: &Path, scene: &str, seed: u64, extra: &[(&str, &str)]) {
+    let scene = Scene::load(&scene_path(scene), &SceneOverrides::default()).unwrap();
+    let network = Network::new(Architecture::thesis(6), Encoding::Raw, seed).unwrap();
+    let metadata = ModelMetadata::untrained_for_scene(&network, &scene);
+    let extra: Vec<(String, String)> = extra
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    write(path, &network, &metadata, &extra, &[]).unwrap();
+}
+
+fn frontier(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rayvis"))
+        .arg("frontier")
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+#[test]
+fn tiny_frontier_writes_csv_json_plot_and_page_with_every_kind_of_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let with_record = dir.path().join("fast.safetensors");
+    write_model(
+        &with_record,
+        "sphere.toml",
+        3,
+        &[
+            ("preset", "fast"),
+            ("training_samples", "123456"),
+            ("training_epochs", "2"),
+            ("training_seconds", "12.5"),
+        ],
+    );
+    let run = dir.path().join("old-run");
+    std::fs::create_dir_all(&run).unwrap();
+    write_model(&run.join("best.safetensors"), "sphere.toml", 4, &[]);
+    let out = dir.path().join("frontier");
+    let scene = scene_path("sphere.toml");
+    let o = frontier(&[
+        "--scene",
+        scene.to_str().unwrap(),
+        "--model",
+        with_record.to_str().unwrap(),
+        "--model",
+        run.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--quick",
+        "--confidence",
+        "0.1,0.4",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+
+    // The CSV: header, then per model a network row and one hybrid row per τ,
+    // then Embree and the BVH of that model's run.
+    let csv = std::fs::read_to_string(out.join("frontier.csv")).unwrap();
+    let lines: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    let column = |name: &str| lines[0].iter().position(|h| *h == name).unwrap();
+    let (label, kind) = (column("label"), column("kind"));
+    let kinds: Vec<(&str, &str)> = lines[1..].iter().map(|r| (r[label], r[kind])).collect();
+    assert_eq!(
+        kinds,
+        vec![
+            ("fast", "network"),
+            ("fast", "hybrid"),
+            ("fast", "hybrid"),
+            ("embree", "embree"),
+            ("bvh", "bvh"),
+            ("old-run", "network"),
+            ("old-run", "hybrid"),
+            ("old-run", "hybrid"),
+            ("embree", "embree"),
+            ("bvh", "bvh"),
+        ]
+    );
+    let first = &lines[1];
+    assert_eq!(first[column("preset")], "fast");
+    assert_eq!(first[column("training_samples")], "123456");
+    assert_eq!(first[column("training_seconds")], "12.5");
+    let old = &lines[6];
+    assert_eq!(old[column("preset")], "");
+    assert_eq!(old[column("training_samples")], "");
+    for row in &lines[1..] {
+        let ns: f64 = row[column("ns_per_query")].parse().unwrap();
+        assert!(ns > 0.0, "{row:?}");
+        let iou: f64 = row[column("min_iou")].parse().unwrap();
+        assert!((0.0..=1.0).contains(&iou), "{row:?}");
+    }
+    assert_eq!(lines[4][column("min_iou")], "1", "Embree is the truth");
+
+    // The JSON holds the same rows; the plot and the page exist.
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("frontier.json")).unwrap()).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), lines.len() - 1);
+    assert!(rows[6]["preset"].is_null());
+    assert_eq!(rows[0]["training_epochs"], serde_json::Value::Null);
+    let plot = image::open(out.join("frontier_sphere.png")).unwrap();
+    assert_eq!((plot.width(), plot.height()), (720, 440));
+    let page = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(page.contains("frontier_sphere.png") && page.contains("—"));
+    assert!(out.join("sphere/fast/index.html").is_file());
+    assert!(out.join("sphere/old-run/summary.json").is_file());
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(last["plots"][0], "frontier_sphere.png");
+}
+
+#[test]
+fn a_model_for_no_given_scene_or_a_missing_one_exits_2_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let cube_model = dir.path().join("cube.safetensors");
+    write_model(&cube_model, "cube.toml", 1, &[]);
+    let out = dir.path().join("frontier");
+    let scene = scene_path("sphere.toml");
+    let o = frontier(&[
+        "--scene",
+        scene.to_str().unwrap(),
+        "--model",
+        cube_model.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--quick",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("cube.safetensors"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--scene"), "{}", stderr(&o));
+    let missing = dir.path().join("nothing-here");
+    let o = frontier(&[
+        "--scene",
+        scene.to_str().unwrap(),
+        "--model",
+        missing.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("nothing-here"), "{}", stderr(&o));
+    let o = frontier(&[
+        "--scene",
+        scene.to_str().unwrap(),
+        "--model",
+        cube_model.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--confidence",
+        "0.7",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(!out.exists(), "no output from bad input");
+}
