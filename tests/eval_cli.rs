@@ -128,7 +128,11 @@ fn quick_eval_of_a_model_for_another_scene_with_force_writes_the_report_and_json
     assert_eq!(summary["iou_by_distance"].as_object().unwrap().len(), 3);
     // The keys issue 11 adds: image-space rates, the network's own cost, the band
     // at three widths, shadow-region FLIP, and the preset (absent in this file).
-    for key in ["mask_false_negative_rate", "mask_false_positive_rate", "flip_shadow"] {
+    for key in [
+        "mask_false_negative_rate",
+        "mask_false_positive_rate",
+        "flip_shadow",
+    ] {
         let value = summary[key].as_f64().unwrap_or_else(|| panic!("{key}"));
         assert!((0.0..=1.0).contains(&value), "{key} = {value}");
     }

@@ -27,7 +27,7 @@ use super::summary::{
 use super::sweep::{light_sweep, SweepResult, SweepRow};
 use super::timing::{
     crossing_segments, ordered_confidences, time_classifier, timing_segments, timing_table,
-    TimedBackend, TimingRow,
+    TimedBackend, TimingRow, MIN_TIMED_ROWS,
 };
 use crate::scene::{Receiver, Scene};
 use crate::visibility::neural::{NeuralVisibility, QueryCounts};
@@ -219,7 +219,9 @@ fn measure_ground(
     })
 }
 
-/// Every back end on the crossing set of `segments`, and the classifier alone.
+/// Every back end on the crossing set of `segments`, and the classifier alone;
+/// the set is repeated to at least [`MIN_TIMED_ROWS`] segments so that every back
+/// end runs the same large, batched workload.
 fn measure_crossing(
     scene: &Scene,
     model: &ModelInfo,
@@ -230,7 +232,8 @@ fn measure_crossing(
     let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
     let (crossing, inputs) = crossing_segments(segments, r_min, r_max);
     let routing = super::ground::routing(segments, r_min, r_max);
-    let timing = timing_table(scene, model, backends, settings, &crossing)?;
+    let copies = MIN_TIMED_ROWS.div_ceil(crossing.len().max(1));
+    let timing = timing_table(scene, model, backends, settings, &crossing.repeat(copies))?;
     let network = time_classifier(model.classifier.as_ref(), &inputs, settings.timing_repeats);
     let summary = CrossingSummary {
         routing,

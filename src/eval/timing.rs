@@ -16,7 +16,9 @@
 //! the chord inside the segment): every back end is timed on it too, so that ns per
 //! query compares the network with ray tracing on the queries the network actually
 //! answers. The network's own cost (`network_query_ns`) is the classifier alone on
-//! the crossing set's inputs, batched like the rest.
+//! the crossing set's inputs, batched like the rest. Both are repeated to at least
+//! [`MIN_TIMED_ROWS`] rows per pass, so that a small set still gives every back end
+//! the same large, batched workload.
 
 use super::ground::{segments_to, GroundSettings};
 use super::settings::{Backends, EvalSettings, ModelInfo};
@@ -207,19 +209,19 @@ pub fn crossing_segments(segments: &[Ray], r_min: f32, r_max: f32) -> (Vec<Ray>,
     (crossing, inputs)
 }
 
-/// Fewest rows one timing pass of the classifier runs (the inputs are repeated up
-/// to it), so that a small crossing set still keeps every thread busy for a while.
-pub const MIN_CLASSIFIER_ROWS: usize = 1 << 18;
+/// Fewest rows one timing pass on the crossing set runs (the set is repeated up to
+/// it), so that a small crossing set still keeps every thread busy for a while.
+pub const MIN_TIMED_ROWS: usize = 1 << 18;
 
 /// ns per network query: `classifier` alone over `inputs` (rows of 6, repeated to
-/// at least [`MIN_CLASSIFIER_ROWS`]), in batches of [`TIMING_BATCH`] on the current
+/// at least [`MIN_TIMED_ROWS`]), in batches of [`TIMING_BATCH`] on the current
 /// pool, best of `repeats` passes. 0 for no inputs.
 pub fn time_classifier(classifier: &dyn RayClassifier, inputs: &[f32], repeats: usize) -> f64 {
     let rows = inputs.len() / 6;
     if rows == 0 {
         return 0.0;
     }
-    let copies = MIN_CLASSIFIER_ROWS.div_ceil(rows);
+    let copies = MIN_TIMED_ROWS.div_ceil(rows);
     let tiled: Vec<f32> = inputs[..rows * 6].repeat(copies);
     let mut logits = vec![0.0f32; rows * copies];
     let mut best = f64::INFINITY;
@@ -308,7 +310,7 @@ mod tests {
         let counting = Counting(AtomicUsize::new(0));
         let ns = time_classifier(&counting, &inputs, 2);
         assert!(ns > 0.0 && ns.is_finite());
-        assert_eq!(counting.0.load(Ordering::Relaxed), 2 * MIN_CLASSIFIER_ROWS);
+        assert_eq!(counting.0.load(Ordering::Relaxed), 2 * MIN_TIMED_ROWS);
         assert_eq!(time_classifier(&counting, &[], 2), 0.0);
     }
 }
