@@ -4,6 +4,7 @@
 //! [`crate::train::train`]. Defaults are the thesis's (Table 4.1, §4.2).
 
 use super::common::{print_json, SceneArgs};
+use crate::eval::learning::LearningStrip;
 use crate::nn::adam::AdamConfig;
 use crate::nn::encoding::Encoding;
 use crate::train::{self, DataFiles, TrainOptions};
@@ -99,7 +100,7 @@ pub fn run(args: &Args) -> Result<()> {
             "already holds checkpoints: pass --resume to continue it, or choose another -o",
         ));
     }
-    let options = TrainOptions {
+    let mut options = TrainOptions {
         epochs: args.epochs,
         train_samples: args.train_samples,
         val_samples: args.val_samples,
@@ -124,10 +125,14 @@ pub fn run(args: &Args) -> Result<()> {
         },
         resume: args.resume.clone(),
         progress: true,
+        epoch_hook: Default::default(),
         inject_nan_at_step: None,
     };
     options.validate()?;
     let scene = args.scene_args.load(scene_path)?;
+    // The learning-process strip (the model's ground shadows every few epochs).
+    let strip = LearningStrip::with_embree(&scene, options.epochs, &run_dir)?;
+    options.epoch_hook = std::sync::Arc::new(strip).hook();
     let summary = train::train(&scene, &options, &run_dir)?;
     if args.json {
         print_json(&summary.to_json());

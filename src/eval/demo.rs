@@ -9,6 +9,7 @@
 //! (4) print where the report is. Everything goes into `dir`.
 
 use super::evaluate::evaluate;
+use super::learning::LearningStrip;
 use super::model_info::load_model;
 use super::settings::{Backends, EvalSettings};
 use crate::accel::Backend;
@@ -19,6 +20,7 @@ use crate::train::{train, TrainOptions, TrainSummary};
 use crate::Result;
 use serde_json::{json, Value};
 use std::path::Path;
+use std::sync::Arc;
 
 /// How much work the demo does.
 #[derive(Clone, Debug)]
@@ -133,6 +135,8 @@ fn train_step(
         options.train_samples,
         dir.join("run").display()
     ));
+    let run_dir = dir.join("run");
+    let strip = Arc::new(LearningStrip::with_embree(scene, options.epochs, &run_dir)?);
     let training = train(
         scene,
         &TrainOptions {
@@ -142,9 +146,10 @@ fn train_step(
             batch: options.batch,
             seed: options.seed,
             progress: true,
+            epoch_hook: strip.hook(),
             ..TrainOptions::default()
         },
-        &dir.join("run"),
+        &run_dir,
     )?;
     let best = training
         .history

@@ -12,6 +12,7 @@ pub mod frontier;
 pub mod ground;
 pub mod hybrid_sweep;
 pub mod image;
+pub mod learning;
 pub mod model_info;
 pub mod per_ray;
 pub mod plot;

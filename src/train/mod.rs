@@ -21,6 +21,7 @@
 
 pub mod checkpoint;
 pub mod data;
+pub mod hook;
 pub mod metrics;
 pub mod plots;
 
@@ -92,6 +93,8 @@ pub struct TrainOptions {
     pub resume: Option<PathBuf>,
     /// Show progress bars on stderr.
     pub progress: bool,
+    /// Called with each trained epoch's model (see [`hook`]).
+    pub epoch_hook: hook::EpochHook,
     /// Test hook: make the loss of this (1-based, global) step non-finite.
     #[doc(hidden)]
     pub inject_nan_at_step: Option<u64>,
@@ -115,6 +118,7 @@ impl Default for TrainOptions {
             data: None,
             resume: None,
             progress: false,
+            epoch_hook: hook::EpochHook::default(),
             inject_nan_at_step: None,
         }
     }
@@ -354,6 +358,7 @@ pub fn train_from(
             trained_rows += epoch_result.rows;
             trained_seconds += train_seconds;
             let model = Model::from_network(&state.network, metadata_for(epoch, None));
+            options.epoch_hook.call(epoch, &model)?;
             let (val_loss, confusion) = validate(&model, validation);
             let record = EpochMetrics {
                 epoch,
