@@ -11,7 +11,7 @@
 //! an output path that is a file.
 
 use super::common::print_json;
-use super::eval::{parse_size, progress_bar};
+use super::eval::parse_size;
 use crate::eval::frontier::{match_scenes, run_frontier, FrontierModel};
 use crate::eval::model_info::load_model;
 use crate::eval::settings::EvalSettings;
@@ -35,10 +35,10 @@ pub struct Args {
     #[arg(short = 'o', long = "output", value_name = "DIR")]
     pub output: PathBuf,
     /// Hybrid confidences τ ∈ [0, 0.5] to sweep.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_values_t = vec![0.1, 0.02, 0.2, 0.3, 0.4, 0.45])]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_values_t = EvalSettings::standard().confidences)]
     pub confidence: Vec<f32>,
     /// Fresh Algorithm-1 rays per model for per-ray accuracy.
-    #[arg(long, default_value_t = 200_000)]
+    #[arg(long, default_value_t = EvalSettings::standard().per_ray_count)]
     pub rays: usize,
     /// Render size WxH (default: the scene camera's).
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
@@ -47,7 +47,7 @@ pub struct Args {
     #[arg(long)]
     pub quick: bool,
     /// Seed of every random stream.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = EvalSettings::standard().seed)]
     pub seed: u64,
     /// Worker threads (0 = all cores); ns per query is measured on these.
     #[arg(long, default_value_t = 2)]
@@ -141,7 +141,7 @@ pub fn run(args: &Args) -> Result<()> {
     std::fs::create_dir_all(&args.output)
         .map_err(|e| Error::in_file(&args.output, format!("cannot create the folder: {e}")))?;
     let result = with_threads(args.threads, || {
-        let bar = progress_bar();
+        let bar = crate::support::progress::spinner();
         let start = std::time::Instant::now();
         let progress = |stage: &str| {
             bar.println(format!("[{:6.1} s] {stage}", start.elapsed().as_secs_f64()));

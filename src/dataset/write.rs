@@ -16,8 +16,9 @@
 //! two 1 MiB write buffers, whatever the row count. A chunk's `x` is page-aligned
 //! in memory and lands at a page-aligned file offset (the archive puts the rows at
 //! [`X_DATA_OFFSET`](crate::dataset::npz::X_DATA_OFFSET)), so the sink writes it
-//! from where the generators left it, without copying. The file is written under a
-//! temporary name and renamed when complete.
+//! from where the generators left it, without copying. The file has no name until
+//! it is complete ([`write_atomically`]: an `O_TMPFILE` inode linked into place,
+//! mode 0666 less the umask; an output that appears meanwhile is not replaced).
 
 use crate::dataset::direct::{DirectSink, ALIGN};
 use crate::dataset::generate::generate_rows_then;
@@ -159,17 +160,17 @@ impl ClassBalance {
             let mut groups = rows.chunks_exact(6 * 16);
             for (band16, rows16) in bands.chunks_exact_mut(16).zip(&mut groups) {
                 let mut squared = [0.0f32; 16];
-                for (value, row) in squared.iter_mut().zip(rows16.chunks_exact(6)) {
+                for (value, row) in squared.iter_mut().zip(rows16.chunks_exact(Ray::ROW)) {
                     *value = row[0] * row[0] + row[1] * row[1] + row[2] * row[2];
                 }
                 for (band, &value) in band16.iter_mut().zip(&squared) {
                     *band = band_of(value);
                 }
             }
-            let done = (rows.len() / 6) / 16 * 16;
+            let done = (rows.len() / Ray::ROW) / 16 * 16;
             for (band, row) in bands[done..]
                 .iter_mut()
-                .zip(groups.remainder().chunks_exact(6))
+                .zip(groups.remainder().chunks_exact(Ray::ROW))
             {
                 *band = band_of(row[0] * row[0] + row[1] * row[1] + row[2] * row[2]);
             }
@@ -277,12 +278,6 @@ pub fn write_dataset(
     let count = rows.end - rows.start;
     let mut balance_out = None;
     write_atomically(path, |file| {
-        // The temporary file is created 0600; a dataset is meant to be shared.
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            file.set_permissions(std::fs::Permissions::from_mode(0o644))?;
-        }
         let writeback = Writeback::new(file);
         let npz = NpzStream::new(DirectSink::new(file, true), count, &spill_dir)?;
         let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<Chunk>(1);

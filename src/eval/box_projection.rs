@@ -24,7 +24,7 @@
 use crate::geometry::spawn::SHADOW_SEGMENT_SHRINK;
 use crate::geometry::Ray;
 use crate::scene::Bounds;
-use crate::visibility::neural::{sigmoid, NeuralVisibility, RayClassifier, INPUT_SIZE};
+use crate::visibility::neural::{sigmoid, NeuralVisibility, RayClassifier};
 use crate::visibility::Visibility;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -253,7 +253,7 @@ pub fn box_projection(
 pub fn raw_output(classifier: &dyn RayClassifier, light: Vec3, segments: &[Ray]) -> Vec<f32> {
     // Rows (p, ω) with p the light and ω toward the wall point: the ray the
     // thesis shows, whether or not its line meets the bounding sphere.
-    let mut inputs = Vec::with_capacity(segments.len() * INPUT_SIZE);
+    let mut inputs = Vec::with_capacity(segments.len() * Ray::ROW);
     for segment in segments {
         let omega = (segment.origin - light).normalize();
         inputs.extend_from_slice(&[light.x, light.y, light.z, omega.x, omega.y, omega.z]);

@@ -127,13 +127,10 @@ struct RenderPair {
 /// The point-light intensity of the sweep: the scene's first light's (a sphere
 /// light's equal-power intensity I = π R² L), or 10 W/sr without a light.
 fn sweep_intensity(scene: &Scene) -> Vec3 {
-    match scene.lights.first() {
-        Some(Light::Point { intensity, .. }) => *intensity,
-        Some(Light::Sphere {
-            radius, radiance, ..
-        }) => *radiance * std::f32::consts::PI * radius * radius,
-        None => Vec3::splat(10.0),
-    }
+    scene
+        .lights
+        .first()
+        .map_or(Vec3::splat(10.0), Light::equivalent_intensity)
 }
 
 /// Both renders for every sweep position, with a light of `radius` (0 = point).

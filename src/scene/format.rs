@@ -581,9 +581,10 @@ fn validate_sampling(file: &SamplingFile) -> std::result::Result<SamplingParams,
         ));
     }
     let r_min = 1.0;
-    if !(file.r_max.is_finite() && file.r_max > r_min) {
+    let limit = crate::scene::MAX_R_MAX;
+    if !(file.r_max.is_finite() && file.r_max > r_min && file.r_max <= limit) {
         return Err(format!(
-            "sampling.r_max: must be finite and greater than r_min = {r_min}, got {}",
+            "sampling.r_max: must be greater than r_min = {r_min} and at most {limit}, got {}",
             file.r_max
         ));
     }
@@ -766,11 +767,15 @@ fn validate_light(k: usize, light: &LightFile) -> std::result::Result<Light, Str
             intensity,
         });
     }
-    let area = std::f32::consts::PI * radius * radius;
     let radiance = match (light.radiance, light.intensity) {
         (Some(l), _) => check_rgb(&format!("{name}.radiance"), l)?,
-        (None, Some(i)) => check_rgb(&format!("{name}.intensity"), i)? / area,
-        (None, None) => Vec3::splat(DEFAULT_LIGHT_INTENSITY) / area,
+        (None, Some(i)) => super::sphere_radiance_for_intensity(
+            check_rgb(&format!("{name}.intensity"), i)?,
+            radius,
+        ),
+        (None, None) => {
+            super::sphere_radiance_for_intensity(Vec3::splat(DEFAULT_LIGHT_INTENSITY), radius)
+        }
     };
     Ok(Light::Sphere {
         center: position,
