@@ -491,11 +491,13 @@ fn a_full_disk_or_file_size_limit_gives_a_clear_error_and_leaves_nothing() {
 }
 
 /// Files a finished `train` run directory holds.
-const RUN_FILES: [&str; 6] = [
+const RUN_FILES: [&str; 8] = [
     "best.safetensors",
     "checkpoints",
     "confusion_matrix.json",
     "confusion_matrix.png",
+    "learning_process.json",
+    "learning_process.png",
     "metrics.jsonl",
     "training_curves.png",
 ];

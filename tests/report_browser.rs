@@ -5,11 +5,11 @@
 
 use glam::Vec3;
 use rayvis::accel::brute::BruteForce;
-use rayvis::accel::Tracer;
+use rayvis::accel::{Backend, Tracer};
 use rayvis::eval::evaluate::evaluate;
 use rayvis::eval::fixtures::{analytic_sphere_scene, normalised_sphere_radius};
 use rayvis::eval::image::Rgb8Image;
-use rayvis::eval::settings::{Backends, EvalSettings, ModelInfo};
+use rayvis::eval::settings::{Backends, EvalSettings, GeometricBackend, ModelInfo};
 use rayvis::visibility::neural::classifiers::SphereOracle;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -46,6 +46,7 @@ fn tiny_report(dir: &Path) -> serde_json::Value {
         path: run_dir.join("best.safetensors"),
         metadata: vec![("kind".into(), "analytic oracle <test>".into())],
         run_dir: Some(run_dir),
+        training: Default::default(),
     };
     let out = dir.join("report");
     std::fs::create_dir_all(&out).unwrap();
@@ -55,14 +56,21 @@ fn tiny_report(dir: &Path) -> serde_json::Value {
         &scene,
         &model,
         &Backends {
-            truth: brute.clone(),
-            others: vec![brute],
+            truth: GeometricBackend {
+                kind: Backend::Brute,
+                tracer: brute.clone(),
+            },
+            others: vec![GeometricBackend {
+                kind: Backend::Brute,
+                tracer: brute,
+            }],
         },
         &settings,
         &out,
         &|_| {},
     )
     .unwrap()
+    .to_json()
 }
 
 fn attribute(dom: &str, name: &str) -> Option<String> {
@@ -87,6 +95,12 @@ fn tiny_report_has_every_json_field_and_its_images_exist() {
         "confusion",
         "query_ns",
         "report",
+        "mask_false_negative_rate",
+        "mask_false_positive_rate",
+        "network_query_ns",
+        "band_accuracy",
+        "flip_shadow",
+        "preset",
     ] {
         assert!(summary.get(key).is_some(), "missing {key}");
     }

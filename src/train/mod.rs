@@ -21,6 +21,7 @@
 
 pub mod checkpoint;
 pub mod data;
+pub mod hook;
 pub mod metrics;
 pub mod plots;
 
@@ -95,6 +96,8 @@ pub struct TrainOptions {
     pub resume: Option<PathBuf>,
     /// Show progress bars on stderr.
     pub progress: bool,
+    /// Called with each trained epoch's model (see [`hook`]).
+    pub epoch_hook: hook::EpochHook,
     /// Test hook: make the loss of this (1-based, global) step non-finite.
     #[doc(hidden)]
     pub inject_nan_at_step: Option<u64>,
@@ -118,6 +121,7 @@ impl Default for TrainOptions {
             data: None,
             resume: None,
             progress: false,
+            epoch_hook: hook::EpochHook::default(),
             inject_nan_at_step: None,
         }
     }
@@ -457,6 +461,7 @@ fn finish_epoch(
     validation: &Rows,
 ) -> Result<()> {
     let model = Model::from_network(&state.network, run.metadata(epoch, None));
+    run.options.epoch_hook.call(epoch, &model)?;
     let (val_loss, confusion) = validate(&model, validation);
     let per_row = |count: f64| count / tally.rows.max(1) as f64;
     let record = EpochMetrics {
