@@ -22,7 +22,10 @@
 //! one thread: 9.1 / 10.3 / 11.7 / 13.1 M rays/s; 1M-triangle torus:
 //! 2.1 / 2.2 / 2.3 / 2.9, on a loaded 2-core machine). [`EmbreeOptions::queries`]
 //! picks another path.
+//! Closest-hit batches ([`Intersector::intersect_batch`]) go through
+//! `rtcIntersect16` packets ([`closest`]).
 
+pub mod closest;
 pub mod device;
 pub mod scene;
 pub mod soa;
@@ -287,6 +290,11 @@ impl Intersector for Embree {
             u: hit.u,
             v: hit.v,
         })
+    }
+
+    /// `rtcIntersect16` packets ([`closest`]).
+    fn intersect_batch(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        self.intersect_packets(rays, hits);
     }
 }
 
