@@ -571,12 +571,7 @@ fn positive(name: &str, value: f32) -> std::result::Result<f32, String> {
 }
 
 fn finite_point(name: &str, value: [f32; 3]) -> std::result::Result<Vec3, String> {
-    let v = Vec3::from_array(value);
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(format!("{name}: coordinates must be finite, got {v}"))
-    }
+    super::validated::finite_vector(name, Vec3::from_array(value))
 }
 
 /// Build the occluder's geometry in source units (rotated, not yet normalised).
@@ -669,22 +664,11 @@ fn check_triangle_budget(name: &str, triangles: u64) -> std::result::Result<(), 
 }
 
 fn check_rgb(name: &str, value: Rgb) -> std::result::Result<Vec3, String> {
-    let v = value.0;
-    if v.is_finite() && v.min_element() >= 0.0 {
-        Ok(v)
-    } else {
-        Err(format!("{name}: must be finite and ≥ 0, got {v}"))
-    }
+    super::validated::nonnegative_rgb(name, value.0)
 }
 
 fn check_albedo(name: &str, value: Rgb) -> std::result::Result<Vec3, String> {
-    let v = check_rgb(name, value)?;
-    if v.max_element() > 1.0 {
-        return Err(format!(
-            "{name}: must be in [0, 1] (energy conserving), got {v}"
-        ));
-    }
-    Ok(v)
+    super::validated::albedo(name, value.0)
 }
 
 fn validate_light(k: usize, light: &LightFile) -> std::result::Result<Light, String> {
@@ -729,11 +713,7 @@ fn validate_receiver(k: usize, receiver: &ReceiverFile) -> std::result::Result<R
     let name = format!("receivers[{k}]");
     let point = finite_point(&format!("{name}.point"), receiver.point)?;
     let normal = finite_point(&format!("{name}.normal"), receiver.normal)?;
-    if normal.length_squared() == 0.0 || !normal.length_squared().is_finite() {
-        return Err(format!(
-            "{name}.normal: must be a non-zero vector, got {normal}"
-        ));
-    }
+    let normal = super::validated::nonzero_vector(&format!("{name}.normal"), normal)?;
     match receiver.kind {
         ReceiverKind::Plane => Ok(Receiver::Plane {
             point,

@@ -17,12 +17,14 @@ pub mod format;
 pub mod mesh;
 pub mod normalise;
 pub mod procedural;
+pub mod validated;
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 use crate::{Error, Result};
+pub use validated::ValidScene;
 
 /// An axis-aligned bounding box.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
