@@ -8,7 +8,7 @@ mod render_support;
 
 use glam::{DVec3, Vec3};
 use rayvis::render::camera::PinholeCamera;
-use rayvis::render::relative_rmse;
+use rayvis::render::{relative_rmse, RenderOptions};
 use rayvis::sampling::rng::{stream, uniform_f32, Domain};
 use rayvis::sampling::warps::SphereCone;
 use render_support::*;
@@ -63,8 +63,13 @@ fn sphere_light_above_the_horizon_equals_a_point_light_of_intensity_pi_r2_l() {
     for spp in [4, 64] {
         // Same seed: the same camera samples, so the point-light image is the exact
         // expectation of the sphere-light estimate and only light noise remains.
-        let reference = render_brute(&point_scene, &options(spp, 3));
-        let estimate = render_brute(&sphere_scene, &options(spp, 3));
+        // The light is in view: hidden, so that every pixel shows the ground.
+        let hidden = RenderOptions {
+            hide_lights: true,
+            ..options(spp, 3)
+        };
+        let reference = render_brute(&point_scene, &hidden);
+        let estimate = render_brute(&sphere_scene, &hidden);
         assert_eq!(
             estimate.stats.cone_light_samples,
             estimate.stats.camera_rays

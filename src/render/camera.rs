@@ -1,12 +1,47 @@
 //! Perspective pinhole camera.
 //!
 //! Conventions: raster pixel `(x, y)` with `x` to the right and `y` down, pixel
-//! `(x, y)` covering `[x, x+1) × [y, y+1)`; a sample `(u, v) ∈ [0,1)²` inside the
-//! pixel (box filter). Rays leave the eye with unit directions; the vertical field
-//! of view spans the image height.
+//! `(x, y)` covering `[x, x+1) × [y, y+1)` (its centre at `(x + ½, y + ½)`); a
+//! sample `(u, v) ∈ [0,1)²` inside the pixel, uniform (a box filter of one pixel:
+//! each sample counts for the pixel it falls in, with weight 1/spp). Rays leave
+//! the eye with unit directions; the vertical field of view spans the image
+//! height; the image's up is the component of `up` orthogonal to the view
+//! direction, and its right is `view × up`.
+//!
+//! The same camera in Mitsuba 3 (`perspective` sensor, verified against a
+//! transcription of its `perspective_projection` and `look_at` in
+//! `tests/render_camera_conventions.rs`):
+//!
+//! ```xml
+//! <sensor type="perspective">
+//!     <string name="fov_axis" value="y"/>          <!-- Mitsuba's default is x -->
+//!     <float name="fov" value="FOV_Y_DEG"/>
+//!     <transform name="to_world">
+//!         <look_at origin="EYE" target="TARGET" up="UP"/>
+//!     </transform>
+//!     <film type="hdrfilm">
+//!         <integer name="width" value="W"/> <integer name="height" value="H"/>
+//!         <rfilter type="box"/>                    <!-- Mitsuba's default is gaussian -->
+//!     </film>
+//! </sensor>
+//! ```
+//!
+//! - **fov axis**: `fov_y_deg` is Mitsuba's `fov` with `fov_axis="y"`; with the
+//!   default `fov_axis="x"` give `fov = 2·atan(W/H · tan(fov_y/2))` instead.
+//!   (pbrt-v4's `fov` applies to the shorter image axis: the same number when
+//!   `W ≥ H`.)
+//! - **pixel centres**: Mitsuba maps the film position `(x + u, y + v)` to
+//!   `((x + u)/W, (y + v)/H)` in its `[0,1]²` sample space, as here, so pixel
+//!   centres agree; the box filter (radius ½ pixel) makes every sample count for
+//!   its own pixel only, as here; Mitsuba's default Gaussian filter would spread
+//!   samples over neighbouring pixels.
+//! - **orientation**: sample space `(0, 0)` is the top-left corner, `x` to the
+//!   right, `y` down, in both; the EXR and PNG files store the top row first.
+//! - **clipping**: Mitsuba starts rays at `near_clip` (default 0.01) along the
+//!   view axis; rayvis starts them at the eye (any `t > 0`).
 
 use crate::geometry::Ray;
-use crate::scene::Camera;
+use crate::scene::{Camera, ValidScene};
 use crate::Result;
 use glam::Vec3;
 
@@ -27,10 +62,20 @@ impl PinholeCamera {
     /// Validate `camera` and precompute its frame.
     pub fn new(camera: &Camera) -> Result<Self> {
         camera.validate()?;
+        Ok(PinholeCamera::frame(camera))
+    }
+
+    /// The camera of a validated scene (its camera passed [`Camera::validate`]).
+    pub fn of_valid(scene: &ValidScene) -> Self {
+        PinholeCamera::frame(scene.camera())
+    }
+
+    /// The frame of a valid camera.
+    fn frame(camera: &Camera) -> Self {
         let forward = (camera.target - camera.eye).normalize();
         let right = forward.cross(camera.up).normalize();
         let up = right.cross(forward);
-        Ok(PinholeCamera {
+        PinholeCamera {
             eye: camera.eye,
             forward,
             right,
@@ -39,7 +84,7 @@ impl PinholeCamera {
             aspect: camera.width as f32 / camera.height as f32,
             width: camera.width,
             height: camera.height,
-        })
+        }
     }
 
     /// Image width in pixels.
@@ -60,13 +105,50 @@ impl PinholeCamera {
     /// The ray through raster position `(x + u, y + v)`.
     #[inline]
     pub fn ray(&self, x: u32, y: u32, u: f32, v: f32) -> Ray {
+        let [dx, dy, dz] = self.direction(x as f32 + u, y as f32 + v);
+        Ray::new(self.eye, Vec3::new(dx, dy, dz))
+    }
+
+    /// The unit direction of the ray through the continuous raster point
+    /// `(raster_x, raster_y)`, in scalar steps that vectorise across lanes
+    /// (the renderer's tiles call it once per lane; [`PinholeCamera::ray`] once).
+    #[inline(always)]
+    pub fn direction(&self, raster_x: f32, raster_y: f32) -> [f32; 3] {
         // Raster → normalised device coordinates in [-1, 1], y up.
-        let ndc_x = 2.0 * (x as f32 + u) / self.width as f32 - 1.0;
-        let ndc_y = 1.0 - 2.0 * (y as f32 + v) / self.height as f32;
-        let direction = self.forward
-            + ndc_x * self.tan_half_fov * self.aspect * self.right
-            + ndc_y * self.tan_half_fov * self.up;
-        Ray::new(self.eye, direction.normalize())
+        let ndc_x = 2.0 * raster_x / self.width as f32 - 1.0;
+        let ndc_y = 1.0 - 2.0 * raster_y / self.height as f32;
+        // Point on the image plane at distance 1: forward + a·right + b·up.
+        let a = ndc_x * self.tan_half_fov * self.aspect;
+        let b = ndc_y * self.tan_half_fov;
+        let (f, r, u) = (self.forward, self.right, self.up);
+        let x = f.x + a * r.x + b * u.x;
+        let y = f.y + a * r.y + b * u.y;
+        let z = f.z + a * r.z + b * u.z;
+        // Normalise (as glam does: multiply by 1/√(x² + y² + z²)).
+        let scale = 1.0 / (x * x + y * y + z * z).sqrt();
+        [x * scale, y * scale, z * scale]
+    }
+
+    /// True when some point of the sphere `(center, radius)` may lie inside the
+    /// view frustum (conservative: the sphere against each of the four side
+    /// planes and the plane of the eye; a sphere holding the eye is in view).
+    pub fn may_see_sphere(&self, center: Vec3, radius: f32) -> bool {
+        let d = center - self.eye;
+        if d.length_squared() <= radius * radius {
+            return true;
+        }
+        // Camera coordinates of the centre.
+        let (x, y, z) = (d.dot(self.right), d.dot(self.up), d.dot(self.forward));
+        let a = self.tan_half_fov * self.aspect;
+        let b = self.tan_half_fov;
+        // Inward unit normals of the side planes, in camera coordinates.
+        let sides = [
+            (-x + a * z) / (1.0 + a * a).sqrt(),
+            (x + a * z) / (1.0 + a * a).sqrt(),
+            (-y + b * z) / (1.0 + b * b).sqrt(),
+            (y + b * z) / (1.0 + b * b).sqrt(),
+        ];
+        z > -radius && sides.iter().all(|&distance| distance > -radius)
     }
 
     /// The raster position `(x, y)` (continuous) where `point` projects, or `None`

@@ -9,6 +9,12 @@
 //!   no light sampling;
 //! - sphere light → soft shadows, one direction per camera sample uniform in the
 //!   cone the light subtends (cosine-distributed from inside the light);
+//! - a sphere light the camera may see (conservatively: it meets the view
+//!   frustum) → visible emitter: camera rays whose closest hit is the light
+//!   return its radiance `L`, unless lights are hidden (`--hide-lights`), when
+//!   camera rays pass through lights; point lights are never seen;
+//! - a camera ray whose line misses the occluder's bounding sphere → not traced
+//!   (it cannot hit the occluder);
 //! - a light sample not in front of the shading point → no segment;
 //! - a segment missing the occluder's bounding sphere → visible, not traced;
 //! - a segment crossing a receiver plane (light behind a receiver) → occluded
@@ -16,6 +22,7 @@
 //! - self-shadowing (segments leaving the occluder) only where the scene has an
 //!   occluder; no occluder → no segment traced at all.
 
+use super::camera::PinholeCamera;
 use crate::scene::{Light, Receiver, Scene};
 
 /// What the plan does for one light.
@@ -30,6 +37,9 @@ pub struct LightEffect {
     /// Receivers (by index) that have this light (its centre) strictly behind them:
     /// their segments toward it are occluded analytically.
     pub behind_receivers: Vec<usize>,
+    /// `"visible"` (a sphere light in view, seen by camera rays), `"hidden"`
+    /// (in view, but lights are hidden), `"out of view"` or `"point"` (never seen).
+    pub camera: &'static str,
 }
 
 /// What the renderer will simulate for a scene.
@@ -39,6 +49,8 @@ pub struct EffectPlan {
     pub black: bool,
     /// One entry per light, in scene order.
     pub lights: Vec<LightEffect>,
+    /// Lights (by index) whose emission camera rays return (visible emitters).
+    pub visible_emitters: Vec<usize>,
     /// The scene has an occluder: shadows from it are traced.
     pub occluder: bool,
     /// Segments leaving the occluder are traced (self-shadowing).
@@ -54,38 +66,21 @@ pub struct EffectPlan {
 }
 
 impl EffectPlan {
-    /// The plan for `scene`.
+    /// The plan for `scene` as `rayvis render` draws it by default (lights seen
+    /// by the camera).
     pub fn for_scene(scene: &Scene) -> EffectPlan {
+        EffectPlan::for_render(scene, false)
+    }
+
+    /// The plan for `scene`, with sphere lights hidden from the camera when
+    /// `hide_lights`.
+    pub fn for_render(scene: &Scene, hide_lights: bool) -> EffectPlan {
         let occluder = scene.geometry.primitive_count() > 0;
+        let camera = PinholeCamera::new(&scene.camera).ok();
         let lights: Vec<LightEffect> = scene
             .lights
             .iter()
-            .map(|light| {
-                let position = light.position();
-                let behind_receivers = scene
-                    .receivers
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, Receiver::Plane { point, normal })| {
-                        normal.dot(position - *point) < 0.0
-                    })
-                    .map(|(index, _)| index)
-                    .collect();
-                match light {
-                    Light::Point { .. } => LightEffect {
-                        kind: "point",
-                        shadows: "hard",
-                        sampling: "none",
-                        behind_receivers,
-                    },
-                    Light::Sphere { .. } => LightEffect {
-                        kind: "sphere",
-                        shadows: "soft",
-                        sampling: "cone",
-                        behind_receivers,
-                    },
-                }
-            })
+            .map(|light| light_effect(scene, light, camera.as_ref(), hide_lights))
             .collect();
         let mut plan = EffectPlan {
             black: lights.is_empty(),
@@ -97,6 +92,10 @@ impl EffectPlan {
             } else {
                 0.0
             },
+            visible_emitters: (lights.iter().enumerate())
+                .filter(|(_, light)| light.camera == "visible")
+                .map(|(index, _)| index)
+                .collect(),
             lights,
             effects: Vec::new(),
         };
@@ -115,6 +114,17 @@ impl EffectPlan {
         }
         let mut lines = Vec::new();
         for (index, light) in self.lights.iter().enumerate() {
+            match light.camera {
+                "visible" => lines.push(format!(
+                    "light {index}: sphere light in view → visible emitter: camera rays that \
+                     reach it return its radiance"
+                )),
+                "hidden" => lines.push(format!(
+                    "light {index}: sphere light in view, hidden (--hide-lights): camera rays \
+                     pass through it"
+                )),
+                _ => {}
+            }
             let what = match light.kind {
                 "point" => format!(
                     "light {index}: point light → hard shadows, one shadow segment per shading \
@@ -137,6 +147,10 @@ impl EffectPlan {
         lines.push("shading points facing away from a light → no shadow segment".to_string());
         if self.occluder {
             lines.push(format!(
+                "camera rays missing the occluder's bounding sphere (radius {:.3}) → not traced",
+                self.bounding_radius
+            ));
+            lines.push(format!(
                 "segments missing the occluder's bounding sphere (radius {:.3}) → visible, not \
                  traced",
                 self.bounding_radius
@@ -150,6 +164,47 @@ impl EffectPlan {
             self.receivers
         ));
         lines
+    }
+}
+
+/// What the plan does for `light`: its shadows, sampling, and how the camera
+/// sees it.
+fn light_effect(
+    scene: &Scene,
+    light: &Light,
+    camera: Option<&PinholeCamera>,
+    hide_lights: bool,
+) -> LightEffect {
+    let position = light.position();
+    let behind_receivers = scene
+        .receivers
+        .iter()
+        .enumerate()
+        .filter(|(_, Receiver::Plane { point, normal })| normal.dot(position - *point) < 0.0)
+        .map(|(index, _)| index)
+        .collect();
+    match *light {
+        Light::Point { .. } => LightEffect {
+            kind: "point",
+            shadows: "hard",
+            sampling: "none",
+            behind_receivers,
+            camera: "point",
+        },
+        Light::Sphere { center, radius, .. } => {
+            let in_view = camera.is_none_or(|camera| camera.may_see_sphere(center, radius));
+            LightEffect {
+                kind: "sphere",
+                shadows: "soft",
+                sampling: "cone",
+                behind_receivers,
+                camera: match (in_view, hide_lights) {
+                    (false, _) => "out of view",
+                    (true, true) => "hidden",
+                    (true, false) => "visible",
+                },
+            }
+        }
     }
 }
 

@@ -18,8 +18,20 @@
 //!   light, so the direction is cosine-distributed about the normal,
 //!   `E = π L` exactly, and the light point is the far intersection (the limit of
 //!   the outside case as the point approaches the sphere).
+//!
+//! [`LightLanes`] draws the same samples for a whole wave of shading points at
+//! once (one lane per camera sample, structure of arrays): point lights and the
+//! cone of a sphere light seen from outside in branch-free lane arithmetic (the
+//! cone's `sin`/`cos` of `2πu₂` by the polynomial of
+//! [`sin_cos_turns`], absolute error below 3e-7, instead of libm), and the rare
+//! points inside a sphere light through [`sample_light`], lane by lane. The
+//! estimate's light colour is factored out: a lane holds the scalar weight `w`
+//! with `E = colour · w` ([`light_colour`]), so the integrator sums scalars per
+//! pixel and multiplies by the colour once.
 
+use super::shading::{SurfaceLanes, OCCLUDER, RECEIVER};
 use crate::geometry::Frame;
+use crate::sampling::algorithm1::sin_cos_turns;
 use crate::sampling::warps::SphereCone;
 use crate::scene::Light;
 use glam::Vec3;
@@ -134,6 +146,212 @@ pub fn cosine_hemisphere(u1: f32, u2: f32) -> Vec3 {
     let (sin_phi, cos_phi) = phi.sin_cos();
     let z = (1.0 - u1).max(0.0).sqrt();
     Vec3::new(r * cos_phi, r * sin_phi, z)
+}
+
+/// The RGB factor of a light's estimates: the intensity of a point light, the
+/// radiance of a sphere light (`E = colour · w` for a lane's weight `w`).
+pub fn light_colour(light: &Light) -> Vec3 {
+    match *light {
+        Light::Point { intensity, .. } => intensity,
+        Light::Sphere { radiance, .. } => radiance,
+    }
+}
+
+/// How many samples of each kind a wave drew for one light.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SampleCounts {
+    /// Point-light samples.
+    pub point: u64,
+    /// Cone samples of a sphere light.
+    pub cone: u64,
+    /// Samples from inside a sphere light.
+    pub inside: u64,
+    /// Samples not in front of their shading point (no segment).
+    pub facing_away: u64,
+}
+
+/// One light's samples for a wave of shading points (module docs).
+#[derive(Clone, Debug, Default)]
+pub struct LightLanes {
+    /// The point on the light each segment goes to.
+    pub target: [Vec<f32>; 3],
+    /// Scalar weight `w` of the estimate `E = colour · w`.
+    pub weight: Vec<f32>,
+    /// Whether the lane has a light sample in front of its surface.
+    pub lit: Vec<bool>,
+    /// Lanes inside a sphere light (drawn lane by lane).
+    inside: Vec<bool>,
+    /// Whether any lane is.
+    any_inside: bool,
+}
+
+/// True for lanes whose camera ray ends on a surface.
+#[inline(always)]
+fn on_surface(kind: u32) -> bool {
+    kind == RECEIVER || kind == OCCLUDER
+}
+
+impl LightLanes {
+    /// Sample `light` at the shading points of the lanes of `kind` that lie on a
+    /// surface, with the lanes' uniforms `(u1, u2)`.
+    #[inline(always)]
+    pub fn sample(
+        &mut self,
+        light: &Light,
+        surface: &SurfaceLanes,
+        kind: &[u32],
+        [u1, u2]: [&[f32]; 2],
+    ) -> SampleCounts {
+        let n = kind.len();
+        for column in &mut self.target {
+            column.resize(n, 0.0);
+        }
+        self.weight.resize(n, 0.0);
+        self.lit.resize(n, false);
+        self.inside.clear();
+        self.inside.resize(n, false);
+        match *light {
+            Light::Point { position, .. } => self.point(position, surface, kind),
+            Light::Sphere { center, radius, .. } => {
+                self.cone(center, radius, surface, kind, [u1, u2]);
+                self.inside_lanes(light, surface, [u1, u2]);
+            }
+        }
+        self.count(light, kind)
+    }
+
+    /// Point light at `position`: `w = cos θ / r²`, lit when `cos θ > 0`.
+    #[inline(always)]
+    fn point(&mut self, position: Vec3, surface: &SurfaceLanes, kind: &[u32]) {
+        let n = kind.len();
+        let ([px, py, pz], [nx, ny, nz]) = (&surface.position, &surface.normal);
+        let (weight, lit) = (&mut self.weight[..n], &mut self.lit[..n]);
+        let [tx, ty, tz] = &mut self.target;
+        let (tx, ty, tz) = (&mut tx[..n], &mut ty[..n], &mut tz[..n]);
+        for i in 0..n {
+            let (x, y, z) = (position.x - px[i], position.y - py[i], position.z - pz[i]);
+            let distance_squared = x * x + y * y + z * z;
+            // E = I cos θ / r² (inverse-square law); r² = 0 gives no sample.
+            let cos_theta = (nx[i] * x + ny[i] * y + nz[i] * z) / distance_squared.sqrt();
+            let front = distance_squared != 0.0 && cos_theta > 0.0 && cos_theta.is_finite();
+            lit[i] = on_surface(kind[i]) & front;
+            weight[i] = cos_theta / distance_squared;
+            (tx[i], ty[i], tz[i]) = (position.x, position.y, position.z);
+        }
+    }
+
+    /// Sphere light seen from outside: a direction uniform in the subtended cone,
+    /// `w = cos θ · Ω`, the light point the near intersection (module docs of
+    /// [`sample_light`]). Lanes inside the light are only marked.
+    #[inline(always)]
+    fn cone(
+        &mut self,
+        center: Vec3,
+        radius: f32,
+        surface: &SurfaceLanes,
+        kind: &[u32],
+        [u1, u2]: [&[f32]; 2],
+    ) {
+        let n = kind.len();
+        let ([px, py, pz], [nx, ny, nz]) = (&surface.position, &surface.normal);
+        let (weight, lit) = (&mut self.weight[..n], &mut self.lit[..n]);
+        let inside = &mut self.inside[..n];
+        let [tx, ty, tz] = &mut self.target;
+        let (tx, ty, tz) = (&mut tx[..n], &mut ty[..n], &mut tz[..n]);
+        let (u1, u2) = (&u1[..n], &u2[..n]);
+        let radius_squared = radius * radius;
+        let mut any_inside = false;
+        for i in 0..n {
+            // The cone toward the sphere: sin²θ_max = R²/d², 1 − cos θ_max stable.
+            let c = Vec3::new(center.x - px[i], center.y - py[i], center.z - pz[i]);
+            let distance_squared = c.x * c.x + c.y * c.y + c.z * c.z;
+            let sin2 = radius_squared / distance_squared;
+            let cos_max = (1.0 - sin2).max(0.0).sqrt();
+            let one_minus_cos_max = sin2 / (1.0 + cos_max);
+            let axis = c / distance_squared.sqrt();
+            let direction = cone_direction(axis, one_minus_cos_max, u1[i], u2[i]);
+            let cos_theta = nx[i] * direction.x + ny[i] * direction.y + nz[i] * direction.z;
+            // Near intersection t = b − √(R² − |c − b ω|²), b = ω·c.
+            let b = direction.dot(c);
+            let perpendicular = c - b * direction;
+            let t = b
+                - (radius_squared - perpendicular.length_squared())
+                    .max(0.0)
+                    .sqrt();
+            let t = t.max(0.0);
+            (tx[i], ty[i], tz[i]) = (
+                px[i] + t * direction.x,
+                py[i] + t * direction.y,
+                pz[i] + t * direction.z,
+            );
+            // E = L cos θ / pdf with pdf = 1/Ω, Ω = 2π (1 − cos θ_max).
+            weight[i] = cos_theta * (2.0 * PI * one_minus_cos_max);
+            let outside = distance_squared > radius_squared;
+            inside[i] = on_surface(kind[i]) & !outside;
+            lit[i] = on_surface(kind[i]) & outside & (cos_theta > 0.0);
+            any_inside |= inside[i];
+        }
+        self.any_inside = any_inside;
+    }
+
+    /// The lanes inside a sphere light, one [`sample_light`] each.
+    fn inside_lanes(&mut self, light: &Light, surface: &SurfaceLanes, [u1, u2]: [&[f32]; 2]) {
+        if !self.any_inside {
+            return;
+        }
+        for i in (0..self.inside.len()).filter(|&i| self.inside[i]) {
+            let point = surface.point(i);
+            let sample = sample_light(light, point.position, point.normal, u1[i], u2[i]);
+            self.lit[i] = sample.is_some();
+            if let Some(sample) = sample {
+                for axis in 0..3 {
+                    self.target[axis][i] = sample.point[axis];
+                }
+                // E = π L exactly (cos θ / pdf = π for the cosine-weighted direction).
+                self.weight[i] = PI;
+            }
+        }
+    }
+
+    /// The counts of this wave's samples.
+    fn count(&self, light: &Light, kind: &[u32]) -> SampleCounts {
+        let surfaces = kind.iter().filter(|&&k| on_surface(k)).count() as u64;
+        let lit = self.lit.iter().filter(|&&l| l).count() as u64;
+        let inside_lit = (self.inside.iter().zip(&self.lit))
+            .filter(|(&inside, &lit)| inside && lit)
+            .count() as u64;
+        let mut counts = SampleCounts {
+            facing_away: surfaces - lit,
+            ..SampleCounts::default()
+        };
+        match light {
+            Light::Point { .. } => counts.point = lit,
+            Light::Sphere { .. } => {
+                counts.inside = inside_lit;
+                counts.cone = lit - inside_lit;
+            }
+        }
+        counts
+    }
+}
+
+/// A direction uniform in the cone of `1 − cos θ_max` about the unit `axis`
+/// (as [`SphereCone::sample`], with the polynomial `sin`/`cos`).
+#[inline(always)]
+fn cone_direction(axis: Vec3, one_minus_cos_max: f32, u1: f32, u2: f32) -> Vec3 {
+    // cos θ = 1 − u₁(1 − cos θ_max); sin²θ = (1 − cos θ)(1 + cos θ), exact for tiny angles.
+    let one_minus_cos = u1 * one_minus_cos_max;
+    let cos_theta = 1.0 - one_minus_cos;
+    let sin_theta = (one_minus_cos * (2.0 - one_minus_cos)).max(0.0).sqrt();
+    let (sin_phi, cos_phi) = sin_cos_turns(u2);
+    let (x, y, z) = (cos_phi * sin_theta, sin_phi * sin_theta, cos_theta);
+    // Duff et al. 2017 frame about `axis` (as `Frame::from_z`), inlined branch-free.
+    let sign = 1.0f32.copysign(axis.z);
+    let a = -1.0 / (sign + axis.z);
+    let b = axis.x * axis.y * a;
+    let tangent = Vec3::new(1.0 + sign * axis.x * axis.x * a, sign * b, -sign * axis.x);
+    let bitangent = Vec3::new(b, sign + axis.y * axis.y * a, -axis.y);
+    (x * tangent + y * bitangent + z * axis).normalize()
 }
 
 #[cfg(test)]

@@ -2,19 +2,24 @@
 //! effect plan and the integrator.
 //!
 //! Contract of [`render`]: for each pixel, `spp` camera samples uniform in the
-//! pixel square (box filter); each camera ray goes through the
-//! [`Intersector`] (occluder) and the analytic receiver planes, the closest hit
-//! is shaded with one light sample per light (thesis default: one light), and
-//! every shadow segment that must be traced goes, in batches of one tile, through
-//! a [`Visibility`] back end: segments leaving a receiver to
-//! [`ShadowBackends::receiver`], segments leaving the occluder itself
-//! (self-shadowing) to [`ShadowBackends::occluder`] (thesis §6.2.1). Direct
-//! illumination only, Lambertian `L_o = ρ/π · E`; a camera ray that hits nothing
-//! is black. What is simulated is decided beforehand by [`EffectPlan`].
+//! pixel square (box filter; the camera's conventions against Mitsuba's are in
+//! [`camera`]); each camera ray goes to the [`Intersector`] (occluder) unless its
+//! line misses the occluder's bounding sphere, and meets the analytic receiver
+//! planes and, unless [`RenderOptions::hide_lights`], the sphere lights; a ray
+//! that meets a sphere light before any surface returns the light's radiance `L`
+//! (visible emitter, as Mitsuba 3 and pbrt-v4 do); otherwise its closest surface
+//! is shaded with one light sample per light (thesis default: one light), and every
+//! shadow segment that must be traced goes, in batches, through a [`Visibility`]
+//! back end: segments leaving a receiver to [`ShadowBackends::receiver`],
+//! segments leaving the occluder itself (self-shadowing) to
+//! [`ShadowBackends::occluder`] (thesis §6.2.1). Direct illumination only,
+//! Lambertian `L_o = ρ/π · E`; a camera ray that hits nothing is black. What is
+//! simulated is decided beforehand by [`EffectPlan`].
 //!
 //! Determinism: pixel `i` (row-major, `y` down) draws all its numbers from
 //! `sampling::rng::stream(seed, Domain::Render, i)`, and each pixel's samples are
-//! summed in order, so the image bytes do not depend on the thread count.
+//! summed in order inside its tile, so the image bytes do not depend on the
+//! thread count.
 //!
 //! Film: linear RGB in f32, row-major, `y` down ([`film`] writes EXR and PNG).
 
@@ -23,11 +28,16 @@ pub mod effects;
 pub mod film;
 pub mod integrator;
 pub mod lights;
+pub mod segments;
+pub mod shading;
+pub mod streams;
 pub mod sweep;
+pub mod tile;
 
 use crate::accel::Intersector;
-use crate::scene::Scene;
+use crate::scene::{Scene, ValidScene};
 use crate::visibility::Visibility;
+use crate::Error;
 use crate::Result;
 
 pub use effects::EffectPlan;
@@ -74,6 +84,9 @@ pub struct RenderOptions {
     pub want_normals: bool,
     /// Show a progress bar on stderr.
     pub progress: bool,
+    /// Keep sphere lights out of the camera's view (camera rays pass through
+    /// them); only their light on the surfaces is rendered.
+    pub hide_lights: bool,
 }
 
 impl Default for RenderOptions {
@@ -85,6 +98,7 @@ impl Default for RenderOptions {
             want_mask: false,
             want_normals: false,
             progress: false,
+            hide_lights: false,
         }
     }
 }
@@ -92,11 +106,19 @@ impl Default for RenderOptions {
 /// Counts of what a render simulated, per effect.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct RenderStats {
-    /// Camera rays traced (`width · height · spp`, or 0 when the plan is black).
+    /// Camera rays generated (`width · height · spp`, or 0 when the plan is black).
     pub camera_rays: u64,
-    /// Camera rays whose closest hit is a receiver plane.
+    /// Of those, rays sent to the [`Intersector`] (their line meets the occluder's
+    /// bounding sphere); the others cannot hit the occluder.
+    pub camera_rays_traced: u64,
+    /// Camera rays that see a sphere light in front of any surface (visible
+    /// emitter: the sample returns the light's radiance).
+    pub camera_hits_light: u64,
+    /// Camera rays whose closest surface is a receiver plane (a light in front
+    /// of it or not).
     pub camera_hits_receiver: u64,
-    /// Camera rays whose closest hit is the occluder.
+    /// Camera rays whose closest surface is the occluder (a light in front of it
+    /// or not).
     pub camera_hits_occluder: u64,
     /// Shadow segments traced through a `Visibility` back end (both kinds).
     pub shadow_rays: u64,
@@ -126,6 +148,8 @@ impl RenderStats {
     /// Sum of two records (seconds added too).
     pub fn add(&mut self, other: &RenderStats) {
         self.camera_rays += other.camera_rays;
+        self.camera_rays_traced += other.camera_rays_traced;
+        self.camera_hits_light += other.camera_hits_light;
         self.camera_hits_receiver += other.camera_hits_receiver;
         self.camera_hits_occluder += other.camera_hits_occluder;
         self.shadow_rays += other.shadow_rays;
@@ -154,7 +178,9 @@ pub struct RenderOutput {
     /// Per pixel, the fraction of its light samples in front of the surface whose
     /// segment is unoccluded (segments proven visible without tracing count as
     /// unoccluded, those crossing a receiver as occluded); 1 for a pixel with no
-    /// such sample (background, or facing away from every light).
+    /// such sample (background, or facing away from every light). Surfaces behind
+    /// a visible light count as if the light were hidden, so the mask is the same
+    /// with and without [`RenderOptions::hide_lights`].
     pub visibility_mask: Option<Vec<f32>>,
     /// Per pixel, the mean unit geometric normal of its camera hits, facing the
     /// camera (zero where nothing is hit).
@@ -164,19 +190,42 @@ pub struct RenderOutput {
 }
 
 /// Render `scene` with camera rays through `tracer` and shadow segments through
-/// `shadows`. Errors: bad camera, resolution above [`MAX_PIXELS`], `spp` 0 or
-/// above [`MAX_SPP`], negative or non-finite light or albedo values (all
-/// `Error::Input`).
+/// `shadows`. Errors (all `Error::Input`): a scene that [`ValidScene::new`]
+/// refuses (the message names the field), a resolution above [`MAX_PIXELS`],
+/// `spp` 0 or above [`MAX_SPP`].
 pub fn render(
     scene: &Scene,
     tracer: &dyn Intersector,
     shadows: &ShadowBackends,
     options: &RenderOptions,
 ) -> Result<RenderOutput> {
+    let scene = ValidScene::new(scene)?;
+    check_options(&scene, options)?;
+    let scene = &scene;
     match options.threads {
         Some(threads) => crate::support::threads::with_threads(threads, || {
             integrator::render_in_pool(scene, tracer, shadows, options)
         })?,
         None => integrator::render_in_pool(scene, tracer, shadows, options),
     }
+}
+
+/// The render's own limits: the resolution and the sample count.
+fn check_options(scene: &ValidScene, options: &RenderOptions) -> Result<()> {
+    let camera = scene.camera();
+    let pixels = camera.width as u64 * camera.height as u64;
+    if pixels > MAX_PIXELS {
+        return Err(Error::input(format!(
+            "camera.width/height: {}×{} = {pixels} pixels is more than the {MAX_PIXELS} a render \
+             holds in memory",
+            camera.width, camera.height
+        )));
+    }
+    if options.spp == 0 || options.spp > MAX_SPP {
+        return Err(Error::input(format!(
+            "--spp: must be in 1..={MAX_SPP}, got {}",
+            options.spp
+        )));
+    }
+    Ok(())
 }

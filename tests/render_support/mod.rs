@@ -98,6 +98,7 @@ pub fn options(spp: u32, seed: u64) -> RenderOptions {
         want_mask: true,
         want_normals: true,
         progress: false,
+        hide_lights: false,
     }
 }
 
