@@ -6,12 +6,14 @@
 //! reference image as `OUT.exr`. Every output path is checked before any work.
 
 use super::common::{print_json, SceneArgs};
+use crate::accel::Intersector;
 use crate::commands::visibility_choice::{ChosenVisibility, VisibilityChoice};
 use crate::render::film::{
     is_exr, png_beside, write_data_png, write_exr, write_grey_png, write_png,
 };
 use crate::render::sweep::{parse_spp_list, sweep, write_csv, write_json, write_plot};
-use crate::render::{render, EffectPlan, RenderOptions, ShadowBackends};
+use crate::render::{render, EffectPlan, RenderOptions, RenderOutput, ShadowBackends};
+use crate::scene::Scene;
 use crate::support::output::check_output_path;
 use crate::support::threads::with_threads;
 use crate::visibility::Visibility;
@@ -73,49 +75,22 @@ pub struct Args {
     /// Overwrite existing outputs (and accept a model trained on another scene).
     #[arg(long)]
     pub force: bool,
+    /// Keep sphere lights out of the camera's view (camera rays pass through
+    /// them); by default a camera ray that reaches a sphere light returns its
+    /// radiance, as in Mitsuba 3 and pbrt-v4.
+    #[arg(long = "hide-lights")]
+    pub hide_lights: bool,
     /// Print one JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,
 }
 
-/// Run `rayvis render`.
+/// Run `rayvis render`: check every argument and output path, load the scene,
+/// build the back ends, then render once or run the sweep.
 pub fn run(args: &Args) -> Result<()> {
-    if !is_exr(&args.output) {
-        return Err(Error::in_file(
-            &args.output,
-            "-o: the output must end in .exr",
-        ));
-    }
-    if !args.exposure.is_finite() {
-        return Err(Error::input("--exposure: must be finite"));
-    }
-    let sweep_list = args.sweep_spp.as_deref().map(parse_spp_list).transpose()?;
-    // Every output path is checked before any work (no partial results).
-    let mut outputs = vec![args.output.clone(), png_beside(&args.output)];
-    if let Some(list) = &sweep_list {
-        outputs.extend(sweep_paths(&args.output));
-        let largest = *list.iter().max().unwrap_or(&1);
-        let reference = args.reference_spp.unwrap_or(largest.saturating_mul(4));
-        if reference == 0 || reference > crate::render::MAX_SPP {
-            return Err(Error::input(format!(
-                "--reference-spp: must be in 1..={}",
-                crate::render::MAX_SPP
-            )));
-        }
-    }
-    outputs.extend(args.mask.iter().cloned());
-    outputs.extend(args.normals.iter().cloned());
-    for path in &outputs {
-        check_output_path(path, args.force)?;
-    }
-    let mut scene = args.scene_args.load(&args.scene)?;
-    if let Some(width) = args.width {
-        scene.camera.width = width;
-    }
-    if let Some(height) = args.height {
-        scene.camera.height = height;
-    }
-    let plan = EffectPlan::for_scene(&scene);
+    let sweep_plan = check_arguments(args)?;
+    let scene = load_scene(args)?;
+    let plan = EffectPlan::for_render(&scene, args.hide_lights);
     for line in plan.lines() {
         eprintln!("effect: {line}");
     }
@@ -127,46 +102,166 @@ pub fn run(args: &Args) -> Result<()> {
         args.force,
     )?;
     if chosen.learned_counts().is_some() {
-        eprintln!("effect: self-shadowing segments (leaving the occluder) are ray traced by Embree (thesis §6.2.1); receiver segments go to the {:?} back end", args.visibility);
+        eprintln!(
+            "effect: self-shadowing segments (leaving the occluder) are ray traced by Embree \
+             (thesis §6.2.1); receiver segments go to the {:?} back end",
+            args.visibility
+        );
     }
     let tracer = chosen.tracer.clone();
     let shadows = ShadowBackends {
         receiver: chosen.receiver.as_ref(),
         occluder: tracer.as_ref() as &dyn Visibility,
     };
-    let options = RenderOptions {
-        spp: args.spp,
-        seed: args.seed,
-        threads: None,
-        want_mask: args.mask.is_some(),
-        want_normals: args.normals.is_some(),
-        progress: true,
+    let render = Render {
+        args,
+        scene: &scene,
+        tracer: tracer.as_ref(),
+        shadows: &shadows,
+        options: RenderOptions {
+            spp: args.spp,
+            seed: args.seed,
+            threads: None,
+            want_mask: args.mask.is_some(),
+            want_normals: args.normals.is_some(),
+            progress: true,
+            hide_lights: args.hide_lights,
+        },
+        plan: &plan,
     };
+    match sweep_plan {
+        Some((list, reference_spp)) => render.sweep(&list, reference_spp),
+        None => render.once(&chosen),
+    }
+}
 
+/// Everything a render or a sweep needs once the arguments are checked.
+struct Render<'a> {
+    args: &'a Args,
+    scene: &'a Scene,
+    tracer: &'a dyn Intersector,
+    shadows: &'a ShadowBackends<'a>,
+    options: RenderOptions,
+    plan: &'a EffectPlan,
+}
+
+/// Check the arguments and every output path before any work; returns the
+/// sweep's sample counts and reference spp when `--sweep-spp` is given.
+fn check_arguments(args: &Args) -> Result<Option<(Vec<u32>, u32)>> {
+    if !is_exr(&args.output) {
+        return Err(Error::in_file(
+            &args.output,
+            "-o: the output must end in .exr",
+        ));
+    }
+    if !args.exposure.is_finite() {
+        return Err(Error::input("--exposure: must be finite"));
+    }
+    let sweep_list = args.sweep_spp.as_deref().map(parse_spp_list).transpose()?;
+    let mut outputs = vec![args.output.clone(), png_beside(&args.output)];
+    let mut sweep_plan = None;
     if let Some(list) = sweep_list {
+        outputs.extend(sweep_paths(&args.output));
         let largest = *list.iter().max().unwrap_or(&1);
-        let reference_spp = args.reference_spp.unwrap_or(largest.saturating_mul(4));
+        let reference = args.reference_spp.unwrap_or(largest.saturating_mul(4));
+        if reference == 0 || reference > crate::render::MAX_SPP {
+            return Err(Error::input(format!(
+                "--reference-spp: must be in 1..={}",
+                crate::render::MAX_SPP
+            )));
+        }
+        sweep_plan = Some((list, reference));
+    }
+    outputs.extend(args.mask.iter().cloned());
+    outputs.extend(args.normals.iter().cloned());
+    for path in &outputs {
+        check_output_path(path, args.force)?;
+    }
+    Ok(sweep_plan)
+}
+
+/// The scene with the overrides and the resolution of the command line.
+fn load_scene(args: &Args) -> Result<Scene> {
+    let mut scene = args.scene_args.load(&args.scene)?;
+    if let Some(width) = args.width {
+        scene.camera.width = width;
+    }
+    if let Some(height) = args.height {
+        scene.camera.height = height;
+    }
+    Ok(scene)
+}
+
+impl Render<'_> {
+    /// One render: the EXR, its PNG, the optional mask and normals, a summary
+    /// (with the learned back end's query counts, read after the render).
+    fn once(&self, chosen: &ChosenVisibility) -> Result<()> {
+        let args = self.args;
+        let output = with_threads(args.threads, || {
+            render(self.scene, self.tracer, self.shadows, &self.options)
+        })??;
+        let (width, height) = (output.width, output.height);
+        write_exr(&args.output, width, height, &output.rgb)?;
+        let png = png_beside(&args.output);
+        write_png(&png, width, height, &output.rgb, args.exposure)?;
+        write_by_products(args, &output)?;
+        let stats = &output.stats;
+        let rate = stats.camera_rays as f64 / stats.seconds.max(1e-9);
+        eprintln!(
+            "rendered {width}×{height} at {} spp in {:.3} s: {} camera rays ({} traced), {} \
+             shadow rays ({:.2} M samples/s)",
+            args.spp,
+            stats.seconds,
+            stats.camera_rays,
+            stats.camera_rays_traced,
+            stats.shadow_rays,
+            rate * 1e-6
+        );
+        if args.json {
+            print_json(&serde_json::json!({
+                "out": args.output,
+                "png": png,
+                "spp": args.spp,
+                "seconds": stats.seconds,
+                "camera_rays": stats.camera_rays,
+                "camera_rays_traced": stats.camera_rays_traced,
+                "shadow_rays": stats.shadow_rays,
+                "samples_per_second": rate,
+                "visibility": args.visibility,
+                "learned_queries": chosen.learned_counts(),
+                "hide_lights": args.hide_lights,
+                "threads": args.threads,
+                "width": width,
+                "height": height,
+                "stats": stats,
+                "effects": self.plan,
+                "mask": args.mask,
+                "normals": args.normals,
+            }));
+        }
+        Ok(())
+    }
+
+    /// The error-against-time sweep: its table, JSON and plot, and the reference.
+    fn sweep(&self, list: &[u32], reference_spp: u32) -> Result<()> {
+        let args = self.args;
         let (result, reference) = with_threads(args.threads, || {
             sweep(
-                &scene,
-                tracer.as_ref(),
-                &shadows,
-                &list,
+                self.scene,
+                self.tracer,
+                self.shadows,
+                list,
                 reference_spp,
-                &options,
+                &self.options,
             )
         })??;
         let [csv, json, plot] = sweep_paths(&args.output);
-        write_exr(
-            &args.output,
-            reference.width,
-            reference.height,
-            &reference.rgb,
-        )?;
+        let (width, height) = (reference.width, reference.height);
+        write_exr(&args.output, width, height, &reference.rgb)?;
         write_png(
             &png_beside(&args.output),
-            reference.width,
-            reference.height,
+            width,
+            height,
             &reference.rgb,
             args.exposure,
         )?;
@@ -198,19 +293,17 @@ pub fn run(args: &Args) -> Result<()> {
                 "slope_vs_time": result.slope_vs_time,
                 "slope_vs_spp": result.slope_vs_spp,
                 "visibility": args.visibility,
-                "effects": plan,
+                "hide_lights": args.hide_lights,
+                "effects": self.plan,
             }));
         }
-        return Ok(());
+        Ok(())
     }
+}
 
-    let output = with_threads(args.threads, || {
-        render(&scene, tracer.as_ref(), &shadows, &options)
-    })??;
+/// The visibility mask and the normals, where asked for.
+fn write_by_products(args: &Args, output: &RenderOutput) -> Result<()> {
     let (width, height) = (output.width, output.height);
-    write_exr(&args.output, width, height, &output.rgb)?;
-    let png = png_beside(&args.output);
-    write_png(&png, width, height, &output.rgb, args.exposure)?;
     if let (Some(path), Some(mask)) = (&args.mask, &output.visibility_mask) {
         if is_exr(path) {
             let grey: Vec<[f32; 3]> = mask.iter().map(|&m| [m; 3]).collect();
@@ -230,36 +323,6 @@ pub fn run(args: &Args) -> Result<()> {
             // Encoded normals are data, not radiance: no sRGB curve.
             write_data_png(path, width, height, &encoded)?;
         }
-    }
-    let stats = &output.stats;
-    eprintln!(
-        "rendered {width}×{height} at {} spp in {:.3} s: {} camera rays, {} shadow rays ({:.2} M \
-         samples/s)",
-        args.spp,
-        stats.seconds,
-        stats.camera_rays,
-        stats.shadow_rays,
-        stats.camera_rays as f64 / stats.seconds.max(1e-9) * 1e-6
-    );
-    if args.json {
-        print_json(&serde_json::json!({
-            "out": args.output,
-            "png": png,
-            "spp": args.spp,
-            "seconds": stats.seconds,
-            "camera_rays": stats.camera_rays,
-            "shadow_rays": stats.shadow_rays,
-            "samples_per_second": stats.camera_rays as f64 / stats.seconds.max(1e-9),
-            "visibility": args.visibility,
-            "learned_queries": chosen.learned_counts(),
-            "threads": args.threads,
-            "width": width,
-            "height": height,
-            "stats": stats,
-            "effects": plan,
-            "mask": args.mask,
-            "normals": args.normals,
-        }));
     }
     Ok(())
 }
