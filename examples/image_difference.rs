@@ -2,7 +2,8 @@
 //! mean), the largest per-channel difference, and how many pixels are equal bit
 //! for bit; with a third image, each one's relative RMSE against it (a reference
 //! of many more samples), so that a difference can be set against Monte Carlo
-//! noise.
+//! noise. Pixels differing by more than 1e-4 relative are counted apart: more
+//! than the rounding of a sum, so some sample took another path.
 //!
 //! Run: `cargo run --release --example image_difference -- A.exr B.exr [REFERENCE.exr]`.
 
@@ -38,8 +39,15 @@ fn main() {
         .flat_map(|(p, q)| (0..3).map(move |c| (p[c] - q[c]).abs()))
         .fold(0.0f32, f32::max);
     let equal = a.iter().zip(b).filter(|(p, q)| p == q).count();
+    // Pixels that differ by more than f32 rounding of their sums.
+    let differing = a
+        .iter()
+        .zip(b)
+        .filter(|(p, q)| (0..3).any(|c| (p[c] - q[c]).abs() > 1e-4 * q[c].abs().max(1e-3)))
+        .count();
     println!(
-        "A vs B: RMSE {:.4e}, relative RMSE {:.4e}, largest difference {:.4e}, {equal} of {} pixels equal",
+        "A vs B: RMSE {:.4e}, relative RMSE {:.4e}, largest difference {:.4e}, {equal} of {} \
+         pixels equal, {differing} differ by more than 1e-4 relative",
         root_mean_squared_error(a, b),
         relative_rmse(a, b),
         largest,

@@ -19,6 +19,7 @@ use std::path::Path;
 #[inline]
 pub fn srgb_encode(linear: f32) -> f32 {
     let c = linear.clamp(0.0, 1.0);
+    // Linear toe below 0.0031308, the 1/2.4 power curve above (they meet there).
     if c <= 0.003_130_8 {
         12.92 * c
     } else {
@@ -29,6 +30,7 @@ pub fn srgb_encode(linear: f32) -> f32 {
 /// Encode linear RGB to 8-bit sRGB bytes with exposure `2^stops`.
 pub fn to_srgb8(rgb: &[[f32; 3]], exposure_stops: f32) -> Vec<u8> {
     let scale = exposure_stops.exp2();
+    // Expose, clamp and encode, then round to the nearest of 256 levels.
     rgb.iter()
         .flat_map(|pixel| pixel.map(|c| (srgb_encode(c * scale) * 255.0 + 0.5) as u8))
         .collect()
@@ -171,6 +173,7 @@ pub fn mean_squared_error(image: &[[f32; 3]], reference: &[[f32; 3]]) -> f64 {
     if image.is_empty() {
         return 0.0;
     }
+    // Each pixel's error is already the mean over its channels: average over pixels.
     let sum: f64 = squared_error_map(image, reference)
         .iter()
         .map(|&e| e as f64)
@@ -185,6 +188,7 @@ pub fn root_mean_squared_error(image: &[[f32; 3]], reference: &[[f32; 3]]) -> f6
 
 /// RMSE divided by the mean of the reference's values (0 when that mean is 0).
 pub fn relative_rmse(image: &[[f32; 3]], reference: &[[f32; 3]]) -> f64 {
+    // The reference's mean over pixels and channels, in f64.
     let mean: f64 = reference
         .iter()
         .flat_map(|p| p.iter())
@@ -205,6 +209,7 @@ pub fn squared_error_map(image: &[[f32; 3]], reference: &[[f32; 3]]) -> Vec<f32>
         .iter()
         .zip(reference)
         .map(|(a, b)| {
+            // Σ over channels of the squared difference, in f64, then its mean.
             let d: f64 = (0..3)
                 .map(|c| {
                     let e = a[c] as f64 - b[c] as f64;
