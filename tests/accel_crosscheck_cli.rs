@@ -1,6 +1,8 @@
 //! `rayvis crosscheck` end to end: JSON summary on the last stdout line with the
 //! documented fields, exit 0 without mismatches outside the edge band, exit 2 on bad
 //! input; and Embree scenes built from inside a rayon pool (commit moved off it).
+//! Needs the `embree` feature (`tests/no_embree.rs` covers the build without it).
+#![cfg(feature = "embree")]
 
 use std::process::Command;
 
@@ -61,7 +63,7 @@ fn embree_builds_inside_a_rayon_pool() {
     use rayon::prelude::*;
     use rayvis::accel::embree::Embree;
     use rayvis::accel::Intersector;
-    use rayvis::crosscheck::meshes::icosphere;
+    use rayvis::scene::procedural::icosphere;
     let geometry = icosphere(1.0, 2);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)

@@ -36,7 +36,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Back end that computes the labels.
-    #[arg(long, value_enum, default_value_t = Backend::Embree)]
+    #[arg(long, value_enum, default_value_t = Backend::ground_truth())]
     pub backend: Backend,
     /// Write only shard I of K (0 ≤ I < K): rows [⌊I·N/K⌋, ⌊(I+1)·N/K⌋).
     #[arg(long, value_name = "I/K")]
@@ -100,13 +100,7 @@ pub fn run(args: &Args) -> Result<()> {
         out: args.out.clone(),
     };
     let rows = shard.rows(args.samples);
-    let bar = indicatif::ProgressBar::new(rows.end - rows.start);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} sampling [{bar:40}] {human_pos}/{human_len} rows ({per_sec}, eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = crate::support::progress::bar("sampling", "rows", rows.end - rows.start, true);
     let on_rows = |n: u64| bar.inc(n);
     let geometry = &scene.geometry;
     let summary = with_threads(args.threads, || run_sample_job(&job, geometry, &on_rows))??;

@@ -6,6 +6,7 @@
 //! [`crate::train::train`].
 
 use super::common::{print_json, SceneArgs};
+use crate::eval::learning::LearningStrip;
 use crate::nn::encoding::Encoding;
 use crate::nn::preset::{Preset, PresetName};
 use crate::train::{self, DataFiles, TrainOptions};
@@ -69,7 +70,7 @@ pub struct Flags {
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Ground-truth back end for the labels.
-    #[arg(long, value_enum, default_value_t = crate::accel::Backend::Embree)]
+    #[arg(long, value_enum, default_value_t = crate::accel::Backend::ground_truth())]
     pub backend: crate::accel::Backend,
     /// Continue the run in RUN_DIR from its newest checkpoint.
     #[arg(long, value_name = "RUN_DIR")]
@@ -111,8 +112,13 @@ pub fn run(args: &Args) -> Result<()> {
             "already holds checkpoints: pass --resume to continue it, or choose another -o",
         ));
     }
+    let restart = crate::support::interrupt::shell_line(&std::env::args().collect::<Vec<_>>());
+    crate::support::interrupt::set_resume_hint(
+        resume_command(&run_dir, args.resume.is_some()),
+        restart,
+    );
     let preset = preset_with_overrides(args)?;
-    let options = TrainOptions {
+    let mut options = TrainOptions {
         seed: args.seed,
         threads: args.threads,
         fixed_set: args.fixed_set,
@@ -130,6 +136,9 @@ pub fn run(args: &Args) -> Result<()> {
     };
     options.validate()?;
     let scene = args.scene_args.load(scene_path)?;
+    // The learning-process strip (the model's ground shadows every few epochs).
+    let strip = LearningStrip::with_ground_truth(&scene, options.epochs, &run_dir)?;
+    options.epoch_hook = std::sync::Arc::new(strip).hook();
     let summary = train::train(&scene, &options, &run_dir)?;
     if args.json {
         print_json(&summary.to_json());
@@ -207,4 +216,14 @@ fn apply_settings(preset: &Preset, settings: &[String]) -> Result<Preset> {
         serde_json::from_value::<Preset>(record.clone()).map_err(|e| bad(e.to_string()))?;
     }
     serde_json::from_value(record).map_err(|e| Error::input(format!("--set: {e}")))
+}
+
+/// This process's command line, with `--resume RUN_DIR` added when it has none:
+/// the command that continues this run after a stop.
+fn resume_command(run_dir: &std::path::Path, resuming: bool) -> String {
+    let mut arguments: Vec<String> = std::env::args().collect();
+    if !resuming {
+        arguments.extend(["--resume".to_string(), run_dir.display().to_string()]);
+    }
+    crate::support::interrupt::shell_line(&arguments)
 }

@@ -18,11 +18,10 @@
 //! mismatch farther than that from every edge is a bug. Two hits at the same `t` on
 //! different primitives (coincident faces) are *ties*, not outside the band.
 
-pub mod meshes;
-
 use crate::accel::bvh::Bvh;
+#[cfg(feature = "embree")]
 use crate::accel::embree::{Embree, EmbreeOptions, QueryPath};
-use crate::accel::{Hit, Intersector};
+use crate::accel::{Hit, Intersector, Tracer};
 use crate::geometry::Ray;
 use crate::render::camera::PinholeCamera;
 use crate::sampling::algorithm1::sample_ray;
@@ -231,11 +230,12 @@ impl Tally {
     }
 }
 
-/// Cross-check `embree` against `bvh` over `geometry` with the scene's sampling
+/// Cross-check `embree` (the reference: Embree in `rayvis crosscheck`, any
+/// back end in tests) against `bvh` over `geometry` with the scene's sampling
 /// parameters and (optionally) its camera.
 pub fn crosscheck_backends(
     geometry: &Geometry,
-    embree: &Embree,
+    embree: &dyn Tracer,
     bvh: &Bvh,
     sampling: &SamplingParams,
     camera: Option<&Camera>,
@@ -249,16 +249,60 @@ pub fn crosscheck_backends(
         ties: 0,
         listed: Vec::new(),
     };
-    // Occlusion of Algorithm-1 rays, each back end timed on the same rays.
     let rays = algorithm1_rays(sampling, options.seed, options.rays);
-    let (embree_answers, embree_seconds) = timed_occlusion(embree, &rays);
-    let (bvh_answers, bvh_seconds) = timed_occlusion(bvh, &rays);
-    let mut occlusion_mismatches = 0;
+    let occlusion = compare_occlusion(geometry, embree, bvh, &rays, &mut tally);
+    let cameras = match camera {
+        Some(camera) => camera_rays(camera, options.rays)?,
+        None => Vec::new(),
+    };
+    let closest = compare_closest_hits(geometry, embree, bvh, &cameras, scale, &mut tally);
+    tally.listed.sort_by_key(|(outside, _)| !outside);
+    tally.listed.truncate(LISTED_MISMATCHES);
+    let throughput = |seconds: f64| rays.len() as f64 / seconds.max(1e-12) / 1e6;
+    Ok(CrosscheckReport {
+        rays: rays.len() + cameras.len(),
+        occlusion_rays: rays.len(),
+        camera_rays: cameras.len(),
+        occluded_fraction: occlusion.occluded as f64 / rays.len().max(1) as f64,
+        mismatches: tally.mismatches,
+        mismatches_outside_edge_band: tally.outside,
+        occlusion_mismatches: occlusion.mismatches,
+        closest_hit_mismatches: closest.mismatches,
+        ties: tally.ties,
+        max_relative_t_difference: closest.max_relative_t_difference,
+        edge_band: tally.band,
+        embree_mrays_per_s: throughput(occlusion.embree_seconds),
+        bvh_mrays_per_s: throughput(occlusion.bvh_seconds),
+        bvh_over_embree_time: occlusion.bvh_seconds / occlusion.embree_seconds.max(1e-12),
+        listed: tally.listed.into_iter().map(|(_, record)| record).collect(),
+    })
+}
+
+/// What the occlusion comparison found and how long each back end took.
+struct OcclusionComparison {
+    mismatches: usize,
+    occluded: usize,
+    embree_seconds: f64,
+    bvh_seconds: f64,
+}
+
+/// Occlusion of the same rays through both back ends (each timed); every
+/// disagreement is recorded with the witness hit's distance to an edge.
+fn compare_occlusion(
+    geometry: &Geometry,
+    embree: &dyn Tracer,
+    bvh: &Bvh,
+    rays: &[Ray],
+    tally: &mut Tally,
+) -> OcclusionComparison {
+    let (embree_answers, embree_seconds) = timed_occlusion(embree, rays);
+    let (bvh_answers, bvh_seconds) = timed_occlusion(bvh, rays);
+    let mut mismatches = 0;
     for (index, ray) in rays.iter().enumerate() {
         if embree_answers[index] == bvh_answers[index] {
             continue;
         }
-        occlusion_mismatches += 1;
+        mismatches += 1;
         let (embree_hit, bvh_hit) = (embree.intersect(ray), bvh.intersect(ray));
         // The back end that says "occluded" found a hit: measure its distance to an edge.
         let witness = if embree_answers[index] {
@@ -269,26 +313,48 @@ pub fn crosscheck_backends(
         let distance = witness.map_or(f32::INFINITY, |hit| edge_distance(geometry, ray, &hit));
         tally.record("occlusion", ray, embree_hit, bvh_hit, distance);
     }
-    let occluded = embree_answers.iter().filter(|&&a| a).count();
+    OcclusionComparison {
+        mismatches,
+        occluded: embree_answers.iter().filter(|&&a| a).count(),
+        embree_seconds,
+        bvh_seconds,
+    }
+}
 
-    // Closest hits of camera rays.
-    let cameras = match camera {
-        Some(camera) => camera_rays(camera, options.rays)?,
-        None => Vec::new(),
-    };
-    let hits: Vec<(Option<Hit>, Option<Hit>)> = cameras
+/// What the closest-hit comparison found.
+struct ClosestHitComparison {
+    mismatches: usize,
+    max_relative_t_difference: f32,
+}
+
+/// Closest hits of the same rays through both back ends. Hits on the same
+/// primitive within [`T_TOLERANCE`] agree; the same point on another primitive far
+/// from every edge is a tie (coincident faces); anything else is a mismatch,
+/// recorded with its distance to the nearest edge.
+fn compare_closest_hits(
+    geometry: &Geometry,
+    embree: &dyn Tracer,
+    bvh: &Bvh,
+    rays: &[Ray],
+    scale: f32,
+    tally: &mut Tally,
+) -> ClosestHitComparison {
+    let hits: Vec<(Option<Hit>, Option<Hit>)> = rays
         .par_iter()
         .map(|ray| (embree.intersect(ray), bvh.intersect(ray)))
         .collect();
-    let mut closest_hit_mismatches = 0;
-    let mut max_relative_t_difference = 0f32;
-    for (ray, &(a, b)) in cameras.iter().zip(&hits) {
+    let mut found = ClosestHitComparison {
+        mismatches: 0,
+        max_relative_t_difference: 0.0,
+    };
+    for (ray, &(a, b)) in rays.iter().zip(&hits) {
         let distance = match (a, b) {
             (None, None) => continue,
             (Some(a), Some(b)) => {
+                // t compared relative to its size plus the scene's, so t ≈ 0 is fair.
                 let relative = (a.t - b.t).abs() / (a.t.min(b.t) + scale);
                 if a.primitive == b.primitive && relative <= T_TOLERANCE {
-                    max_relative_t_difference = max_relative_t_difference.max(relative);
+                    found.max_relative_t_difference = found.max_relative_t_difference.max(relative);
                     continue;
                 }
                 if relative <= T_TOLERANCE {
@@ -297,7 +363,7 @@ pub fn crosscheck_backends(
                         edge_distance(geometry, ray, &a).min(edge_distance(geometry, ray, &b));
                     if near > tally.band {
                         tally.ties += 1;
-                        closest_hit_mismatches += 1;
+                        found.mismatches += 1;
                         tally.mismatches += 1;
                         continue;
                     }
@@ -309,34 +375,30 @@ pub fn crosscheck_backends(
             }
             (Some(hit), None) | (None, Some(hit)) => edge_distance(geometry, ray, &hit),
         };
-        closest_hit_mismatches += 1;
+        found.mismatches += 1;
         tally.record("closest_hit", ray, a, b, distance);
     }
-
-    tally.listed.sort_by_key(|(outside, _)| !outside);
-    tally.listed.truncate(LISTED_MISMATCHES);
-    let throughput = |seconds: f64| rays.len() as f64 / seconds.max(1e-12) / 1e6;
-    Ok(CrosscheckReport {
-        rays: rays.len() + cameras.len(),
-        occlusion_rays: rays.len(),
-        camera_rays: cameras.len(),
-        occluded_fraction: occluded as f64 / rays.len().max(1) as f64,
-        mismatches: tally.mismatches,
-        mismatches_outside_edge_band: tally.outside,
-        occlusion_mismatches,
-        closest_hit_mismatches,
-        ties: tally.ties,
-        max_relative_t_difference,
-        edge_band: tally.band,
-        embree_mrays_per_s: throughput(embree_seconds),
-        bvh_mrays_per_s: throughput(bvh_seconds),
-        bvh_over_embree_time: bvh_seconds / embree_seconds.max(1e-12),
-        listed: tally.listed.into_iter().map(|(_, record)| record).collect(),
-    })
+    found
 }
 
-/// Build both back ends over the scene's occluder and cross-check them.
+/// Build both back ends over the scene's occluder and cross-check them. In a build
+/// without Embree this is an input error saying that the cross-check needs it.
 pub fn crosscheck_scene(scene: &Scene, options: &CrosscheckOptions) -> Result<CrosscheckReport> {
+    #[cfg(not(feature = "embree"))]
+    {
+        let _ = (scene, options);
+        Err(crate::Error::input(format!(
+            "crosscheck compares Embree with the BVH and needs Embree; {}",
+            crate::accel::EMBREE_MISSING
+        )))
+    }
+    #[cfg(feature = "embree")]
+    crosscheck_embree_scene(scene, options)
+}
+
+/// [`crosscheck_scene`] with Embree.
+#[cfg(feature = "embree")]
+fn crosscheck_embree_scene(scene: &Scene, options: &CrosscheckOptions) -> Result<CrosscheckReport> {
     let embree = Embree::build(&scene.geometry)?;
     let bvh = Bvh::build(&scene.geometry)?;
     crosscheck_backends(
@@ -350,28 +412,29 @@ pub fn crosscheck_scene(scene: &Scene, options: &CrosscheckOptions) -> Result<Cr
 }
 
 /// Single-thread occlusion throughput of every query path on one fixed query set.
+/// The Embree fields are `None` (JSON `null`) in a build without Embree.
 #[derive(Clone, Debug, Serialize)]
 pub struct BackendThroughput {
     /// Query set size.
     pub rays: usize,
-    /// Fraction of the rays that are occluded.
+    /// Fraction of the rays that are occluded (by the ground truth).
     pub occluded_fraction: f64,
     /// Embree `rtcOccluded1`, millions of rays per second.
-    pub embree_single_mrays_per_s: f64,
+    pub embree_single_mrays_per_s: Option<f64>,
     /// Embree `rtcOccluded8` packets.
-    pub embree_packet8_mrays_per_s: f64,
+    pub embree_packet8_mrays_per_s: Option<f64>,
     /// Embree `rtcOccluded16` packets.
-    pub embree_packet16_mrays_per_s: f64,
+    pub embree_packet16_mrays_per_s: Option<f64>,
     /// Embree `rtcOccluded1M` streams (one per block).
-    pub embree_stream_mrays_per_s: f64,
+    pub embree_stream_mrays_per_s: Option<f64>,
     /// Embree 16-packets with FTZ/DAZ set.
-    pub embree_packet16_ftz_daz_mrays_per_s: f64,
+    pub embree_packet16_ftz_daz_mrays_per_s: Option<f64>,
     /// The BVH.
     pub bvh_mrays_per_s: f64,
     /// BVH time per ray over Embree's default path (streams).
-    pub bvh_over_embree_time: f64,
+    pub bvh_over_embree_time: Option<f64>,
     /// BVH time per ray over Embree single rays.
-    pub bvh_over_embree_single_time: f64,
+    pub bvh_over_embree_single_time: Option<f64>,
 }
 
 /// Seconds for one pass of `backend` over `rays` on the calling thread, best of `repeats`.
@@ -388,8 +451,34 @@ fn single_thread_seconds(backend: &dyn Visibility, rays: &[Ray], repeats: usize)
     best
 }
 
+/// Seconds of Embree's single rays, 8- and 16-packets, streams and FTZ/DAZ
+/// 16-packets on `queries`, and the occluded count.
+#[cfg(feature = "embree")]
+fn embree_seconds(
+    geometry: &Geometry,
+    queries: &[Ray],
+    repeats: usize,
+) -> Result<([f64; 5], usize)> {
+    let embree = Embree::build_with(geometry, EmbreeOptions::default())?;
+    let mut answers = vec![false; queries.len()];
+    embree.occluded(queries, &mut answers);
+    let occluded = answers.iter().filter(|&&a| a).count();
+    let timed = |embree: Embree, path: QueryPath, flush: bool| {
+        let embree = embree.with_query_path(path).with_flush_denormals(flush);
+        let seconds = single_thread_seconds(&embree, queries, repeats);
+        (embree, seconds)
+    };
+    let (embree, single) = timed(embree, QueryPath::Single, false);
+    let (embree, packet8) = timed(embree, QueryPath::Packet8, false);
+    let (embree, packet16) = timed(embree, QueryPath::Packet16, false);
+    let (embree, stream) = timed(embree, QueryPath::Stream, false);
+    let (_, packet16_ftz) = timed(embree, QueryPath::Packet16, true);
+    Ok(([single, packet8, packet16, stream, packet16_ftz], occluded))
+}
+
 /// Measure every query path on the same `rays` Algorithm-1 rays (seeded), on the
-/// calling thread, best of `repeats`: what `rayvis bench` reports.
+/// calling thread, best of `repeats`: what `rayvis bench` reports. The BVH runs
+/// after Embree on the same rays; without Embree only the BVH is measured.
 pub fn measure_backends(
     geometry: &Geometry,
     sampling: &SamplingParams,
@@ -398,34 +487,32 @@ pub fn measure_backends(
     repeats: usize,
 ) -> Result<BackendThroughput> {
     let queries = algorithm1_rays(sampling, seed, rays);
-    let embree = Embree::build_with(geometry, EmbreeOptions::default())?;
     let bvh = Bvh::build(geometry)?;
-    let mut answers = vec![false; queries.len()];
-    embree.occluded(&queries, &mut answers);
-    let occluded = answers.iter().filter(|&&a| a).count();
-    let timed = |embree: Embree, path: QueryPath, flush: bool| {
-        let embree = embree.with_query_path(path).with_flush_denormals(flush);
-        let seconds = single_thread_seconds(&embree, &queries, repeats);
-        (embree, seconds)
+    #[cfg(feature = "embree")]
+    let (embree, occluded) = {
+        let (seconds, occluded) = embree_seconds(geometry, &queries, repeats)?;
+        (Some(seconds), occluded)
     };
-    let (embree, single) = timed(embree, QueryPath::Single, false);
-    let (embree, packet8) = timed(embree, QueryPath::Packet8, false);
-    let (embree, packet16) = timed(embree, QueryPath::Packet16, false);
-    let (embree, stream_seconds) = timed(embree, QueryPath::Stream, false);
-    let (embree, packet16_ftz) = timed(embree, QueryPath::Packet16, true);
-    drop(embree);
+    #[cfg(not(feature = "embree"))]
+    let (embree, occluded): (Option<[f64; 5]>, usize) = {
+        let mut answers = vec![false; queries.len()];
+        bvh.occluded(&queries, &mut answers);
+        (None, answers.iter().filter(|&&a| a).count())
+    };
     let bvh_seconds = single_thread_seconds(&bvh, &queries, repeats);
     let mrays = |seconds: f64| queries.len() as f64 / seconds.max(1e-12) / 1e6;
+    let path = |index: usize| embree.map(|seconds| mrays(seconds[index]));
+    let ratio = |index: usize| embree.map(|seconds| bvh_seconds / seconds[index].max(1e-12));
     Ok(BackendThroughput {
         rays: queries.len(),
         occluded_fraction: occluded as f64 / queries.len().max(1) as f64,
-        embree_single_mrays_per_s: mrays(single),
-        embree_packet8_mrays_per_s: mrays(packet8),
-        embree_packet16_mrays_per_s: mrays(packet16),
-        embree_stream_mrays_per_s: mrays(stream_seconds),
-        embree_packet16_ftz_daz_mrays_per_s: mrays(packet16_ftz),
+        embree_single_mrays_per_s: path(0),
+        embree_packet8_mrays_per_s: path(1),
+        embree_packet16_mrays_per_s: path(2),
+        embree_stream_mrays_per_s: path(3),
+        embree_packet16_ftz_daz_mrays_per_s: path(4),
         bvh_mrays_per_s: mrays(bvh_seconds),
-        bvh_over_embree_time: bvh_seconds / stream_seconds.max(1e-12),
-        bvh_over_embree_single_time: bvh_seconds / single.max(1e-12),
+        bvh_over_embree_time: ratio(3),
+        bvh_over_embree_single_time: ratio(0),
     })
 }

@@ -15,12 +15,16 @@
 //! Per wall: the ray-traced umbra (mask), and with a classifier the raw network
 //! output σ(z) for the ray from the light toward every wall point (thesis: "raw
 //! pre-thresholded output"), and the learned umbra as the neural back end answers it
-//! (rays that miss the bounding sphere are visible without the network).
+//! (rays that miss the bounding sphere are visible without the network). Most of a
+//! wall's rays never reach the network in rendering (they miss the bounding
+//! sphere); `asked` marks those that do, and `asked_raw` is the network's σ(z) for
+//! exactly the query rendering makes there (`NaN` elsewhere), so that the raw map
+//! and its MSE can be restricted to the rays the network is ever asked.
 
 use crate::geometry::spawn::SHADOW_SEGMENT_SHRINK;
 use crate::geometry::Ray;
 use crate::scene::Bounds;
-use crate::visibility::neural::{sigmoid, NeuralVisibility, RayClassifier, INPUT_SIZE};
+use crate::visibility::neural::{sigmoid, NeuralVisibility, RayClassifier};
 use crate::visibility::Visibility;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -79,6 +83,8 @@ impl Wall {
 
     /// The point of pixel `(i, j)` of an `n × n` sampling of the wall.
     pub fn point(self, half_size: f32, n: u32, i: u32, j: u32) -> Vec3 {
+        // Pixel centres: u along the first tangent axis left to right, v along the
+        // second from the top; the wall's own axis is fixed at side · h.
         let (axis, side) = self.axis_and_side();
         let pixel = 2.0 * half_size / n as f32;
         let u = -half_size + (i as f32 + 0.5) * pixel;
@@ -95,6 +101,8 @@ impl Wall {
         let (axis, side) = self.axis_and_side();
         // The light sits on the side opposite the wall: direction −side·e_a.
         let toward_light = -side;
+        // b: the distance from the origin to the bounding box along the light's
+        // axis direction; the light sits δ beyond it (eq. 4.6 for an axis light).
         let extent = if toward_light > 0.0 {
             bounds.max[axis]
         } else {
@@ -142,6 +150,42 @@ pub struct WallProjection {
     pub raw: Option<Vec<f32>>,
     /// The learned umbra as the neural back end answers it.
     pub learned: Option<Vec<bool>>,
+    /// σ(z) of the network query the neural back end makes for each segment,
+    /// `NaN` where it asks none (skipped or traced).
+    pub asked_raw: Option<Vec<f32>>,
+}
+
+impl WallProjection {
+    /// MSE of the raw output against the traced umbra (0/1), over every pixel.
+    pub fn raw_mse(&self) -> Option<f64> {
+        let raw = self.raw.as_ref()?;
+        Some(masked_mse(&self.traced, raw, |_| true))
+    }
+
+    /// The same over the pixels whose segment the network is asked.
+    pub fn asked_mse(&self) -> Option<f64> {
+        let asked = self.asked_raw.as_ref()?;
+        Some(masked_mse(&self.traced, asked, |k| !asked[k].is_nan()))
+    }
+
+    /// Pixels whose segment the network is asked.
+    pub fn asked_pixels(&self) -> Option<u64> {
+        let asked = self.asked_raw.as_ref()?;
+        Some(asked.iter().filter(|v| !v.is_nan()).count() as u64)
+    }
+}
+
+/// Mean of (σ − truth)² over the pixels `keep` selects (0 for none).
+fn masked_mse(traced: &[bool], raw: &[f32], keep: impl Fn(usize) -> bool) -> f64 {
+    let (sum, count) = (0..traced.len())
+        .filter(|&k| keep(k))
+        .map(|k| (raw[k] as f64 - traced[k] as u8 as f64).powi(2))
+        .fold((0.0, 0u64), |(s, n), e| (s + e, n + 1));
+    if count == 0 {
+        0.0
+    } else {
+        sum / count as f64
+    }
 }
 
 /// The shadow segments from every pixel of `wall` to `light`.
@@ -150,6 +194,7 @@ pub fn wall_segments(wall: Wall, light: Vec3, settings: &BoxProjectionSettings) 
     (0..n * n)
         .map(|k| {
             let point = wall.point(settings.half_size, n, k % n, k / n);
+            // Toward the light, shortened as every shadow segment is.
             let to_light = light - point;
             let distance = to_light.length();
             Ray::with_t_max(point, to_light / distance, distance * SHADOW_SEGMENT_SHRINK)
@@ -172,18 +217,24 @@ pub fn box_projection(
         .collect();
     jobs.par_iter()
         .map(|&(wall, depth)| {
+            // The traced umbra: one batch of the wall's segments.
             let light = wall.light(bounds, depth);
             let segments = wall_segments(wall, light, settings);
             let mut traced = vec![false; segments.len()];
             tracer.occluded(&segments, &mut traced);
-            let (raw, learned) = match neural {
+            let (raw, learned, asked_raw) = match neural {
                 Some(neural) => {
+                    // The raw σ(z) of every wall ray, the umbra as rendering
+                    // answers it (skips and traced ends included), and σ(z) of
+                    // the queries rendering makes.
                     let raw = raw_output(neural.classifier().as_ref(), light, &segments);
                     let mut learned = vec![false; segments.len()];
                     neural.occluded(&segments, &mut learned);
-                    (Some(raw), Some(learned))
+                    let mut asked = vec![f32::NAN; segments.len()];
+                    neural.probabilities(&segments, &mut asked);
+                    (Some(raw), Some(learned), Some(asked))
                 }
-                None => (None, None),
+                None => (None, None, None),
             };
             WallProjection {
                 wall,
@@ -192,6 +243,7 @@ pub fn box_projection(
                 traced,
                 raw,
                 learned,
+                asked_raw,
             }
         })
         .collect()
@@ -199,7 +251,9 @@ pub fn box_projection(
 
 /// σ(z) of the network for the ray from `light` toward each segment's origin.
 pub fn raw_output(classifier: &dyn RayClassifier, light: Vec3, segments: &[Ray]) -> Vec<f32> {
-    let mut inputs = Vec::with_capacity(segments.len() * INPUT_SIZE);
+    // Rows (p, ω) with p the light and ω toward the wall point: the ray the
+    // thesis shows, whether or not its line meets the bounding sphere.
+    let mut inputs = Vec::with_capacity(segments.len() * Ray::ROW);
     for segment in segments {
         let omega = (segment.origin - light).normalize();
         inputs.extend_from_slice(&[light.x, light.y, light.z, omega.x, omega.y, omega.z]);
@@ -247,6 +301,25 @@ mod tests {
         // δ of eq. 4.6: |p| − (distance to the box along p/|p|).
         let p = Wall::NegativeY.light(&bounds, 1.5);
         assert!((p.length() - 0.4 - 1.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn raw_mse_over_all_and_over_asked_pixels_by_hand() {
+        // Four pixels, traced (1, 0, 1, 0); raw σ everywhere, the network asked on
+        // the first two only.
+        let wall = WallProjection {
+            wall: Wall::NegativeZ,
+            depth: 1.0,
+            light: Vec3::Z,
+            traced: vec![true, false, true, false],
+            raw: Some(vec![0.5, 0.25, 0.0, 1.0]),
+            learned: None,
+            asked_raw: Some(vec![0.5, 0.25, f32::NAN, f32::NAN]),
+        };
+        // All: (0.25 + 0.0625 + 1 + 1) / 4; asked: (0.25 + 0.0625) / 2.
+        assert_eq!(wall.raw_mse(), Some(2.3125 / 4.0));
+        assert_eq!(wall.asked_mse(), Some(0.3125 / 2.0));
+        assert_eq!(wall.asked_pixels(), Some(2));
     }
 
     #[test]

@@ -9,28 +9,59 @@
 //! streams are keyed by `settings.seed` and what they sample, so a run is
 //! reproducible on any thread count (timings aside).
 
-use super::box_projection::{box_projection, BoxProjectionSettings, WallProjection};
-use super::ground::{iou_by_distance, segments_to, GroundSettings};
-use super::image::{grid, outline_over, upscale, Rgb8Image, MAGMA, VIRIDIS};
-use super::per_ray::per_ray_accuracy;
-use super::plot::{plot, PlotSpec, Series};
+use super::box_projection::{box_projection, WallProjection};
+use super::figures::{
+    box_figures, confusion_figure, copy_model_figures, error_vs_time_plot, iou_plot,
+};
+use super::ground::{iou_by_distance, mask_confusion, DistanceIou, GroundSettings};
+use super::hybrid_sweep::{hybrid_sweep, HybridPoint};
+use super::per_ray::{per_ray_accuracy, PerRayAccuracy};
+use super::query_end::{query_end_study, QueryEndStudy};
 use super::report::Report;
+use super::report_text::{fill, Measurements};
 use super::settings::{Backends, EvalSettings, ModelInfo};
-use super::sweep::light_sweep;
-use super::timing::{disagreement, time_queries, TimingRow};
-use crate::metrics::Confusion;
+use super::summary::{
+    mean, query_ns, BoxProjectionMse, ConfusionSummary, CrossingSummary, EvalSummary,
+    ShadowRegionSummary,
+};
+use super::sweep::{light_sweep, SweepResult, SweepRow};
+use super::timing::{
+    crossing_segments, ordered_confidences, time_classifier, timing_segments, timing_table,
+    TimedBackend, TimingRow, MIN_TIMED_ROWS,
+};
 use crate::scene::{Receiver, Scene};
-use crate::visibility::hybrid::HybridVisibility;
-use crate::visibility::neural::NeuralVisibility;
+use crate::visibility::neural::{NeuralVisibility, QueryCounts};
 use crate::visibility::Visibility;
 use crate::{Error, Result};
 use glam::Vec3;
-use serde_json::{json, Value};
-use std::path::{Path, PathBuf};
+use std::collections::BTreeMap;
+use std::path::Path;
 use std::sync::Arc;
 
 /// Progress callback: one message per stage.
 pub type Progress<'a> = &'a dyn Fn(&str);
+
+/// Everything measured, before it is summarised and reported.
+pub(crate) struct Measured {
+    pub(crate) per_ray: PerRayAccuracy,
+    pub(crate) walls: Vec<WallProjection>,
+    pub(crate) box_figures: Vec<(f32, String)>,
+    pub(crate) ground: GroundMeasures,
+    pub(crate) sweep: SweepResult,
+    pub(crate) sweep_counts: QueryCounts,
+    pub(crate) timing: Vec<TimingRow>,
+    pub(crate) crossing: CrossingSummary,
+    pub(crate) network_query_ns: f64,
+    pub(crate) model_figures: Vec<(String, String)>,
+}
+
+/// The measurements on the ground masks.
+pub(crate) struct GroundMeasures {
+    pub(crate) ious: Vec<DistanceIou>,
+    pub(crate) hybrid: Vec<HybridPoint>,
+    pub(crate) reference_iou: BTreeMap<TimedBackend, f64>,
+    pub(crate) query_end: QueryEndStudy,
+}
 
 /// Run the whole evaluation into `dir`; returns the `--json` summary.
 pub fn evaluate(
@@ -40,26 +71,64 @@ pub fn evaluate(
     settings: &EvalSettings,
     dir: &Path,
     progress: Progress,
-) -> Result<Value> {
+) -> Result<EvalSummary> {
     settings.validate()?;
+    let scene = sized_scene(scene, settings);
+    let measured = measure(&scene, model, backends, settings, dir, progress)?;
+    let summary = summarise(&scene, model, settings, &measured, dir);
+    let mut report = Report::new(format!("rayvis evaluation — {}", scene.name));
+    fill(
+        &mut report,
+        &Measurements {
+            scene: &scene,
+            model,
+            settings,
+            per_ray: &measured.per_ray,
+            walls: &measured.walls,
+            box_figures: &measured.box_figures,
+            ious: &measured.ground.ious,
+            sweep: &measured.sweep,
+            timing: &measured.timing,
+            model_figures: &measured.model_figures,
+            summary: &summary,
+        },
+    );
+    report.write(dir)?;
+    write_summary(&summary, dir)?;
+    Ok(summary)
+}
+
+/// The scene with the camera resized to `settings.image_size` when one is given.
+fn sized_scene(scene: &Scene, settings: &EvalSettings) -> Scene {
     let mut scene = scene.clone();
-    if let Some((w, h)) = settings.image_size {
-        scene.camera.width = w;
-        scene.camera.height = h;
+    if let Some((width, height)) = settings.image_size {
+        scene.camera.width = width;
+        scene.camera.height = height;
     }
-    let truth: Arc<dyn Visibility> = backends.truth.clone();
+    scene
+}
+
+/// Every measurement, in the order the progress messages announce, with its figures.
+fn measure(
+    scene: &Scene,
+    model: &ModelInfo,
+    backends: &Backends,
+    settings: &EvalSettings,
+    dir: &Path,
+    progress: Progress,
+) -> Result<Measured> {
+    let truth: Arc<dyn Visibility> = backends.truth.tracer.clone();
     let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
     let neural = NeuralVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max);
-    let mut report = Report::new(format!("rayvis evaluation — {}", scene.name));
 
-    progress("per-ray accuracy on fresh Algorithm-1 rays (silhouette band vs the rest)");
+    progress("per-ray accuracy on fresh Algorithm-1 rays (silhouette bands vs the rest)");
     let per_ray = per_ray_accuracy(
         &scene.sampling,
         truth.as_ref(),
         model.classifier.as_ref(),
         settings.seed,
         settings.per_ray_count,
-        settings.band_angle,
+        (settings.band_angle, &settings.band_widths),
     );
 
     progress("box projection on the six walls of the 5×5×5 box");
@@ -71,149 +140,117 @@ pub fn evaluate(
     );
     let box_figures = box_figures(&walls, &settings.box_projection, dir)?;
 
-    progress("shadow-mask IoU on the ground plane by light distance");
-    let (plane_point, plane_normal) = ground_plane(&scene);
-    let mut ground = GroundSettings::thesis(plane_point, plane_normal);
-    ground.resolution = settings.ground_resolution;
-    ground.distances = settings.distances.clone();
-    let ious = iou_by_distance(&ground, r_min, truth.as_ref(), &neural);
-    plot(
-        &dir.join("iou_by_distance.png"),
-        &PlotSpec {
-            title: "Shadow-mask IoU by light distance",
-            x_label: "light distance from the object's centre",
-            y_label: "IoU (learned vs ray traced)",
-            log_x: false,
-            log_y: false,
-        },
-        &[Series {
-            name: "mean over directions".into(),
-            points: ious.iter().map(|r| (r.distance as f64, r.iou)).collect(),
-            line: true,
-        }],
-        640,
-        360,
-    )?;
+    let ground = ground_settings(scene, settings);
+    let ground_measures = measure_ground(scene, model, backends, settings, &ground, progress)?;
+    iou_plot(&ground_measures.ious, dir)?;
 
     progress("light sweep: ray traced vs learned renders (point light, then sphere light)");
     neural.reset_counts();
-    let sweep = light_sweep(
-        &scene,
-        backends.truth.as_ref(),
-        &neural,
-        &settings.sweep,
-        dir,
-    )?;
+    let tracer = backends.truth.tracer.as_ref();
+    let sweep = light_sweep(scene, tracer, &neural, &settings.sweep, dir)?;
     let sweep_counts = neural.counts();
 
-    progress("timing every back end on the same shadow segments");
-    let timing = timing_table(&scene, model, backends, settings, &ground)?;
-    let time_points = |name: &str| -> Vec<(f64, f64)> {
-        timing
-            .iter()
-            .filter(|r| r.backend == name)
-            .map(|r| (r.ns_per_query, r.mask_mse))
-            .collect()
-    };
-    let series: Vec<Series> = ["embree", "bvh", "neural", "hybrid"]
-        .iter()
-        .filter(|n| !time_points(n).is_empty())
-        .map(|&n| Series {
-            name: n.to_string(),
-            points: time_points(n),
-            line: n == "hybrid",
-        })
-        .collect();
-    plot(
-        &dir.join("error_vs_time.png"),
-        &PlotSpec {
-            title: "What accuracy costs in time",
-            x_label: "ns per shadow query",
-            y_label: "shadow-mask MSE vs Embree",
-            log_x: true,
-            log_y: false,
-        },
-        &series,
-        640,
-        400,
-    )?;
+    progress(
+        "timing every back end on the same shadow segments, then on those the network answers",
+    );
+    let segments = timing_segments(&ground, settings);
+    let timing = timing_table(scene, model, backends, settings, &segments)?;
+    error_vs_time_plot(&timing, dir)?;
+    let (crossing, network_query_ns) =
+        measure_crossing(scene, model, backends, settings, &segments)?;
 
     confusion_figure(&per_ray.confusion, &dir.join("confusion.png"))?;
-    let copied = copy_model_figures(model, dir)?;
+    let model_figures = copy_model_figures(model, dir)?;
+    Ok(Measured {
+        per_ray,
+        walls,
+        box_figures,
+        ground: ground_measures,
+        sweep,
+        sweep_counts,
+        timing,
+        crossing,
+        network_query_ns,
+        model_figures,
+    })
+}
 
-    // The summary (the `--json` object).
-    let hard: Vec<f64> = sweep
-        .rows
+/// IoU by distance for the learned back end, the hybrid at every τ, the other
+/// geometric back ends, and both query ends.
+fn measure_ground(
+    scene: &Scene,
+    model: &ModelInfo,
+    backends: &Backends,
+    settings: &EvalSettings,
+    ground: &GroundSettings,
+    progress: Progress,
+) -> Result<GroundMeasures> {
+    let truth: Arc<dyn Visibility> = backends.truth.tracer.clone();
+    let radii = (scene.normalisation.r_min, scene.sampling.r_max);
+    let classifier = model.classifier.clone();
+    progress("shadow-mask IoU on the ground plane by light distance");
+    let neural = NeuralVisibility::new(classifier.clone(), truth.clone(), radii.0, radii.1);
+    let ious = iou_by_distance(ground, radii, truth.as_ref(), &neural);
+    progress("the same masks with the hybrid at every τ and with the other back ends");
+    let confidences = ordered_confidences(&settings.confidences);
+    let hybrid = hybrid_sweep(
+        ground,
+        radii,
+        truth.clone(),
+        classifier.clone(),
+        &confidences,
+    )?;
+    let reference_iou = backends
+        .others
         .iter()
-        .filter(|r| r.radius == 0.0)
-        .map(|r| r.mse)
+        .map(|other| {
+            let rows = iou_by_distance(ground, radii, truth.as_ref(), other.tracer.as_ref());
+            let iou = mean(&rows.iter().map(|r| r.iou).collect::<Vec<_>>());
+            (TimedBackend::from(other.kind), iou)
+        })
         .collect();
-    let soft: Vec<&super::sweep::SweepRow> = sweep.rows.iter().filter(|r| r.radius > 0.0).collect();
-    let mean = |v: &[f64]| {
-        if v.is_empty() {
-            0.0
-        } else {
-            v.iter().sum::<f64>() / v.len() as f64
-        }
-    };
-    let soft_mse: Vec<f64> = soft.iter().map(|r| r.mse).collect();
-    let flip_soft = mean(&soft.iter().map(|r| r.flip as f64).collect::<Vec<_>>());
-    let mut query_ns = serde_json::Map::new();
-    for row in &timing {
-        let key = row.backend.clone();
-        query_ns.entry(key).or_insert(json!(row.ns_per_query));
-    }
-    let report_path = dir.join("index.html");
-    let summary = json!({
-        "scene": scene.name,
-        "model": model.path.display().to_string(),
-        "iou_by_distance": ious.iter().map(|r| (format!("{}", r.distance), json!(r.iou))).collect::<serde_json::Map<_, _>>(),
-        "silhouette_accuracy": per_ray.band.accuracy(),
-        "other_accuracy": per_ray.other.accuracy(),
-        "false_negative_rate": per_ray.confusion.false_negative_rate(),
-        "false_positive_rate": per_ray.confusion.false_positive_rate(),
-        "flip_soft": flip_soft,
-        "mse": mean(&[mean(&hard), mean(&soft_mse)]),
-        "mse_hard": mean(&hard),
-        "mse_soft": mean(&soft_mse),
-        "confusion": {
-            "counts": per_ray.confusion,
-            "normalised": per_ray.confusion.normalised(),
-            "class_distribution": per_ray.confusion.class_distribution(),
-        },
-        "accuracy": per_ray.confusion.accuracy(),
-        "query_ns": query_ns,
-        "hybrid_confidence": settings.confidences[0],
-        "timing": timing,
-        "sweep": sweep.rows,
-        "sweep_query_counts": sweep_counts,
-        "report": report_path.display().to_string(),
-    });
+    progress("the network asked from the light end against from the shading point");
+    let query_end = query_end_study(ground, radii, truth, classifier);
+    Ok(GroundMeasures {
+        ious,
+        hybrid,
+        reference_iou,
+        query_end,
+    })
+}
 
-    super::report_text::fill(
-        &mut report,
-        &super::report_text::Measurements {
-            scene: &scene,
-            model,
-            settings,
-            per_ray: &per_ray,
-            walls: &walls,
-            box_figures: &box_figures,
-            ious: &ious,
-            sweep: &sweep,
-            timing: &timing,
-            model_figures: &copied,
-            summary: &summary,
-        },
-    );
-    report.write(dir)?;
-    let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
-    crate::support::output::write_atomically(&dir.join("summary.json"), |file| {
-        use std::io::Write;
-        file.write_all(text.as_bytes())
-            .map_err(|e| Error::runtime(format!("cannot write summary.json: {e}")))
-    })?;
-    Ok(summary)
+/// Every back end on the crossing set of `segments`, and the classifier alone;
+/// the set is repeated to at least [`MIN_TIMED_ROWS`] segments so that every back
+/// end runs the same large, batched workload.
+fn measure_crossing(
+    scene: &Scene,
+    model: &ModelInfo,
+    backends: &Backends,
+    settings: &EvalSettings,
+    segments: &[crate::geometry::Ray],
+) -> Result<(CrossingSummary, f64)> {
+    let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
+    let (crossing, inputs) = crossing_segments(segments, r_min, r_max);
+    let routing = super::ground::routing(segments, r_min, r_max);
+    let copies = MIN_TIMED_ROWS.div_ceil(crossing.len().max(1));
+    let timing = timing_table(scene, model, backends, settings, &crossing.repeat(copies))?;
+    let network = time_classifier(model.classifier.as_ref(), &inputs, settings.timing_repeats);
+    let summary = CrossingSummary {
+        routing,
+        query_ns: query_ns(&timing),
+        timing,
+    };
+    Ok((summary, network))
+}
+
+/// The ground-plane masks of the thesis set-up at the settings' resolution and
+/// distances, on the scene's first receiver.
+fn ground_settings(scene: &Scene, settings: &EvalSettings) -> GroundSettings {
+    let (plane_point, plane_normal) = ground_plane(scene);
+    let mut ground = GroundSettings::thesis(plane_point, plane_normal);
+    ground.resolution = settings.ground_resolution;
+    ground.distances = settings.distances.clone();
+    ground
 }
 
 fn ground_plane(scene: &Scene) -> (Vec3, Vec3) {
@@ -223,172 +260,119 @@ fn ground_plane(scene: &Scene) -> (Vec3, Vec3) {
     }
 }
 
-/// Per depth: one panel of two rows (raw σ in viridis; traced umbra grey with the
-/// learned umbra outlined red), six walls each.
-fn box_figures(
-    walls: &[WallProjection],
-    settings: &BoxProjectionSettings,
-    dir: &Path,
-) -> Result<Vec<(f32, String)>> {
-    let n = settings.resolution;
-    let factor = (192 / n.max(1)).max(1);
-    let mut figures = Vec::new();
-    for &depth in &settings.depths {
-        let of_depth: Vec<&WallProjection> = walls.iter().filter(|w| w.depth == depth).collect();
-        let mut tiles: Vec<Rgb8Image> = of_depth
-            .iter()
-            .map(|w| {
-                upscale(
-                    &VIRIDIS.apply(
-                        n,
-                        n,
-                        w.raw
-                            .as_deref()
-                            .unwrap_or(&vec![f32::NAN; (n * n) as usize]),
-                        0.0,
-                        1.0,
-                    ),
-                    factor,
-                )
-            })
-            .collect();
-        for w in &of_depth {
-            let learned = w
-                .learned
-                .clone()
-                .unwrap_or_else(|| vec![false; w.traced.len()]);
-            tiles.push(upscale(&outline_over(n, n, &w.traced, &learned), factor));
-        }
-        let name = format!("box_projection_delta{depth}.png");
-        grid(&tiles, of_depth.len(), 6).write_png(&dir.join(&name))?;
-        figures.push((depth, name));
-    }
-    Ok(figures)
+/// Mean of `value` over the sweep rows of one light type (soft: radius > 0).
+fn sweep_mean(rows: &[SweepRow], soft: bool, value: fn(&SweepRow) -> f64) -> f64 {
+    let values: Vec<f64> = rows
+        .iter()
+        .filter(|r| (r.radius > 0.0) == soft)
+        .map(value)
+        .collect();
+    mean(&values)
 }
 
-fn confusion_figure(confusion: &Confusion, path: &Path) -> Result<()> {
-    let normalised = confusion.normalised();
-    let mut image = Rgb8Image::filled(2, 2, [0; 3]);
-    for (row, values) in normalised.iter().enumerate() {
-        for (column, &value) in values.iter().enumerate() {
-            image.set(
-                column as u32,
-                row as u32,
-                MAGMA.colour(value as f32, 0.0, 1.0),
-            );
-        }
-    }
-    upscale(&image, 120).write_png(path)
-}
-
-fn timing_table(
+/// The `--json` record of the measurements.
+fn summarise(
     scene: &Scene,
     model: &ModelInfo,
-    backends: &Backends,
     settings: &EvalSettings,
-    ground: &GroundSettings,
-) -> Result<Vec<TimingRow>> {
-    let mut grid_settings = ground.clone();
-    grid_settings.resolution = settings.timing_resolution;
-    let points = grid_settings.points();
-    let segments: Vec<_> = settings
-        .sweep
-        .x_positions
-        .iter()
-        .flat_map(|&x| segments_to(&points, Vec3::new(x, settings.sweep.y, settings.sweep.z)))
-        .collect();
-    let repeats = settings.timing_repeats;
-    let truth: Arc<dyn Visibility> = backends.truth.clone();
-    let (ns, reference) = time_queries(truth.as_ref(), &segments, repeats);
-    let mut rows = vec![TimingRow {
-        backend: truth.name().to_string(),
-        confidence: None,
-        ns_per_query: ns,
-        mask_mse: 0.0,
-        traced_fraction: None,
-    }];
-    for other in &backends.others {
-        let other: Arc<dyn Visibility> = other.clone();
-        let (ns, answers) = time_queries(other.as_ref(), &segments, repeats);
-        rows.push(TimingRow {
-            backend: other.name().to_string(),
-            confidence: None,
-            ns_per_query: ns,
-            mask_mse: disagreement(&reference, &answers),
-            traced_fraction: None,
-        });
+    measured: &Measured,
+    dir: &Path,
+) -> EvalSummary {
+    let (per_ray, rows) = (&measured.per_ray, &measured.sweep.rows);
+    let ious = &measured.ground.ious;
+    let (mse_hard, mse_soft) = (
+        sweep_mean(rows, false, |r| r.mse),
+        sweep_mean(rows, true, |r| r.mse),
+    );
+    let masks = mask_confusion(ious);
+    let iou_values: Vec<f64> = ious.iter().map(|r| r.iou).collect();
+    let distance_key = |r: &DistanceIou| format!("{}", r.distance);
+    EvalSummary {
+        scene: scene.name.clone(),
+        model: model.path.display().to_string(),
+        iou_by_distance: ious.iter().map(|r| (distance_key(r), r.iou)).collect(),
+        silhouette_accuracy: per_ray.band.accuracy(),
+        other_accuracy: per_ray.other.accuracy(),
+        false_negative_rate: per_ray.confusion.false_negative_rate(),
+        false_positive_rate: per_ray.confusion.false_positive_rate(),
+        flip_soft: sweep_mean(rows, true, |r| r.flip as f64),
+        mse: mean(&[mse_hard, mse_soft]),
+        mse_hard,
+        mse_soft,
+        confusion: ConfusionSummary::of(&per_ray.confusion),
+        accuracy: per_ray.confusion.accuracy(),
+        query_ns: query_ns(&measured.timing),
+        hybrid_confidence: settings.confidences[0],
+        timing: measured.timing.clone(),
+        sweep: rows.clone(),
+        sweep_query_counts: measured.sweep_counts,
+        report: dir.join("index.html").display().to_string(),
+        mask_false_negative_rate: masks.false_negative_rate(),
+        mask_false_positive_rate: masks.false_positive_rate(),
+        network_query_ns: measured.network_query_ns,
+        band_accuracy: per_ray
+            .widths
+            .iter()
+            .map(|w| (format!("{}", w.angle), w.band.accuracy()))
+            .collect(),
+        flip_shadow: sweep_mean(rows, true, |r| r.flip_shadow),
+        preset: model.training.preset.clone(),
+        iou_min: iou_values.iter().copied().fold(f64::INFINITY, f64::min),
+        iou_mean: mean(&iou_values),
+        shadow_region: ShadowRegionSummary {
+            dilation: settings.sweep.shadow_dilation,
+            mse_hard: sweep_mean(rows, false, |r| r.mse_shadow),
+            mse_soft: sweep_mean(rows, true, |r| r.mse_shadow),
+            flip_hard: sweep_mean(rows, false, |r| r.flip_shadow),
+            flip_soft: sweep_mean(rows, true, |r| r.flip_shadow),
+        },
+        ground_routing: ious.iter().map(|r| (distance_key(r), r.routing)).collect(),
+        crossing: measured.crossing.clone(),
+        band_by_radius: per_ray.by_radius.clone(),
+        box_projection_mse: box_projection_mse(&measured.walls),
+        hybrid_sweep: with_crossing_ns(&measured.ground.hybrid, &measured.crossing.timing),
+        reference_iou: measured.ground.reference_iou.clone(),
+        query_end: measured.ground.query_end.clone(),
+        training: model.training.clone(),
     }
-    let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
-    let neural = NeuralVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max);
-    let (ns, answers) = time_queries(&neural, &segments, repeats);
-    let counts = neural.counts();
-    rows.push(TimingRow {
-        backend: "neural".into(),
-        confidence: None,
-        ns_per_query: ns,
-        mask_mse: disagreement(&reference, &answers),
-        traced_fraction: Some(counts.traced_fraction()),
-    });
-    let mut confidences = settings.confidences.clone();
-    let first = confidences[0];
-    confidences.sort_by(|a, b| a.total_cmp(b));
-    confidences.dedup();
-    // The first τ given comes first so that `query_ns.hybrid` is its time.
-    confidences.retain(|&t| t != first);
-    confidences.insert(0, first);
-    for tau in confidences {
-        let hybrid =
-            HybridVisibility::new(model.classifier.clone(), truth.clone(), r_min, r_max, tau)?;
-        let (ns, answers) = time_queries(&hybrid, &segments, repeats);
-        let counts = hybrid.counts();
-        rows.push(TimingRow {
-            backend: "hybrid".into(),
-            confidence: Some(tau),
-            ns_per_query: ns,
-            mask_mse: disagreement(&reference, &answers),
-            traced_fraction: Some(counts.traced_fraction()),
-        });
-    }
-    Ok(rows)
 }
 
-/// Copy the PNGs of the model's run folder (training curves, confusion matrix).
-fn copy_model_figures(model: &ModelInfo, dir: &Path) -> Result<Vec<(String, String)>> {
-    let mut copied = Vec::new();
-    let Some(run_dir) = &model.run_dir else {
-        return Ok(copied);
+/// Mean raw-output MSE over the walls, over all pixels and over the asked ones.
+fn box_projection_mse(walls: &[WallProjection]) -> BoxProjectionMse {
+    let of = |f: fn(&WallProjection) -> Option<f64>| -> f64 {
+        mean(&walls.iter().filter_map(f).collect::<Vec<_>>())
     };
-    let Ok(entries) = std::fs::read_dir(run_dir) else {
-        return Ok(copied);
-    };
-    let mut paths: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
-        .collect();
-    paths.sort();
-    for path in paths {
-        let Some(stem) = path.file_stem().and_then(|s| s.to_str()) else {
-            continue;
-        };
-        let clean: String = stem
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
-        let name = format!("model_{clean}.png");
-        if std::fs::copy(&path, dir.join(&name)).is_ok() && image::open(dir.join(&name)).is_ok() {
-            copied.push((
-                name,
-                format!("From the model's training run: {}", path.display()),
-            ));
-        } else {
-            let _ = std::fs::remove_file(dir.join(&name));
-        }
+    let pixels: u64 = walls.iter().map(|w| w.traced.len() as u64).sum();
+    let asked: u64 = walls.iter().filter_map(WallProjection::asked_pixels).sum();
+    BoxProjectionMse {
+        all: of(WallProjection::raw_mse),
+        asked: of(WallProjection::asked_mse),
+        asked_fraction: asked as f64 / pixels.max(1) as f64,
     }
-    Ok(copied)
+}
+
+/// The hybrid points with each τ's ns per query on the crossing set.
+fn with_crossing_ns(points: &[HybridPoint], crossing: &[TimingRow]) -> Vec<HybridPoint> {
+    points
+        .iter()
+        .map(|point| {
+            let row = crossing.iter().find(|r| {
+                r.backend == TimedBackend::Hybrid && r.confidence == Some(point.confidence)
+            });
+            HybridPoint {
+                crossing_ns: row.map(|r| r.ns_per_query),
+                ..point.clone()
+            }
+        })
+        .collect()
+}
+
+/// `dir/summary.json`, pretty-printed, written atomically.
+fn write_summary(summary: &EvalSummary, dir: &Path) -> Result<()> {
+    let text = serde_json::to_string_pretty(&summary.to_json()).unwrap_or_default();
+    crate::support::output::write_atomically(&dir.join("summary.json"), |file| {
+        use std::io::Write;
+        file.write_all(text.as_bytes())
+            .map_err(|e| Error::runtime(format!("cannot write summary.json: {e}")))
+    })
 }

@@ -4,19 +4,64 @@
 
 use super::box_projection::BoxProjectionSettings;
 use super::sweep::SweepSettings;
-use crate::accel::Tracer;
+use crate::accel::{build_backend, Backend, Tracer};
+use crate::scene::Geometry;
 use crate::visibility::hybrid::validate_confidence;
 use crate::visibility::neural::RayClassifier;
 use crate::{Error, Result};
 use std::path::PathBuf;
 use std::sync::Arc;
 
+/// A geometric back end and which one it is.
+#[derive(Clone)]
+pub struct GeometricBackend {
+    /// Which back end.
+    pub kind: Backend,
+    /// The back end, built over the scene's occluder.
+    pub tracer: Arc<dyn Tracer>,
+}
+
+impl GeometricBackend {
+    /// Build `kind` over `geometry`.
+    pub fn build(kind: Backend, geometry: &Geometry) -> Result<Self> {
+        Ok(GeometricBackend {
+            kind,
+            tracer: build_backend(kind, geometry)?,
+        })
+    }
+}
+
 /// The back ends: ground truth first, then the others to time against it.
 pub struct Backends {
     /// Ground truth (Embree in the command).
-    pub truth: Arc<dyn Tracer>,
+    pub truth: GeometricBackend,
     /// Other geometric back ends to time (the BVH in the command).
-    pub others: Vec<Arc<dyn Tracer>>,
+    pub others: Vec<GeometricBackend>,
+}
+
+impl Backends {
+    /// Ground truth `truth` and the `others`, built over `geometry`.
+    pub fn build(truth: Backend, others: &[Backend], geometry: &Geometry) -> Result<Self> {
+        Ok(Backends {
+            truth: GeometricBackend::build(truth, geometry)?,
+            others: others
+                .iter()
+                .map(|&kind| GeometricBackend::build(kind, geometry))
+                .collect::<Result<_>>()?,
+        })
+    }
+
+    /// The commands' back ends: the ground truth ([`Backend::ground_truth`]) and, when
+    /// that is Embree, the BVH to time against it.
+    pub fn standard(geometry: &Geometry) -> Result<Self> {
+        let truth = Backend::ground_truth();
+        let others: &[Backend] = if truth == Backend::Bvh {
+            &[]
+        } else {
+            &[Backend::Bvh]
+        };
+        Backends::build(truth, others, geometry)
+    }
 }
 
 /// The model under evaluation.
@@ -29,6 +74,47 @@ pub struct ModelInfo {
     pub metadata: Vec<(String, String)>,
     /// The training run folder (curves and confusion matrix PNGs are copied).
     pub run_dir: Option<PathBuf>,
+    /// How it was trained, where the file says.
+    pub training: TrainingRecord,
+}
+
+/// How a model was trained, from its file's metadata (`None` where the file
+/// predates the key), and the file's size.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct TrainingRecord {
+    /// Training preset name.
+    pub preset: Option<String>,
+    /// Training samples seen (every epoch's).
+    pub samples: Option<u64>,
+    /// Epochs trained.
+    pub epochs: Option<u64>,
+    /// Wall-clock training time, seconds.
+    pub seconds: Option<f64>,
+    /// Size of the model file in bytes.
+    pub model_bytes: u64,
+}
+
+impl TrainingRecord {
+    /// Report lines: every known value, "—" for the unknown.
+    pub fn lines(&self) -> Vec<(String, String)> {
+        let or_dash = |v: Option<String>| v.unwrap_or_else(|| "—".into());
+        vec![
+            ("preset".into(), or_dash(self.preset.clone())),
+            (
+                "training samples".into(),
+                or_dash(self.samples.map(|v| v.to_string())),
+            ),
+            (
+                "training epochs".into(),
+                or_dash(self.epochs.map(|v| v.to_string())),
+            ),
+            (
+                "training time".into(),
+                or_dash(self.seconds.map(|v| format!("{v:.1} s"))),
+            ),
+            ("model file".into(), format!("{} bytes", self.model_bytes)),
+        ]
+    }
 }
 
 /// What to measure and how much.
@@ -50,6 +136,8 @@ pub struct EvalSettings {
     pub per_ray_count: usize,
     /// Silhouette-band probe angle (radians).
     pub band_angle: f32,
+    /// Further band widths (radians) reported beside it (`band_accuracy`).
+    pub band_widths: Vec<f32>,
     /// Hybrid confidences τ to time; the first is the `hybrid` entry of `query_ns`.
     pub confidences: Vec<f32>,
     /// Ground-plane resolution of the timing query set (× 5 sweep lights).
@@ -72,6 +160,7 @@ impl EvalSettings {
             distances: (1..=7).map(|d| d as f32).collect(),
             per_ray_count: 200_000,
             band_angle: 0.01,
+            band_widths: vec![0.003, 0.01, 0.03],
             confidences: vec![0.1, 0.02, 0.2, 0.3, 0.4, 0.45],
             timing_resolution: 160,
             timing_repeats: 3,

@@ -18,9 +18,10 @@
 //! `rng::stream(seed, WeightInit, GRID_STREAM)` ([`grid::initial_table`]).
 
 use super::batch_norm;
-use super::encoding::{grid, EncodingSpec, RAW_ROW};
+use super::encoding::{grid, EncodingSpec};
 use super::matmul;
 use super::spec::{Architecture, ParameterLayout};
+use crate::geometry::Ray;
 use crate::sampling::rng::{stream, uniform_f32, Domain};
 
 /// A network being trained: architecture, encoding and its flat buffers.
@@ -102,7 +103,7 @@ impl Network {
     /// Logits in inference mode (running statistics), unfolded: the reference the
     /// folded [`crate::nn::model::Model`] is tested against. `raw` is `n × 6`.
     pub fn logits_reference(&self, raw: &[f32]) -> Vec<f32> {
-        let rows = raw.len() / RAW_ROW;
+        let rows = raw.len() / Ray::ROW;
         let mut activation = vec![0.0f32; rows * self.architecture.input];
         let table = &self.parameters[self.layout.encoding.clone()];
         self.encoding

@@ -37,11 +37,11 @@
 
 use super::batch_norm::{self, BatchStatistics};
 use super::encoding::grid::{self, GradientPart};
-use super::encoding::RAW_ROW;
 use super::loss;
 use super::matmul;
 use super::network::Network;
 use super::spec::LayerSlots;
+use crate::geometry::Ray;
 use rayon::prelude::*;
 use std::cell::RefCell;
 
@@ -266,7 +266,7 @@ impl Network {
         step: usize,
     ) -> StepResult {
         let rows = labels.len();
-        assert_eq!(raw.len(), rows * RAW_ROW);
+        assert_eq!(raw.len(), rows * Ray::ROW);
         assert_eq!(gradients.len(), self.layout.parameters);
         let step = step.clamp(1, rows.max(1));
         let parallel = threads > 1 && rows > step;
@@ -542,7 +542,7 @@ impl Step<'_> {
         let network = self.network;
         // Raw rows first_row … first_row + n − 1 (n × 6) → a₀ (n × in₀).
         let raw =
-            &self.input.raw[block.first_row * RAW_ROW..(block.first_row + block.rows) * RAW_ROW];
+            &self.input.raw[block.first_row * Ray::ROW..(block.first_row + block.rows) * Ray::ROW];
         block
             .input
             .resize(block.rows * network.architecture.input, 0.0);
@@ -930,7 +930,7 @@ mod tests {
 
     fn batch(rows: usize) -> (Vec<f32>, Vec<u8>) {
         let mut rng = stream(5, Domain::Validation, 77);
-        let x = (0..rows * RAW_ROW)
+        let x = (0..rows * Ray::ROW)
             .map(|_| 4.0 * uniform_f32(&mut rng) - 2.0)
             .collect();
         let y = (0..rows).map(|i| ((i * 7) % 3 == 0) as u8).collect();

@@ -21,22 +21,24 @@
 //!
 //! Presets: [`TrainOptions::from_preset`] takes every setting from a
 //! [`Preset`]; the model files record the preset's name and the settings as run
-//! ([`TrainOptions::preset_settings`]). The learning rate of step `t` is the
-//! schedule's ([`crate::nn::adam::Schedule`]) over the run's `epochs · ⌈N/B⌉`
-//! steps, `epochs` as this call gives it: a run resumed with more epochs goes on
-//! from its checkpoint under the longer horizon (which equals a fresh run of that
-//! length only for the constant schedule). With hard rays on, validation stays on Algorithm 1's rows, and each
-//! epoch also reports accuracy on the validation rows in the 0.01-rad
-//! silhouette band.
+//! ([`TrainOptions::preset_settings`]) with the rows, epochs and seconds trained.
+//! The learning rate of step `t` is the schedule's ([`crate::nn::adam::Schedule`])
+//! over the run's `epochs · ⌈N/B⌉` steps, `epochs` as this call gives it: a run
+//! resumed with more epochs goes on from its checkpoint under the longer horizon
+//! (which equals a fresh run of that length only for the constant schedule). With
+//! hard rays on, validation stays on Algorithm 1's rows, and each epoch also
+//! reports accuracy on the validation rows in the 0.01-rad silhouette band.
 
 pub mod checkpoint;
 pub mod data;
+pub mod hook;
 pub mod metrics;
 pub mod plots;
 
+use crate::geometry::Ray;
 use crate::metrics::Confusion;
 use crate::nn::adam::{Adam, AdamConfig, Schedule};
-use crate::nn::encoding::{EncodingSpec, RAW_ROW};
+use crate::nn::encoding::EncodingSpec;
 use crate::nn::file::{self, ModelMetadata};
 use crate::nn::loss::binary_cross_entropy;
 use crate::nn::model::Model;
@@ -56,6 +58,8 @@ use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// The best model's file name in the run directory.
+const BEST_MODEL: &str = "best.safetensors";
 /// Rows per generated chunk sent to the trainer (rounded to whole batches).
 const CHUNK_ROWS: usize = 65_536;
 /// Rows per validation task.
@@ -115,6 +119,8 @@ pub struct TrainOptions {
     pub resume: Option<PathBuf>,
     /// Show progress bars on stderr.
     pub progress: bool,
+    /// Called with each trained epoch's model (see [`hook`]).
+    pub epoch_hook: hook::EpochHook,
     /// Test hook: make the loss of this (1-based, global) step non-finite.
     #[doc(hidden)]
     pub inject_nan_at_step: Option<u64>,
@@ -127,8 +133,8 @@ impl Default for TrainOptions {
 }
 
 impl TrainOptions {
-    /// Every setting of `preset`, with seed 0, all cores, Embree labels, fresh
-    /// generated data and no progress output.
+    /// Every setting of `preset`, with seed 0, all cores, the build's ground truth
+    /// for labels, fresh generated data and no progress output.
     pub fn from_preset(preset: &Preset) -> TrainOptions {
         TrainOptions {
             preset: preset.name.clone(),
@@ -145,10 +151,11 @@ impl TrainOptions {
             seed: 0,
             threads: 0,
             fixed_set: false,
-            backend: crate::accel::Backend::Embree,
+            backend: crate::accel::Backend::ground_truth(),
             data: None,
             resume: None,
             progress: false,
+            epoch_hook: hook::EpochHook::default(),
             inject_nan_at_step: None,
         }
     }
@@ -200,6 +207,7 @@ impl TrainOptions {
             }
             data::check_fits_in_memory(self.val_samples, "--val-samples")?;
             if self.fixed_set {
+                data::check_permutable(self.train_samples, "--train-samples with --fixed-set")?;
                 data::check_fits_in_memory(
                     self.train_samples + self.val_samples,
                     "--train-samples with --fixed-set",
@@ -222,8 +230,19 @@ impl TrainOptions {
         }
     }
 
-    /// What decides the result (everything but epochs, threads, progress, paths).
-    fn fingerprint(&self, scene_hash: &str) -> serde_json::Value {
+    /// What decides the result (everything but epochs, threads, progress, paths):
+    /// `--data`/`--val` arrays enter by content (row counts and BLAKE3 hashes of
+    /// their bytes), so a file regenerated under the same name is told apart and
+    /// two spellings of one path are not.
+    fn fingerprint(&self, scene_hash: &str, source: &DataSource) -> serde_json::Value {
+        let data = match source {
+            DataSource::Arrays { train, validation } => Some([
+                data::content_fingerprint(train),
+                data::content_fingerprint(validation),
+            ]),
+            DataSource::Generated(_) => None,
+        };
+        let generated = data.is_none();
         serde_json::json!({
             "seed": self.seed,
             "batch": self.batch,
@@ -233,11 +252,11 @@ impl TrainOptions {
             "encoding": self.encoding,
             "schedule": self.schedule,
             "hard_rays": self.hard_rays,
-            "train_samples": if self.data.is_some() { None } else { Some(self.train_samples) },
-            "val_samples": if self.data.is_some() { None } else { Some(self.val_samples) },
-            "fixed_set": self.fixed_set || self.data.is_some(),
+            "train_samples": generated.then_some(self.train_samples),
+            "val_samples": generated.then_some(self.val_samples),
+            "fixed_set": self.fixed_set || !generated,
             "backend": self.backend,
-            "data": self.data.as_ref().map(|d| [d.train.display().to_string(), d.validation.display().to_string()]),
+            "data": data,
             "scene_hash": scene_hash,
         })
     }
@@ -347,13 +366,57 @@ fn for_scene(options: &TrainOptions, provenance: &Provenance) -> TrainOptions {
     options
 }
 
-/// The training record of a model from the first `epoch` epochs of `history`.
+/// The rows and seconds of the first `epoch` epochs of `history`.
 fn training_record(history: &[EpochMetrics], epoch: u64) -> (u64, f64) {
     let epochs = &history[..(epoch as usize).min(history.len())];
     (
         epochs.iter().map(|m| m.train_rows).sum(),
         epochs.iter().map(|m| m.train_seconds).sum(),
     )
+}
+
+/// What every epoch of one call needs besides the state.
+struct Run<'a> {
+    source: &'a DataSource,
+    provenance: &'a Provenance,
+    options: &'a TrainOptions,
+    run_dir: &'a Path,
+    fingerprint: serde_json::Value,
+}
+
+impl Run<'_> {
+    /// Model metadata for the weights of `epoch` (with their validation accuracy),
+    /// the training record summed over the first `epoch` epochs of `history`.
+    fn metadata(
+        &self,
+        epoch: u64,
+        accuracy: Option<f64>,
+        history: &[EpochMetrics],
+    ) -> ModelMetadata {
+        let (samples, seconds) = training_record(history, epoch);
+        ModelMetadata {
+            architecture: self.options.architecture(),
+            encoding: self.options.encoding,
+            scene_hash: self.provenance.scene_hash.clone(),
+            scene_name: self.provenance.scene_name.clone(),
+            normalisation: self.provenance.normalisation,
+            sampling: self.provenance.sampling,
+            epoch,
+            validation_accuracy: accuracy,
+            preset: Some(self.options.preset.clone()),
+            preset_settings: Some(self.options.preset_settings()),
+            training_samples: Some(samples),
+            training_epochs: Some(epoch),
+            training_seconds: Some(seconds),
+        }
+    }
+}
+
+/// Rows and seconds trained in this call.
+#[derive(Default)]
+struct Throughput {
+    rows: u64,
+    seconds: f64,
 }
 
 /// Train from an explicit data source (what [`train`] calls; tests use it directly).
@@ -365,24 +428,19 @@ pub fn train_from(
 ) -> Result<TrainSummary> {
     options.validate()?;
     let options = &for_scene(options, provenance);
-    if let DataSource::Arrays { train, validation } = source {
-        if train.len() < 2 || validation.is_empty() {
-            return Err(Error::input(format!(
-                "--data needs at least 2 training rows and --val at least 1 (got {} and {})",
-                train.len(),
-                validation.len()
-            )));
-        }
-    }
+    check_arrays(source)?;
     std::fs::create_dir_all(run_dir.join(checkpoint::DIRECTORY))
         .map_err(|e| Error::in_file(run_dir, format!("cannot create the run directory: {e}")))?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.threads)
-        .build()
-        .map_err(|e| Error::runtime(format!("could not start {} threads: {e}", options.threads)))?;
-    let fingerprint = options.fingerprint(&provenance.scene_hash);
+    let pool = crate::support::threads::pool(options.threads)?;
+    let run = Run {
+        source,
+        provenance,
+        options,
+        run_dir,
+        fingerprint: options.fingerprint(&provenance.scene_hash, source),
+    };
     let mut state = match &options.resume {
-        Some(from) => resume_state(from, run_dir, &fingerprint)?,
+        Some(from) => resume_state(&run, from)?,
         None => {
             let network = Network::new(options.architecture(), options.encoding, options.seed)?;
             let adam = Adam::new(options.adam, network.layout.parameters);
@@ -395,103 +453,10 @@ pub fn train_from(
             }
         }
     };
-    let metadata_for = |epoch: u64, accuracy: Option<f64>, history: &[EpochMetrics]| {
-        let (samples, seconds) = training_record(history, epoch);
-        ModelMetadata {
-            architecture: options.architecture(),
-            encoding: options.encoding,
-            scene_hash: provenance.scene_hash.clone(),
-            scene_name: provenance.scene_name.clone(),
-            normalisation: provenance.normalisation,
-            sampling: provenance.sampling,
-            epoch,
-            validation_accuracy: accuracy,
-            preset: Some(options.preset.clone()),
-            preset_settings: Some(options.preset_settings()),
-            training_samples: Some(samples),
-            training_epochs: Some(epoch),
-            training_seconds: Some(seconds),
-        }
-    };
-    let first_epoch = state.history.len() as u64 + 1;
-    let (mut trained_rows, mut trained_seconds) = (0u64, 0f64);
-    pool.install(|| -> Result<()> {
-        // The fixed sets: validation always, training rows in fixed-set mode.
-        let generated_validation;
-        let generated_train;
-        let (validation, fixed_train): (&Rows, Option<&Rows>) = match source {
-            DataSource::Arrays { train, validation } => (validation, Some(train)),
-            DataSource::Generated(generator) => {
-                generated_validation = generator.rows(Domain::Validation, 0, options.val_samples as usize);
-                generated_train = options
-                    .fixed_set
-                    .then(|| generator.training_rows(0, options.train_samples as usize, options.hard_rays.as_ref()));
-                (&generated_validation, generated_train.as_ref())
-            }
-        };
-        // Which validation rows lie in the silhouette band (generated data only).
-        let band = match source {
-            DataSource::Generated(generator) => Some(generator.band_membership(validation, VALIDATION_BAND_ANGLE)),
-            DataSource::Arrays { .. } => None,
-        };
-        let epoch_rows = fixed_train.map_or(options.train_samples, |t| t.len() as u64);
-        state.total_steps = options.epochs * epoch_rows.div_ceil(options.batch as u64);
-        for epoch in first_epoch..=options.epochs {
-            let started = Instant::now();
-            let epoch_result = match (fixed_train, source) {
-                (Some(rows), _) => train_epoch_fixed(&mut state, rows, epoch, options, run_dir)?,
-                (None, DataSource::Generated(generator)) => train_epoch_generated(&mut state, generator, epoch, epoch_rows, options, run_dir)?,
-                (None, DataSource::Arrays { .. }) => unreachable!("arrays always give a fixed set"),
-            };
-            let train_seconds = started.elapsed().as_secs_f64();
-            trained_rows += epoch_result.rows;
-            trained_seconds += train_seconds;
-            let model = Model::from_network(&state.network, metadata_for(epoch, None, &[]));
-            let (val_loss, confusion, band_confusion) = validate_with_band(&model, validation, band.as_deref());
-            let record = EpochMetrics {
-                epoch,
-                steps: state.adam.step,
-                train_loss: epoch_result.loss_sum / epoch_result.rows.max(1) as f64,
-                train_accuracy: epoch_result.correct as f64 / epoch_result.rows.max(1) as f64,
-                val_loss,
-                val_accuracy: confusion.accuracy(),
-                train_occluded_fraction: epoch_result.occluded as f64 / epoch_result.rows.max(1) as f64,
-                val_occluded_fraction: validation.positive_fraction(),
-                val_confusion: confusion,
-                train_seconds,
-                train_samples_per_s: epoch_result.rows as f64 / train_seconds.max(1e-9),
-                train_rows: epoch_result.rows,
-                hard_rows: epoch_result.hard,
-                val_band_rows: band_confusion.map_or(0, |c| c.total()),
-                val_band_accuracy: band_confusion.map(|c| c.accuracy()),
-            };
-            if options.progress {
-                eprintln!(
-                    "epoch {epoch}/{}: train loss {:.4} acc {:.4} | val loss {:.4} acc {:.4} band {:.4} | {:.0} samples/s",
-                    options.epochs, record.train_loss, record.train_accuracy, record.val_loss, record.val_accuracy, record.val_band_accuracy.unwrap_or(f64::NAN), record.train_samples_per_s
-                );
-            }
-            let improved = state.best_epoch == 0
-                || record.val_accuracy > state.history[state.best_epoch as usize - 1].val_accuracy;
-            let accuracy = record.val_accuracy;
-            state.history.push(record);
-            if improved {
-                state.best_epoch = epoch;
-                file::write(&run_dir.join("best.safetensors"), &state.network, &metadata_for(epoch, Some(accuracy), &state.history), &[], &[])?;
-            }
-            let checkpoint_record = CheckpointRecord {
-                epoch,
-                step: state.adam.step,
-                adam: state.adam.config,
-                best_epoch: state.best_epoch,
-                history: state.history.clone(),
-                fingerprint: fingerprint.clone(),
-            };
-            checkpoint::save(&checkpoint::path(run_dir, epoch), &state.network, &state.adam, &checkpoint_record, &metadata_for(epoch, Some(accuracy), &state.history))?;
-            write_reports(run_dir, &state.history, false, state.best_epoch)?;
-        }
-        Ok(())
-    })?;
+    let mut throughput = Throughput::default();
+    let trained = pool.install(|| run_epochs(&run, &mut state, &mut throughput));
+    crate::support::interrupt::set_progress(None, true);
+    trained?;
     if state.history.is_empty() {
         return Err(Error::runtime("no epoch was trained"));
     }
@@ -500,8 +465,8 @@ pub fn train_from(
         history: state.history,
         best_epoch: state.best_epoch,
         best_model: run_dir.join("best.safetensors"),
-        train_samples_per_s: if trained_seconds > 0.0 {
-            trained_rows as f64 / trained_seconds
+        train_samples_per_s: if throughput.seconds > 0.0 {
+            throughput.rows as f64 / throughput.seconds
         } else {
             0.0
         },
@@ -509,7 +474,172 @@ pub fn train_from(
     })
 }
 
-fn resume_state(from: &Path, run_dir: &Path, fingerprint: &serde_json::Value) -> Result<RunState> {
+/// `--data`/`--val` arrays must hold at least 2 training rows and 1 validation
+/// row, and a fixed set at most 2³² rows (the shuffle's indices are `u32`).
+fn check_arrays(source: &DataSource) -> Result<()> {
+    let DataSource::Arrays { train, validation } = source else {
+        return Ok(());
+    };
+    if train.len() < 2 || validation.is_empty() {
+        return Err(Error::input(format!(
+            "--data needs at least 2 training rows and --val at least 1 (got {} and {})",
+            train.len(),
+            validation.len()
+        )));
+    }
+    data::check_permutable(train.len() as u64, "--data")
+}
+
+/// Epochs `history.len() + 1 ..= options.epochs` on the current pool.
+fn run_epochs(run: &Run, state: &mut RunState, throughput: &mut Throughput) -> Result<()> {
+    let options = run.options;
+    // The fixed sets: validation always, training rows in fixed-set mode.
+    let generated_validation;
+    let generated_train;
+    let (validation, fixed_train): (&Rows, Option<&Rows>) = match run.source {
+        DataSource::Arrays { train, validation } => (validation, Some(train)),
+        DataSource::Generated(generator) => {
+            let val_rows = options.val_samples as usize;
+            generated_validation = generator.rows(Domain::Validation, 0, val_rows);
+            generated_train = options.fixed_set.then(|| {
+                generator.training_rows(
+                    0,
+                    options.train_samples as usize,
+                    options.hard_rays.as_ref(),
+                )
+            });
+            (&generated_validation, generated_train.as_ref())
+        }
+    };
+    // Which validation rows lie in the silhouette band (generated data only).
+    let band = match run.source {
+        DataSource::Generated(generator) => {
+            Some(generator.band_membership(validation, VALIDATION_BAND_ANGLE))
+        }
+        DataSource::Arrays { .. } => None,
+    };
+    let epoch_rows = fixed_train.map_or(options.train_samples, |t| t.len() as u64);
+    state.total_steps = options.epochs * epoch_rows.div_ceil(options.batch as u64);
+    for epoch in state.history.len() as u64 + 1..=options.epochs {
+        let note = progress_note(run.run_dir, epoch, options.epochs);
+        crate::support::interrupt::set_progress(Some(note), epoch > 1);
+        let started = Instant::now();
+        let tally = match (fixed_train, run.source) {
+            (Some(rows), _) => train_epoch_fixed(state, rows, epoch, options, run.run_dir)?,
+            (None, DataSource::Generated(generator)) => {
+                train_epoch_generated(state, generator, epoch, epoch_rows, options, run.run_dir)?
+            }
+            (None, DataSource::Arrays { .. }) => unreachable!("arrays always give a fixed set"),
+        };
+        let seconds = started.elapsed().as_secs_f64();
+        throughput.rows += tally.rows;
+        throughput.seconds += seconds;
+        let validation = Validation {
+            rows: validation,
+            band: band.as_deref(),
+        };
+        finish_epoch(run, state, epoch, &tally, seconds, &validation)?;
+    }
+    Ok(())
+}
+
+/// What the signal handler says while `epoch` runs: the last complete checkpoint.
+fn progress_note(run_dir: &Path, epoch: u64, epochs: u64) -> String {
+    let kept = if epoch > 1 {
+        format!(
+            "the last completed epoch, {}, is kept in {}",
+            epoch - 1,
+            checkpoint::path(run_dir, epoch - 1).display()
+        )
+    } else {
+        "no epoch was completed, nothing was saved".to_string()
+    };
+    format!("epoch {epoch} of {epochs} was in progress; {kept}")
+}
+
+/// The validation rows, and which of them lie in the silhouette band.
+struct Validation<'a> {
+    rows: &'a Rows,
+    band: Option<&'a [bool]>,
+}
+
+/// Validate the epoch's weights, record the metrics, write `best.safetensors` if
+/// they improved, the checkpoint and the reports.
+fn finish_epoch(
+    run: &Run,
+    state: &mut RunState,
+    epoch: u64,
+    tally: &EpochTally,
+    seconds: f64,
+    validation: &Validation,
+) -> Result<()> {
+    let model = Model::from_network(&state.network, run.metadata(epoch, None, &[]));
+    run.options.epoch_hook.call(epoch, &model)?;
+    let (val_loss, confusion, band_confusion) =
+        validate_with_band(&model, validation.rows, validation.band);
+    let per_row = |count: f64| count / tally.rows.max(1) as f64;
+    let record = EpochMetrics {
+        epoch,
+        steps: state.adam.step,
+        train_loss: per_row(tally.loss_sum),
+        train_accuracy: per_row(tally.correct as f64),
+        val_loss,
+        val_accuracy: confusion.accuracy(),
+        train_occluded_fraction: per_row(tally.occluded as f64),
+        val_occluded_fraction: validation.rows.positive_fraction(),
+        val_confusion: confusion,
+        train_seconds: seconds,
+        train_samples_per_s: tally.rows as f64 / seconds.max(1e-9),
+        train_rows: tally.rows,
+        hard_rows: tally.hard,
+        val_band_rows: band_confusion.map_or(0, |c| c.total()),
+        val_band_accuracy: band_confusion.map(|c| c.accuracy()),
+    };
+    if run.options.progress {
+        eprintln!(
+            "epoch {epoch}/{}: train loss {:.4} acc {:.4} | val loss {:.4} acc {:.4} band {:.4} | {:.0} samples/s",
+            run.options.epochs,
+            record.train_loss,
+            record.train_accuracy,
+            record.val_loss,
+            record.val_accuracy,
+            record.val_band_accuracy.unwrap_or(f64::NAN),
+            record.train_samples_per_s
+        );
+    }
+    let improved = state.best_epoch == 0
+        || record.val_accuracy > state.history[state.best_epoch as usize - 1].val_accuracy;
+    let accuracy = record.val_accuracy;
+    state.history.push(record);
+    let metadata = run.metadata(epoch, Some(accuracy), &state.history);
+    if improved {
+        state.best_epoch = epoch;
+        let best = run.run_dir.join(BEST_MODEL);
+        file::write(&best, &state.network, &metadata, &[], &[])?;
+    }
+    let checkpoint_record = CheckpointRecord {
+        epoch,
+        step: state.adam.step,
+        adam: state.adam.config,
+        best_epoch: state.best_epoch,
+        history: state.history.clone(),
+        fingerprint: run.fingerprint.clone(),
+    };
+    let path = checkpoint::path(run.run_dir, epoch);
+    checkpoint::save(
+        &path,
+        &state.network,
+        &state.adam,
+        &checkpoint_record,
+        &metadata,
+    )?;
+    write_reports(run.run_dir, &state.history, false, state.best_epoch)
+}
+
+/// The state saved in the newest checkpoint of `from`, after checking that it
+/// was made with the same options, with `best.safetensors` of the run directory
+/// restored to that checkpoint's best epoch ([`checkpoint::restore_best_model`]).
+fn resume_state(run: &Run, from: &Path) -> Result<RunState> {
     let latest = checkpoint::latest(from)?.ok_or_else(|| {
         Error::in_file(
             from,
@@ -517,34 +647,12 @@ fn resume_state(from: &Path, run_dir: &Path, fingerprint: &serde_json::Value) ->
         )
     })?;
     let loaded = checkpoint::load(&latest)?;
-    if &loaded.record.fingerprint != fingerprint {
-        let differing: Vec<String> = match (&loaded.record.fingerprint, fingerprint) {
-            (serde_json::Value::Object(old), serde_json::Value::Object(new)) => new
-                .iter()
-                .filter(|(k, v)| old.get(*k) != Some(*v))
-                .map(|(k, v)| {
-                    format!(
-                        "{k} (checkpoint {}, now {v})",
-                        old.get(k).cloned().unwrap_or_default()
-                    )
-                })
-                .collect(),
-            _ => vec!["everything".into()],
-        };
-        return Err(Error::in_file(
-            &latest,
-            format!(
-                "cannot resume: the options differ: {}",
-                differing.join(", ")
-            ),
-        ));
-    }
-    if from != run_dir {
-        let best = from.join("best.safetensors");
-        if best.exists() {
-            std::fs::copy(&best, run_dir.join("best.safetensors"))?;
-        }
-    }
+    checkpoint::check_fingerprint(&latest, &loaded.record.fingerprint, &run.fingerprint)?;
+    let record = &loaded.record;
+    let accuracy = (record.history.get(record.best_epoch.max(1) as usize - 1))
+        .map(|metrics| metrics.val_accuracy);
+    let metadata = run.metadata(record.best_epoch, accuracy, &record.history);
+    checkpoint::restore_best_model(from, &run.run_dir.join(BEST_MODEL), record, &metadata)?;
     Ok(RunState {
         network: loaded.network,
         adam: loaded.adam,
@@ -605,6 +713,7 @@ fn step(
             "training diverged: non-finite loss or gradient at epoch {epoch}, step {step_in_epoch} of the epoch (global step {step_number}); last good checkpoint: {last_good}"
         )));
     }
+    // The schedule's rate for this step, then dense Adam and lazy Adam on the grid.
     let rate = options
         .schedule
         .rate(options.adam.learning_rate, step_number, state.total_steps);
@@ -624,19 +733,8 @@ fn step(
 }
 
 fn progress_bar(options: &TrainOptions, epoch: u64, rows: u64) -> indicatif::ProgressBar {
-    if !options.progress {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(rows);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "epoch {msg} [{bar:40}] {pos}/{len} rows ({per_sec}, eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    bar.set_message(format!("{epoch}/{}", options.epochs));
-    bar
+    let label = format!("epoch {epoch}/{}", options.epochs);
+    crate::support::progress::bar(&label, "rows", rows, options.progress)
 }
 
 /// An epoch of fresh rows `(e−1)·N … e·N − 1`, generated on a producer thread.
@@ -657,16 +755,12 @@ fn train_epoch_generated(
     let pool_threads = rayon::current_num_threads();
     let result = std::thread::scope(|scope| -> Result<()> {
         let (sender, receiver) = std::sync::mpsc::sync_channel::<Rows>(2);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(pool_threads)
-            .build();
-        let pool =
-            pool.map_err(|e| Error::runtime(format!("could not start generation threads: {e}")))?;
+        let pool = crate::support::threads::pool(pool_threads)?;
+        let hard_rays = options.hard_rays.as_ref();
         scope.spawn(move || {
             let mut offset = 0u64;
             while offset < rows {
                 let count = (rows - offset).min(chunk as u64) as usize;
-                let hard_rays = options.hard_rays.as_ref();
                 let rows =
                     pool.install(|| generator.training_rows(first_row + offset, count, hard_rays));
                 if sender.send(rows).is_err() {
@@ -678,7 +772,7 @@ fn train_epoch_generated(
         for rows in receiver {
             for (x, y) in rows
                 .x
-                .chunks(options.batch * RAW_ROW)
+                .chunks(options.batch * Ray::ROW)
                 .zip(rows.y.chunks(options.batch))
             {
                 step(
@@ -716,7 +810,7 @@ fn train_epoch_fixed(
     let mut workspace = Workspace::default();
     let mut gradients = vec![0.0f32; state.network.layout.parameters];
     let (mut x, mut y) = (
-        Vec::with_capacity(options.batch * RAW_ROW),
+        Vec::with_capacity(options.batch * Ray::ROW),
         Vec::with_capacity(options.batch),
     );
     for (index, batch) in order.chunks(options.batch).enumerate() {
@@ -724,7 +818,7 @@ fn train_epoch_fixed(
         y.clear();
         for &row in batch {
             let row = row as usize;
-            x.extend_from_slice(&rows.x[row * RAW_ROW..(row + 1) * RAW_ROW]);
+            x.extend_from_slice(&rows.x[row * Ray::ROW..(row + 1) * Ray::ROW]);
             y.push(rows.y[row]);
         }
         step(
@@ -766,7 +860,7 @@ pub fn validate_with_band(
     };
     let parts: Vec<(f64, Confusion, Confusion)> = rows
         .x
-        .par_chunks(VALIDATION_TASK_ROWS * RAW_ROW)
+        .par_chunks(VALIDATION_TASK_ROWS * Ray::ROW)
         .zip(rows.y.par_chunks(VALIDATION_TASK_ROWS))
         .enumerate()
         .map(|(task, (x, y))| {

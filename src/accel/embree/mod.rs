@@ -22,7 +22,10 @@
 //! one thread: 9.1 / 10.3 / 11.7 / 13.1 M rays/s; 1M-triangle torus:
 //! 2.1 / 2.2 / 2.3 / 2.9, on a loaded 2-core machine). [`EmbreeOptions::queries`]
 //! picks another path.
+//! Closest-hit batches ([`Intersector::intersect_batch`]) go through
+//! `rtcIntersect16` packets ([`closest`]).
 
+pub mod closest;
 pub mod device;
 pub mod scene;
 pub mod soa;
@@ -288,6 +291,11 @@ impl Intersector for Embree {
             v: hit.v,
         })
     }
+
+    /// `rtcIntersect16` packets ([`closest`]).
+    fn intersect_batch(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        self.intersect_packets(rays, hits);
+    }
 }
 
 impl Visibility for Embree {
@@ -316,7 +324,7 @@ impl Visibility for Embree {
         match self.options.queries {
             QueryPath::Packet16 => self.occluded_packet_columns::<Packet16>(columns, occluded),
             QueryPath::Packet8 => self.occluded_packet_columns::<Packet8>(columns, occluded),
-            QueryPath::Stream => soa::occluded(self.scene.handle(), columns, occluded),
+            QueryPath::Stream => soa::occluded(&self.scene, columns, occluded),
             QueryPath::Single => {
                 for (i, answer) in occluded.iter_mut().enumerate() {
                     *answer = self.occluded1(&column_ray(&columns, i));

@@ -25,7 +25,7 @@
 //! Numerics: `c` is computed directly rather than from `r² − |p|² + s²`, which
 //! cancels catastrophically at `|p| ≈ r_max = 7`.
 
-use super::raw::RAW_ROW;
+use crate::geometry::Ray;
 use glam::Vec3;
 
 /// Width of the chord encoding.
@@ -109,7 +109,7 @@ pub fn chord_points(row: &[f32], radius: f32) -> [Vec3; 2] {
 /// The chord encoding of every row: `raw` `n × 6` → `out` `n × 6`.
 pub fn encode_chord(raw: &[f32], radius: f32, out: &mut [f32]) {
     for (row, encoded) in raw
-        .chunks_exact(RAW_ROW)
+        .chunks_exact(Ray::ROW)
         .zip(out.chunks_exact_mut(CHORD_WIDTH))
     {
         let [first, second] = chord_points(row, radius);
@@ -124,9 +124,9 @@ pub fn encode_chord(raw: &[f32], radius: f32, out: &mut [f32]) {
 /// derivative is infinite; such rows are left out.
 pub fn backward_chord(raw: &[f32], radius: f32, d_out: &[f32], d_raw: &mut [f32]) {
     for ((row, d), d_row) in raw
-        .chunks_exact(RAW_ROW)
+        .chunks_exact(Ray::ROW)
         .zip(d_out.chunks_exact(CHORD_WIDTH))
-        .zip(d_raw.chunks_exact_mut(RAW_ROW))
+        .zip(d_raw.chunks_exact_mut(Ray::ROW))
     {
         let line = Line::of(row, radius);
         if line.half == Some(0.0) {

@@ -29,7 +29,7 @@
 //! the optimiser can update just those entries.
 
 use super::chord::chord_points;
-use super::raw::RAW_ROW;
+use crate::geometry::Ray;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
@@ -217,9 +217,9 @@ fn row_points(spec: &GridSpec, row: &[f32], radius: f32, points: &mut [Vec3]) {
 /// sample the grid at.
 pub fn chord_point_rows(spec: &GridSpec, raw: &[f32], radius: f32, points: &mut Vec<Vec3>) {
     let count = spec.points as usize;
-    points.resize(raw.len() / RAW_ROW * count, Vec3::ZERO);
+    points.resize(raw.len() / Ray::ROW * count, Vec3::ZERO);
     for (row, row_points_out) in raw
-        .chunks_exact(RAW_ROW)
+        .chunks_exact(Ray::ROW)
         .zip(points.chunks_exact_mut(count))
     {
         row_points(spec, row, radius, row_points_out);

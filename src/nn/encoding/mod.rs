@@ -1,7 +1,7 @@
 //! Input encodings: how a raw ray `(p, ω)` becomes the network's input vector.
 //!
 //! Every caller (trainer, validation, inference) hands the network raw rows of
-//! [`RAW_ROW`] = 6 floats `p.x, p.y, p.z, ω.x, ω.y, ω.z` (the dataset layout) and
+//! [`Ray::ROW`](crate::geometry::Ray::ROW) = 6 floats `p.x, p.y, p.z, ω.x, ω.y, ω.z` (the dataset layout) and
 //! the model's [`EncodingSpec`] maps them to `input_size()` floats. The parts,
 //! each in its own file with its backward pass:
 //! - [`raw`]: the thesis's `(p, ω)` and `(p, θ, φ)`;
@@ -27,8 +27,8 @@ pub mod grid;
 pub mod raw;
 
 pub use grid::{GridLevel, GridSpec};
-pub use raw::RAW_ROW;
 
+use crate::geometry::Ray;
 use serde::{Deserialize, Serialize};
 
 /// A parameter-free ray parameterisation (the base of an [`EncodingSpec`]).
@@ -50,7 +50,7 @@ impl Encoding {
     /// Width of the encoded input.
     pub fn input_size(self) -> usize {
         match self {
-            Encoding::Raw => RAW_ROW,
+            Encoding::Raw => Ray::ROW,
             Encoding::Spherical => raw::SPHERICAL_WIDTH,
             Encoding::Chord => chord::CHORD_WIDTH,
         }
@@ -78,7 +78,7 @@ impl Encoding {
     /// Encode `raw` (`n × 6`) into `out` (`n × input_size()`); `radius` is the
     /// bounding sphere's (used by the chord).
     pub fn encode(self, raw: &[f32], radius: f32, out: &mut [f32]) {
-        debug_assert_eq!(raw.len() / RAW_ROW * self.input_size(), out.len());
+        debug_assert_eq!(raw.len() / Ray::ROW * self.input_size(), out.len());
         match self {
             Encoding::Raw => out.copy_from_slice(raw),
             Encoding::Spherical => raw::encode_spherical(raw, out),
@@ -195,7 +195,7 @@ impl EncodingSpec {
         scratch: &mut Vec<f32>,
         points: &mut Vec<glam::Vec3>,
     ) {
-        let rows = raw.len() / RAW_ROW;
+        let rows = raw.len() / Ray::ROW;
         let width = self.input_size();
         debug_assert_eq!(out.len(), rows * width);
         let (base, lifted) = (self.base.input_size(), self.base_width());
@@ -222,7 +222,7 @@ impl EncodingSpec {
     /// grid's columns are left out (the grid's own gradient is with respect to its
     /// table; the points it samples come from the chord, with no gradient kept).
     pub fn backward_input(&self, raw: &[f32], d_encoded: &[f32], d_raw: &mut [f32]) {
-        let rows = raw.len() / RAW_ROW;
+        let rows = raw.len() / Ray::ROW;
         let (base, lifted, width) = (self.base.input_size(), self.base_width(), self.input_size());
         // ∂L/∂base (n × base) from the octave groups of each row.
         let mut base_values = vec![0.0f32; rows * base];

@@ -2,12 +2,11 @@
 //! `spherical` (`p` and the direction's polar angles), each with its
 //! vector–Jacobian product with respect to the row.
 //!
-//! A raw row is [`RAW_ROW`] = 6 floats `p.x, p.y, p.z, ω.x, ω.y, ω.z` (the dataset
+//! A raw row is [`Ray::ROW`](crate::geometry::Ray::ROW) = 6 floats `p.x, p.y, p.z, ω.x, ω.y, ω.z` (the dataset
 //! layout, in the normalised scene frame); `ω` is a unit vector in every row the
 //! sampler and the renderer make.
 
-/// Floats per raw ray row: `p` then `ω`.
-pub const RAW_ROW: usize = 6;
+use crate::geometry::Ray;
 
 /// Width of the spherical encoding `(p, θ, φ)`.
 pub const SPHERICAL_WIDTH: usize = 5;
@@ -16,7 +15,7 @@ pub const SPHERICAL_WIDTH: usize = 5;
 /// `raw` is `n × 6`, `out` `n × 5`.
 pub fn encode_spherical(raw: &[f32], out: &mut [f32]) {
     for (row, encoded) in raw
-        .chunks_exact(RAW_ROW)
+        .chunks_exact(Ray::ROW)
         .zip(out.chunks_exact_mut(SPHERICAL_WIDTH))
     {
         encoded[..3].copy_from_slice(&row[..3]);
@@ -31,9 +30,9 @@ pub fn encode_spherical(raw: &[f32], out: &mut [f32]) {
 /// `ρ² = ω.x² + ω.y²`. Undefined (left out) at the poles, where φ is.
 pub fn backward_spherical(raw: &[f32], d_out: &[f32], d_raw: &mut [f32]) {
     for ((row, d), d_row) in raw
-        .chunks_exact(RAW_ROW)
+        .chunks_exact(Ray::ROW)
         .zip(d_out.chunks_exact(SPHERICAL_WIDTH))
-        .zip(d_raw.chunks_exact_mut(RAW_ROW))
+        .zip(d_raw.chunks_exact_mut(Ray::ROW))
     {
         // p passes through.
         for axis in 0..3 {
