@@ -127,6 +127,10 @@ pub struct GridTouches {
     entries: Vec<Vec<u32>>,
 }
 
+/// One grid level's share of the backward pass: its slice of the table's
+/// gradient, its touched flags and its touched-entry list.
+type LevelWork<'a> = (&'a mut [f32], &'a mut Vec<bool>, &'a mut Vec<u32>);
+
 impl GridTouches {
     /// Per level, the entries the last step touched, in first-touch order.
     pub fn entries(&self) -> &[Vec<u32>] {
@@ -447,10 +451,7 @@ impl Network {
             rest = tail;
         }
         let column = self.encoding.base_width();
-        let run = |(index, (slice, flags, entries)): (
-            usize,
-            (&mut [f32], &mut Vec<bool>, &mut Vec<u32>),
-        )| {
+        let run = |(index, (slice, flags, entries)): (usize, LevelWork<'_>)| {
             grid::accumulate_level(
                 spec, &levels, index, &parts, width, column, slice, flags, entries,
             );
