@@ -55,6 +55,19 @@ fn bench_json_has_every_section() {
         let ns = threaded["query_ns"][key].as_f64().unwrap();
         assert!(ns > 0.0 && ns.is_finite(), "query_ns.{key} = {ns}");
     }
+    // One `neural_<preset>` per preset `rayvis train --help` lists; the thesis's is `neural`.
+    for name in rayvis::nn::preset::PresetName::ALL {
+        let key = format!("neural_{}", name.as_str());
+        let ns = threaded["query_ns"][&key].as_f64();
+        assert!(
+            ns.is_some_and(|ns| ns > 0.0 && ns.is_finite()),
+            "query_ns.{key} = {ns:?}"
+        );
+    }
+    assert_eq!(
+        threaded["query_ns"]["neural_thesis"].as_f64(),
+        threaded["query_ns"]["neural"].as_f64()
+    );
     let renders = threaded["render"].as_array().unwrap();
     let names: Vec<&str> = renders
         .iter()

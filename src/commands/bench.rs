@@ -5,8 +5,8 @@
 //! Sections, per scene: the geometric back ends on one thread (Embree single rays,
 //! 8- and 16-wide packets, streams, the BVH); the dataset generator against Embree's
 //! plain occlusion rate on the same rays and threads; the cost per query of Embree,
-//! the BVH and the thesis network's batched inference (untrained weights: the cost
-//! does not depend on their values); the renderer's camera samples per second with
+//! the BVH and each built-in preset's network in batched inference (untrained
+//! weights: the cost does not depend on their values); the renderer's camera samples per second with
 //! the scene's light made soft (radius 0.5) at 4 spp. The `--json` object is
 //! [`BenchSummary`].
 //!
@@ -21,11 +21,10 @@ use crate::crosscheck::{algorithm1_rays, measure_backends, BackendThroughput};
 use crate::dataset::generate_rows;
 use crate::dataset::write::measure_occlusion_rate;
 use crate::geometry::Ray;
-use crate::nn::encoding::Encoding;
 use crate::nn::file::ModelMetadata;
 use crate::nn::model::Model;
 use crate::nn::network::Network;
-use crate::nn::spec::Architecture;
+use crate::nn::preset::{Preset, PresetName};
 use crate::render::{render, RenderOptions, ShadowBackends};
 use crate::sampling::rng::Domain;
 use crate::scene::{with_radius, Scene};
@@ -33,6 +32,7 @@ use crate::support::threads::with_threads;
 use crate::{Error, Result};
 use rayon::prelude::*;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -109,8 +109,12 @@ pub struct QueryNanoseconds {
     pub embree: Option<f64>,
     /// The pure-Rust BVH.
     pub bvh: f64,
-    /// The thesis network, batches of 4096.
+    /// The thesis network, batches of 4096 (the same as `neural_thesis`).
     pub neural: f64,
+    /// `neural_<preset>`: each built-in preset's network (untrained weights of
+    /// its shape and encoding), batches of 4096; the cost per network query.
+    #[serde(flatten)]
+    pub per_preset: BTreeMap<String, f64>,
 }
 
 /// Camera samples per second of one render.
@@ -256,13 +260,22 @@ fn query_costs(
     reference_rate: f64,
     args: &Args,
 ) -> Result<QueryNanoseconds> {
-    let network = Network::new(Architecture::thesis(Ray::ROW), Encoding::Raw, 1)?;
-    let model = Model::from_network(
-        &network,
-        ModelMetadata::untrained_for_scene(&network, scene),
-    );
     let rows: Vec<f32> = queries.iter().flat_map(Ray::row).collect();
-    let neural_rate = inference_rate(&model, &rows, args.repeats);
+    // Every preset's network on the same rows; its encoding sized to the scene.
+    let mut per_preset = BTreeMap::new();
+    for (name, preset) in Preset::all() {
+        let mut encoding = preset.encoding;
+        encoding.sphere_radius = scene.sampling.r_min;
+        let network = Network::new(preset.architecture(), encoding, 1)?;
+        let model = Model::from_network(
+            &network,
+            ModelMetadata::untrained_for_scene(&network, scene),
+        );
+        let rate = inference_rate(&model, &rows, args.repeats);
+        per_preset.insert(format!("neural_{}", name.as_str()), 1e9 / rate);
+    }
+    let neural_ns = per_preset[&format!("neural_{}", PresetName::Thesis.as_str())];
+    let neural_rate = 1e9 / neural_ns;
     let bvh_rate = match reference {
         Backend::Bvh => reference_rate,
         _ => measure_occlusion_rate(bvh, queries, args.repeats),
@@ -277,10 +290,14 @@ fn query_costs(
         reference.name(),
         reference_rate / neural_rate
     );
+    for (key, ns) in &per_preset {
+        eprintln!("  per query, {key}: {ns:.1} ns");
+    }
     Ok(QueryNanoseconds {
         embree: (reference == Backend::Embree).then(|| 1e9 / reference_rate),
         bvh: 1e9 / bvh_rate,
-        neural: 1e9 / neural_rate,
+        neural: neural_ns,
+        per_preset,
     })
 }
 

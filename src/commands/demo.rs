@@ -3,6 +3,7 @@
 
 use super::common::{print_json, SceneArgs};
 use crate::eval::demo::{run_demo, DemoOptions};
+use crate::nn::preset::PresetName;
 use crate::support::threads::with_threads;
 use crate::{Error, Result};
 use std::path::PathBuf;
@@ -21,6 +22,9 @@ pub struct Args {
     /// Scene (default: the bunny shipped in scenes/).
     #[arg(long)]
     pub scene: Option<PathBuf>,
+    /// Training preset (`rayvis train --help` lists them).
+    #[arg(long, value_enum, default_value_t = PresetName::DEFAULT)]
+    pub preset: PresetName,
     /// Training epochs.
     #[arg(long, default_value_t = 4)]
     pub epochs: u64,
@@ -66,6 +70,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut options = DemoOptions {
         epochs: args.epochs,
         train_samples: args.train_samples,
+        preset: args.preset,
         ..DemoOptions::default()
     };
     options.eval.command_line = std::env::args().collect::<Vec<_>>().join(" ");

@@ -2,10 +2,11 @@
 //! report, for the Stanford bunny, sized for a few minutes on 2 cores.
 //!
 //! Steps (each announced through `say`): (1) write a small Algorithm-1 dataset
-//! (`sample.npz`, labels from Embree) to show the sampler; (2) train the thesis's
-//! network for a few epochs on fresh Embree-labelled data per epoch (the trainer
-//! samples in-process; the dataset of step 1 is not needed for it); (3) evaluate
-//! the best model against Embree and the BVH with the full set of measurements;
+//! (`sample.npz`, labels from the ground truth) to show the sampler; (2) train a
+//! preset's network (the default preset unless told) for a few epochs on fresh
+//! labelled data per epoch (the trainer samples in-process; the dataset of step 1
+//! is not needed for it); (3) evaluate the best model against the ground truth
+//! (and the BVH, when that is Embree) with the full set of measurements;
 //! (4) print where the report is. Everything goes into `dir`.
 
 use super::evaluate::evaluate;
@@ -15,6 +16,7 @@ use super::settings::{Backends, EvalSettings};
 use crate::accel::Backend;
 use crate::dataset::job::{run_sample_job, SampleJob};
 use crate::dataset::write::Shard;
+use crate::nn::preset::{Preset, PresetName};
 use crate::scene::Scene;
 use crate::train::{train, TrainOptions, TrainSummary};
 use crate::Result;
@@ -33,8 +35,9 @@ pub struct DemoOptions {
     pub train_samples: u64,
     /// Validation samples.
     pub val_samples: u64,
-    /// Mini-batch size.
-    pub batch: usize,
+    /// The training preset (its network, encoding, optimiser and batch; the
+    /// demo's own epochs and sample counts replace the preset's budget).
+    pub preset: PresetName,
     /// Seed of everything.
     pub seed: u64,
     /// Evaluation settings.
@@ -50,7 +53,7 @@ impl Default for DemoOptions {
             epochs: 4,
             train_samples: 2_000_000,
             val_samples: 200_000,
-            batch: 128,
+            preset: PresetName::DEFAULT,
             seed: 1,
             eval,
         }
@@ -122,7 +125,7 @@ fn sample_step(scene: &Scene, options: &DemoOptions, dir: &Path, say: &dyn Fn(&s
     Ok(())
 }
 
-/// Step 2: the thesis network trained on fresh samples per epoch into `dir/run`.
+/// Step 2: the preset's network trained on fresh samples per epoch into `dir/run`.
 fn train_step(
     scene: &Scene,
     options: &DemoOptions,
@@ -130,7 +133,9 @@ fn train_step(
     say: &dyn Fn(&str),
 ) -> Result<TrainSummary> {
     say(&format!(
-        "step 2/4 — training the thesis network (6 → 128 → 128 → 1, batch norm, Adam) for {} epochs of {} fresh samples → {}",
+        "step 2/4 — training preset `{}` ({}) for {} epochs of {} fresh samples → {}",
+        options.preset.as_str(),
+        options.preset.description(),
         options.epochs,
         options.train_samples,
         dir.join("run").display()
@@ -147,11 +152,10 @@ fn train_step(
             epochs: options.epochs,
             train_samples: options.train_samples,
             val_samples: options.val_samples,
-            batch: options.batch,
             seed: options.seed,
             progress: true,
             epoch_hook: strip.hook(),
-            ..TrainOptions::default()
+            ..TrainOptions::from_preset(&Preset::builtin(options.preset))
         },
         &run_dir,
     )?;
