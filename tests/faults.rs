@@ -518,18 +518,11 @@ fn metrics_without_timings(run: &Path) -> Vec<serde_json::Value> {
 }
 
 /// What must match between an uninterrupted run and a stopped-then-resumed one:
-/// `best.safetensors`'s network and metadata less its training time, the last checkpoint's network, optimiser and
+/// `best.safetensors` byte for byte, the last checkpoint's network, optimiser and
 /// best epoch, and the metrics less their timings.
 fn assert_same_run(reference: &Path, run: &Path, epochs: u64, what: &str) {
     use rayvis::train::checkpoint;
-    // best.safetensors: the same network and metadata, but for the wall-clock
-    // training time it records.
-    let best = |dir: &Path| {
-        let mut file = rayvis::nn::file::read(&dir.join("best.safetensors")).unwrap();
-        assert!(file.metadata.training_seconds.is_some(), "{what}");
-        file.metadata.training_seconds = None;
-        (file.network, file.metadata, file.extra_metadata)
-    };
+    let best = |dir: &Path| std::fs::read(dir.join("best.safetensors")).unwrap();
     assert!(
         best(reference) == best(run),
         "{what}: best.safetensors differs"

@@ -7,32 +7,29 @@
 use super::box_projection::{BoxProjectionSettings, WallProjection};
 use super::ground::DistanceIou;
 use super::image::{grid, outline_over, upscale, Rgb8Image, MAGMA, VIRIDIS};
-use super::plot::{plot, PlotSpec, Series};
 use super::settings::ModelInfo;
 use super::timing::{TimedBackend, TimingRow};
 use crate::metrics::Confusion;
+use crate::support::chart::{draw_chart, Chart, Series, SeriesStyle};
 use crate::Result;
 use std::path::{Path, PathBuf};
 
 /// `iou_by_distance.png`: mean IoU over directions against light distance.
 pub fn iou_plot(ious: &[DistanceIou], dir: &Path) -> Result<()> {
-    plot(
-        &dir.join("iou_by_distance.png"),
-        &PlotSpec {
-            title: "Shadow-mask IoU by light distance",
-            x_label: "light distance from the object's centre",
-            y_label: "IoU (learned vs ray traced)",
-            log_x: false,
-            log_y: false,
-        },
-        &[Series {
-            name: "mean over directions".into(),
-            points: ious.iter().map(|r| (r.distance as f64, r.iou)).collect(),
-            line: true,
-        }],
-        640,
-        360,
-    )
+    let chart = Chart {
+        title: "Shadow-mask IoU by light distance".into(),
+        x_label: "light distance from the object's centre".into(),
+        y_label: "IoU (learned vs ray traced)".into(),
+        log_x: false,
+        log_y: false,
+        series: vec![Series::new(
+            "mean over directions",
+            ious.iter().map(|r| (r.distance as f64, r.iou)).collect(),
+            SeriesStyle::LineAndMarkers,
+            0,
+        )],
+    };
+    draw_chart(&dir.join("iou_by_distance.png"), &chart, 640, 360)
 }
 
 /// `error_vs_time.png`: shadow-mask MSE against ns per query (log x), one series
@@ -52,26 +49,26 @@ pub fn error_vs_time_plot(timing: &[TimingRow], dir: &Path) -> Result<()> {
         TimedBackend::Hybrid,
     ]
     .into_iter()
-    .filter(|&b| !time_points(b).is_empty())
-    .map(|b| Series {
-        name: b.name().to_string(),
-        points: time_points(b),
-        line: b == TimedBackend::Hybrid,
+    .enumerate()
+    .filter(|&(_, b)| !time_points(b).is_empty())
+    .map(|(colour, b)| {
+        let style = if b == TimedBackend::Hybrid {
+            SeriesStyle::LineAndMarkers
+        } else {
+            SeriesStyle::Markers
+        };
+        Series::new(b.name(), time_points(b), style, colour)
     })
     .collect();
-    plot(
-        &dir.join("error_vs_time.png"),
-        &PlotSpec {
-            title: "What accuracy costs in time",
-            x_label: "ns per shadow query",
-            y_label: "shadow-mask MSE vs Embree",
-            log_x: true,
-            log_y: false,
-        },
-        &series,
-        640,
-        400,
-    )
+    let chart = Chart {
+        title: "What accuracy costs in time".into(),
+        x_label: "ns per shadow query".into(),
+        y_label: "shadow-mask MSE vs the ground truth".into(),
+        log_x: true,
+        log_y: false,
+        series,
+    };
+    draw_chart(&dir.join("error_vs_time.png"), &chart, 640, 400)
 }
 
 /// The box-projection figures, `box_projection_delta{δ}.png`, one per depth: one

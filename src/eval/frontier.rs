@@ -17,12 +17,12 @@
 //! in the CSV, `null` in the JSON and "—" in the page.
 
 use super::evaluate::{evaluate, Progress};
-use super::plot::{plot, PlotSpec, Series};
 use super::report::{number, percent, Block, Report};
 use super::settings::{Backends, EvalSettings, ModelInfo};
 use super::summary::EvalSummary;
 use super::timing::TimedBackend;
 use crate::scene::Scene;
+use crate::support::chart::{draw_chart, Chart, Series, SeriesStyle};
 use crate::support::output::write_atomically;
 use crate::{Error, Result};
 use serde::Serialize;
@@ -398,50 +398,51 @@ fn frontier_plot(rows: &[FrontierRow], scene: &str, path: &Path) -> Result<()> {
             labels.push(&r.label);
         }
     }
-    for label in labels {
+    // A model's network point and its hybrid line share one colour.
+    for (colour, label) in labels.iter().enumerate() {
         let of = |kind| {
             of_scene
                 .iter()
-                .filter(move |r| r.label == label && r.kind == kind)
+                .filter(move |r| r.label == *label && r.kind == kind)
         };
-        series.push(Series {
-            name: format!("{label}: network"),
-            points: of(PointKind::Network).filter_map(|r| point(r)).collect(),
-            line: false,
-        });
+        let network = of(PointKind::Network).filter_map(|r| point(r)).collect();
+        series.push(Series::new(
+            format!("{label}: network"),
+            network,
+            SeriesStyle::Markers,
+            colour,
+        ));
         let mut hybrid: Vec<(f64, f64)> = of(PointKind::Hybrid).filter_map(|r| point(r)).collect();
         hybrid.sort_by(|a, b| a.0.total_cmp(&b.0));
-        series.push(Series {
-            name: format!("{label}: hybrid over τ"),
-            points: hybrid,
-            line: true,
-        });
+        series.push(Series::new(
+            format!("{label}: hybrid over τ"),
+            hybrid,
+            SeriesStyle::LineAndMarkers,
+            colour,
+        ));
     }
-    for kind in [PointKind::Embree, PointKind::Bvh] {
+    for (offset, kind) in [PointKind::Embree, PointKind::Bvh].into_iter().enumerate() {
         let points: Vec<(f64, f64)> = of_scene
             .iter()
             .filter(|r| r.kind == kind)
             .filter_map(|r| point(r))
             .collect();
-        series.push(Series {
-            name: kind.name().into(),
+        series.push(Series::new(
+            kind.name(),
             points,
-            line: false,
-        });
+            SeriesStyle::Markers,
+            labels.len() + offset,
+        ));
     }
-    plot(
-        path,
-        &PlotSpec {
-            title: &format!("Accuracy against time — {scene}"),
-            x_label: "ns per query on the segments the network answers (2 threads, batched)",
-            y_label: "lowest ground-shadow IoU over distances",
-            log_x: true,
-            log_y: false,
-        },
-        &series,
-        720,
-        440,
-    )
+    let chart = Chart {
+        title: format!("Accuracy against time — {scene}"),
+        x_label: "ns per query on the segments the network answers (2 threads, batched)".into(),
+        y_label: "lowest ground-shadow IoU over distances".into(),
+        log_x: true,
+        log_y: false,
+        series,
+    };
+    draw_chart(path, &chart, 720, 440)
 }
 
 /// `index.html`: the table and the plots.

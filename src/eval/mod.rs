@@ -15,7 +15,6 @@ pub mod image;
 pub mod learning;
 pub mod model_info;
 pub mod per_ray;
-pub mod plot;
 pub mod query_end;
 pub mod report;
 pub mod report_cost;

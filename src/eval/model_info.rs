@@ -7,8 +7,9 @@
 //! How the model was trained ([`TrainingRecord`]: preset, samples, epochs,
 //! seconds) is read from the file's safetensors metadata keys `preset`,
 //! `training_samples`, `training_epochs` and `training_seconds` when present
-//! (values as text, JSON strings and numbers accepted); files that predate them
-//! give `None`, shown as "—".
+//! (values as text, JSON strings and numbers accepted; the seconds, which the
+//! trainer leaves out of the file, from the `metrics.jsonl` of the run folder the
+//! model sits in); files that predate them give `None`, shown as "—".
 
 use super::settings::{ModelInfo, TrainingRecord};
 use crate::nn::model::Model;
@@ -83,15 +84,61 @@ pub fn training_record(path: &Path) -> Result<TrainingRecord> {
             .map(|v| serde_json::from_str::<String>(v).unwrap_or_else(|_| v.trim().to_string()))
     };
     let number = |key: &str| text(key).and_then(|v| v.parse::<f64>().ok());
+    let epochs = number("training_epochs").map(|v| v as u64);
+    let seconds = number("training_seconds")
+        .or_else(|| epochs.and_then(|epochs| seconds_from_run_folder(path, epochs)));
     Ok(TrainingRecord {
         preset: text("preset").filter(|p| !p.is_empty()),
         samples: number("training_samples").map(|v| v as u64),
-        epochs: number("training_epochs").map(|v| v as u64),
-        seconds: number("training_seconds"),
+        epochs,
+        seconds,
         model_bytes: bytes.len() as u64,
     })
 }
 
+/// The training seconds of epochs `1 ..= epochs` from the `metrics.jsonl` beside
+/// the model (a run folder's), when it lists every one of them.
+fn seconds_from_run_folder(model: &Path, epochs: u64) -> Option<f64> {
+    let text = std::fs::read_to_string(model.parent()?.join("metrics.jsonl")).ok()?;
+    let mut total = 0.0;
+    let mut counted = 0;
+    for line in text.lines() {
+        let record: serde_json::Value = serde_json::from_str(line).ok()?;
+        if record["epoch"].as_u64()? <= epochs {
+            total += record["train_seconds"].as_f64()?;
+            counted += 1;
+        }
+    }
+    (counted == epochs).then_some(total)
+}
+
 fn short(hash: &str) -> &str {
     &hash[..hash.len().min(12)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seconds_come_from_the_run_folder_for_the_models_epochs_only() {
+        let directory = tempfile::tempdir().unwrap();
+        let model = directory.path().join("best.safetensors");
+        let lines = [
+            r#"{"epoch":1,"train_seconds":1.5}"#,
+            r#"{"epoch":2,"train_seconds":2.25}"#,
+            r#"{"epoch":3,"train_seconds":4.0}"#,
+        ];
+        std::fs::write(directory.path().join("metrics.jsonl"), lines.join("\n")).unwrap();
+        // The best model of epoch 2: epochs 1 and 2, not 3.
+        assert_eq!(seconds_from_run_folder(&model, 2), Some(3.75));
+        assert_eq!(seconds_from_run_folder(&model, 3), Some(7.75));
+        // An epoch the log does not reach, or no log at all: unknown.
+        assert_eq!(seconds_from_run_folder(&model, 4), None);
+        let elsewhere = tempfile::tempdir().unwrap();
+        assert_eq!(
+            seconds_from_run_folder(&elsewhere.path().join("m.safetensors"), 1),
+            None
+        );
+    }
 }

@@ -17,7 +17,8 @@
 //! `layer_order`, and the training record: `preset` (the preset's name, empty when
 //! unknown), `preset_settings` (JSON of the [`Preset`] as run, flags applied, or
 //! `null`), `training_samples` (rows seen), `training_epochs` and
-//! `training_seconds` (JSON numbers, or `null`). A checkpoint adds its own keys,
+//! `training_seconds` (JSON numbers, or `null`; the trainer writes `null` for the
+//! seconds, which live in the run's `metrics.jsonl`). A checkpoint adds its own keys,
 //! returned as `extra_metadata`.
 //!
 //! Version 1 (before encodings were records) still loads: its `encoding` is a bare
@@ -379,46 +380,7 @@ fn read_metadata(path: &Path, info: &HashMap<String, String>) -> Result<ModelMet
         info.get(key)
             .ok_or_else(|| not_model(format!("metadata key `{key}` is missing")))
     };
-    if get("format")? != FORMAT {
-        return Err(not_model(format!(
-            "format is {:?}, expected {FORMAT:?}",
-            info["format"]
-        )));
-    }
-    let version = get("version")?.as_str();
-    if !READABLE_VERSIONS.contains(&version) {
-        return Err(Error::in_file(
-            path,
-            format!(
-                "model file version {version} but this rayvis reads versions {}: retrain or use a matching rayvis",
-                READABLE_VERSIONS.join(" and ")
-            ),
-        ));
-    }
-    // A metadata value that holds JSON, parsed into `T`.
-    fn field<T: serde::de::DeserializeOwned>(
-        info: &HashMap<String, String>,
-        key: &str,
-        not_model: &dyn Fn(String) -> Error,
-    ) -> Result<T> {
-        let text = info
-            .get(key)
-            .ok_or_else(|| not_model(format!("metadata key `{key}` is missing")))?;
-        let value: serde_json::Value = serde_json::from_str(text)
-            .map_err(|e| not_model(format!("metadata `{key}` is not JSON ({e})")))?;
-        serde_json::from_value(value).map_err(|e| not_model(format!("metadata `{key}`: {e}")))
-    }
-    // A JSON value that may be absent (version 1) or `null`.
-    fn optional_field<T: serde::de::DeserializeOwned>(
-        info: &HashMap<String, String>,
-        key: &str,
-        not_model: &dyn Fn(String) -> Error,
-    ) -> Result<Option<T>> {
-        match info.get(key) {
-            None => Ok(None),
-            Some(_) => field(info, key, not_model),
-        }
-    }
+    let version = check_format_and_version(path, info)?;
     let architecture: Architecture = field(info, "architecture", &not_model)?;
     let encoding: EncodingSpec = if version == "1" {
         Encoding::from_name(get("encoding")?)
@@ -459,6 +421,58 @@ fn read_metadata(path: &Path, info: &HashMap<String, String>) -> Result<ModelMet
         training_epochs: optional_field(info, "training_epochs", &not_model)?,
         training_seconds: optional_field(info, "training_seconds", &not_model)?,
     })
+}
+
+/// The file's `format` must be ours and its `version` one we read; returns the version.
+fn check_format_and_version<'a>(path: &Path, info: &'a HashMap<String, String>) -> Result<&'a str> {
+    let not_model = |why: String| Error::in_file(path, format!("not a rayvis model: {why}"));
+    let get = |key: &str| {
+        info.get(key)
+            .ok_or_else(|| not_model(format!("metadata key `{key}` is missing")))
+    };
+    if get("format")? != FORMAT {
+        return Err(not_model(format!(
+            "format is {:?}, expected {FORMAT:?}",
+            info["format"]
+        )));
+    }
+    let version = get("version")?.as_str();
+    if !READABLE_VERSIONS.contains(&version) {
+        return Err(Error::in_file(
+            path,
+            format!(
+                "model file version {version} but this rayvis reads versions {}: retrain or use a matching rayvis",
+                READABLE_VERSIONS.join(" and ")
+            ),
+        ));
+    }
+    Ok(version)
+}
+
+/// A metadata value that holds JSON, parsed into `T`.
+fn field<T: serde::de::DeserializeOwned>(
+    info: &HashMap<String, String>,
+    key: &str,
+    not_model: &dyn Fn(String) -> Error,
+) -> Result<T> {
+    let text = info
+        .get(key)
+        .ok_or_else(|| not_model(format!("metadata key `{key}` is missing")))?;
+    let value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| not_model(format!("metadata `{key}` is not JSON ({e})")))?;
+    serde_json::from_value(value).map_err(|e| not_model(format!("metadata `{key}`: {e}")))
+}
+
+/// A JSON metadata value that may be absent (version 1) or `null`.
+fn optional_field<T: serde::de::DeserializeOwned>(
+    info: &HashMap<String, String>,
+    key: &str,
+    not_model: &dyn Fn(String) -> Error,
+) -> Result<Option<T>> {
+    match info.get(key) {
+        None => Ok(None),
+        Some(_) => field(info, key, not_model),
+    }
 }
 
 /// Fill `network`'s parameters and statistics from the `known` model tensors,

@@ -140,7 +140,35 @@ pub fn hard_rows(
             fallback: (Ray::new(Vec3::ZERO, Vec3::Z), false),
         })
         .collect();
-    // Steps 1–2, in rounds over the rows still without a straddling pair.
+    let found = find_straddling_arcs(params, delta, trace, &mut rows);
+    bisect_arcs(&found, trace, &mut rows);
+    // Step 4: a ray within ±β of the bracket's midpoint, traced.
+    let finals: Vec<Ray> = found
+        .iter()
+        .map(|&r| {
+            let row = &mut rows[r];
+            let offset = (2.0 * uniform_f32(&mut row.rng) - 1.0) * settings.band_angle;
+            row.turned(0.5 * (row.low + row.high) + offset)
+        })
+        .collect();
+    let mut labels = vec![false; finals.len()];
+    trace(&finals, &mut labels);
+    for (r, row) in rows.iter().enumerate() {
+        row_out(r, row.fallback, x, y);
+    }
+    for ((&r, ray), &label) in found.iter().zip(&finals).zip(&labels) {
+        row_out(r, (*ray, label), x, y);
+    }
+}
+
+/// Steps 1–2, in rounds over the rows still without a straddling pair (at most
+/// [`MAX_ATTEMPTS`]): the rows whose arc of `delta` changes label, in row order.
+fn find_straddling_arcs(
+    params: &SamplingParams,
+    delta: f32,
+    trace: &Trace<'_>,
+    rows: &mut [Pending],
+) -> Vec<usize> {
     let mut pending: Vec<usize> = (0..rows.len()).collect();
     for _ in 0..MAX_ATTEMPTS {
         if pending.is_empty() {
@@ -167,8 +195,12 @@ pub fn hard_rows(
     }
     let mut failed = vec![false; rows.len()];
     pending.iter().for_each(|&r| failed[r] = true);
-    let found: Vec<usize> = (0..rows.len()).filter(|&r| !failed[r]).collect();
-    // Step 3: bisect every straddling pair's arc together.
+    (0..rows.len()).filter(|&r| !failed[r]).collect()
+}
+
+/// Step 3: bisect every straddling pair's arc together, [`BISECTIONS`] times,
+/// keeping the label change inside `[low, high]`.
+fn bisect_arcs(found: &[usize], trace: &Trace<'_>, rows: &mut [Pending]) {
     for _ in 0..BISECTIONS {
         let rays: Vec<Ray> = found
             .iter()
@@ -185,23 +217,6 @@ pub fn hard_rows(
                 row.high = middle;
             }
         }
-    }
-    // Step 4: a ray within ±β of the bracket's midpoint, traced.
-    let finals: Vec<Ray> = found
-        .iter()
-        .map(|&r| {
-            let row = &mut rows[r];
-            let offset = (2.0 * uniform_f32(&mut row.rng) - 1.0) * settings.band_angle;
-            row.turned(0.5 * (row.low + row.high) + offset)
-        })
-        .collect();
-    let mut labels = vec![false; finals.len()];
-    trace(&finals, &mut labels);
-    for (r, row) in rows.iter().enumerate() {
-        row_out(r, row.fallback, x, y);
-    }
-    for ((&r, ray), &label) in found.iter().zip(&finals).zip(&labels) {
-        row_out(r, (*ray, label), x, y);
     }
 }
 

@@ -21,7 +21,9 @@
 //!
 //! Presets: [`TrainOptions::from_preset`] takes every setting from a
 //! [`Preset`]; the model files record the preset's name and the settings as run
-//! ([`TrainOptions::preset_settings`]) with the rows, epochs and seconds trained.
+//! ([`TrainOptions::preset_settings`]) with the rows and epochs trained (the
+//! seconds are in `metrics.jsonl`: wall-clock time in the model would make a
+//! resumed run's bytes differ from an uninterrupted one's).
 //! The learning rate of step `t` is the schedule's ([`crate::nn::adam::Schedule`])
 //! over the run's `epochs · ⌈N/B⌉` steps, `epochs` as this call gives it: a run
 //! resumed with more epochs goes on from its checkpoint under the longer horizon
@@ -366,13 +368,10 @@ fn for_scene(options: &TrainOptions, provenance: &Provenance) -> TrainOptions {
     options
 }
 
-/// The rows and seconds of the first `epoch` epochs of `history`.
-fn training_record(history: &[EpochMetrics], epoch: u64) -> (u64, f64) {
+/// The training rows of the first `epoch` epochs of `history`.
+fn rows_trained(history: &[EpochMetrics], epoch: u64) -> u64 {
     let epochs = &history[..(epoch as usize).min(history.len())];
-    (
-        epochs.iter().map(|m| m.train_rows).sum(),
-        epochs.iter().map(|m| m.train_seconds).sum(),
-    )
+    epochs.iter().map(|m| m.train_rows).sum()
 }
 
 /// What every epoch of one call needs besides the state.
@@ -386,14 +385,15 @@ struct Run<'a> {
 
 impl Run<'_> {
     /// Model metadata for the weights of `epoch` (with their validation accuracy),
-    /// the training record summed over the first `epoch` epochs of `history`.
+    /// the rows trained summed over the first `epoch` epochs of `history`. The
+    /// wall-clock time stays out of the file (in `metrics.jsonl`), so that a
+    /// resumed run writes the same bytes as one never stopped.
     fn metadata(
         &self,
         epoch: u64,
         accuracy: Option<f64>,
         history: &[EpochMetrics],
     ) -> ModelMetadata {
-        let (samples, seconds) = training_record(history, epoch);
         ModelMetadata {
             architecture: self.options.architecture(),
             encoding: self.options.encoding,
@@ -405,9 +405,9 @@ impl Run<'_> {
             validation_accuracy: accuracy,
             preset: Some(self.options.preset.clone()),
             preset_settings: Some(self.options.preset_settings()),
-            training_samples: Some(samples),
+            training_samples: Some(rows_trained(history, epoch)),
             training_epochs: Some(epoch),
-            training_seconds: Some(seconds),
+            training_seconds: None,
         }
     }
 }
