@@ -163,26 +163,29 @@ fn ratio(numerator: u64, denominator: u64) -> f64 {
     }
 }
 
+/// A mask drawn as text for tests: `#` in shadow, `.` lit, whitespace ignored
+/// (rows are laid out by the caller's width).
+#[cfg(test)]
+pub(crate) fn mask_from_text(text: &str) -> Vec<bool> {
+    text.chars()
+        .filter(|c| !c.is_whitespace())
+        .map(|c| c == '#')
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn mask(text: &str) -> Vec<bool> {
-        text.chars()
-            .filter(|c| !c.is_whitespace())
-            .map(|c| c == '#')
-            .collect()
-    }
-
     #[test]
     fn iou_of_hand_made_masks() {
         // Two 4×4 squares of 2×2 overlapping in one pixel: |A∩B| = 1, |A∪B| = 7.
-        let a = mask("##.. ##.. .... ....");
-        let b = mask(".... .##. .##. ....");
+        let a = mask_from_text("##.. ##.. .... ....");
+        let b = mask_from_text(".... .##. .##. ....");
         assert!((iou(&a, &b) - 1.0 / 7.0).abs() < 1e-12);
         assert_eq!(iou(&a, &a), 1.0);
-        assert_eq!(iou(&mask("...."), &mask("....")), 1.0);
-        assert_eq!(iou(&mask("##.."), &mask("..##")), 0.0);
+        assert_eq!(iou(&mask_from_text("...."), &mask_from_text("....")), 1.0);
+        assert_eq!(iou(&mask_from_text("##.."), &mask_from_text("..##")), 0.0);
     }
 
     #[test]
@@ -196,8 +199,8 @@ mod tests {
 
     #[test]
     fn confusion_of_hand_made_labels() {
-        let truth = mask("##.. ##.. .... ....");
-        let predicted = mask("#... ###. .... ...#");
+        let truth = mask_from_text("##.. ##.. .... ....");
+        let predicted = mask_from_text("#... ###. .... ...#");
         let c = Confusion::from_labels(&truth, &predicted);
         assert_eq!(
             c,

@@ -7,12 +7,12 @@
 //! [0, 0.5], an output path that is a file.
 
 use super::common::{print_json, SceneArgs};
+use super::eval_args::EvalArgs;
 use crate::eval::evaluate::evaluate;
 use crate::eval::model_info::load_model;
-use crate::eval::settings::{Backends, EvalSettings};
+use crate::eval::settings::Backends;
 use crate::eval::summary::EvalSummary;
 use crate::support::threads::with_threads;
-use crate::visibility::hybrid::validate_confidence;
 use crate::{Error, Result};
 use std::path::PathBuf;
 
@@ -27,21 +27,9 @@ pub struct Args {
     /// Report folder (created if missing).
     #[arg(short = 'o', long = "output", value_name = "DIR")]
     pub output: PathBuf,
-    /// Hybrid confidences τ ∈ [0, 0.5]; the first is the headline `hybrid` entry.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_values_t = EvalSettings::standard().confidences)]
-    pub confidence: Vec<f32>,
-    /// Fresh Algorithm-1 rays for per-ray accuracy.
-    #[arg(long, default_value_t = EvalSettings::standard().per_ray_count)]
-    pub rays: usize,
-    /// Render size WxH (default: the scene camera's).
-    #[arg(long, value_name = "WxH", value_parser = parse_size)]
-    pub size: Option<(u32, u32)>,
-    /// A small, fast evaluation (smoke checks).
-    #[arg(long)]
-    pub quick: bool,
-    /// Seed of every random stream.
-    #[arg(long, default_value_t = EvalSettings::standard().seed)]
-    pub seed: u64,
+    /// What to measure.
+    #[command(flatten)]
+    pub eval: EvalArgs,
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -56,33 +44,9 @@ pub struct Args {
     pub scene_args: SceneArgs,
 }
 
-/// Parse `WxH`.
-pub fn parse_size(text: &str) -> std::result::Result<(u32, u32), String> {
-    let (w, h) = text
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("expected WxH, got {text:?}"))?;
-    let w: u32 = w
-        .trim()
-        .parse()
-        .map_err(|_| format!("{w:?} is not a width"))?;
-    let h: u32 = h
-        .trim()
-        .parse()
-        .map_err(|_| format!("{h:?} is not a height"))?;
-    if w == 0 || h == 0 || w > 4096 || h > 4096 {
-        return Err(format!("size must be within 1x1 … 4096x4096, got {text}"));
-    }
-    Ok((w, h))
-}
-
 /// Run `rayvis eval`.
 pub fn run(args: &Args) -> Result<()> {
-    for &tau in &args.confidence {
-        validate_confidence(tau)?;
-    }
-    if args.confidence.is_empty() {
-        return Err(Error::input("--confidence: give at least one τ"));
-    }
+    let settings = args.eval.settings()?;
     if args.output.exists() && !args.output.is_dir() {
         return Err(Error::in_file(
             &args.output,
@@ -91,20 +55,6 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let scene = args.scene_args.load(&args.scene)?;
     let model = load_model(&args.model, &scene, args.force, &|m| eprintln!("{m}"))?;
-    let mut settings = if args.quick {
-        EvalSettings::tiny()
-    } else {
-        EvalSettings::standard()
-    };
-    settings.seed = args.seed;
-    settings.confidences = args.confidence.clone();
-    if !args.quick {
-        settings.per_ray_count = args.rays;
-    }
-    if args.size.is_some() {
-        settings.image_size = args.size;
-    }
-    settings.command_line = std::env::args().collect::<Vec<_>>().join(" ");
     std::fs::create_dir_all(&args.output)
         .map_err(|e| Error::in_file(&args.output, format!("cannot create the folder: {e}")))?;
     let summary = with_threads(args.threads, || -> Result<EvalSummary> {

@@ -11,14 +11,12 @@
 //! an output path that is a file.
 
 use super::common::print_json;
-use super::eval::parse_size;
+use super::eval_args::EvalArgs;
 use crate::eval::frontier::{match_scenes, run_frontier, FrontierModel};
 use crate::eval::model_info::load_model;
-use crate::eval::settings::EvalSettings;
 use crate::nn::model::Model;
 use crate::scene::{Scene, SceneOverrides};
 use crate::support::threads::with_threads;
-use crate::visibility::hybrid::validate_confidence;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -34,21 +32,9 @@ pub struct Args {
     /// Output folder (created if missing).
     #[arg(short = 'o', long = "output", value_name = "DIR")]
     pub output: PathBuf,
-    /// Hybrid confidences τ ∈ [0, 0.5] to sweep.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_values_t = EvalSettings::standard().confidences)]
-    pub confidence: Vec<f32>,
-    /// Fresh Algorithm-1 rays per model for per-ray accuracy.
-    #[arg(long, default_value_t = EvalSettings::standard().per_ray_count)]
-    pub rays: usize,
-    /// Render size WxH (default: the scene camera's).
-    #[arg(long, value_name = "WxH", value_parser = parse_size)]
-    pub size: Option<(u32, u32)>,
-    /// Small, fast evaluations (smoke checks).
-    #[arg(long)]
-    pub quick: bool,
-    /// Seed of every random stream.
-    #[arg(long, default_value_t = EvalSettings::standard().seed)]
-    pub seed: u64,
+    /// What to measure.
+    #[command(flatten)]
+    pub eval: EvalArgs,
     /// Worker threads (0 = all cores); ns per query is measured on these.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -75,34 +61,9 @@ fn model_file(path: &Path) -> Result<PathBuf> {
     Ok(path.to_path_buf())
 }
 
-/// The evaluation settings the arguments ask for.
-fn settings(args: &Args) -> Result<EvalSettings> {
-    for &tau in &args.confidence {
-        validate_confidence(tau)?;
-    }
-    if args.confidence.is_empty() {
-        return Err(Error::input("--confidence: give at least one τ"));
-    }
-    let mut settings = if args.quick {
-        EvalSettings::tiny()
-    } else {
-        EvalSettings::standard()
-    };
-    settings.seed = args.seed;
-    settings.confidences = args.confidence.clone();
-    if !args.quick {
-        settings.per_ray_count = args.rays;
-    }
-    if args.size.is_some() {
-        settings.image_size = args.size;
-    }
-    settings.command_line = std::env::args().collect::<Vec<_>>().join(" ");
-    Ok(settings)
-}
-
 /// Run `rayvis frontier`.
 pub fn run(args: &Args) -> Result<()> {
-    let settings = settings(args)?;
+    let settings = args.eval.settings()?;
     if args.output.exists() && !args.output.is_dir() {
         return Err(Error::in_file(
             &args.output,

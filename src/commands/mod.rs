@@ -5,6 +5,7 @@ pub mod common;
 pub mod crosscheck;
 pub mod demo;
 pub mod eval;
+pub mod eval_args;
 pub mod frontier;
 pub mod info;
 pub mod render;

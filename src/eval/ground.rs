@@ -228,6 +228,7 @@ fn distance_row(distance: f32, effective: f32, lights: &[LightMasks]) -> Distanc
 mod tests {
     use super::*;
     use crate::accel::brute::BruteForce;
+    use crate::metrics::mask_from_text as mask;
     use crate::scene::{Geometry, Sphere};
     use crate::visibility::neural::classifiers::{Constant, SphereOracle};
     use crate::visibility::neural::NeuralVisibility;
@@ -294,13 +295,6 @@ mod tests {
         let masks = mask_confusion(&rows);
         assert_eq!(masks.false_negative_rate(), 1.0);
         assert_eq!(masks.false_positive_rate(), 0.0);
-    }
-
-    fn mask(text: &str) -> Vec<bool> {
-        text.chars()
-            .filter(|c| !c.is_whitespace())
-            .map(|c| c == '#')
-            .collect()
     }
 
     #[test]

@@ -105,15 +105,9 @@ mod tests {
     use super::*;
     use crate::accel::brute::BruteForce;
     use crate::eval::fixtures::{analytic_sphere_scene, normalised_sphere_radius};
+    use crate::metrics::mask_from_text as mask;
     use crate::render::camera::PinholeCamera;
     use glam::Vec3;
-
-    fn mask(text: &str) -> Vec<bool> {
-        text.chars()
-            .filter(|c| !c.is_whitespace())
-            .map(|c| c == '#')
-            .collect()
-    }
 
     #[test]
     fn dilation_grows_a_pixel_into_a_clipped_square() {
