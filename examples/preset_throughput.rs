@@ -8,7 +8,8 @@
 //! RAYON_NUM_THREADS=2 cargo run --release --example preset_throughput -- scenes/bunny.toml
 //! ```
 //!
-//! `PRESETS=fast,accurate` limits the run to those presets. Each figure is the
+//! `PRESETS=fast,accurate` limits the run to those presets; `PROFILE_INFERENCE=N`
+//! adds N inference rounds per preset, for a profiler. Each figure is the
 //! median of 9 rounds (after a warm-up round). The rows are
 //! Algorithm-1 rays of the scene, so the chord and grid see realistic inputs.
 
@@ -97,6 +98,17 @@ fn main() -> rayvis::Result<()> {
                 .zip(rows.x.par_chunks(4096 * 6))
                 .for_each(|(out, x)| model.logits_batch(x, out));
         });
+        // PROFILE_INFERENCE=N: N more inference rounds, for `perf record`.
+        let extra: usize = std::env::var("PROFILE_INFERENCE")
+            .ok()
+            .and_then(|n| n.parse().ok())
+            .unwrap_or(0);
+        for _ in 0..extra {
+            logits
+                .par_chunks_mut(4096)
+                .zip(rows.x.par_chunks(4096 * 6))
+                .for_each(|(out, x)| model.logits_batch(x, out));
+        }
         // Training rows as the trainer makes them (hard rows included).
         let count = 1 << 15;
         let generate = median_seconds(9, || {

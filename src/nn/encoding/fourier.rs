@@ -9,10 +9,14 @@
 //! base values should lie in about [−1, 1] (the chord encoding's do): octave 0
 //! then spans one period over the range.
 //!
-//! Numerics: `sin(2ᵏπx) = sin(2π·u)` with `u = 2ᵏ⁻¹x` reduced to its fraction in
-//! [0, 1) (exact: scaling by a power of two and taking the fraction round
-//! nothing), evaluated by [`sin_cos_turns`] (absolute error below 3e-7, branch
-//! free, so the loops vectorise).
+//! Numerics: octave 0 is `sin(πx) = sin(2π·u)` with `u = x/2` reduced to its
+//! fraction in [0, 1) (exact: halving and taking the fraction round nothing),
+//! evaluated by [`sin_cos_turns`] (absolute error below 3e-7, branch free, so
+//! the loops vectorise). Each next octave doubles the angle:
+//! `sin 2θ = 2 sin θ cos θ`, `cos 2θ = (cos θ − sin θ)(cos θ + sin θ)`, three
+//! multiplications and two additions instead of a polynomial. Both keep
+//! `sin² + cos²` within a factor `(1 + η)²` of one, so the error at most doubles
+//! per octave: below `3·10⁻⁷·2ᵏ⁺¹` at octave `k` (2.4·10⁻⁶ at the presets' 4).
 
 use crate::sampling::algorithm1::sin_cos_turns;
 
@@ -21,12 +25,18 @@ pub fn fourier_width(base: usize, octaves: usize) -> usize {
     base * (1 + 2 * octaves)
 }
 
-/// `(sin 2ᵏπx, cos 2ᵏπx)`.
+/// `(sin πx, cos πx)`: octave 0.
 #[inline(always)]
-fn octave(x: f32, k: usize) -> (f32, f32) {
-    // u = 2^(k−1)·x turns; its fraction carries the same angle.
-    let u = x * (0.5 * (1u32 << k) as f32);
+fn first_octave(x: f32) -> (f32, f32) {
+    // u = x/2 turns; its fraction carries the same angle.
+    let u = 0.5 * x;
     sin_cos_turns(u - floor(u))
+}
+
+/// `(sin 2θ, cos 2θ)` from `(sin θ, cos θ)`: the next octave.
+#[inline(always)]
+fn doubled((sin, cos): (f32, f32)) -> (f32, f32) {
+    (2.0 * sin * cos, (cos - sin) * (cos + sin))
 }
 
 /// `⌊u⌋` for `|u| < 2³¹` by truncation and a correction below zero: the same
@@ -51,54 +61,73 @@ const CHUNK: usize = 64;
 /// Octave-major over chunks of [`CHUNK`] values: each octave's sines and cosines
 /// of a chunk are one branch-free loop over contiguous values (vectorised,
 /// AVX2 where the CPU has it; mul and add only, so the bits are the same), then
-/// scattered to their columns.
+/// each value's group of `1 + 2L` columns is written in one contiguous run.
 pub fn encode_fourier(values: &[f32], base: usize, octaves: usize, out: &mut [f32], stride: usize) {
     let group = 1 + 2 * octaves;
-    let (mut sines, mut cosines) = ([0.0f32; CHUNK], [0.0f32; CHUNK]);
-    for (chunk_index, chunk) in values.chunks(CHUNK).enumerate() {
-        let first = chunk_index * CHUNK;
-        // Column `(v mod base)·group + slot` of row `v / base`, for value v.
-        let place = |j: usize, slot: usize| {
-            let v = first + j;
-            (v / base) * stride + (v % base) * group + slot
-        };
-        for (j, &value) in chunk.iter().enumerate() {
-            out[place(j, 0)] = value;
+    let (mut sines, mut cosines) = (vec![0.0f32; octaves * CHUNK], vec![0.0f32; octaves * CHUNK]);
+    let mut offsets = [0usize; CHUNK];
+    // Value v sits in row v / base, column v mod base: counted, not divided.
+    let (mut row, mut column) = (0usize, 0usize);
+    for chunk in values.chunks(CHUNK) {
+        for offset in offsets.iter_mut().take(chunk.len()) {
+            *offset = row * stride + column * group;
+            column += 1;
+            if column == base {
+                (row, column) = (row + 1, 0);
+            }
         }
-        for k in 0..octaves {
-            octaves_of(
-                chunk,
-                k,
-                &mut sines[..chunk.len()],
-                &mut cosines[..chunk.len()],
-            );
-            for (j, (&sin, &cos)) in sines.iter().zip(&cosines).take(chunk.len()).enumerate() {
-                let at = place(j, 1 + 2 * k);
-                out[at] = sin;
-                out[at + 1] = cos;
+        all_octaves(chunk, octaves, &mut sines, &mut cosines);
+        // Each value's group: x, then (sin, cos) per octave.
+        for (j, (&value, &offset)) in chunk.iter().zip(&offsets).enumerate() {
+            let encoded = &mut out[offset..offset + group];
+            encoded[0] = value;
+            for k in 0..octaves {
+                encoded[1 + 2 * k] = sines[k * CHUNK + j];
+                encoded[2 + 2 * k] = cosines[k * CHUNK + j];
             }
         }
     }
 }
 
-/// `(sin 2ᵏπx, cos 2ᵏπx)` of every `x` of `values` into `sines`, `cosines`.
-fn octaves_of(values: &[f32], k: usize, sines: &mut [f32], cosines: &mut [f32]) {
+/// `(sin 2ᵏπx, cos 2ᵏπx)` of every `x` of `values` (at most [`CHUNK`]) for
+/// `k < octaves` into `sines[k·CHUNK + j]`, `cosines[k·CHUNK + j]`.
+fn all_octaves(values: &[f32], octaves: usize, sines: &mut [f32], cosines: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         #[target_feature(enable = "avx2")]
-        unsafe fn wide(values: &[f32], k: usize, sines: &mut [f32], cosines: &mut [f32]) {
-            octaves_body(values, k, sines, cosines)
+        unsafe fn wide(values: &[f32], octaves: usize, sines: &mut [f32], cosines: &mut [f32]) {
+            all_octaves_body(values, octaves, sines, cosines)
         }
         // SAFETY: the CPU has AVX2 (checked just above).
-        return unsafe { wide(values, k, sines, cosines) };
+        return unsafe { wide(values, octaves, sines, cosines) };
     }
-    octaves_body(values, k, sines, cosines)
+    all_octaves_body(values, octaves, sines, cosines)
 }
 
 #[inline(always)]
-fn octaves_body(values: &[f32], k: usize, sines: &mut [f32], cosines: &mut [f32]) {
-    for ((&x, sin), cos) in values.iter().zip(sines.iter_mut()).zip(cosines.iter_mut()) {
-        (*sin, *cos) = octave(x, k);
+fn all_octaves_body(values: &[f32], octaves: usize, sines: &mut [f32], cosines: &mut [f32]) {
+    let n = values.len();
+    if octaves == 0 {
+        return;
+    }
+    // Octave 0 by the polynomial.
+    for ((&x, sin), cos) in values.iter().zip(&mut sines[..n]).zip(&mut cosines[..n]) {
+        (*sin, *cos) = first_octave(x);
+    }
+    // Octave k from octave k − 1 by the double-angle formulas.
+    for k in 1..octaves {
+        let (done_sines, next_sines) = sines.split_at_mut(k * CHUNK);
+        let (done_cosines, next_cosines) = cosines.split_at_mut(k * CHUNK);
+        let previous = done_sines[(k - 1) * CHUNK..][..n]
+            .iter()
+            .zip(&done_cosines[(k - 1) * CHUNK..][..n]);
+        for ((sin, cos), (&s, &c)) in next_sines[..n]
+            .iter_mut()
+            .zip(&mut next_cosines[..n])
+            .zip(previous)
+        {
+            (*sin, *cos) = doubled((s, c));
+        }
     }
 }
 
@@ -112,10 +141,13 @@ pub fn backward_fourier(values: &[f32], octaves: usize, d_out: &[f32], d_values:
         .zip(d_values.iter_mut())
     {
         let mut total = d[0];
+        // The forward pass's octaves, by the same recurrence.
+        let mut octave = first_octave(*value);
         for k in 0..octaves {
-            let (sin, cos) = octave(*value, k);
+            let (sin, cos) = octave;
             let frequency = std::f32::consts::PI * (1u32 << k) as f32;
             total += frequency * (d[1 + 2 * k] * cos - d[2 + 2 * k] * sin);
+            octave = doubled(octave);
         }
         *d_value += total;
     }
@@ -159,12 +191,14 @@ mod tests {
             assert_eq!(encoded[0], *value);
             for k in 0..octaves {
                 let angle = std::f64::consts::PI * (1u64 << k) as f64 * *value as f64;
+                // The bound of the module docs: the error at most doubles per octave.
+                let bound = 3e-7 * (1u64 << (k + 1)) as f64;
                 assert!(
-                    (encoded[1 + 2 * k] as f64 - angle.sin()).abs() < 1e-6,
+                    (encoded[1 + 2 * k] as f64 - angle.sin()).abs() < bound,
                     "{value} {k}"
                 );
                 assert!(
-                    (encoded[2 + 2 * k] as f64 - angle.cos()).abs() < 1e-6,
+                    (encoded[2 + 2 * k] as f64 - angle.cos()).abs() < bound,
                     "{value} {k}"
                 );
             }
