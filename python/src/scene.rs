@@ -73,9 +73,9 @@ fn parse_backend(name: Option<&str>) -> PyResult<Backend> {
 fn parse_visibility(name: Option<&str>) -> PyResult<VisibilityChoice> {
     Ok(match name {
         None => VisibilityChoice::ground_truth(),
-        Some("embree") => VisibilityChoice::Embree,
-        Some("bvh") => VisibilityChoice::Bvh,
-        Some("brute") => VisibilityChoice::Brute,
+        Some(traced @ ("embree" | "bvh" | "brute")) => {
+            VisibilityChoice::Traced(parse_backend(Some(traced))?)
+        }
         Some("neural") => VisibilityChoice::Neural,
         Some("hybrid") => VisibilityChoice::Hybrid,
         Some(other) => {
