@@ -211,11 +211,7 @@ fn light_effect(
 /// Radius of a sphere about the origin that holds every primitive (at least `r_min`).
 fn occluder_radius(scene: &Scene) -> f32 {
     let geometry = &scene.geometry;
-    let mut radius_squared = 0.0f32;
-    for p in &geometry.positions {
-        radius_squared = radius_squared.max(p.length_squared());
-    }
-    let mut radius = radius_squared.sqrt();
+    let mut radius = geometry.farthest_vertex_distance_squared().sqrt();
     for sphere in &geometry.spheres {
         radius = radius.max(sphere.center.length() + sphere.radius);
     }

@@ -116,6 +116,19 @@ impl Geometry {
         ]
     }
 
+    /// The largest squared distance of a vertex from the origin (0 without
+    /// vertices); a NaN distance is skipped, as `f32::max` skips it. Large meshes
+    /// are split across the current rayon pool; the maximum is exact in any
+    /// order, so the result is the sequential one.
+    pub fn farthest_vertex_distance_squared(&self) -> f32 {
+        use rayon::prelude::*;
+        const CHUNK: usize = 1 << 16;
+        self.positions
+            .par_chunks(CHUNK)
+            .map(farthest_distance_squared)
+            .reduce(|| 0.0, keep_larger)
+    }
+
     /// Bounding box of every primitive.
     pub fn bounds(&self) -> Bounds {
         let mut bounds = Bounds::EMPTY;
@@ -131,6 +144,34 @@ impl Geometry {
         }
         bounds
     }
+}
+
+/// `candidate` when it is larger (so a NaN candidate is skipped).
+fn keep_larger(current: f32, candidate: f32) -> f32 {
+    if candidate > current {
+        candidate
+    } else {
+        current
+    }
+}
+
+/// The largest `|p|²` of `positions` (0 when empty), NaN skipped.
+fn farthest_distance_squared(positions: &[Vec3]) -> f32 {
+    // Eight running maxima side by side: one maximum would be a single dependency
+    // chain through every vertex, eight let the loop vectorise.
+    const LANES: usize = 8;
+    let mut maxima = [0.0f32; LANES];
+    let chunks = positions.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        for (maximum, p) in maxima.iter_mut().zip(chunk) {
+            *maximum = keep_larger(*maximum, p.length_squared());
+        }
+    }
+    let tail = rest
+        .iter()
+        .fold(0.0, |maximum, p| keep_larger(maximum, p.length_squared()));
+    maxima.into_iter().fold(tail, keep_larger)
 }
 
 /// How the occluder was moved into place (thesis Algorithm 1, lines 1–5).
@@ -447,6 +488,37 @@ mod tests {
                 < 1e-4
         );
         assert_eq!(light_position(back), Vec3::new(1.5, 1.0, 2.0));
+    }
+
+    #[test]
+    fn the_farthest_vertex_is_the_sequential_maximum_for_any_length() {
+        // Pseudo-random positions (a fixed LCG), a NaN among them, every
+        // remainder of the eight-lane loop.
+        let mut state = 12345u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32 * 8.0 - 4.0
+        };
+        for count in [0usize, 1, 7, 8, 9, 63, 100, 1001, (1 << 16) + 9, 3 << 16] {
+            let mut positions: Vec<Vec3> = (0..count)
+                .map(|_| Vec3::new(next(), next(), next()))
+                .collect();
+            if count > 3 {
+                positions[count / 2] = Vec3::new(f32::NAN, 0.0, 0.0);
+            }
+            let expected = positions
+                .iter()
+                .fold(0.0f32, |maximum, p| maximum.max(p.length_squared()));
+            let geometry = Geometry {
+                positions,
+                ..Geometry::default()
+            };
+            assert_eq!(
+                geometry.farthest_vertex_distance_squared(),
+                expected,
+                "{count}"
+            );
+        }
     }
 
     fn light_position(light: Light) -> Vec3 {
