@@ -46,7 +46,9 @@ fn check_size(path: &Path, width: u32, height: u32, len: usize) -> Result<()> {
     Ok(())
 }
 
-/// Write linear RGB to an OpenEXR file (f32, atomically).
+/// Write linear RGB to an OpenEXR file (f32, RLE-compressed 64² tiles, atomically).
+/// The tiles are stored in increasing order, so the same pixels give the same
+/// bytes however the encoder's threads finish.
 pub fn write_exr(path: &Path, width: u32, height: u32, rgb: &[[f32; 3]]) -> Result<()> {
     use exr::prelude::*;
     check_size(path, width, height, rgb.len())?;
@@ -55,7 +57,11 @@ pub fn write_exr(path: &Path, width: u32, height: u32, rgb: &[[f32; 3]]) -> Resu
         let p = rgb[y * w + x];
         (p[0], p[1], p[2])
     });
-    let image = Image::from_channels((w, height as usize), channels);
+    let encoding = Encoding {
+        line_order: LineOrder::Increasing,
+        ..Encoding::FAST_LOSSLESS
+    };
+    let image = Image::from_encoded_channels((w, height as usize), encoding, channels);
     write_atomically(path, |file| {
         image
             .write()
@@ -260,5 +266,34 @@ mod tests {
         assert_eq!(back, rgb);
         write_png(&png_beside(&path), 4, 3, &rgb, 0.0).unwrap();
         assert!(dir.path().join("x.png").is_file());
+    }
+
+    #[test]
+    fn exr_files_store_their_tiles_in_order_and_repeat_byte_for_byte() {
+        // 300 × 200 is 5 × 4 tiles of 64², compressed in parallel.
+        let dir = tempfile::tempdir().unwrap();
+        let (width, height) = (300u32, 200u32);
+        let rgb: Vec<[f32; 3]> = (0..width * height)
+            .map(|i| {
+                let f = (i as f32 * 0.618).fract();
+                [f, (i % 7) as f32, if i % 3 == 0 { f } else { 0.0 }]
+            })
+            .collect();
+        let paths: Vec<_> = (0..4)
+            .map(|i| dir.path().join(format!("{i}.exr")))
+            .collect();
+        for path in &paths {
+            write_exr(path, width, height, &rgb).unwrap();
+        }
+        let meta = exr::meta::MetaData::read_from_file(&paths[0], false).unwrap();
+        assert_eq!(
+            meta.headers[0].line_order,
+            exr::meta::attribute::LineOrder::Increasing
+        );
+        let first = std::fs::read(&paths[0]).unwrap();
+        for path in &paths[1..] {
+            assert_eq!(std::fs::read(path).unwrap(), first, "{}", path.display());
+        }
+        assert_eq!(read_exr(&paths[0]).unwrap().2, rgb);
     }
 }
