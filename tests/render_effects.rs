@@ -125,6 +125,70 @@ fn occluder_and_receiver_segments_go_to_their_own_back_ends() {
     assert!(output.stats.shadow_rays_self > 0);
 }
 
+/// A back end that forwards to a tracer, keeps the farthest closest approach to
+/// the origin of the segments it is asked about, and says it traces geometry or not.
+struct Recording<'a> {
+    tracer: &'a dyn Visibility,
+    traces_geometry: bool,
+    farthest_approach_bits: AtomicU64,
+}
+
+impl Visibility for Recording<'_> {
+    fn name(&self) -> &str {
+        "recording"
+    }
+    fn traces_geometry(&self) -> bool {
+        self.traces_geometry
+    }
+    fn occluded(&self, segments: &[rayvis::geometry::Ray], occluded: &mut [bool]) {
+        for segment in segments {
+            // Closest point of the segment to the origin.
+            let t = (-segment.origin.dot(segment.direction)).clamp(0.0, segment.t_max);
+            let approach = segment.at(t).length();
+            self.farthest_approach_bits
+                .fetch_max(u64::from(approach.to_bits()), Ordering::Relaxed);
+        }
+        self.tracer.occluded(segments, occluded);
+    }
+}
+
+#[test]
+fn a_learned_back_end_sees_the_whole_sphere_and_a_tracer_only_the_occluders() {
+    // A sphere of radius 0.5 inside the r_min = 1 sphere of the learned domain.
+    let mut scene = sphere_scene(vec![point(Vec3::new(0.5, 0.5, 3.0), 10.0)], 32, 24);
+    scene.geometry.spheres[0].radius = 0.5;
+    scene.normalisation.r_min = 1.0;
+    let plan = EffectPlan::for_scene(&scene);
+    // Closed forms: the farthest point is at 0.5, the learned domain r_min = 1.
+    assert!((plan.occluder_radius - 0.5 * 1.001).abs() < 1e-6);
+    assert!((plan.bounding_radius - 1.001).abs() < 1e-6);
+    let tracer = build_backend(Backend::Brute, &scene.geometry).unwrap();
+    let mut images = Vec::new();
+    for traces_geometry in [false, true] {
+        let receiver = Recording {
+            tracer: tracer.as_ref(),
+            traces_geometry,
+            farthest_approach_bits: AtomicU64::new(0),
+        };
+        let shadows = ShadowBackends {
+            receiver: &receiver,
+            occluder: tracer.as_ref(),
+        };
+        let output = render(&scene, tracer.as_ref(), &shadows, &options(2, 4)).unwrap();
+        let farthest = f32::from_bits(receiver.farthest_approach_bits.into_inner() as u32);
+        if traces_geometry {
+            assert!(farthest <= plan.occluder_radius, "{farthest}");
+        } else {
+            // Asked about segments in the shell between the two spheres, none beyond.
+            assert!(farthest > plan.occluder_radius, "{farthest}");
+            assert!(farthest <= plan.bounding_radius, "{farthest}");
+        }
+        images.push((output.rgb, output.visibility_mask));
+    }
+    // The tighter sphere only skips segments that cannot be occluded.
+    assert_eq!(images[0], images[1]);
+}
+
 #[test]
 fn the_same_seed_gives_the_same_bytes_on_any_thread_count() {
     let scene = sphere_scene(

@@ -13,10 +13,14 @@
 //!   frustum) → visible emitter: camera rays whose closest hit is the light
 //!   return its radiance `L`, unless lights are hidden (`--hide-lights`), when
 //!   camera rays pass through lights; point lights are never seen;
-//! - a camera ray whose line misses the occluder's bounding sphere → not traced
-//!   (it cannot hit the occluder);
+//! - a camera ray whose line misses the occluder's own bounding sphere (about
+//!   the origin, through its farthest point: [`EffectPlan::occluder_radius`]) →
+//!   not traced (it cannot hit the occluder);
 //! - a light sample not in front of the shading point → no segment;
-//! - a segment missing the occluder's bounding sphere → visible, not traced;
+//! - a segment missing that sphere → visible, not traced; except that a learned
+//!   back end (one whose [`Visibility::traces_geometry`] is false) answers every
+//!   segment leaving a receiver through the larger sphere of radius `r_min` it
+//!   was trained in ([`EffectPlan::bounding_radius`]), as the thesis queries it;
 //! - a segment crossing a receiver plane (light behind a receiver) → occluded
 //!   analytically, not traced;
 //! - self-shadowing (segments leaving the occluder) only where the scene has an
@@ -24,6 +28,8 @@
 
 use super::camera::PinholeCamera;
 use crate::scene::{Light, Receiver, Scene};
+#[cfg(doc)]
+use crate::visibility::Visibility;
 
 /// What the plan does for one light.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -57,9 +63,13 @@ pub struct EffectPlan {
     pub self_shadowing: bool,
     /// Number of analytic receiver planes.
     pub receivers: usize,
-    /// Radius of the bounding sphere (centre origin) outside which segments are
-    /// known visible without tracing: the larger of `normalisation.r_min` and the
-    /// geometry's own extent, plus a relative margin of 1e-3; 0 without an occluder.
+    /// Radius of the sphere about the origin through the occluder's farthest
+    /// point (vertex or sphere surface), plus a relative margin of 1e-3; 0 without
+    /// an occluder. Camera rays and segments that miss it cannot meet the occluder.
+    pub occluder_radius: f32,
+    /// Radius of the sphere a learned back end is asked about: the larger of
+    /// `normalisation.r_min` and the occluder's farthest point, plus the same
+    /// margin; 0 without an occluder.
     pub bounding_radius: f32,
     /// One line per effect, human readable (the same as [`EffectPlan::lines`]).
     pub effects: Vec<String>,
@@ -87,8 +97,13 @@ impl EffectPlan {
             occluder,
             self_shadowing: occluder && !lights.is_empty(),
             receivers: scene.receivers.len(),
+            occluder_radius: if occluder {
+                farthest_point(scene) * CULL_MARGIN
+            } else {
+                0.0
+            },
             bounding_radius: if occluder {
-                occluder_radius(scene) * (1.0 + 1e-3)
+                farthest_point(scene).max(scene.normalisation.r_min) * CULL_MARGIN
             } else {
                 0.0
             },
@@ -148,12 +163,13 @@ impl EffectPlan {
         if self.occluder {
             lines.push(format!(
                 "camera rays missing the occluder's bounding sphere (radius {:.3}) → not traced",
-                self.bounding_radius
+                self.occluder_radius
             ));
             lines.push(format!(
                 "segments missing the occluder's bounding sphere (radius {:.3}) → visible, not \
-                 traced",
-                self.bounding_radius
+                 traced (a learned back end is asked about every segment from a receiver through \
+                 the sphere of radius {:.3})",
+                self.occluder_radius, self.bounding_radius
             ));
             lines.push("self-shadowing on the occluder: ray traced".to_string());
         } else {
@@ -208,12 +224,16 @@ fn light_effect(
     }
 }
 
-/// Radius of a sphere about the origin that holds every primitive (at least `r_min`).
-fn occluder_radius(scene: &Scene) -> f32 {
+/// Relative margin of the culling spheres over the farthest point.
+const CULL_MARGIN: f32 = 1.0 + 1e-3;
+
+/// Distance from the origin of the occluder's farthest point (vertex or sphere
+/// surface): every primitive lies in the sphere of this radius about the origin.
+fn farthest_point(scene: &Scene) -> f32 {
     let geometry = &scene.geometry;
     let mut radius = geometry.farthest_vertex_distance_squared().sqrt();
     for sphere in &geometry.spheres {
         radius = radius.max(sphere.center.length() + sphere.radius);
     }
-    radius.max(scene.normalisation.r_min)
+    radius
 }

@@ -10,6 +10,7 @@
 
 use super::camera::PinholeCamera;
 use super::effects::EffectPlan;
+use super::segments::CullSpheres;
 use super::shading::{Plane, SphereLightShape};
 use super::tile::{render_tile, TileContext, TileResult, Workspace, TILE_SIZE};
 use super::{RenderOptions, RenderOutput, RenderStats, ShadowBackends};
@@ -43,9 +44,7 @@ pub(super) fn render_in_pool(
         shadows,
         planes: scene.receivers.iter().map(Plane::of).collect(),
         emitters: visible_emitters(scene, &plan, &camera),
-        cull_radius_squared: plan
-            .occluder
-            .then_some(plan.bounding_radius * plan.bounding_radius),
+        cull: plan.occluder.then(|| cull_spheres(&plan, shadows)),
         spp: options.spp,
         seed: options.seed,
         want_normals: options.want_normals,
@@ -54,6 +53,20 @@ pub(super) fn render_in_pool(
     copy_into_film(&tiles, &camera, &mut output);
     output.stats.seconds = start.elapsed().as_secs_f64();
     Ok(output)
+}
+
+/// The culling spheres of the plan for these back ends: a learned receiver back
+/// end is asked about every segment through its larger sphere.
+fn cull_spheres(plan: &EffectPlan, shadows: &ShadowBackends) -> CullSpheres {
+    let receiver_radius = if shadows.receiver.traces_geometry() {
+        plan.occluder_radius
+    } else {
+        plan.bounding_radius
+    };
+    CullSpheres {
+        occluder_squared: plan.occluder_radius * plan.occluder_radius,
+        receiver_squared: receiver_radius * receiver_radius,
+    }
 }
 
 /// A black film of the camera's size, mask 1 and normals 0 where asked for.

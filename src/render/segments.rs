@@ -10,7 +10,8 @@
 //! - it is [`BLOCKED`] without tracing when it crosses a receiver plane other
 //!   than the one it leaves (its two ends strictly on opposite sides);
 //! - it is [`VISIBLE`] without tracing when no point of it comes within the
-//!   occluder's bounding sphere (or the scene has no occluder);
+//!   culling sphere of the surface it leaves ([`CullSpheres`]), or the scene
+//!   has no occluder;
 //! - otherwise it is traced: segments leaving a receiver go to
 //!   [`ShadowBackends::receiver`], those leaving the occluder to
 //!   [`ShadowBackends::occluder`], one batch each, and end [`VISIBLE`] or
@@ -36,6 +37,21 @@ pub const VISIBLE: u32 = 2;
 pub const TRACE: u32 = 3;
 /// A back end found the segment occluded.
 pub const OCCLUDED: u32 = 4;
+
+/// Squared radii of the spheres about the origin that segments must meet to be
+/// traced (the effect plan's [`occluder_radius`] and [`bounding_radius`]).
+///
+/// [`occluder_radius`]: super::EffectPlan::occluder_radius
+/// [`bounding_radius`]: super::EffectPlan::bounding_radius
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CullSpheres {
+    /// The occluder's own sphere: for camera rays and segments leaving the
+    /// occluder (always traced).
+    pub occluder_squared: f32,
+    /// For segments leaving a receiver: the occluder's sphere when their back
+    /// end traces geometry, the learned back end's larger sphere otherwise.
+    pub receiver_squared: f32,
+}
 
 /// What a wave's tracing did, per back end.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -167,15 +183,15 @@ impl SegmentLanes {
     }
 
     /// Decide each lit lane's segment without tracing where possible (module
-    /// docs): `kind`/`index` say which surface it leaves; a `cull_radius_squared`
-    /// of `None` means there is no occluder.
+    /// docs): `kind`/`index` say which surface it leaves; `cull` of `None` means
+    /// there is no occluder.
     #[inline(always)]
     pub fn classify(
         &mut self,
         lit: &[bool],
         [kind, index]: [&[u32]; 2],
         planes: &[Plane],
-        cull_radius_squared: Option<f32>,
+        cull: Option<CullSpheres>,
     ) {
         let n = lit.len();
         let [ox, oy, oz] = &self.origin;
@@ -183,7 +199,7 @@ impl SegmentLanes {
         let (ox, oy, oz, t_max) = (&ox[..n], &oy[..n], &oz[..n], &self.t_max[..n]);
         let (dx, dy, dz, fate) = (&dx[..n], &dy[..n], &dz[..n], &mut self.fate[..n]);
         let (kind, index) = (&kind[..n], &index[..n]);
-        // Decided by the bounding sphere alone first.
+        // Decided by the culling sphere of the lane's surface alone first.
         for i in 0..n {
             let (o, d) = (
                 Vec3::new(ox[i], oy[i], oz[i]),
@@ -191,8 +207,15 @@ impl SegmentLanes {
             );
             // The closest point of the segment to the origin, outside the sphere?
             let closest = (-o.dot(d)).max(0.0).min(t_max[i]);
-            let misses = match cull_radius_squared {
-                Some(radius_squared) => (o + closest * d).length_squared() > radius_squared,
+            let misses = match cull {
+                Some(spheres) => {
+                    let radius_squared = if kind[i] == OCCLUDER {
+                        spheres.occluder_squared
+                    } else {
+                        spheres.receiver_squared
+                    };
+                    (o + closest * d).length_squared() > radius_squared
+                }
                 None => true,
             };
             let decided = if misses { VISIBLE } else { TRACE };

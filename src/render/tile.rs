@@ -28,7 +28,7 @@
 
 use super::camera::PinholeCamera;
 use super::lights::{light_colour, LightLanes, SampleCounts};
-use super::segments::{SegmentLanes, BLOCKED, VISIBLE};
+use super::segments::{CullSpheres, SegmentLanes, BLOCKED, VISIBLE};
 use super::shading::{
     CameraLanes, Plane, SphereLightShape, SurfaceLanes, NO_EMITTER, OCCLUDER, RECEIVER,
 };
@@ -59,8 +59,8 @@ pub struct TileContext<'a> {
     pub planes: Vec<Plane>,
     /// Sphere lights the camera may see (empty when lights are hidden).
     pub emitters: Vec<SphereLightShape>,
-    /// Squared bounding radius of the occluder; `None` without an occluder.
-    pub cull_radius_squared: Option<f32>,
+    /// The culling spheres; `None` without an occluder.
+    pub cull: Option<CullSpheres>,
     /// Samples per pixel.
     pub spp: u32,
     /// Seed of the pixel streams.
@@ -228,8 +228,8 @@ fn wave(
     camera.reset(n);
     camera_directions(&context.camera, raster, &workspace.uniforms, camera);
     let eye = context.camera.eye();
-    if let Some(radius_squared) = context.cull_radius_squared {
-        camera.trace_occluder(eye, radius_squared, context.tracer);
+    if let Some(cull) = context.cull {
+        camera.trace_occluder(eye, cull.occluder_squared, context.tracer);
     }
     camera.hit_planes(eye, &context.planes);
     camera.hit_lights(&context.emitters);
@@ -313,12 +313,7 @@ fn light_pass(
     let counts = samples.sample(light, surface, &camera.kind, numbers);
     segments.spawn(surface, samples);
     let surfaces = [&camera.kind[..], &camera.index[..]];
-    segments.classify(
-        &samples.lit,
-        surfaces,
-        &context.planes,
-        context.cull_radius_squared,
-    );
+    segments.classify(&samples.lit, surfaces, &context.planes, context.cull);
     let (blocked, culled) = segments.fate.iter().fold((0, 0), |(b, c), &fate| {
         (
             b + u64::from(fate == BLOCKED),
@@ -327,13 +322,7 @@ fn light_pass(
     });
     let traced = segments.trace(&camera.kind, context.shadows);
     sums.add_light(light_index, camera, samples, segments);
-    count_light(
-        stats,
-        counts,
-        blocked,
-        culled,
-        context.cull_radius_squared.is_some(),
-    );
+    count_light(stats, counts, blocked, culled, context.cull.is_some());
     stats.shadow_rays_receiver += traced.receiver;
     stats.shadow_rays_self += traced.occluder;
     stats.shadow_rays += traced.receiver + traced.occluder;

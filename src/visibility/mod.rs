@@ -22,6 +22,15 @@ pub trait Visibility: Send + Sync {
     /// Fill `occluded[i]` for `segments[i]`; the slices have equal lengths.
     fn occluded(&self, segments: &[Ray], occluded: &mut [bool]);
 
+    /// True when the answers come from the occluder's geometry, so that a
+    /// segment which misses every primitive is never occluded and the caller may
+    /// decide it visible without asking (a ray tracer). The provided `false` is
+    /// that of a learned back end: it answers every segment through the sphere
+    /// it was trained in, right or wrong, and must be asked about each.
+    fn traces_geometry(&self) -> bool {
+        false
+    }
+
     /// The same for unbounded rays (`t_max = +∞`) given as columns: ray `i` has
     /// origin `(c[0][i], c[1][i], c[2][i])` and direction `(c[3][i], c[4][i],
     /// c[5][i])`; every column and `occluded` have equal lengths. This is the

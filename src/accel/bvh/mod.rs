@@ -227,6 +227,10 @@ impl Visibility for Bvh {
         "bvh"
     }
 
+    fn traces_geometry(&self) -> bool {
+        true
+    }
+
     fn occluded(&self, segments: &[Ray], occluded: &mut [bool]) {
         assert_eq!(segments.len(), occluded.len(), "one answer per segment");
         for (segment, answer) in segments.iter().zip(occluded.iter_mut()) {

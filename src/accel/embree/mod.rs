@@ -303,6 +303,10 @@ impl Visibility for Embree {
         "embree"
     }
 
+    fn traces_geometry(&self) -> bool {
+        true
+    }
+
     fn occluded(&self, segments: &[Ray], occluded: &mut [bool]) {
         assert_eq!(segments.len(), occluded.len(), "one answer per segment");
         if self.options.flush_denormals {
