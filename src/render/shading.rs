@@ -20,6 +20,7 @@
 use crate::accel::{surface_point, Hit, Intersector};
 use crate::geometry::{gamma, Ray};
 use crate::scene::{Geometry, Receiver};
+use crate::support::prefetch::prefetch;
 use glam::Vec3;
 
 /// The camera ray hits nothing (black).
@@ -170,6 +171,17 @@ impl CameraLanes {
         }
     }
 
+    /// Start loading the index triples of the triangles the traced rays hit, so
+    /// that [`SurfaceLanes::on_occluder`] finds them in cache (a hit's triangle
+    /// is otherwise two dependent cache misses away: indices, then vertices).
+    pub fn prefetch_hit_triangles(&self, geometry: &Geometry) {
+        for hit in self.traced_hits.iter().flatten() {
+            if let Some(triangle) = geometry.triangles.get(hit.primitive as usize) {
+                prefetch(triangle);
+            }
+        }
+    }
+
     /// Receiver planes in front of the current closest hits.
     #[inline(always)]
     pub fn hit_planes(&mut self, eye: Vec3, planes: &[Plane]) {
@@ -303,6 +315,18 @@ impl SurfaceLanes {
 
     /// Shading points of the lanes whose closest hit stayed the occluder.
     pub fn on_occluder(&mut self, camera: &CameraLanes, geometry: &Geometry) {
+        // All hit vertices requested first (their indices were prefetched after
+        // tracing), then each surface point built.
+        for hit in camera.traced_hits.iter().flatten() {
+            if let Some(triangle) = geometry.triangles.get(hit.primitive as usize) {
+                for vertex in triangle
+                    .iter()
+                    .filter_map(|&v| geometry.positions.get(v as usize))
+                {
+                    prefetch(vertex);
+                }
+            }
+        }
         for ((&lane, ray), hit) in camera
             .traced
             .iter()

@@ -230,6 +230,8 @@ fn wave(
     let eye = context.camera.eye();
     if let Some(cull) = context.cull {
         camera.trace_occluder(eye, cull.occluder_squared, context.tracer);
+        // Their triangles are read in step 4; start loading them now.
+        camera.prefetch_hit_triangles(&context.scene.geometry);
     }
     camera.hit_planes(eye, &context.planes);
     camera.hit_lights(&context.emitters);

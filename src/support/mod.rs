@@ -1,10 +1,12 @@
 //! Bottom-layer helpers that every stage uses and that depend on nothing of the
 //! crate but [`crate::Error`]: atomic output files, clean stops on signals, the
-//! thread pool, progress bars, the plot font and the one chart builder.
+//! thread pool, progress bars, the plot font, the one chart builder and a cache
+//! prefetch hint.
 
 pub mod chart;
 pub mod interrupt;
 pub mod output;
 pub mod plot_font;
+pub mod prefetch;
 pub mod progress;
 pub mod threads;
