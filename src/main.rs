@@ -15,7 +15,9 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
-    if let Err(error) = rayvis::support::interrupt::install() {
+    if let Err(error) = rayvis::support::isa::check_environment()
+        .and_then(|()| rayvis::support::interrupt::install())
+    {
         eprintln!("rayvis: error: {error}");
         return ExitCode::from(error.exit_code() as u8);
     }

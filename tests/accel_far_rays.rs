@@ -17,6 +17,7 @@ use rayvis::geometry::Ray;
 use rayvis::sampling::rng::{stream, uniform_f32, Domain};
 use rayvis::scene::procedural::{icosphere, torus_tilted_about_y};
 use rayvis::scene::Geometry;
+use rayvis::support::isa::{available_levels, with_isa};
 use rayvis::visibility::Visibility;
 
 /// Far rays aimed at points on the edges of `geometry`'s triangles: for each
@@ -87,8 +88,11 @@ fn far_grazing_rays_match_brute_force_exactly() {
             "{name}: only {hits} of {} rays hit",
             rays.len()
         );
-        for kernel in [Kernel::Portable, Kernel::detect()] {
-            let bvh = Bvh::build(&geometry).unwrap().with_kernel(kernel);
+        // The kernel of every instruction set level this CPU runs.
+        for level in available_levels() {
+            let kernel = Kernel::for_level(level);
+            let bvh = with_isa(level, || Bvh::build(&geometry).unwrap());
+            assert_eq!(bvh.kernel(), kernel, "{level:?}");
             let bvh_answers = answers(&bvh, &rays);
             let differ: Vec<&Ray> = rays
                 .iter()

@@ -113,39 +113,16 @@ fn interleave(columns: &RayColumns, occluded: &[bool; CHUNK], x: &mut [f32], y: 
     }
 }
 
-/// [`interleave`] compiled for AVX-512 (wider shuffles; integer and copy
-/// operations only, so the bytes are the same).
-///
-/// # Safety
-/// The CPU must support AVX-512F and AVX-512BW.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512bw")]
-unsafe fn interleave_avx512(
-    columns: &RayColumns,
-    occluded: &[bool; CHUNK],
-    x: &mut [f32],
-    y: &mut [u8],
-) {
-    interleave(columns, occluded, x, y)
-}
-
-/// Run [`interleave`] with the widest vector unit available.
-#[inline]
-fn interleave_dispatch(
-    columns: &RayColumns,
-    occluded: &[bool; CHUNK],
-    x: &mut [f32],
-    y: &mut [u8],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f")
-        && std::arch::is_x86_feature_detected!("avx512bw")
-    {
-        // SAFETY: both features were just detected.
-        unsafe { interleave_avx512(columns, occluded, x, y) };
-        return;
-    }
-    interleave(columns, occluded, x, y)
+crate::multiversion! {
+    /// [`interleave`] at the active instruction set level (integer and copy
+    /// operations only, so the bytes are the same on every level; AVX-512 gives
+    /// wider shuffles).
+    fn interleave_dispatch(
+        columns: &RayColumns,
+        occluded: &[bool; CHUNK],
+        x: &mut [f32],
+        y: &mut [u8],
+    ) => interleave
 }
 
 /// Fill rows `start .. start + y.len()`: `x.len()` must be `6 · y.len()`.
@@ -236,7 +213,18 @@ mod tests {
     }
 
     #[test]
-    fn rows_match_a_plain_scalar_loop_over_block_lanes() {
+    fn rows_match_a_plain_scalar_loop_over_block_lanes_at_every_level() {
+        use crate::support::isa::{available_levels, with_isa};
+        for level in available_levels() {
+            // One thread, so that the forced level covers the pool's work too.
+            crate::support::threads::with_threads(1, || {
+                with_isa(level, rows_match_a_plain_scalar_loop)
+            })
+            .unwrap();
+        }
+    }
+
+    fn rows_match_a_plain_scalar_loop() {
         let n = 2 * BLOCK_ROWS as usize + 77;
         let mut x = vec![0.0; 6 * n];
         let mut y = vec![0; n];

@@ -201,8 +201,8 @@ impl StepFactors {
     /// [`StepFactors::apply_flagged`]'s loop, over chunks: the chunk's flags
     /// widened to one bit mask per value, then every value computed and kept only
     /// under its mask (a bit select, so that the loop vectorises; compiled for
-    /// AVX2 where the CPU has it, with no fused multiply–add, so the bits are the
-    /// same either way). Untouched gradients are zero already, so every gradient
+    /// every level of [`crate::support::isa`], with no fused multiply–add, so the
+    /// bits are the same on each). Untouched gradients are zero already, so every gradient
     /// is zeroed.
     #[inline(always)]
     fn apply_flagged_width(
@@ -228,39 +228,12 @@ impl StepFactors {
             for (entry, &flag) in masks.chunks_exact_mut(width).zip(flags) {
                 entry.fill(if flag { u32::MAX } else { 0 });
             }
-            self.apply_masked(masks, p, g, m, v);
+            apply_masked(self, masks, p, g, m, v);
         }
     }
 
     /// `θ, m, v` ← their Adam update where `mask` is all ones, unchanged where it
-    /// is zero; `g` ← 0.
-    fn apply_masked(
-        &self,
-        mask: &[u32],
-        p: &mut [f32],
-        g: &mut [f32],
-        m: &mut [f32],
-        v: &mut [f32],
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            #[target_feature(enable = "avx2")]
-            unsafe fn wide(
-                factors: &StepFactors,
-                mask: &[u32],
-                p: &mut [f32],
-                g: &mut [f32],
-                m: &mut [f32],
-                v: &mut [f32],
-            ) {
-                factors.apply_masked_body(mask, p, g, m, v)
-            }
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { wide(self, mask, p, g, m, v) };
-        }
-        self.apply_masked_body(mask, p, g, m, v)
-    }
-
+    /// is zero; `g` ← 0 (run through [`apply_masked`]).
     #[inline(always)]
     fn apply_masked_body(
         &self,
@@ -296,6 +269,18 @@ impl StepFactors {
         *v = self.beta2 * *v + (1.0 - self.beta2) * g * g;
         *theta -= self.step_size * *m / (v.sqrt() * self.inverse_sqrt_correction2 + self.epsilon);
     }
+}
+
+crate::multiversion! {
+    /// [`StepFactors::apply_masked_body`] at the active instruction set level.
+    fn apply_masked(
+        factors: &StepFactors,
+        mask: &[u32],
+        p: &mut [f32],
+        g: &mut [f32],
+        m: &mut [f32],
+        v: &mut [f32],
+    ) => StepFactors::apply_masked_body
 }
 
 #[cfg(test)]
@@ -337,5 +322,41 @@ mod tests {
         let mut theta = [1.0f32, -2.0, 3.0];
         adam.update(&mut theta, &[0.0; 3]);
         assert_eq!(theta, [1.0, -2.0, 3.0]);
+    }
+
+    #[test]
+    fn flagged_steps_give_the_same_bits_at_every_instruction_set_level() {
+        use crate::support::isa::{available_levels, with_isa, Isa};
+        let run = |width: usize| {
+            let entries = 300;
+            let n = entries * width;
+            let mut adam = Adam::new(AdamConfig::default(), n);
+            let mut parameters: Vec<f32> = (0..n).map(|i| (i as f32 * 0.61).sin()).collect();
+            let flags: Vec<bool> = (0..entries).map(|i| i % 3 != 1).collect();
+            for step in 0..3 {
+                let mut gradients: Vec<f32> = (0..n)
+                    .map(|i| ((i + step) as f32 * 1.37).cos() * 0.1)
+                    .collect();
+                let factors = adam.begin_step(1e-2);
+                let (m, v) = (&mut adam.first_moment, &mut adam.second_moment);
+                factors.apply_flagged(&flags, width, &mut parameters, &mut gradients, m, v);
+                assert!(gradients.iter().all(|&g| g == 0.0));
+            }
+            let bits = |values: &[f32]| values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            [
+                bits(&parameters),
+                bits(&adam.first_moment),
+                bits(&adam.second_moment),
+            ]
+        };
+        for width in [1, 2, 3, 4] {
+            let baseline = with_isa(Isa::Baseline, || run(width));
+            for level in available_levels() {
+                assert!(
+                    with_isa(level, || run(width)) == baseline,
+                    "{level:?}, width {width}"
+                );
+            }
+        }
     }
 }

@@ -9,41 +9,22 @@
 //! unbiased variance is undefined and the trainer refuses batches below two.
 //! Inference folds the running statistics into the preceding weights
 //! ([`crate::nn::model`]).
+//!
+//! Vector code: the per-block loops are multiversioned
+//! ([`crate::support::isa`]); they are plain loops without fused multiply–adds,
+//! so every level gives the same bits.
 
 /// ε added to the variance.
 pub const EPSILON: f32 = 1e-5;
 /// Weight of the batch statistics in the running averages.
 pub const MOMENTUM: f32 = 0.01;
 
-/// Defines `pub fn $name(args)` that runs `$body(args)` compiled for AVX2 where the
-/// CPU has it, else as built. The bodies are plain loops with no fused
-/// multiply–adds, so both paths give the same bits; AVX2 only widens the vectors
-/// (the crate is built for baseline x86-64, SSE2).
-macro_rules! dispatch {
-    ($(#[$meta:meta])* pub fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $body:ident) => {
-        $(#[$meta])*
-        pub fn $name($($arg: $ty),*) {
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
-                #[target_feature(enable = "avx2")]
-                #[allow(clippy::too_many_arguments)]
-                unsafe fn wide($($arg: $ty),*) {
-                    $body($($arg),*)
-                }
-                // SAFETY: the CPU has AVX2 (checked just above).
-                return unsafe { wide($($arg),*) };
-            }
-            $body($($arg),*)
-        }
-    };
-}
-
-dispatch! {
+crate::multiversion! {
     /// Add the column sums `Σᵢ z[i][j]` of a row-major block to `sums` (`columns` long).
     pub fn add_column_sums(columns: usize, z: &[f32], sums: &mut [f32]) => add_column_sums_body
 }
 
-dispatch! {
+crate::multiversion! {
     /// Add the column sums of squared deviations `Σᵢ (z[i][j] − μⱼ)²` to `sums`.
     pub fn add_squared_deviations(
         columns: usize,
@@ -53,7 +34,7 @@ dispatch! {
     ) => add_squared_deviations_body
 }
 
-dispatch! {
+crate::multiversion! {
     #[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
     /// Normalise, scale and shift a block: `x̂ = (z − μ)/σ`, `y = γ x̂ + β`, then
     /// `max(y, 0)` when `relu`.
@@ -69,7 +50,7 @@ dispatch! {
     ) => normalise_body
 }
 
-dispatch! {
+crate::multiversion! {
     /// Add a block's `Σdy` to `d_beta` and `Σ dy·x̂` to `d_gamma` (the column sums the
     /// backward pass needs).
     pub fn add_backward_sums(
@@ -81,12 +62,12 @@ dispatch! {
     ) => add_backward_sums_body
 }
 
-dispatch! {
+crate::multiversion! {
     /// ReLU's backward: `d = 0` where the ReLU's output `a ≤ 0`.
     pub fn mask_relu(d_output: &mut [f32], activation: &[f32]) => mask_relu_body
 }
 
-dispatch! {
+crate::multiversion! {
     /// [`mask_relu`] then [`add_backward_sums`] in one pass (the same bits), from
     /// `d_input` into `d_output` (in place, LLVM makes the mask a masked store,
     /// slow on AMD cores): the ReLU's backward (`activation` the ReLU's output),
@@ -103,7 +84,7 @@ dispatch! {
     ) => mask_relu_and_backward_sums_body
 }
 
-dispatch! {
+crate::multiversion! {
     #[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
     /// [`backward_input`] from the products `z` instead of `x̂`, which it recomputes
     /// as [`normalise`] does (the same bits, one pass and one buffer less).
@@ -120,7 +101,7 @@ dispatch! {
     ) => backward_input_from_products_body
 }
 
-dispatch! {
+crate::multiversion! {
     #[allow(clippy::too_many_arguments)] // slices of one layer, named as in the paper
     /// `∂L/∂z` of a block from the batch's column sums `d_gamma`, `d_beta` over
     /// `rows` rows: `(γ/σ) · (dy − (Σdy + x̂·Σ(dy·x̂))/B)`.
@@ -639,5 +620,107 @@ mod tests {
         // Batch mean 2, biased variance 1, unbiased 2.
         assert!((mean[0] - 0.02).abs() < 1e-7);
         assert!((variance[0] - (0.99 + 0.02)).abs() < 1e-6);
+    }
+
+    /// Every pass of the layer on one block, its outputs as bits.
+    fn every_pass(rows: usize, columns: usize) -> Vec<u32> {
+        let value = |i: usize, salt: usize| ((i * 7919 + salt * 104729) % 997) as f32 / 331.0 - 1.4;
+        let z: Vec<f32> = (0..rows * columns).map(|i| value(i, 1)).collect();
+        let d_output: Vec<f32> = (0..rows * columns).map(|i| value(i, 2)).collect();
+        let gamma: Vec<f32> = (0..columns).map(|j| 0.5 + value(j, 3)).collect();
+        let beta: Vec<f32> = (0..columns).map(|j| value(j, 4)).collect();
+        let (mut normalised, mut output) = (vec![0.0; rows * columns], vec![0.0; rows * columns]);
+        let mut statistics = BatchStatistics::default();
+        forward_train(
+            rows,
+            columns,
+            &z,
+            &gamma,
+            &beta,
+            &mut normalised,
+            &mut output,
+            &mut statistics,
+        );
+        let mut relu = vec![0.0; rows * columns];
+        normalise(
+            columns,
+            &z,
+            &statistics,
+            &gamma,
+            &beta,
+            &mut normalised,
+            &mut relu,
+            true,
+        );
+        let (mut d_input, mut d_gamma, mut d_beta) = (
+            vec![0.0; rows * columns],
+            vec![0.0; columns],
+            vec![0.0; columns],
+        );
+        backward(
+            rows,
+            columns,
+            &d_output,
+            &normalised,
+            &gamma,
+            &statistics,
+            &mut d_input,
+            &mut d_gamma,
+            &mut d_beta,
+        );
+        let mut masked_output = vec![0.0; rows * columns];
+        let (mut masked_gamma, mut masked_beta) = (vec![0.0; columns], vec![0.0; columns]);
+        mask_relu_and_backward_sums(
+            columns,
+            &d_output,
+            &relu,
+            &normalised,
+            &mut masked_output,
+            &mut masked_gamma,
+            &mut masked_beta,
+        );
+        let mut from_products = vec![0.0; rows * columns];
+        backward_input_from_products(
+            rows,
+            columns,
+            &masked_output,
+            &z,
+            &gamma,
+            &statistics,
+            &masked_gamma,
+            &masked_beta,
+            &mut from_products,
+        );
+        let mut relu_in_place = d_output.clone();
+        mask_relu(&mut relu_in_place, &relu);
+        [
+            &output,
+            &relu,
+            &normalised,
+            &statistics.variance,
+            &statistics.inverse_deviation,
+            &d_input,
+            &d_gamma,
+            &d_beta,
+            &masked_output,
+            &masked_gamma,
+            &from_products,
+            &relu_in_place,
+        ]
+        .iter()
+        .flat_map(|values| values.iter().map(|v| v.to_bits()))
+        .collect()
+    }
+
+    #[test]
+    fn every_instruction_set_level_gives_the_same_bits() {
+        use crate::support::isa::{available_levels, with_isa, Isa};
+        for (rows, columns) in [(1, 1), (7, 3), (64, 64), (33, 128)] {
+            let baseline = with_isa(Isa::Baseline, || every_pass(rows, columns));
+            for level in available_levels() {
+                let got = with_isa(level, || every_pass(rows, columns));
+                assert!(got == baseline, "{level:?}, {rows}×{columns}");
+            }
+        }
     }
 }

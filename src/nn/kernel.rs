@@ -15,8 +15,10 @@
 //! output layer's `n = 1`): one dot product per entry, eight lanes then a fixed
 //! pairwise reduction.
 //!
-//! Both need [`available`] (AVX2 and FMA, detected once); callers keep a portable
-//! fallback ([`super::matmul`] uses `gemm`).
+//! Both need [`available`] (the active level of [`crate::support::isa`] has AVX2
+//! and FMA); callers keep a portable fallback ([`super::matmul`] uses `gemm`),
+//! whose sums are rounded differently: the kernels give the same bits at the
+//! AVX2 and AVX-512 levels (the same code), the fallback agrees within rounding.
 //!
 //! Tiling: `C` is walked in 16-column panels (two ymm registers per row), each
 //! panel over 6-row tiles (12 accumulators, 2 `B` loads and 6 broadcasts per
@@ -66,16 +68,10 @@ impl<'a> View<'a> {
     }
 }
 
-/// Whether the kernels can run here (x86-64 with AVX2 and FMA).
+/// Whether the kernels run on this thread: the active instruction set level
+/// ([`crate::support::isa::active`]) has AVX2 and FMA.
 pub fn available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    crate::support::isa::active() >= crate::support::isa::Isa::Avx2
 }
 
 thread_local! {
@@ -527,6 +523,7 @@ unsafe fn transpose_blocks(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::support::isa::{available_levels, with_isa, Isa};
 
     fn filled(len: usize, salt: u32) -> Vec<f32> {
         (0..len as u32)
@@ -551,6 +548,18 @@ mod tests {
         c
     }
 
+    /// Run `check` at every instruction set level that has the kernels (AVX2
+    /// and AVX-512 run the same code, so each must pass alike).
+    fn at_kernel_levels(check: impl Fn()) {
+        let levels = available_levels().into_iter().filter(|&l| l >= Isa::Avx2);
+        for level in levels {
+            with_isa(level, || {
+                assert!(available(), "{level:?}");
+                check()
+            });
+        }
+    }
+
     fn close(got: f32, want: f64, k: usize) -> bool {
         (got as f64 - want).abs() <= 1e-6 * (k as f64 + 1.0) + 1e-6 * want.abs()
     }
@@ -569,80 +578,84 @@ mod tests {
 
     #[test]
     fn row_major_products_match_a_triple_loop() {
-        if !available() {
-            return;
-        }
-        for (m, n, k) in SHAPES {
-            let a = filled(m * k, 1);
-            let b = filled(k * n, 2);
-            let mut c = vec![f32::NAN; m * n];
-            let mut sums = filled(n, 3);
-            let start = sums.clone();
-            product(
-                m,
-                n,
-                k,
-                View::rows(&a, k),
-                &b,
-                n,
-                &mut c,
-                n,
-                1,
-                Some(&mut sums),
-            );
-            let want = reference(m, n, k, |i, p| a[i * k + p], |p, j| b[p * n + j]);
-            for (index, (&got, &want)) in c.iter().zip(&want).enumerate() {
-                assert!(
-                    close(got, want, k),
-                    "{m}×{n}×{k} [{index}]: {got} vs {want}"
+        at_kernel_levels(|| {
+            for (m, n, k) in SHAPES {
+                let a = filled(m * k, 1);
+                let b = filled(k * n, 2);
+                let mut c = vec![f32::NAN; m * n];
+                let mut sums = filled(n, 3);
+                let start = sums.clone();
+                product(
+                    m,
+                    n,
+                    k,
+                    View::rows(&a, k),
+                    &b,
+                    n,
+                    &mut c,
+                    n,
+                    1,
+                    Some(&mut sums),
                 );
+                let want = reference(m, n, k, |i, p| a[i * k + p], |p, j| b[p * n + j]);
+                for (index, (&got, &want)) in c.iter().zip(&want).enumerate() {
+                    assert!(
+                        close(got, want, k),
+                        "{m}×{n}×{k} [{index}]: {got} vs {want}"
+                    );
+                }
+                for j in 0..n {
+                    let mut s = start[j];
+                    (0..m).for_each(|i| s += c[i * n + j]);
+                    assert_eq!(s, sums[j], "{m}×{n}×{k} sum {j}");
+                }
             }
-            for j in 0..n {
-                let mut s = start[j];
-                (0..m).for_each(|i| s += c[i * n + j]);
-                assert_eq!(s, sums[j], "{m}×{n}×{k} sum {j}");
-            }
-        }
+        });
     }
 
     #[test]
     fn strided_operands_match_a_triple_loop() {
-        if !available() {
-            return;
-        }
-        for (m, n, k) in SHAPES {
-            // A = gᵀ with g k × m; B with a row stride wider than n; C transposed.
-            let g = filled(k * m, 4);
-            let ldb = n + 3;
-            let b = filled(k * ldb, 5);
-            let mut c = vec![f32::NAN; n * m];
-            product(
-                m,
-                n,
-                k,
-                View::transposed(&g, m),
-                &b,
-                ldb,
-                &mut c,
-                1,
-                m,
-                None,
-            );
-            let want = reference(m, n, k, |i, p| g[p * m + i], |p, j| b[p * ldb + j]);
-            for i in 0..m {
-                for j in 0..n {
-                    let (got, want) = (c[j * m + i], want[i * n + j]);
-                    assert!(
-                        close(got, want, k),
-                        "{m}×{n}×{k} ({i},{j}): {got} vs {want}"
-                    );
+        at_kernel_levels(|| {
+            for (m, n, k) in SHAPES {
+                // A = gᵀ with g k × m; B with a row stride wider than n; C transposed.
+                let g = filled(k * m, 4);
+                let ldb = n + 3;
+                let b = filled(k * ldb, 5);
+                let mut c = vec![f32::NAN; n * m];
+                product(
+                    m,
+                    n,
+                    k,
+                    View::transposed(&g, m),
+                    &b,
+                    ldb,
+                    &mut c,
+                    1,
+                    m,
+                    None,
+                );
+                let want = reference(m, n, k, |i, p| g[p * m + i], |p, j| b[p * ldb + j]);
+                for i in 0..m {
+                    for j in 0..n {
+                        let (got, want) = (c[j * m + i], want[i * n + j]);
+                        assert!(
+                            close(got, want, k),
+                            "{m}×{n}×{k} ({i},{j}): {got} vs {want}"
+                        );
+                    }
                 }
             }
-        }
+        });
     }
 
     #[test]
     fn transpose_moves_every_element() {
+        for level in available_levels() {
+            with_isa(level, transpose_moves_every_element_at_this_level);
+        }
+    }
+
+    fn transpose_moves_every_element_at_this_level() {
         for (rows, cols) in [
             (1, 1),
             (8, 8),
@@ -665,18 +678,17 @@ mod tests {
 
     #[test]
     fn dots_match_a_triple_loop() {
-        if !available() {
-            return;
-        }
-        for (m, n, k) in SHAPES {
-            let a = filled(m * k, 6);
-            let b = filled(n * k, 7);
-            let mut c = vec![f32::NAN; m * n];
-            dots(m, n, k, &a, &b, &mut c);
-            let want = reference(m, n, k, |i, p| a[i * k + p], |p, j| b[j * k + p]);
-            for (&got, &want) in c.iter().zip(&want) {
-                assert!(close(got, want, k), "{m}×{n}×{k}: {got} vs {want}");
+        at_kernel_levels(|| {
+            for (m, n, k) in SHAPES {
+                let a = filled(m * k, 6);
+                let b = filled(n * k, 7);
+                let mut c = vec![f32::NAN; m * n];
+                dots(m, n, k, &a, &b, &mut c);
+                let want = reference(m, n, k, |i, p| a[i * k + p], |p, j| b[j * k + p]);
+                for (&got, &want) in c.iter().zip(&want) {
+                    assert!(close(got, want, k), "{m}×{n}×{k}: {got} vs {want}");
+                }
             }
-        }
+        });
     }
 }

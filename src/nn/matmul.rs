@@ -240,8 +240,32 @@ mod tests {
     }
 
     #[test]
-    fn the_three_products_match_triple_loops() {
-        let (m, n, k) = (13, 7, 5);
+    fn the_three_products_match_triple_loops_at_every_level() {
+        use crate::support::isa::{available_levels, with_isa, Isa};
+        let mut kernel_bits: Option<Vec<u32>> = None;
+        for level in available_levels() {
+            let bits = with_isa(level, the_three_products_match_triple_loops);
+            // The kernel levels run the same code: the same bits.
+            if level >= Isa::Avx2 {
+                match &kernel_bits {
+                    Some(first) => assert!(first == &bits, "{level:?}"),
+                    None => kernel_bits = Some(bits),
+                }
+            }
+        }
+    }
+
+    /// The products at the thread's level against triple loops; their bits.
+    fn the_three_products_match_triple_loops() -> Vec<u32> {
+        let mut bits = Vec::new();
+        for (m, n, k) in [(13, 7, 5), (40, 64, 33), (9, 1, 64)] {
+            bits.extend(products_match_triple_loops(m, n, k));
+        }
+        bits
+    }
+
+    fn products_match_triple_loops(m: usize, n: usize, k: usize) -> Vec<u32> {
+        let mut bits = Vec::new();
         let a = filled(m * k, 1);
         let b = filled(n * k, 2);
         let g = filled(m * n, 3);
@@ -249,19 +273,23 @@ mod tests {
         forward(m, n, k, &a, &b, &mut c, 1);
         let expected = naive(m, n, k, |i, p| a[i * k + p], |p, j| b[j * k + p]);
         for (x, y) in c.iter().zip(&expected) {
-            assert!((x - y).abs() < 1e-5);
+            assert!((x - y).abs() < 1e-5 * k as f32);
         }
+        bits.extend(c.iter().map(|v| v.to_bits()));
         let mut c = vec![0.0; n * k];
         weight_gradient(m, n, k, &g, &a, &mut c, 1);
         let expected = naive(n, k, m, |i, p| g[p * n + i], |p, j| a[p * k + j]);
         for (x, y) in c.iter().zip(&expected) {
-            assert!((x - y).abs() < 1e-5);
+            assert!((x - y).abs() < 1e-5 * m as f32);
         }
+        bits.extend(c.iter().map(|v| v.to_bits()));
         let mut c = vec![0.0; m * k];
         input_gradient(m, n, k, &g, &b, &mut c, 1);
         let expected = naive(m, k, n, |i, p| g[i * n + p], |p, j| b[p * k + j]);
         for (x, y) in c.iter().zip(&expected) {
-            assert!((x - y).abs() < 1e-5);
+            assert!((x - y).abs() < 1e-5 * k as f32);
         }
+        bits.extend(c.iter().map(|v| v.to_bits()));
+        bits
     }
 }

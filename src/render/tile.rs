@@ -20,9 +20,9 @@
 //! visible-emitter sample, over spp). Every sum runs in sample order, so a tile's
 //! bytes depend only on the seed and the tile.
 //!
-//! Vector code: the steps are branch-free loops over columns, compiled three
-//! times, for AVX-512 (F, DQ, VL: 16 lanes and 64-bit multiplies for the random
-//! streams), AVX2 and the baseline, and chosen at run time. Rust never contracts
+//! Vector code: the steps are branch-free loops over columns, compiled once per
+//! level of [`crate::support::isa`] (AVX-512: 16 lanes and 64-bit multiplies
+//! for the random streams; AVX2; the baseline) and chosen at run time. Rust never contracts
 //! `a · b + c` into a fused multiply-add and every operation used is correctly
 //! rounded or exact, so the three give the same bits.
 
@@ -110,59 +110,15 @@ pub struct Workspace {
     sums: Sums,
 }
 
-/// The tile whose top-left pixel is `(x0, y0)`, with the widest vector unit
-/// the CPU has.
-pub fn render_tile(
-    context: &TileContext,
-    workspace: &mut Workspace,
-    x0: u32,
-    y0: u32,
-) -> TileResult {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-        {
-            // SAFETY: the three features were just detected.
-            return unsafe { render_tile_avx512(context, workspace, x0, y0) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 was just detected.
-            return unsafe { render_tile_avx2(context, workspace, x0, y0) };
-        }
-    }
-    tile_body(context, workspace, x0, y0)
-}
-
-/// [`tile_body`] compiled for AVX-512.
-///
-/// # Safety
-/// The CPU must support AVX-512F, AVX-512DQ and AVX-512VL.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
-unsafe fn render_tile_avx512(
-    context: &TileContext,
-    workspace: &mut Workspace,
-    x0: u32,
-    y0: u32,
-) -> TileResult {
-    tile_body(context, workspace, x0, y0)
-}
-
-/// [`tile_body`] compiled for AVX2.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn render_tile_avx2(
-    context: &TileContext,
-    workspace: &mut Workspace,
-    x0: u32,
-    y0: u32,
-) -> TileResult {
-    tile_body(context, workspace, x0, y0)
+crate::multiversion! {
+    /// The tile whose top-left pixel is `(x0, y0)`, at the active instruction
+    /// set level ([`crate::support::isa`]).
+    pub fn render_tile(
+        context: &TileContext,
+        workspace: &mut Workspace,
+        x0: u32,
+        y0: u32,
+    ) -> TileResult => tile_body
 }
 
 /// The tile's waves, then its colours.

@@ -268,64 +268,18 @@ fn sample_chunk(p: &SamplingParams, lanes: &mut Lanes, count: usize, out: &mut R
     warp_chunk_by_params(p, &uniforms, out);
 }
 
-/// [`sample_chunk`] compiled for AVX-512 (`vpmullq` for the lanes' 64-bit
-/// multiplies, 16-wide warps). Rust never contracts `a · b + c` into a fused
-/// multiply-add and every operation used is correctly rounded or exact, so the
-/// results are the scalar ones bit for bit on every instruction set.
-///
-/// # Safety
-/// The CPU must support AVX-512F, AVX-512DQ and AVX-512VL.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
-unsafe fn sample_chunk_avx512(
-    p: &SamplingParams,
-    lanes: &mut Lanes,
-    count: usize,
-    out: &mut RayColumns,
-) {
-    sample_chunk(p, lanes, count, out)
-}
-
-/// [`sample_chunk`] compiled for AVX2 (8-wide; see [`sample_chunk_avx512`]).
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn sample_chunk_avx2(
-    p: &SamplingParams,
-    lanes: &mut Lanes,
-    count: usize,
-    out: &mut RayColumns,
-) {
-    sample_chunk(p, lanes, count, out)
-}
-
-/// Run [`sample_chunk`] with the widest vector unit available.
-#[inline]
-fn sample_chunk_dispatch(
-    p: &SamplingParams,
-    lanes: &mut Lanes,
-    count: usize,
-    out: &mut RayColumns,
-) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-        {
-            // SAFETY: the three features were just detected.
-            unsafe { sample_chunk_avx512(p, lanes, count, out) };
-            return;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 support was just detected.
-            unsafe { sample_chunk_avx2(p, lanes, count, out) };
-            return;
-        }
-    }
-    sample_chunk(p, lanes, count, out)
+crate::multiversion! {
+    /// [`sample_chunk`] at the active instruction set level (AVX-512's `vpmullq`
+    /// for the lanes' 64-bit multiplies and 16-wide warps, AVX2's 8-wide ones).
+    /// Rust never contracts `a · b + c` into a fused multiply-add and every
+    /// operation used is correctly rounded or exact, so the results are the
+    /// scalar ones bit for bit on every level.
+    fn sample_chunk_dispatch(
+        p: &SamplingParams,
+        lanes: &mut Lanes,
+        count: usize,
+        out: &mut RayColumns,
+    ) => sample_chunk
 }
 
 /// The warps over a whole chunk (lanes past the rays in use compute on stale
@@ -405,7 +359,14 @@ mod tests {
     }
 
     #[test]
-    fn batched_rays_equal_scalar_rays_bit_for_bit() {
+    fn batched_rays_equal_scalar_rays_bit_for_bit_at_every_level() {
+        use crate::support::isa::{available_levels, with_isa};
+        for level in available_levels() {
+            with_isa(level, batched_rays_equal_scalar_rays);
+        }
+    }
+
+    fn batched_rays_equal_scalar_rays() {
         for radial in [RadialLaw::Uniform, RadialLaw::Volume] {
             for sampler in [DirectionSampler::Cone, DirectionSampler::Naive] {
                 let p = params(radial, sampler);

@@ -125,9 +125,17 @@ impl Bvh {
         })
     }
 
-    /// The same tree traversed with another kernel (tests compare them).
+    /// The kernel this tree traverses with (the active instruction set level's
+    /// when it was built).
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// The same tree traversed with another kernel (tests compare them); a
+    /// kernel the CPU cannot run is ignored.
     pub fn with_kernel(mut self, kernel: Kernel) -> Bvh {
-        if kernel == Kernel::Portable || Kernel::detect() == kernel {
+        let fastest = Kernel::for_level(crate::support::isa::detected());
+        if kernel == Kernel::Portable || kernel == fastest {
             self.kernel = kernel;
         }
         self

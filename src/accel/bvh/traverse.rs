@@ -1,6 +1,6 @@
 //! Single-ray traversal of the [`WideBvh`]: a conservative 8-wide slab test per
-//! node (AVX2 where the CPU has it, otherwise a portable loop with the same
-//! answers), any-hit traversal for occlusion and nearest-first traversal for
+//! node (AVX2 from [`Isa::Avx2`] up, otherwise a portable loop with the same
+//! answers; the tree picks its kernel once, when it is built), any-hit traversal for occlusion and nearest-first traversal for
 //! closest hits. The primitive test is a closure on the leaf's primitive range,
 //! run on the caller's world-space ray; boxes only decide what gets tested.
 //!
@@ -25,6 +25,7 @@
 
 use super::wide::{unpack_leaf, WideBvh, WideNode, LOWER, UPPER, WIDTH};
 use crate::geometry::Ray;
+use crate::support::isa::Isa;
 use std::mem::MaybeUninit;
 use std::ops::Range;
 
@@ -329,13 +330,21 @@ pub enum Kernel {
 }
 
 impl Kernel {
-    /// The fastest kernel this CPU runs.
-    pub fn detect() -> Kernel {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return Kernel::Avx2;
+    /// The kernel of an instruction set level: AVX2's slab test from
+    /// [`Isa::Avx2`] up (AVX-512 has no kernel of its own here), the portable
+    /// loop below.
+    pub fn for_level(level: Isa) -> Kernel {
+        if cfg!(target_arch = "x86_64") && level >= Isa::Avx2 {
+            Kernel::Avx2
+        } else {
+            Kernel::Portable
         }
-        Kernel::Portable
+    }
+
+    /// The kernel of the calling thread's active level
+    /// ([`crate::support::isa::active`]).
+    pub fn detect() -> Kernel {
+        Kernel::for_level(crate::support::isa::active())
     }
 }
 
@@ -448,11 +457,13 @@ mod tests {
         entry <= exit
     }
 
+    /// The kernel of every level this CPU runs, each once.
     fn kernels() -> Vec<Kernel> {
-        let mut all = vec![Kernel::Portable];
-        if Kernel::detect() == Kernel::Avx2 {
-            all.push(Kernel::Avx2);
-        }
+        let mut all: Vec<Kernel> = crate::support::isa::available_levels()
+            .into_iter()
+            .map(Kernel::for_level)
+            .collect();
+        all.dedup();
         all
     }
 

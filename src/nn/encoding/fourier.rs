@@ -89,19 +89,10 @@ pub fn encode_fourier(values: &[f32], base: usize, octaves: usize, out: &mut [f3
     }
 }
 
-/// `(sin 2ᵏπx, cos 2ᵏπx)` of every `x` of `values` (at most [`CHUNK`]) for
-/// `k < octaves` into `sines[k·CHUNK + j]`, `cosines[k·CHUNK + j]`.
-fn all_octaves(values: &[f32], octaves: usize, sines: &mut [f32], cosines: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        #[target_feature(enable = "avx2")]
-        unsafe fn wide(values: &[f32], octaves: usize, sines: &mut [f32], cosines: &mut [f32]) {
-            all_octaves_body(values, octaves, sines, cosines)
-        }
-        // SAFETY: the CPU has AVX2 (checked just above).
-        return unsafe { wide(values, octaves, sines, cosines) };
-    }
-    all_octaves_body(values, octaves, sines, cosines)
+crate::multiversion! {
+    /// `(sin 2ᵏπx, cos 2ᵏπx)` of every `x` of `values` (at most [`CHUNK`]) for
+    /// `k < octaves` into `sines[k·CHUNK + j]`, `cosines[k·CHUNK + j]`.
+    fn all_octaves(values: &[f32], octaves: usize, sines: &mut [f32], cosines: &mut [f32]) => all_octaves_body
 }
 
 #[inline(always)]
@@ -233,6 +224,23 @@ mod tests {
                 "value {index}: {numeric} vs {}",
                 analytic[index]
             );
+        }
+    }
+
+    #[test]
+    fn every_instruction_set_level_gives_the_same_bits() {
+        use crate::support::isa::{available_levels, with_isa, Isa};
+        let (rows, base, octaves) = (150, 4, 5);
+        let values: Vec<f32> = (0..rows * base).map(|i| (i as f32 * 0.173).sin()).collect();
+        let stride = fourier_width(base, octaves) + 3;
+        let run = || {
+            let mut out = vec![0.0f32; rows * stride];
+            encode_fourier(&values, base, octaves, &mut out, stride);
+            out.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        };
+        let baseline = with_isa(Isa::Baseline, run);
+        for level in available_levels() {
+            assert!(with_isa(level, run) == baseline, "{level:?}");
         }
     }
 }
