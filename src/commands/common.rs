@@ -1,9 +1,10 @@
-//! Arguments and helpers shared by the commands: scene overrides and JSON output.
+//! Arguments and helpers shared by the commands: scene overrides, model paths
+//! and JSON output.
 
 use crate::scene::{Scene, SceneOverrides};
-use crate::Result;
+use crate::{Error, Result};
 use glam::Vec3;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Scene overrides accepted by every command that loads a scene.
 #[derive(Clone, Debug, Default, clap::Args)]
@@ -55,4 +56,22 @@ pub fn print_json(value: &serde_json::Value) {
         "{}",
         serde_json::to_string(value).unwrap_or_else(|_| "{}".into())
     );
+}
+
+/// A `--model` path: the file itself, or a run folder's `best.safetensors`.
+pub fn model_file(path: &Path) -> Result<PathBuf> {
+    if path.is_dir() {
+        let best = path.join("best.safetensors");
+        if !best.is_file() {
+            return Err(Error::in_file(
+                path,
+                "--model: a folder without best.safetensors (not a training run)",
+            ));
+        }
+        return Ok(best);
+    }
+    if !path.is_file() {
+        return Err(Error::in_file(path, "--model: no such file or folder"));
+    }
+    Ok(path.to_path_buf())
 }

@@ -10,7 +10,7 @@
 //! not a model, a model trained on none of the scenes given, τ outside [0, 0.5],
 //! an output path that is a file.
 
-use super::common::print_json;
+use super::common::{model_file, print_json};
 use super::eval_args::EvalArgs;
 use crate::eval::frontier::{match_scenes, run_frontier, FrontierModel};
 use crate::eval::model_info::load_model;
@@ -18,7 +18,7 @@ use crate::nn::model::Model;
 use crate::scene::{Scene, SceneOverrides};
 use crate::support::threads::with_threads;
 use crate::{Error, Result};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Arguments of `rayvis frontier`.
 #[derive(Debug, clap::Args)]
@@ -41,24 +41,6 @@ pub struct Args {
     /// Print one JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,
-}
-
-/// A `--model` path: the file itself, or a run folder's `best.safetensors`.
-fn model_file(path: &Path) -> Result<PathBuf> {
-    if path.is_dir() {
-        let best = path.join("best.safetensors");
-        if !best.is_file() {
-            return Err(Error::in_file(
-                path,
-                "--model: a folder without best.safetensors (not a training run)",
-            ));
-        }
-        return Ok(best);
-    }
-    if !path.is_file() {
-        return Err(Error::in_file(path, "--model: no such file or folder"));
-    }
-    Ok(path.to_path_buf())
 }
 
 /// Run `rayvis frontier`.
