@@ -19,6 +19,8 @@ pub mod query_end;
 pub mod report;
 pub mod report_cost;
 pub mod report_text;
+pub mod segment_cost;
+pub mod segment_workload;
 pub mod settings;
 pub mod shadow_region;
 pub mod summary;

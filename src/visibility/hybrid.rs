@@ -90,6 +90,14 @@ impl Visibility for HybridVisibility {
         "hybrid"
     }
 
+    fn routing(&self) -> Option<QueryCounts> {
+        Some(self.counts())
+    }
+
+    fn reset_routing(&self) {
+        self.reset_counts()
+    }
+
     fn occluded(&self, segments: &[Ray], occluded: &mut [bool]) {
         assert_eq!(segments.len(), occluded.len(), "one answer per segment");
         occluded.fill(false);

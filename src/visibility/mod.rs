@@ -31,6 +31,17 @@ pub trait Visibility: Send + Sync {
         false
     }
 
+    /// How a back end that routes its segments (learned, hybrid) has answered
+    /// them since its counts were last reset: asked the network, decided visible
+    /// without it, or ray traced. `None` for a back end that only traces.
+    fn routing(&self) -> Option<neural::QueryCounts> {
+        None
+    }
+
+    /// Zero the counts [`Visibility::routing`] reports (nothing to do for a
+    /// back end that keeps none).
+    fn reset_routing(&self) {}
+
     /// The same for unbounded rays (`t_max = +∞`) given as columns: ray `i` has
     /// origin `(c[0][i], c[1][i], c[2][i])` and direction `(c[3][i], c[4][i],
     /// c[5][i])`; every column and `occluded` have equal lengths. This is the
