@@ -1,15 +1,25 @@
 //! `rayvis bench --json` through the binary on a tiny query set: the object has
 //! every section's keys, the rates are positive and consistent with each other,
-//! and the render section names its back ends.
+//! the render section names its back ends, and the segment section prices
+//! each `--model NAME=PATH` under its own keys (and says so when none is given).
 
-use std::process::Command;
+use rayvis::nn::file::{write, ModelMetadata};
+use rayvis::nn::network::Network;
+use rayvis::nn::preset::{Preset, PresetName};
+use rayvis::scene::{Scene, SceneOverrides};
+use std::path::Path;
+use std::process::{Command, Output};
 
-fn bench(args: &[&str]) -> serde_json::Value {
-    let output = Command::new(env!("CARGO_BIN_EXE_rayvis"))
+fn run_bench(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rayvis"))
         .arg("bench")
         .args(args)
         .output()
-        .expect("run rayvis");
+        .expect("run rayvis")
+}
+
+fn bench(args: &[&str]) -> serde_json::Value {
+    let output = run_bench(args);
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
         output.status.success(),
@@ -98,4 +108,130 @@ fn no_render_leaves_the_render_section_null() {
         "--json",
     ]);
     assert!(summary["scenes"][0]["threaded"]["render"].is_null());
+}
+
+/// A `fast`-preset model file (untrained weights) for the sphere scene.
+fn write_model(path: &Path) {
+    let scene = Scene::load(Path::new("scenes/sphere.toml"), &SceneOverrides::default()).unwrap();
+    let mut preset = Preset::builtin(PresetName::Fast);
+    preset.encoding.sphere_radius = scene.sampling.r_min;
+    let network = Network::new(preset.architecture(), preset.encoding, 3).unwrap();
+    write(
+        path,
+        &network,
+        &ModelMetadata::untrained_for_scene(&network, &scene),
+        &[],
+        &[],
+    )
+    .unwrap();
+}
+
+const QUICK: [&str; 9] = [
+    "scenes/sphere.toml",
+    "--rays",
+    "2000",
+    "--repeats",
+    "1",
+    "--threads",
+    "2",
+    "--no-render",
+    "--json",
+];
+
+#[test]
+fn the_segment_section_prices_each_model_under_its_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("m.safetensors");
+    write_model(&model);
+    let named = format!("tiny={}", model.display());
+    let mut args = QUICK.to_vec();
+    args.extend(["--segment-rounds", "2", "--model", &named]);
+    let summary = bench(&args);
+    let segments = &summary["scenes"][0]["segments"];
+    let reference = if cfg!(feature = "embree") {
+        "embree"
+    } else {
+        "bvh"
+    };
+    for key in [reference, "bvh", "neural_tiny", "hybrid_tiny"] {
+        let ns = segments["ns_per_segment"][key].as_f64();
+        assert!(
+            ns.is_some_and(|ns| ns > 0.0 && ns.is_finite()),
+            "{key}: {segments}"
+        );
+    }
+    // Every back end answered the same segments; the tracers agree exactly.
+    let count = segments["segments"].as_u64().unwrap();
+    assert!(count > 0);
+    assert_eq!(
+        segments["routing"]["neural_tiny"]["queried"]
+            .as_u64()
+            .unwrap()
+            + segments["routing"]["neural_tiny"]["skipped"]
+                .as_u64()
+                .unwrap()
+            + segments["routing"]["neural_tiny"]["traced"]
+                .as_u64()
+                .unwrap(),
+        count
+    );
+    assert_eq!(segments["disagreements"]["bvh"], 0);
+    assert!(
+        segments["ns_per_network_query"]["neural_tiny"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    assert_eq!(segments["models"][0]["name"], "tiny");
+    assert_eq!(segments["models"][0]["trained_on_this_scene"], true);
+    assert!(segments["note"].is_null());
+}
+
+#[test]
+fn without_a_model_the_segment_section_says_so_and_prices_the_tracers() {
+    let mut args = QUICK.to_vec();
+    args.extend(["--segment-rounds", "1"]);
+    let summary = bench(&args);
+    let segments = &summary["scenes"][0]["segments"];
+    assert!(segments["note"]
+        .as_str()
+        .unwrap()
+        .contains("no trained model"));
+    let keys: Vec<&String> = segments["ns_per_segment"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .collect();
+    assert!(
+        keys.iter()
+            .all(|k| !k.starts_with("neural") && !k.starts_with("hybrid")),
+        "{keys:?}"
+    );
+}
+
+#[test]
+fn bad_model_arguments_exit_2_naming_the_argument() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("m.safetensors");
+    write_model(&model);
+    let path = model.display().to_string();
+    for (argument, expected) in [
+        (path.clone(), "NAME=PATH"),
+        (format!("bad name={path}"), "letters, digits"),
+        ("empty=".to_string(), "no path"),
+        (format!("missing={path}.nope"), "no such file"),
+    ] {
+        let mut args = QUICK.to_vec();
+        args.extend(["--model", &argument]);
+        let output = run_bench(&args);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{argument}: {stderr}");
+        assert!(stderr.contains(expected), "{argument}: {stderr}");
+    }
+    let (first, second) = (format!("a={path}"), format!("a={path}"));
+    let mut args = QUICK.to_vec();
+    args.extend(["--model", &first, "--model", &second]);
+    let output = run_bench(&args);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("given twice"));
 }

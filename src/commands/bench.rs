@@ -4,11 +4,19 @@
 //!
 //! Sections, per scene: the geometric back ends on one thread (Embree single rays,
 //! 8- and 16-wide packets, streams, the BVH); the dataset generator against Embree's
-//! plain occlusion rate on the same rays and threads; the cost per query of Embree,
-//! the BVH and each built-in preset's network in batched inference (untrained
-//! weights: the cost does not depend on their values); the renderer's camera samples per second with
-//! the scene's light made soft (radius 0.5) at 4 spp. The `--json` object is
-//! [`BenchSummary`].
+//! plain occlusion rate on the same rays and threads; the cost per query on
+//! Algorithm-1 rays (unbounded, incoherent: the dataset's workload, not a
+//! renderer's) of Embree, the BVH and each built-in preset's network in batched
+//! inference (untrained weights: the cost does not depend on their values); the
+//! **shadow segments of the scene's own renders** ([`SegmentWorkload`]: its
+//! camera, its lights as given and soft, 4 spp) answered through the
+//! `Visibility` interface as the renderer calls it, by Embree, the BVH and each
+//! trained model given with `--model NAME=PATH` (its learned back end with
+//! routing and fallback tracing, and its hybrid), priced in rotated rounds
+//! ([`crate::eval::segment_cost`]); the renderer's camera samples per second with
+//! the scene's light made soft (radius 0.5) at 4 spp. Without `--model` the
+//! segment section prices the geometric back ends only and says so. The `--json`
+//! object is [`BenchSummary`].
 //!
 //! The multi-threaded sections measure against the build's ground-truth back end
 //! ([`Backend::ground_truth`]: Embree, or the BVH in a build without Embree),
@@ -16,10 +24,12 @@
 
 use crate::accel::bvh::Bvh;
 use crate::accel::{build_backend, Backend, Tracer};
-use crate::commands::common::{print_json, SceneArgs};
+use crate::commands::common::{model_file, print_json, SceneArgs};
 use crate::crosscheck::{algorithm1_rays, measure_backends, BackendThroughput};
 use crate::dataset::generate_rows;
 use crate::dataset::write::measure_occlusion_rate;
+use crate::eval::segment_cost::{price_segments, PricedModel, PricingSettings, SegmentPricing};
+use crate::eval::segment_workload::SegmentWorkload;
 use crate::geometry::Ray;
 use crate::nn::file::ModelMetadata;
 use crate::nn::model::Model;
@@ -29,11 +39,14 @@ use crate::render::{render, RenderOptions, ShadowBackends};
 use crate::sampling::rng::Domain;
 use crate::scene::{with_radius, Scene};
 use crate::support::threads::with_threads;
+use crate::visibility::hybrid::validate_confidence;
+use crate::visibility::Visibility;
 use crate::{Error, Result};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Arguments of `rayvis bench`.
@@ -53,6 +66,20 @@ pub struct Args {
     /// Skip the render section.
     #[arg(long)]
     pub no_render: bool,
+    /// A trained model to price on the renderer's segments, as NAME=PATH (a
+    /// model file or a training run folder); repeat for several. Its keys are
+    /// `neural_NAME` and `hybrid_NAME`.
+    #[arg(long = "model", value_name = "NAME=PATH", value_parser = parse_named_model)]
+    pub models: Vec<(String, PathBuf)>,
+    /// The hybrid's confidence τ in the segment section.
+    #[arg(long, default_value_t = 0.3)]
+    pub confidence: f32,
+    /// Timed rounds of the segment section (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub segment_rounds: usize,
+    /// Skip the segment section.
+    #[arg(long)]
+    pub no_segments: bool,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     pub json: bool,
@@ -83,6 +110,36 @@ pub struct SceneBench {
     pub backends_one_thread: BackendThroughput,
     /// The multi-threaded sections.
     pub threaded: ThreadedBench,
+    /// The renderer's own shadow segments, priced (`null` with `--no-segments`).
+    pub segments: Option<SegmentBench>,
+}
+
+/// The segment section of one scene: the pricing and the models it priced.
+#[derive(Clone, Debug, Serialize)]
+pub struct SegmentBench {
+    /// Every figure (`ns_per_segment` keyed `embree`, `bvh`, `neural_<NAME>`,
+    /// `hybrid_<NAME>`, …).
+    #[serde(flatten)]
+    pub pricing: SegmentPricing,
+    /// The trained models priced, in the order given.
+    pub models: Vec<BenchModel>,
+    /// Why no learned back end is priced, when none is.
+    pub note: Option<String>,
+}
+
+/// A trained model of the segment section.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchModel {
+    /// Its `NAME`.
+    pub name: String,
+    /// The model file.
+    pub path: String,
+    /// Its training preset, when the file records one.
+    pub preset: Option<String>,
+    /// The scene it was trained on (by name).
+    pub trained_on: String,
+    /// Whether that is this scene (same content hash).
+    pub trained_on_this_scene: bool,
 }
 
 /// The sections that run on `--threads` threads.
@@ -102,9 +159,12 @@ pub struct ThreadedBench {
     pub render: Option<Vec<RenderRate>>,
 }
 
-/// Nanoseconds per query on the same rays and threads.
+/// Nanoseconds per query on the same Algorithm-1 rays and threads (the
+/// dataset's workload; the networks untrained).
 #[derive(Clone, Debug, Serialize)]
 pub struct QueryNanoseconds {
+    /// What the figures were measured on, in words.
+    pub query_set: &'static str,
     /// Embree, robust mode (`null` in a build without Embree).
     pub embree: Option<f64>,
     /// The pure-Rust BVH.
@@ -133,6 +193,9 @@ pub fn run(args: &Args) -> Result<()> {
     if args.rays == 0 {
         return Err(Error::input("--rays: must be at least 1"));
     }
+    validate_confidence(args.confidence)?;
+    // Every model is loaded before any work, so that a bad path stops at once.
+    let models = load_models(&args.models)?;
     let scenes = if args.scenes.is_empty() {
         vec![PathBuf::from("scenes/bunny.toml")]
     } else {
@@ -148,7 +211,7 @@ pub fn run(args: &Args) -> Result<()> {
             args.rays,
             args.threads
         );
-        reports.push(bench_scene(&scene, path, args)?);
+        reports.push(bench_scene(&scene, path, args, &models)?);
     }
     let summary = BenchSummary {
         threads: args.threads,
@@ -161,7 +224,12 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
-fn bench_scene(scene: &Scene, path: &Path, args: &Args) -> Result<SceneBench> {
+fn bench_scene(
+    scene: &Scene,
+    path: &Path,
+    args: &Args,
+    models: &[LoadedModel],
+) -> Result<SceneBench> {
     let backends = measure_backends(&scene.geometry, &scene.sampling, args.rays, 7, args.repeats)?;
     let figure = |value: Option<f64>| value.map_or("n/a".to_string(), |v| format!("{v:.2}"));
     eprintln!(
@@ -176,44 +244,56 @@ fn bench_scene(scene: &Scene, path: &Path, args: &Args) -> Result<SceneBench> {
     );
     let reference_backend = Backend::ground_truth();
     let reference = build_backend(reference_backend, &scene.geometry)?;
-    let bvh = Bvh::build(&scene.geometry)?;
-    let threaded = with_threads(args.threads, || -> Result<ThreadedBench> {
-        let queries = algorithm1_rays(&scene.sampling, 11, args.rays);
-        let raw_rate = measure_occlusion_rate(reference.as_ref(), &queries, args.repeats);
-        let samples_rate = generation_rate(scene, reference.as_ref(), args.rays, args.repeats);
-        eprintln!(
-            "  dataset ({} threads): {:.2} M samples/s vs raw {} {:.2} M rays/s = {:.2}×",
-            args.threads,
-            samples_rate / 1e6,
-            reference_backend.name(),
-            raw_rate / 1e6,
-            samples_rate / raw_rate
-        );
-        let query_ns = query_costs(scene, reference_backend, &bvh, &queries, raw_rate, args)?;
-        // The BVH renders beside the reference, unless it is the reference.
-        let mut tracers: Vec<(Backend, &dyn Tracer)> =
-            vec![(reference_backend, reference.as_ref())];
-        if reference_backend != Backend::Bvh {
-            tracers.push((Backend::Bvh, &bvh));
-        }
-        let render = match args.no_render {
-            true => None,
-            false => Some(render_rates(scene, &tracers)?),
-        };
-        Ok(ThreadedBench {
-            reference: reference_backend,
-            samples_per_s: samples_rate,
-            raw_reference_rays_per_s: raw_rate,
-            samples_over_raw: samples_rate / raw_rate,
-            query_ns,
-            render,
-        })
-    })??;
+    let bvh = Arc::new(Bvh::build(&scene.geometry)?);
+    let threaded = with_threads(
+        args.threads,
+        || -> Result<(Option<SegmentBench>, ThreadedBench)> {
+            let queries = algorithm1_rays(&scene.sampling, 11, args.rays);
+            let raw_rate = measure_occlusion_rate(reference.as_ref(), &queries, args.repeats);
+            let samples_rate = generation_rate(scene, reference.as_ref(), args.rays, args.repeats);
+            eprintln!(
+                "  dataset ({} threads): {:.2} M samples/s vs raw {} {:.2} M rays/s = {:.2}×",
+                args.threads,
+                samples_rate / 1e6,
+                reference_backend.name(),
+                raw_rate / 1e6,
+                samples_rate / raw_rate
+            );
+            let query_ns = query_costs(scene, reference_backend, &bvh, &queries, raw_rate, args)?;
+            // The BVH renders beside the reference, unless it is the reference.
+            let mut tracers: Vec<(Backend, &dyn Tracer)> =
+                vec![(reference_backend, reference.as_ref())];
+            if reference_backend != Backend::Bvh {
+                tracers.push((Backend::Bvh, bvh.as_ref()));
+            }
+            let segments = match args.no_segments {
+                true => None,
+                false => Some(segment_section(scene, &reference, &bvh, models, args)?),
+            };
+            let render = match args.no_render {
+                true => None,
+                false => Some(render_rates(scene, &tracers)?),
+            };
+            Ok((
+                segments,
+                ThreadedBench {
+                    reference: reference_backend,
+                    samples_per_s: samples_rate,
+                    raw_reference_rays_per_s: raw_rate,
+                    samples_over_raw: samples_rate / raw_rate,
+                    query_ns,
+                    render,
+                },
+            ))
+        },
+    )??;
+    let (segments, threaded) = threaded;
     Ok(SceneBench {
         scene: path.display().to_string(),
         triangles: scene.geometry.triangle_count(),
         backends_one_thread: backends,
         threaded,
+        segments,
     })
 }
 
@@ -281,7 +361,7 @@ fn query_costs(
         _ => measure_occlusion_rate(bvh, queries, args.repeats),
     };
     eprintln!(
-        "  per query ({} threads, ns): {} {:.1}, bvh {:.1}, network {:.1} (network/{} {:.2}×)",
+        "  per query on Algorithm-1 rays, untrained networks ({} threads, ns): {} {:.1}, bvh {:.1}, network {:.1} (network/{} {:.2}×)",
         args.threads,
         reference.name(),
         1e9 / reference_rate,
@@ -291,9 +371,10 @@ fn query_costs(
         reference_rate / neural_rate
     );
     for (key, ns) in &per_preset {
-        eprintln!("  per query, {key}: {ns:.1} ns");
+        eprintln!("  per query on Algorithm-1 rays, {key} (untrained): {ns:.1} ns");
     }
     Ok(QueryNanoseconds {
+        query_set: "Algorithm-1 rays (unbounded, incoherent); networks with untrained weights",
         embree: (reference == Backend::Embree).then(|| 1e9 / reference_rate),
         bvh: 1e9 / bvh_rate,
         neural: neural_ns,
@@ -324,6 +405,155 @@ fn inference_rate(model: &Model, rows: &[f32], repeats: usize) -> f64 {
         best = best.min(started.elapsed().as_secs_f64());
     }
     count as f64 / best.max(1e-9)
+}
+
+/// A `--model NAME=PATH` argument: a name of letters, digits, `_` and `-`,
+/// then the path.
+fn parse_named_model(text: &str) -> std::result::Result<(String, PathBuf), String> {
+    let Some((name, path)) = text.split_once('=') else {
+        return Err(format!("expected NAME=PATH, got {text:?}"));
+    };
+    let valid = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
+    if name.is_empty() || !name.chars().all(valid) {
+        return Err(format!(
+            "the name {name:?} must be letters, digits, '_' or '-' (it becomes a JSON key)"
+        ));
+    }
+    if path.is_empty() {
+        return Err(format!("no path after {name}="));
+    }
+    Ok((name.to_string(), PathBuf::from(path)))
+}
+
+/// A trained model of `--model`, loaded.
+struct LoadedModel {
+    name: String,
+    path: PathBuf,
+    model: Arc<Model>,
+}
+
+/// Load every `--model` (file or run folder); names must be distinct.
+fn load_models(named: &[(String, PathBuf)]) -> Result<Vec<LoadedModel>> {
+    let mut models: Vec<LoadedModel> = Vec::new();
+    for (name, path) in named {
+        if models.iter().any(|m| &m.name == name) {
+            return Err(Error::input(format!(
+                "--model: the name {name:?} is given twice"
+            )));
+        }
+        let file = model_file(path)?;
+        let model = Model::load(&file)?;
+        model.expect_input_size(model.encoding().input_size())?;
+        models.push(LoadedModel {
+            name: name.clone(),
+            path: file,
+            model: Arc::new(model),
+        });
+    }
+    Ok(models)
+}
+
+/// The renderer's own shadow segments of `scene`, priced for the reference,
+/// the BVH and every trained model (see the module docs).
+fn segment_section(
+    scene: &Scene,
+    reference: &Arc<dyn Tracer>,
+    bvh: &Arc<Bvh>,
+    models: &[LoadedModel],
+    args: &Args,
+) -> Result<SegmentBench> {
+    let workload = SegmentWorkload::record(scene, reference.as_ref())?;
+    let reference_backend = Backend::ground_truth();
+    let truth: Arc<dyn Visibility> = reference.clone();
+    let others: Vec<(String, Arc<dyn Visibility>)> = match reference_backend {
+        Backend::Bvh => Vec::new(),
+        _ => vec![(Backend::Bvh.name().to_string(), bvh.clone())],
+    };
+    let priced: Vec<PricedModel> = models
+        .iter()
+        .map(|m| PricedModel {
+            name: m.name.clone(),
+            classifier: m.model.clone(),
+        })
+        .collect();
+    let settings = PricingSettings {
+        rounds: args.segment_rounds,
+        hybrid_confidence: args.confidence,
+        ..PricingSettings::standard(scene.normalisation.r_min, scene.sampling.r_max)
+    };
+    let pricing = price_segments(
+        &workload,
+        (reference_backend.name(), truth),
+        others,
+        &priced,
+        &settings,
+    )?;
+    let models: Vec<BenchModel> = models.iter().map(|m| bench_model(m, scene)).collect();
+    let note = models.is_empty().then(|| {
+        "no trained model given (--model NAME=PATH): only the geometric back ends are priced"
+            .to_string()
+    });
+    print_segment_section(&pricing, &models, note.as_deref());
+    Ok(SegmentBench {
+        pricing,
+        models,
+        note,
+    })
+}
+
+/// What the segment section records of a model.
+fn bench_model(loaded: &LoadedModel, scene: &Scene) -> BenchModel {
+    let metadata = loaded.model.metadata();
+    BenchModel {
+        name: loaded.name.clone(),
+        path: loaded.path.display().to_string(),
+        preset: metadata.preset.clone(),
+        trained_on: metadata.scene_name.clone(),
+        trained_on_this_scene: metadata.scene_hash == scene.content_hash,
+    }
+}
+
+/// The segment section on stderr: one line per back end.
+fn print_segment_section(pricing: &SegmentPricing, models: &[BenchModel], note: Option<&str>) {
+    eprintln!(
+        "  shadow segments of the scene's renders: {} in {} batches (a tracer is handed {}; \
+         {} self-shadowing segments not priced), ns per segment, median of {} rounds [range]:",
+        pricing.segments,
+        pricing.batches,
+        pricing.tracer_segments,
+        pricing.self_shadow_segments,
+        pricing.rounds
+    );
+    for (key, ns) in &pricing.ns_per_segment {
+        let [low, high] = pricing.ns_per_segment_spread[key];
+        let mut line = format!("    {key}: {ns:.1} [{low:.1}–{high:.1}]");
+        if let Some(network) = pricing.ns_per_network_query.get(key) {
+            line += &format!(", network alone {network:.1} per query");
+        }
+        if let Some(routing) = pricing.routing.get(key) {
+            let share = |count: u64| 100.0 * count as f64 / routing.total().max(1) as f64;
+            line += &format!(
+                ", queried {:.1} % / skipped {:.1} % / traced {:.1} %",
+                share(routing.queried),
+                share(routing.skipped),
+                share(routing.traced)
+            );
+        }
+        line += &format!(
+            ", {} answers differ from the truth",
+            pricing.disagreements[key]
+        );
+        eprintln!("{line}");
+    }
+    for model in models.iter().filter(|m| !m.trained_on_this_scene) {
+        eprintln!(
+            "    note: model {} was trained on {:?}, not on this scene",
+            model.name, model.trained_on
+        );
+    }
+    if let Some(note) = note {
+        eprintln!("    {note}");
+    }
 }
 
 /// Camera samples per second at 4 spp with the scene's light made soft (radius
