@@ -22,6 +22,8 @@
 //! # sphere_mesh = { radius = 1, rings = 32, segments = 64 }
 //! # lattice = { cells = 2, rod_radius = 0.04, sides = 8 }  thin rods on a cubic grid
 //! rotation_deg = [0, 45, 0]       # optional, about x then y then z, before normalisation
+//! subdivisions = 3                # optional: each triangle split into a grid of 4ⁿ
+//!                                 # (edges cut in 2ⁿ parts: same surface, 4ⁿ× the triangles)
 //!
 //! [sampling]                      # Algorithm 1 (thesis Table 4.1)
 //! alpha = 0.15                    # bounding-sphere expansion, in [0, 1)
@@ -167,6 +169,10 @@ pub struct OccluderFile {
     pub lattice: Option<LatticeFile>,
     /// Euler angles (degrees) about x, then y, then z, applied before normalisation.
     pub rotation_deg: Option<[f32; 3]>,
+    /// Split each triangle into a grid of 4ⁿ coplanar ones, each edge cut into
+    /// 2ⁿ parts (the same surface, so the same visibility, with 4ⁿ times the
+    /// triangles; see [`procedural::subdivided_flat`]).
+    pub subdivisions: Option<u32>,
 }
 
 /// `occluder.sphere`.
@@ -673,6 +679,14 @@ fn build_occluder(
     } else {
         unreachable!("exactly one shape was checked above")
     };
+    if let Some(levels) = occluder.subdivisions {
+        let triangles = geometry.triangle_count() as u64;
+        // 4ⁿ per triangle; past 2³¹ edge points per edge the indices overflow.
+        let factor = 4u64.checked_pow(levels.min(31)).unwrap_or(u64::MAX);
+        check_triangle_budget("occluder.subdivisions", triangles.saturating_mul(factor))
+            .map_err(field)?;
+        geometry = procedural::subdivided_flat(geometry, levels);
+    }
     if let Some(degrees) = occluder.rotation_deg {
         if !degrees.iter().all(|d| d.is_finite()) {
             return Err(field(format!(

@@ -13,6 +13,7 @@
 
 use crate::scene::Geometry;
 use glam::{DVec3, Mat3, Vec3};
+use rustc_hash::FxHashMap;
 use std::collections::HashMap;
 
 /// An axis-aligned box centred at the origin with edge length `size`: 8 vertices,
@@ -145,25 +146,9 @@ pub fn icosphere(radius: f32, subdivisions: u32) -> Geometry {
         [8, 6, 7],
         [9, 8, 1],
     ];
-    for _ in 0..subdivisions {
-        let mut midpoints: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut midpoint = |a: u32, b: u32, positions: &mut Vec<Vec3>| {
-            let key = (a.min(b), a.max(b));
-            *midpoints.entry(key).or_insert_with(|| {
-                let p = (positions[a as usize] + positions[b as usize]).normalize();
-                positions.push(p);
-                positions.len() as u32 - 1
-            })
-        };
-        let mut next = Vec::with_capacity(triangles.len() * 4);
-        for [a, b, c] in triangles {
-            let ab = midpoint(a, b, &mut positions);
-            let bc = midpoint(b, c, &mut positions);
-            let ca = midpoint(c, a, &mut positions);
-            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        triangles = next;
-    }
+    subdivide_by_midpoints(&mut positions, &mut triangles, subdivisions, |a, b| {
+        (a + b).normalize()
+    });
     for p in &mut positions {
         *p *= radius;
     }
@@ -171,6 +156,125 @@ pub fn icosphere(radius: f32, subdivisions: u32) -> Geometry {
         positions,
         triangles,
         spheres: Vec::new(),
+    }
+}
+
+/// Split every triangle into four by points on its edges, `levels` times:
+/// the point of edge `(a, b)` is `point(pₐ, p_b)` with the lower index first,
+/// made once per edge and shared by both triangles on it (so a closed mesh stays
+/// closed). Corners keep their order: `[a, b, c]` becomes `[a, ab, ca]`,
+/// `[b, bc, ab]`, `[c, ca, bc]`, `[ab, bc, ca]`.
+pub fn subdivide_by_midpoints(
+    positions: &mut Vec<Vec3>,
+    triangles: &mut Vec<[u32; 3]>,
+    levels: u32,
+    point: impl Fn(Vec3, Vec3) -> Vec3,
+) {
+    for _ in 0..levels {
+        // About 3/2 edges per triangle in a closed mesh.
+        let mut midpoints: HashMap<(u32, u32), u32> = HashMap::new();
+        positions.reserve(triangles.len() * 3 / 2);
+        let mut midpoint = |a: u32, b: u32, positions: &mut Vec<Vec3>| {
+            let key = (a.min(b), a.max(b));
+            *midpoints.entry(key).or_insert_with(|| {
+                let p = point(positions[key.0 as usize], positions[key.1 as usize]);
+                positions.push(p);
+                positions.len() as u32 - 1
+            })
+        };
+        let mut next = Vec::with_capacity(triangles.len() * 4);
+        for &[a, b, c] in triangles.iter() {
+            let ab = midpoint(a, b, positions);
+            let bc = midpoint(b, c, positions);
+            let ca = midpoint(c, a, positions);
+            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        *triangles = next;
+    }
+}
+
+/// `geometry` with each triangle split into a grid of `4^levels` coplanar
+/// triangles, each edge cut into `n = 2^levels` equal parts: the same surface
+/// (up to the rounding of the new vertices), so the same visibility, with more
+/// triangles to trace. The points of an edge are made once, from its
+/// lower-indexed end, and shared by both triangles on it, so a closed mesh
+/// stays closed; corners keep their winding. Spheres are kept as they are.
+pub fn subdivided_flat(geometry: Geometry, levels: u32) -> Geometry {
+    let n = 1u32 << levels;
+    if n == 1 {
+        return geometry;
+    }
+    let Geometry {
+        mut positions,
+        triangles,
+        spheres,
+    } = geometry;
+    // Each distinct edge gets the n − 1 points inside it, from its lower index.
+    let mut edges: FxHashMap<(u32, u32), u32> =
+        FxHashMap::with_capacity_and_hasher(triangles.len() * 3 / 2, Default::default());
+    let step = 1.0 / n as f32;
+    for &[a, b, c] in &triangles {
+        for (u, v) in [(a, b), (b, c), (c, a)] {
+            let key = (u.min(v), u.max(v));
+            edges.entry(key).or_insert_with(|| {
+                let first = positions.len() as u32;
+                let (low, high) = (positions[key.0 as usize], positions[key.1 as usize]);
+                for k in 1..n {
+                    positions.push(low + (high - low) * (k as f32 * step));
+                }
+                first
+            });
+        }
+    }
+    let mut fine = Vec::with_capacity(triangles.len() * (n * n) as usize);
+    let mut grid = Vec::new();
+    for &[a, b, c] in &triangles {
+        // Grid point (i, j), i + j ≤ n: a·(n − i − j)/n + b·i/n + c·j/n.
+        let edge_point = |u: u32, v: u32, t: u32| -> u32 {
+            // Point t of n along u → v, counted from the edge's lower end.
+            let first = edges[&(u.min(v), u.max(v))];
+            let from_low = if u < v { t } else { n - t };
+            first + from_low - 1
+        };
+        grid.clear();
+        let (pa, pb, pc) = (
+            positions[a as usize],
+            positions[b as usize],
+            positions[c as usize],
+        );
+        for j in 0..=n {
+            for i in 0..=n - j {
+                let index = match (i, j) {
+                    (0, 0) => a,
+                    (i, 0) if i == n => b,
+                    (0, j) if j == n => c,
+                    (i, 0) => edge_point(a, b, i),
+                    (0, j) => edge_point(a, c, j),
+                    (i, j) if i + j == n => edge_point(b, c, j),
+                    (i, j) => {
+                        let (wb, wc) = (i as f32 * step, j as f32 * step);
+                        positions.push(pa * (1.0 - wb - wc) + pb * wb + pc * wc);
+                        positions.len() as u32 - 1
+                    }
+                };
+                grid.push(index);
+            }
+        }
+        // Row j holds n + 1 − j points and starts after the rows below it.
+        let at = |i: u32, j: u32| grid[(j * (n + 1) - j * (j.saturating_sub(1)) / 2 + i) as usize];
+        for j in 0..n {
+            for i in 0..n - j {
+                fine.push([at(i, j), at(i + 1, j), at(i, j + 1)]);
+                if i + j + 1 < n {
+                    fine.push([at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)]);
+                }
+            }
+        }
+    }
+    Geometry {
+        positions,
+        triangles: fine,
+        spheres,
     }
 }
 
@@ -416,5 +520,39 @@ mod tests {
         let rotated = rotation_from_degrees([0.0, 45.0, 0.0]) * Vec3::Z;
         let s = std::f32::consts::FRAC_1_SQRT_2;
         assert!((rotated - Vec3::new(s, 0.0, s)).length() < 1e-6);
+    }
+
+    #[test]
+    fn flat_subdivision_keeps_the_surface_closed_and_its_volume_and_visibility() {
+        use crate::accel::primitives::intersect_triangle;
+        use crate::geometry::Ray;
+        let torus = torus_tilted_about_y(1.0, 0.4, 12, 8, 45.0);
+        for (shape, levels) in [(cube(1.0), 3), (torus, 2)] {
+            let fine = subdivided_flat(shape.clone(), levels);
+            assert_eq!(
+                fine.triangle_count(),
+                shape.triangle_count() * 4usize.pow(levels)
+            );
+            assert_closed_and_consistent(&fine);
+            let (coarse_volume, fine_volume) = (signed_volume(&shape), signed_volume(&fine));
+            assert!((coarse_volume - fine_volume).abs() < 1e-6 * coarse_volume.abs());
+            // Rays through both meshes: the same answers (none grazes an edge).
+            let mut rng =
+                crate::sampling::rng::stream(4, crate::sampling::rng::Domain::Evaluation, 0);
+            let mut u = || crate::sampling::rng::uniform_f32(&mut rng);
+            for _ in 0..2000 {
+                let origin = Vec3::new(u() * 6.0 - 3.0, u() * 6.0 - 3.0, 3.0);
+                let target = Vec3::new(u() - 0.5, u() - 0.5, u() - 0.5);
+                let direction = (target - origin).normalize();
+                let ray = Ray::new(origin, direction);
+                let hits = |g: &Geometry| {
+                    (0..g.triangle_count()).any(|i| {
+                        let [a, b, c] = g.triangle(i);
+                        intersect_triangle(&ray, a, b, c).is_some()
+                    })
+                };
+                assert_eq!(hits(&shape), hits(&fine), "{origin} → {direction}");
+            }
+        }
     }
 }
