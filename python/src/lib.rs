@@ -7,20 +7,26 @@
 //! `Visibility::occluded`, `render`, `nn::model::Model`), so the same arguments give
 //! the same bytes. Every error the library reports, and every bad argument, raises
 //! [`RayvisError`] (a `ValueError`) carrying the message the command line prints
-//! after `rayvis: error:`; nothing panics across the boundary. Long calls release
-//! the GIL and run on rayon (all cores, or `threads` of them).
+//! after `rayvis: error:`; nothing panics across the boundary. `RayvisError`
+//! belongs to the module `rayvis` (it pickles, so it travels back from a worker
+//! process as itself). Long calls release the GIL, run on rayon (all cores, or
+//! `threads` of them) and look at Python's signals between chunks; a fork child
+//! runs on a pool of its own ([`parallel`]).
 
 #![warn(missing_docs)]
 
+mod frame;
 mod model;
+mod parallel;
 mod scene;
 
 use pyo3::create_exception;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+// Registered as `rayvis.RayvisError`, the name users import and pickle finds.
 create_exception!(
-    _rayvis,
+    rayvis,
     RayvisError,
     PyValueError,
     "A rayvis error: bad input (a file, a field, an argument) or a failure while running; the message is the one the command line prints."
@@ -36,20 +42,6 @@ pub(crate) fn bad_argument(message: impl Into<String>) -> PyErr {
     RayvisError::new_err(message.into())
 }
 
-/// Run `work` with the GIL released, in a pool of `threads` threads (0 = all
-/// cores) or in the global pool for `None`.
-pub(crate) fn run_detached<T: Send>(
-    py: Python<'_>,
-    threads: Option<usize>,
-    work: impl FnOnce() -> rayvis::Result<T> + Send,
-) -> PyResult<T> {
-    py.detach(|| match threads {
-        Some(count) => rayvis::support::threads::with_threads(count, work).and_then(|r| r),
-        None => work(),
-    })
-    .map_err(raise)
-}
-
 /// Whether this build has Embree (the cargo feature `embree`).
 #[pyfunction]
 fn embree_available() -> bool {
@@ -59,6 +51,7 @@ fn embree_available() -> bool {
 /// The native module.
 #[pymodule]
 fn _rayvis(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    parallel::record_loading_process();
     m.add("RayvisError", m.py().get_type::<RayvisError>())?;
     m.add("LABEL_CONVENTION", rayvis::dataset::job::LABEL_CONVENTION)?;
     m.add_function(wrap_pyfunction!(embree_available, m)?)?;

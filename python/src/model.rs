@@ -1,6 +1,7 @@
 //! `Model`: a trained classifier file (`rayvis train`'s `best.safetensors`).
 
-use crate::{bad_argument, raise, run_detached};
+use crate::parallel::{run_detached, run_in_chunks};
+use crate::{bad_argument, raise};
 use numpy::{PyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use rayon::prelude::*;
@@ -36,10 +37,10 @@ impl Model {
         let flat: Vec<f32> = x.as_array().iter().copied().collect();
         let mut logits = vec![0.0f32; rows];
         let model = &self.model;
-        run_detached(py, None, || {
-            logits
+        run_in_chunks(py, None, rows, BATCH, 0, |chunk| {
+            logits[chunk.clone()]
                 .par_chunks_mut(BATCH)
-                .zip(flat.par_chunks(BATCH * ROW))
+                .zip(flat[ROW * chunk.start..ROW * chunk.end].par_chunks(BATCH * ROW))
                 .for_each(|(out, input)| {
                     if probabilities {
                         model.probabilities_batch(input, out)
@@ -61,9 +62,7 @@ impl Model {
         if !path.is_file() {
             return Err(raise(rayvis::Error::in_file(&path, "no such model file")));
         }
-        let model = py
-            .detach(|| rayvis::nn::model::Model::load(&path))
-            .map_err(raise)?;
+        let model = run_detached(py, None, || rayvis::nn::model::Model::load(&path))?;
         Ok(Model { model })
     }
 

@@ -1,21 +1,24 @@
 //! `Scene`: a loaded scene with its back ends built on first use, Algorithm-1
-//! rows, batched occlusion and renders.
+//! rows, batched occlusion, renders, and the map between its mesh frame and the
+//! normalised frame the queries run in ([`crate::frame`]).
 
-use crate::{bad_argument, raise, run_detached};
-use glam::Vec3;
+use crate::frame::Frame;
+use crate::parallel::{run_detached, run_in_chunks};
+use crate::{bad_argument, raise};
+use glam::{Mat3, Vec3};
 use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use rayon::prelude::*;
 use rayvis::accel::{build_backend, Backend, Tracer};
 use rayvis::commands::visibility_choice::{ChosenVisibility, VisibilityChoice};
-use rayvis::dataset::generate_rows;
 use rayvis::dataset::write::Shard;
+use rayvis::dataset::{generate_rows, BLOCK_ROWS};
 use rayvis::geometry::Ray;
 use rayvis::render::{render, RenderOptions, ShadowBackends};
 use rayvis::sampling::rng::Domain;
 use rayvis::scene::SceneOverrides;
 use rayvis::visibility::Visibility;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 /// Flat `x` (`6·n` float32) and `y` (`n` uint8) of dataset rows.
@@ -47,13 +50,34 @@ pub fn load_scene(
         light_position: light_pos.map(Vec3::from_array),
         light_radius,
     };
-    let scene = py
-        .detach(|| rayvis::scene::Scene::load(&path, &overrides))
-        .map_err(raise)?;
+    let (scene, rotation) = run_detached(py, None, || {
+        let scene = rayvis::scene::Scene::load(&path, &overrides)?;
+        Ok((scene, occluder_rotation(&path)?))
+    })?;
     Ok(Scene {
+        frame: Frame::of(&scene, rotation),
         scene,
         tracers: Mutex::new(Vec::new()),
     })
+}
+
+/// The scene file's `occluder.rotation_deg` as a matrix (`None` for a bare OBJ
+/// file or a scene without one). The scene loader applies it and keeps only the
+/// result, so the file is read again here (it was just read and validated).
+fn occluder_rotation(path: &Path) -> rayvis::Result<Option<Mat3>> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"))
+    {
+        return Ok(None);
+    }
+    let bytes = rayvis::scene::mesh::read_input_file(path)?;
+    let text = rayvis::scene::mesh::decode_text(path, &bytes)?;
+    let file = rayvis::scene::format::parse_scene_text(path, text)?;
+    Ok(file
+        .occluder
+        .rotation_deg
+        .map(rayvis::scene::procedural::rotation_from_degrees))
 }
 
 /// The back end named `name` (`None`: the build's ground truth).
@@ -101,21 +125,27 @@ fn zeroed<T: Clone + Default>(len: usize, what: &str) -> PyResult<Vec<T>> {
 #[pyclass(frozen, module = "rayvis._rayvis")]
 pub struct Scene {
     scene: rayvis::scene::Scene,
+    /// The map between the mesh frame and the normalised frame.
+    frame: Frame,
     tracers: Mutex<Vec<(Backend, Arc<dyn Tracer>)>>,
 }
 
 impl Scene {
-    /// The back end `backend`, built on first use and then shared.
-    fn tracer(&self, py: Python<'_>, backend: Backend) -> PyResult<Arc<dyn Tracer>> {
+    /// The back end `backend`, built on first use (in the pool for `threads`)
+    /// and then shared.
+    fn tracer(
+        &self,
+        py: Python<'_>,
+        backend: Backend,
+        threads: Option<usize>,
+    ) -> PyResult<Arc<dyn Tracer>> {
         if let Ok(tracers) = self.tracers.lock() {
             if let Some((_, tracer)) = tracers.iter().find(|(b, _)| *b == backend) {
                 return Ok(tracer.clone());
             }
         }
         let geometry = &self.scene.geometry;
-        let tracer = py
-            .detach(|| build_backend(backend, geometry))
-            .map_err(raise)?;
+        let tracer = run_detached(py, threads, || build_backend(backend, geometry))?;
         if let Ok(mut tracers) = self.tracers.lock() {
             tracers.push((backend, tracer.clone()));
         }
@@ -139,18 +169,20 @@ impl Scene {
         let count = usize::try_from(count).map_err(|_| bad_argument("count: too large"))?;
         let mut x = zeroed::<f32>(count.saturating_mul(6), "x")?;
         let mut y = zeroed::<u8>(count, "y")?;
-        let tracer = self.tracer(py, backend)?;
+        let tracer = self.tracer(py, backend, threads)?;
         let params = self.scene.sampling;
-        run_detached(py, threads, || {
-            // The call `rayvis sample` makes for each chunk (dataset::write).
+        let block = BLOCK_ROWS as usize;
+        run_in_chunks(py, threads, count, block, start, |rows| {
+            // The call `rayvis sample` makes for each chunk (dataset::write);
+            // every row is a function of its index, so chunks change no byte.
             generate_rows(
                 &params,
                 tracer.as_ref(),
                 seed,
                 Domain::Dataset,
-                start,
-                &mut x,
-                &mut y,
+                start + rows.start as u64,
+                &mut x[6 * rows.start..6 * rows.end],
+                &mut y[rows],
             );
             Ok(())
         })?;
@@ -182,6 +214,62 @@ impl Scene {
     #[getter]
     fn resolution(&self) -> (u32, u32) {
         (self.scene.camera.width, self.scene.camera.height)
+    }
+
+    /// The 4 × 4 matrix from the mesh frame to the normalised frame.
+    #[getter]
+    fn matrix(&self) -> [[f64; 4]; 4] {
+        self.frame.matrix()
+    }
+
+    /// The occluder's vertices in the normalised frame, flat `3·n` float32.
+    #[getter]
+    fn vertices<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        let flat = self
+            .scene
+            .geometry
+            .positions
+            .iter()
+            .flat_map(|p| p.to_array());
+        PyArray1::from_iter(py, flat)
+    }
+
+    /// The occluder's triangles as vertex indices, flat `3·m` uint32.
+    #[getter]
+    fn faces<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        let flat = self.scene.geometry.triangles.iter().flatten().copied();
+        PyArray1::from_iter(py, flat)
+    }
+
+    /// The `(n, 3)` float32 `points` (or, with `direction`, vectors) mapped to
+    /// the normalised frame (`to_normalised`) or back to the mesh frame: flat.
+    fn transform<'py>(
+        &self,
+        py: Python<'py>,
+        points: PyReadonlyArray2<'py, f32>,
+        to_normalised: bool,
+        direction: bool,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        if points.shape()[1] != 3 {
+            return Err(bad_argument(format!(
+                "points must have shape (n, 3), got {:?}",
+                points.shape()
+            )));
+        }
+        let frame = self.frame;
+        let map = match (to_normalised, direction) {
+            (true, false) => Frame::point_to_normalised,
+            (true, true) => Frame::direction_to_normalised,
+            (false, false) => Frame::point_to_mesh,
+            (false, true) => Frame::direction_to_mesh,
+        };
+        let points = points.as_array();
+        let flat: Vec<f32> = points
+            .rows()
+            .into_iter()
+            .flat_map(|row| map(&frame, Vec3::new(row[0], row[1], row[2])).to_array())
+            .collect();
+        Ok(PyArray1::from_vec(py, flat))
     }
 
     /// Shard `shard = (I, K)` of the `n`-row dataset: flat `x` and `y`.
@@ -271,12 +359,12 @@ impl Scene {
             let end = t_max.as_ref().map_or(f32::INFINITY, |t| t[i]);
             rays.push(Ray::with_t_max(origin, direction, end));
         }
-        let tracer = self.tracer(py, parse_backend(backend)?)?;
+        let tracer = self.tracer(py, parse_backend(backend)?, threads)?;
         let mut answers = zeroed::<bool>(count, "answers")?;
-        run_detached(py, threads, || {
-            answers
+        run_in_chunks(py, threads, count, BATCH, 0, |chunk| {
+            answers[chunk.clone()]
                 .par_chunks_mut(BATCH)
-                .zip(rays.par_chunks(BATCH))
+                .zip(rays[chunk].par_chunks(BATCH))
                 .for_each(|(out, batch)| tracer.occluded(batch, out));
             Ok(())
         })?;

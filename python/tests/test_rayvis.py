@@ -4,26 +4,14 @@ sets it); the tests run from the repository root's scenes."""
 
 from __future__ import annotations
 
-import os
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import CUBE, ROOT, SPHERE, rayvis_cli
 
 import rayvis
-from rayvis._stream import worker_batches
-
-ROOT = Path(__file__).resolve().parents[2]
-CUBE = ROOT / "scenes" / "cube.toml"
-SPHERE = ROOT / "scenes" / "sphere.toml"
-
-
-def rayvis_cli(*arguments: str) -> subprocess.CompletedProcess:
-    binary = os.environ.get("RAYVIS_BIN")
-    if not binary:
-        pytest.fail("RAYVIS_BIN must name the rayvis binary (scripts/test sets it)")
-    return subprocess.run([binary, *arguments], cwd=ROOT, capture_output=True, text=True)
+from rayvis._stream import slot_batches, worker_batches
 
 
 def cli_sample(tmp_path: Path, *arguments: str):
@@ -137,14 +125,8 @@ def test_render_shape_backends_and_seed(tmp_path):
         scene.render(visibility="neural")
 
 
-def test_model_logits_probabilities_and_labels(tmp_path):
-    run = tmp_path / "run"
-    cli = rayvis_cli(
-        "train", str(SPHERE), "-o", str(run), "--epochs", "1", "--train-samples", "8192",
-        "--val-samples", "2048", "--threads", "2",
-    )
-    assert cli.returncode == 0, cli.stderr
-    model = rayvis.Model.load(run / "best.safetensors")
+def test_model_logits_probabilities_and_labels(trained_model):
+    model = rayvis.Model.load(trained_model)
     assert model.scene == "sphere"
     scene = rayvis.load_scene(SPHERE)
     x, y = scene.sample(4096, seed=1)
@@ -154,7 +136,7 @@ def test_model_logits_probabilities_and_labels(tmp_path):
     assert np.array_equal(model.predict(x), (logits >= 0).astype(np.uint8))
     with pytest.raises(rayvis.RayvisError, match=r"\(n, 6\)"):
         model.logits(x[:, :5])
-    image = scene.render(spp=1, visibility="neural", model=run / "best.safetensors")
+    image = scene.render(spp=1, visibility="neural", model=trained_model)
     assert image.shape[2] == 3 and np.isfinite(image).all()
 
 
@@ -168,38 +150,35 @@ def test_worker_batches_partition_each_epoch_without_repeats():
         list(worker_batches(0, 1, 10, 2, 2))
 
 
-def test_help_explains_the_label_convention():
+def test_ranks_and_workers_partition_each_epoch_the_same_way_for_every_layout():
+    # Rank r takes batches b ≡ r (mod R), its workers split those: for each layout
+    # every batch of the epoch is drawn exactly once, and each rank draws B / R.
+    epoch_rows = [3 * 12 * 50 + 50 * b for b in range(12)]
+    for world_size, workers in [(1, 1), (1, 4), (2, 2), (4, 1), (3, 2), (2, 5)]:
+        per_rank = []
+        for rank in range(world_size):
+            drawn = [list(slot_batches(3, 12, 50, rank, world_size, w, workers)) for w in range(workers)]
+            per_rank.append(sum(len(batches) for batches in drawn))
+            for batches in drawn:
+                assert all(count == 50 for _, count in batches)
+            per_rank_rows = [start for batches in drawn for start, _ in batches]
+            assert len(set(per_rank_rows)) == len(per_rank_rows)
+        rows = sorted(
+            start
+            for rank in range(world_size)
+            for w in range(workers)
+            for start, _ in slot_batches(3, 12, 50, rank, world_size, w, workers)
+        )
+        assert rows == epoch_rows, (world_size, workers)
+        assert per_rank == [12 // world_size] * world_size
+    with pytest.raises(ValueError, match="multiple of the world size"):
+        list(slot_batches(0, 10, 50, 0, 4, 0, 1))
+    with pytest.raises(ValueError):
+        list(slot_batches(0, 12, 50, 2, 2, 0, 1))
+
+
+def test_help_explains_the_label_convention_and_the_frame():
     assert "1 means the ray hits the object (occluded)" in rayvis.Scene.sample.__doc__
     assert "occluded" in rayvis.LABEL_CONVENTION
-
-
-try:
-    import torch  # noqa: F401
-
-    HAVE_TORCH = True
-except ImportError:
-    HAVE_TORCH = False
-
-
-@pytest.mark.skipif(not HAVE_TORCH, reason="torch is not installed: rayvis.torch is untested here")
-def test_torch_dataset_streams_disjoint_reproducible_batches():
-    import torch
-    from torch.utils.data import DataLoader
-
-    import rayvis.torch as rt
-
-    data = rt.VisibilityDataset(CUBE, batch_size=512, batches_per_epoch=6, seed=4)
-    scene = rayvis.load_scene(CUBE)
-    expected_x, expected_y = scene.sample_rows(0, 6 * 512, seed=4)
-    for workers in [0, 2]:
-        batches = list(DataLoader(data, batch_size=None, num_workers=workers))
-        assert len(batches) == 6
-        x = torch.cat([b[0] for b in batches]).numpy()
-        y = torch.cat([b[1] for b in batches]).numpy()
-        order = np.lexsort(x.T[::-1])
-        expected_order = np.lexsort(expected_x.T[::-1])
-        assert np.array_equal(x[order], expected_x[expected_order]), workers
-        assert np.array_equal(y[order], expected_y[expected_order].astype(np.float32))
-    data.set_epoch(1)
-    fresh = next(iter(data))[0].numpy()
-    assert fresh.tobytes() == scene.sample_rows(6 * 512, 512, seed=4)[0].tobytes()
+    for query in [rayvis.Scene.sample, rayvis.Scene.sample_rows, rayvis.Scene.occluded, rayvis.Model.logits]:
+        assert "normalised frame" in query.__doc__, query.__name__
