@@ -10,7 +10,13 @@ class VisibilityDataset(IterableDataset[Tuple[torch.Tensor, torch.Tensor]]):
     seed: int
     backend: Optional[str]
     threads: Optional[int]
-    epoch: int
+    frame: str
+    @property
+    def epoch(self) -> int: ...
+    @property
+    def rank(self) -> int: ...
+    @property
+    def world_size(self) -> int: ...
     def __init__(
         self,
         path: str,
@@ -21,7 +27,12 @@ class VisibilityDataset(IterableDataset[Tuple[torch.Tensor, torch.Tensor]]):
         threads: Optional[int] = ...,
         light_pos: Optional[Sequence[float]] = ...,
         light_radius: Optional[float] = ...,
+        rank: Optional[int] = ...,
+        world_size: Optional[int] = ...,
+        frame: str = ...,
     ) -> None: ...
     def set_epoch(self, epoch: int) -> None: ...
     def __len__(self) -> int: ...
     def __iter__(self) -> Iterator[Tuple[torch.Tensor, torch.Tensor]]: ...
+
+def chord_features(x: torch.Tensor) -> torch.Tensor: ...
