@@ -77,6 +77,50 @@ fn render_writes_exr_png_mask_normals_and_a_json_summary() {
 }
 
 #[test]
+fn render_to_a_png_writes_the_png_alone_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene_file(dir.path(), "s.toml", |t| t);
+    let exr = dir.path().join("both.exr");
+    let png = dir.path().join("alone.png");
+    for out in [&exr, &png] {
+        let run = rayvis(&[
+            "render",
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--spp",
+            "1",
+            "--visibility",
+            "bvh",
+            "--json",
+        ]);
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "{stderr}");
+        let stdout = String::from_utf8(run.stdout).unwrap();
+        let json: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+        if out == &png {
+            assert!(json["exr"].is_null(), "{json}");
+            assert!(stderr.contains("no EXR"), "{stderr}");
+        } else {
+            assert_eq!(json["exr"], exr.to_str().unwrap());
+        }
+        assert!(
+            stderr.contains(&format!("wrote {}", out.display())),
+            "{stderr}"
+        );
+    }
+    assert_eq!(
+        files_in(dir.path()),
+        ["alone.png", "both.exr", "both.png", "s.toml"]
+    );
+    // The PNG alone is the same image as the PNG written beside the EXR.
+    let alone = std::fs::read(&png).unwrap();
+    assert_eq!(alone, std::fs::read(dir.path().join("both.png")).unwrap());
+    let decoded = image::load_from_memory(&alone).unwrap();
+    assert_eq!((decoded.width(), decoded.height()), (40, 30));
+}
+
+#[test]
 fn one_and_two_threads_write_the_same_bytes() {
     let dir = tempfile::tempdir().unwrap();
     let scene = scene_file(dir.path(), "s.toml", |t| t);

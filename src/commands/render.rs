@@ -1,9 +1,11 @@
-//! `rayvis render SCENE -o OUT.exr`: render direct illumination with a chosen
-//! visibility back end; writes the linear EXR and an sRGB PNG beside it (same
-//! stem, exposure `--exposure` stops), optionally the visibility mask and the
-//! normals; with `--sweep-spp` runs the error-versus-time sweep instead (see
-//! [`crate::render::sweep`]) and writes `OUT.sweep.{csv,json,png}` plus the
-//! reference image as `OUT.exr`. Every output path is checked before any work.
+//! `rayvis render SCENE -o OUT.exr|OUT.png`: render direct illumination with a
+//! chosen visibility back end. `-o OUT.exr` writes the linear EXR and an sRGB PNG
+//! beside it (same stem, exposure `--exposure` stops); `-o OUT.png` writes that
+//! PNG alone. Optionally the visibility mask and the normals; with `--sweep-spp`
+//! runs the error-versus-time sweep instead (see [`crate::render::sweep`]) and
+//! writes `OUT.sweep.{csv,json,png}` plus the reference image as `-o` names it.
+//! Every output path is checked before any work; stderr says which images were
+//! written where.
 
 use super::common::{print_json, SceneArgs};
 use crate::accel::Intersector;
@@ -25,8 +27,9 @@ use std::path::{Path, PathBuf};
 pub struct Args {
     /// Scene file (.toml).
     pub scene: PathBuf,
-    /// Output image (.exr, linear RGB); an sRGB PNG is written beside it.
-    #[arg(short = 'o', long = "output", value_name = "OUT.exr")]
+    /// Output image: OUT.exr writes the linear RGB EXR and an sRGB PNG beside it
+    /// (OUT.png); OUT.png writes the PNG alone (no EXR).
+    #[arg(short = 'o', long = "output", value_name = "OUT.exr|OUT.png")]
     pub output: PathBuf,
     /// Camera samples per pixel.
     #[arg(long, default_value_t = 4)]
@@ -89,7 +92,7 @@ pub struct Args {
 /// Run `rayvis render`: check every argument and output path, load the scene,
 /// build the back ends, then render once or run the sweep.
 pub fn run(args: &Args) -> Result<()> {
-    let sweep_plan = check_arguments(args)?;
+    let (images, sweep_plan) = check_arguments(args)?;
     let scene = load_scene(args)?;
     let plan = EffectPlan::for_render(&scene, args.hide_lights);
     for line in plan.lines() {
@@ -117,6 +120,7 @@ pub fn run(args: &Args) -> Result<()> {
     };
     let render = Render {
         args,
+        images,
         scene: &scene,
         tracer: tracer.as_ref(),
         shadows: &shadows,
@@ -137,9 +141,68 @@ pub fn run(args: &Args) -> Result<()> {
     }
 }
 
+/// The images `-o` asks for: the EXR (when it names one) and the PNG.
+struct Images {
+    /// The linear EXR, for `-o OUT.exr`.
+    exr: Option<PathBuf>,
+    /// The sRGB PNG: beside the EXR, or `-o OUT.png` itself.
+    png: PathBuf,
+}
+
+impl Images {
+    /// The images for `output`, or an input error for any other extension.
+    fn for_output(output: &Path) -> Result<Images> {
+        if is_exr(output) {
+            return Ok(Images {
+                exr: Some(output.to_path_buf()),
+                png: png_beside(output),
+            });
+        }
+        if output
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+        {
+            return Ok(Images {
+                exr: None,
+                png: output.to_path_buf(),
+            });
+        }
+        Err(Error::in_file(
+            output,
+            "-o: the output must end in .exr (the linear EXR and a PNG beside it) or .png (the PNG alone)",
+        ))
+    }
+
+    /// The paths to check before any work.
+    fn paths(&self) -> Vec<PathBuf> {
+        self.exr.iter().chain([&self.png]).cloned().collect()
+    }
+
+    /// Write the image: the EXR (if asked for), then the PNG; say where.
+    fn write(&self, width: u32, height: u32, rgb: &[[f32; 3]], exposure: f32) -> Result<()> {
+        if let Some(exr) = &self.exr {
+            write_exr(exr, width, height, rgb)?;
+        }
+        write_png(&self.png, width, height, rgb, exposure)?;
+        match &self.exr {
+            Some(exr) => eprintln!(
+                "wrote {} (linear) and {} (sRGB)",
+                exr.display(),
+                self.png.display()
+            ),
+            None => eprintln!(
+                "wrote {} (sRGB; no EXR: name the output .exr for the linear image too)",
+                self.png.display()
+            ),
+        }
+        Ok(())
+    }
+}
+
 /// Everything a render or a sweep needs once the arguments are checked.
 struct Render<'a> {
     args: &'a Args,
+    images: Images,
     scene: &'a Scene,
     tracer: &'a dyn Intersector,
     shadows: &'a ShadowBackends<'a>,
@@ -147,20 +210,18 @@ struct Render<'a> {
     plan: &'a EffectPlan,
 }
 
-/// Check the arguments and every output path before any work; returns the
-/// sweep's sample counts and reference spp when `--sweep-spp` is given.
-fn check_arguments(args: &Args) -> Result<Option<(Vec<u32>, u32)>> {
-    if !is_exr(&args.output) {
-        return Err(Error::in_file(
-            &args.output,
-            "-o: the output must end in .exr",
-        ));
-    }
+/// The images and the sweep's sample counts and reference spp (when
+/// `--sweep-spp` is given).
+type Checked = (Images, Option<(Vec<u32>, u32)>);
+
+/// Check the arguments and every output path before any work.
+fn check_arguments(args: &Args) -> Result<Checked> {
+    let images = Images::for_output(&args.output)?;
     if !args.exposure.is_finite() {
         return Err(Error::input("--exposure: must be finite"));
     }
     let sweep_list = args.sweep_spp.as_deref().map(parse_spp_list).transpose()?;
-    let mut outputs = vec![args.output.clone(), png_beside(&args.output)];
+    let mut outputs = images.paths();
     let mut sweep_plan = None;
     if let Some(list) = sweep_list {
         outputs.extend(sweep_paths(&args.output));
@@ -179,7 +240,7 @@ fn check_arguments(args: &Args) -> Result<Option<(Vec<u32>, u32)>> {
     for path in &outputs {
         check_output_path(path, args.force)?;
     }
-    Ok(sweep_plan)
+    Ok((images, sweep_plan))
 }
 
 /// The scene with the overrides and the resolution of the command line.
@@ -203,9 +264,8 @@ impl Render<'_> {
             render(self.scene, self.tracer, self.shadows, &self.options)
         })??;
         let (width, height) = (output.width, output.height);
-        write_exr(&args.output, width, height, &output.rgb)?;
-        let png = png_beside(&args.output);
-        write_png(&png, width, height, &output.rgb, args.exposure)?;
+        self.images
+            .write(width, height, &output.rgb, args.exposure)?;
         write_by_products(args, &output)?;
         let stats = &output.stats;
         let rate = stats.camera_rays as f64 / stats.seconds.max(1e-9);
@@ -222,7 +282,8 @@ impl Render<'_> {
         if args.json {
             print_json(&serde_json::json!({
                 "out": args.output,
-                "png": png,
+                "exr": self.images.exr,
+                "png": self.images.png,
                 "spp": args.spp,
                 "seconds": stats.seconds,
                 "camera_rays": stats.camera_rays,
@@ -259,14 +320,8 @@ impl Render<'_> {
         })??;
         let [csv, json, plot] = sweep_paths(&args.output);
         let (width, height) = (reference.width, reference.height);
-        write_exr(&args.output, width, height, &reference.rgb)?;
-        write_png(
-            &png_beside(&args.output),
-            width,
-            height,
-            &reference.rgb,
-            args.exposure,
-        )?;
+        self.images
+            .write(width, height, &reference.rgb, args.exposure)?;
         write_csv(&csv, &result)?;
         write_json(&json, &result)?;
         write_plot(&plot, std::slice::from_ref(&result))?;
