@@ -88,7 +88,7 @@ def main() -> None:
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            total, count = total + float(loss), count + 1
+            total, count = total + loss.item(), count + 1
         if rank == 0:
             print(f"epoch {epoch}: loss {total / count:.4f} ({time.monotonic() - start:.1f} s)")
 

@@ -32,7 +32,7 @@ def require_torch():
         import torch
     except ImportError as error:
         if os.environ.get("RAYVIS_SKIP_TORCH") == "1":
-            pytest.skip("RAYVIS_SKIP_TORCH=1: the torch tests are skipped")
+            pytest.skip("RAYVIS_SKIP_TORCH=1: the torch tests are skipped", allow_module_level=True)
         pytest.fail(
             f"torch cannot be imported ({error}): scripts/test-python installs it with "
             "scripts/torch-env; set RAYVIS_SKIP_TORCH=1 to skip the torch tests"
