@@ -66,7 +66,9 @@ class VisibilityDataset(IterableDataset):
     thread count of each worker's sampler (default: 1 inside a DataLoader worker,
     all cores in the main process); ``frame`` is :meth:`rayvis.Scene.sample`'s.
     ``rank`` and ``world_size`` (give both or neither) override
-    ``torch.distributed``'s. The scene is loaded once per process, on first
+    ``torch.distributed``'s, which are read again by :meth:`set_epoch`, ``len()``
+    and every iteration (a dataset made before ``init_process_group`` picks them
+    up; a spawned worker keeps the ones its main process last saw). The scene is loaded once per process, on first
     use, so the dataset pickles for any worker start method. The epoch lives in
     shared memory, so :meth:`set_epoch` reaches persistent workers.
     """
