@@ -29,6 +29,8 @@ pub enum Command {
     Sample(commands::sample::Args),
     /// Train the visibility classifier.
     Train(commands::train::Args),
+    /// Fit a trained model's exact-mode thresholds and store them in its file.
+    Calibrate(commands::calibrate::Args),
     /// Render direct illumination.
     Render(commands::render::Args),
     /// Evaluate a trained model against ray tracing and write a report.
@@ -48,6 +50,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Crosscheck(args) => commands::crosscheck::run(&args),
         Command::Sample(args) => commands::sample::run(&args),
         Command::Train(args) => commands::train::run(&args),
+        Command::Calibrate(args) => commands::calibrate::run(&args),
         Command::Render(args) => commands::render::run(&args),
         Command::Eval(args) => commands::eval::run(&args),
         Command::Frontier(args) => commands::frontier::run(&args),

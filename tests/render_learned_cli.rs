@@ -143,3 +143,107 @@ fn learned_back_ends_refuse_bad_input() {
     assert_eq!(missing.status.code(), Some(2));
     assert!(!Path::new(exr).exists(), "no partial output");
 }
+
+/// Run the binary with `args`, asserting success; its output.
+fn rayvis(args: &[&str]) -> Output {
+    let output = Command::new(env!("CARGO_BIN_EXE_rayvis"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "rayvis {args:?}: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+#[test]
+fn the_exact_mode_renders_the_embree_image_bit_for_bit_with_a_trained_network() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let scene = scene_path();
+    let scene = scene.to_str().unwrap();
+    rayvis(&[
+        "train",
+        scene,
+        "-o",
+        run.to_str().unwrap(),
+        "--preset",
+        "fast",
+        "--epochs",
+        "1",
+        "--train-samples",
+        "300000",
+        "--threads",
+        "2",
+    ]);
+    let calibrated = rayvis(&[
+        "calibrate",
+        run.to_str().unwrap(),
+        "--scene",
+        scene,
+        "--rays",
+        "2000000",
+        "--held-out-rays",
+        "200000",
+        "--threads",
+        "2",
+        "--json",
+    ]);
+    let calibration = last_json(&calibrated);
+    let thresholds = &calibration["thresholds"];
+    assert!(
+        thresholds["visible_at_most"].as_f64().unwrap() < 0.0,
+        "{calibration}"
+    );
+    assert!(
+        thresholds["occluded_at_least"].as_f64().unwrap() > 0.0,
+        "{calibration}"
+    );
+    let out = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let model = run.join("best.safetensors");
+    let size = ["--width", "64", "--height", "48", "--spp", "4"];
+    let mut embree = vec!["render", scene, "-o"];
+    let embree_exr = out("embree.exr");
+    embree.extend([
+        embree_exr.as_str(),
+        "--visibility",
+        "embree",
+        "--threads",
+        "2",
+    ]);
+    embree.extend(size);
+    rayvis(&embree);
+    let exact_exr = out("exact.exr");
+    let mut exact = vec![
+        "render",
+        scene,
+        "-o",
+        exact_exr.as_str(),
+        "--visibility",
+        "exact",
+    ];
+    exact.extend([
+        "--model",
+        model.to_str().unwrap(),
+        "--threads",
+        "2",
+        "--json",
+    ]);
+    exact.extend(size);
+    let summary = last_json(&rayvis(&exact));
+    // The stored calibration was used, the network answered most segments, and
+    // not one pixel differs from Embree's.
+    assert_eq!(summary["exact_calibration_source"], "model_file");
+    let queries = &summary["learned_queries"];
+    let (queried, traced) = (
+        queries["queried"].as_u64().unwrap(),
+        queries["traced"].as_u64().unwrap(),
+    );
+    assert!(queried > traced && queried > 1000, "{queries}");
+    assert!(
+        std::fs::read(&embree_exr).unwrap() == std::fs::read(&exact_exr).unwrap(),
+        "the exact render differs from Embree's"
+    );
+}

@@ -47,6 +47,7 @@ fn tiny_report(dir: &Path) -> serde_json::Value {
         metadata: vec![("kind".into(), "analytic oracle <test>".into())],
         run_dir: Some(run_dir),
         training: Default::default(),
+        exact_calibration: None,
     };
     let out = dir.join("report");
     std::fs::create_dir_all(&out).unwrap();

@@ -34,12 +34,13 @@ pub struct Args {
     /// Camera samples per pixel.
     #[arg(long, default_value_t = 4)]
     pub spp: u32,
-    /// Visibility back end for shadow segments (neural/hybrid: camera rays and
-    /// self-shadowing are ray traced by the ground truth, Embree, or the BVH in a
-    /// build without Embree).
+    /// Visibility back end for shadow segments (neural/hybrid/exact: camera rays
+    /// and self-shadowing are ray traced by the ground truth, Embree, or the BVH
+    /// in a build without Embree; exact uses the model's calibration from
+    /// `rayvis calibrate`, or makes one for this run).
     #[arg(long, value_enum, default_value_t = VisibilityChoice::ground_truth())]
     pub visibility: VisibilityChoice,
-    /// Trained model (.safetensors) for `--visibility neural|hybrid`.
+    /// Trained model (.safetensors) for `--visibility neural|hybrid|exact`.
     #[arg(long, value_name = "MODEL")]
     pub model: Option<PathBuf>,
     /// Hybrid confidence τ ∈ [0, 0.5]: use the network where |σ(z) − 0.5| ≥ τ.
@@ -292,6 +293,8 @@ impl Render<'_> {
                 "samples_per_second": rate,
                 "visibility": args.visibility,
                 "learned_queries": chosen.learned_counts(),
+                "exact_calibration": chosen.calibration.as_ref().map(|(c, _)| c),
+                "exact_calibration_source": chosen.calibration.as_ref().map(|(_, s)| s),
                 "hide_lights": args.hide_lights,
                 "threads": args.threads,
                 "width": width,

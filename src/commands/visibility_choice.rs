@@ -6,6 +6,8 @@
 
 use crate::accel::{build_backend, Backend, Tracer};
 use crate::eval::model_info::load_model;
+use crate::eval::settings::{calibration_for, CalibrationSource};
+use crate::nn::calibration::ExactCalibration;
 use crate::scene::Scene;
 use crate::visibility::hybrid::HybridVisibility;
 use crate::visibility::neural::{NeuralVisibility, QueryCounts};
@@ -24,16 +26,20 @@ pub enum VisibilityChoice {
     Neural,
     /// The network where it is confident (`--confidence τ`), ray tracing the rest.
     Hybrid,
+    /// The network only where its calibration made no error (the model file's
+    /// `exact_calibration`, or one made on the spot), ray tracing the rest.
+    Exact,
 }
 
 impl VisibilityChoice {
     /// Every choice, in the order `--help` lists them.
-    pub const ALL: [VisibilityChoice; 5] = [
+    pub const ALL: [VisibilityChoice; 6] = [
         VisibilityChoice::Traced(Backend::Embree),
         VisibilityChoice::Traced(Backend::Bvh),
         VisibilityChoice::Traced(Backend::Brute),
         VisibilityChoice::Neural,
         VisibilityChoice::Hybrid,
+        VisibilityChoice::Exact,
     ];
 
     /// The default: the ground-truth back end of this build
@@ -48,6 +54,7 @@ impl VisibilityChoice {
             VisibilityChoice::Traced(backend) => backend.name(),
             VisibilityChoice::Neural => "neural",
             VisibilityChoice::Hybrid => "hybrid",
+            VisibilityChoice::Exact => "exact",
         }
     }
 
@@ -59,6 +66,10 @@ impl VisibilityChoice {
             VisibilityChoice::Neural => "the trained network (--model), ray tracing self-shadowing",
             VisibilityChoice::Hybrid => {
                 "the network where it is confident (--confidence τ), ray tracing the rest"
+            }
+            VisibilityChoice::Exact => {
+                "the network only where its calibration made no error (rayvis calibrate), ray \
+                 tracing the rest"
             }
         }
     }
@@ -89,14 +100,16 @@ pub struct ChosenVisibility {
     pub tracer: Arc<dyn Tracer>,
     /// Segments leaving a receiver (the tracer itself for geometric choices).
     pub receiver: Arc<dyn Visibility>,
-    neural: Option<Arc<NeuralVisibility>>,
-    hybrid: Option<Arc<HybridVisibility>>,
+    /// The exact mode's calibration and whether it came from the model file.
+    pub calibration: Option<(ExactCalibration, CalibrationSource)>,
 }
 
 impl ChosenVisibility {
-    /// Build the back ends. `model` is required for `neural` and `hybrid`;
-    /// `confidence` (τ ∈ [0, 0.5]) is used by `hybrid`; `force` accepts a model
-    /// trained on another scene (with a warning on stderr).
+    /// Build the back ends. `model` is required for `neural`, `hybrid` and
+    /// `exact`; `confidence` (τ ∈ [0, 0.5]) is used by `hybrid`; `force` accepts
+    /// a model trained on another scene (with a warning on stderr). `exact`
+    /// takes the model file's calibration when it was made on this scene, and
+    /// otherwise calibrates on the spot (said on stderr).
     pub fn build(
         choice: VisibilityChoice,
         scene: &Scene,
@@ -104,66 +117,52 @@ impl ChosenVisibility {
         confidence: f32,
         force: bool,
     ) -> Result<ChosenVisibility> {
-        let geometric = |backend| -> Result<ChosenVisibility> {
+        if let VisibilityChoice::Traced(backend) = choice {
             let tracer = build_backend(backend, &scene.geometry)?;
-            let receiver: Arc<dyn Visibility> = tracer.clone();
-            Ok(ChosenVisibility {
+            return Ok(ChosenVisibility {
+                receiver: tracer.clone(),
                 tracer,
-                receiver,
-                neural: None,
-                hybrid: None,
-            })
-        };
-        match choice {
-            VisibilityChoice::Traced(backend) => geometric(backend),
-            VisibilityChoice::Neural | VisibilityChoice::Hybrid => {
-                let Some(model_path) = model else {
-                    return Err(Error::input(
-                        "--model: required with --visibility neural or hybrid",
-                    ));
-                };
-                let info = load_model(model_path, scene, force, &|w| eprintln!("{w}"))?;
-                let tracer = build_backend(Backend::ground_truth(), &scene.geometry)?;
-                let fallback: Arc<dyn Visibility> = tracer.clone();
-                let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
-                if choice == VisibilityChoice::Neural {
-                    let neural = Arc::new(NeuralVisibility::new(
-                        info.classifier,
-                        fallback,
-                        r_min,
-                        r_max,
-                    ));
-                    Ok(ChosenVisibility {
-                        tracer,
-                        receiver: neural.clone(),
-                        neural: Some(neural),
-                        hybrid: None,
-                    })
-                } else {
-                    let hybrid = Arc::new(HybridVisibility::new(
-                        info.classifier,
-                        fallback,
-                        r_min,
-                        r_max,
-                        confidence,
-                    )?);
-                    Ok(ChosenVisibility {
-                        tracer,
-                        receiver: hybrid.clone(),
-                        neural: None,
-                        hybrid: Some(hybrid),
-                    })
-                }
-            }
+                calibration: None,
+            });
         }
+        let Some(model_path) = model else {
+            return Err(Error::input(
+                "--model: required with --visibility neural, hybrid or exact",
+            ));
+        };
+        let info = load_model(model_path, scene, force, &|w| eprintln!("{w}"))?;
+        let tracer = build_backend(Backend::ground_truth(), &scene.geometry)?;
+        let fallback: Arc<dyn Visibility> = tracer.clone();
+        let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
+        let classifier = info.classifier.clone();
+        let mut calibration = None;
+        let receiver: Arc<dyn Visibility> = match choice {
+            VisibilityChoice::Neural => {
+                Arc::new(NeuralVisibility::new(classifier, fallback, r_min, r_max))
+            }
+            VisibilityChoice::Hybrid => Arc::new(HybridVisibility::new(
+                classifier, fallback, r_min, r_max, confidence,
+            )?),
+            _ => {
+                let found =
+                    calibration_for(scene, &info, fallback.as_ref(), &|m| eprintln!("{m}"))?;
+                let thresholds = found.0.thresholds;
+                calibration = Some(found);
+                Arc::new(HybridVisibility::with_thresholds(
+                    classifier, fallback, r_min, r_max, thresholds,
+                ))
+            }
+        };
+        Ok(ChosenVisibility {
+            tracer,
+            receiver,
+            calibration,
+        })
     }
 
     /// How the learned back end answered its segments (`None` for geometric ones).
     pub fn learned_counts(&self) -> Option<QueryCounts> {
-        self.neural
-            .as_ref()
-            .map(|n| n.counts())
-            .or_else(|| self.hybrid.as_ref().map(|h| h.counts()))
+        self.receiver.routing()
     }
 }
 

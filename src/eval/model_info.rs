@@ -68,6 +68,7 @@ pub fn load_model(
         metadata: lines,
         run_dir: path.parent().map(Path::to_path_buf),
         training,
+        exact_calibration: metadata.exact_calibration.clone(),
     })
 }
 

@@ -25,6 +25,7 @@
 //! base name (`raw`, `spherical`) and it has no training record. The header's keys are written
 //! in sorted order, so the same model and metadata give the same bytes.
 
+use super::calibration::ExactCalibration;
 use super::encoding::{Encoding, EncodingSpec};
 use super::network::Network;
 use super::preset::Preset;
@@ -72,6 +73,8 @@ pub struct ModelMetadata {
     pub training_epochs: Option<u64>,
     /// Seconds of training (data generation and steps, validation excluded).
     pub training_seconds: Option<f64>,
+    /// The exact mode's calibration, once made (`rayvis calibrate`).
+    pub exact_calibration: Option<ExactCalibration>,
 }
 
 impl ModelMetadata {
@@ -92,6 +95,7 @@ impl ModelMetadata {
             training_samples: None,
             training_epochs: None,
             training_seconds: None,
+            exact_calibration: None,
         }
     }
 
@@ -121,7 +125,7 @@ pub struct NetworkFile {
     pub extra_tensors: HashMap<String, Vec<f32>>,
 }
 
-const MODEL_KEYS: [&str; 17] = [
+const MODEL_KEYS: [&str; 18] = [
     "format",
     "version",
     "architecture",
@@ -139,6 +143,7 @@ const MODEL_KEYS: [&str; 17] = [
     "training_samples",
     "training_epochs",
     "training_seconds",
+    "exact_calibration",
 ];
 
 /// Every model tensor: (name, range in its buffer, is-statistic, shape).
@@ -225,6 +230,10 @@ pub fn write(
     info.insert("training_samples".into(), json(&metadata.training_samples));
     info.insert("training_epochs".into(), json(&metadata.training_epochs));
     info.insert("training_seconds".into(), json(&metadata.training_seconds));
+    // Only once calibrated, so that an uncalibrated model's bytes stay as they were.
+    if let Some(calibration) = &metadata.exact_calibration {
+        info.insert("exact_calibration".into(), json(calibration));
+    }
     for (key, value) in extra_metadata {
         info.insert(key.clone(), value.clone());
     }
@@ -420,6 +429,7 @@ fn read_metadata(path: &Path, info: &HashMap<String, String>) -> Result<ModelMet
         training_samples: optional_field(info, "training_samples", &not_model)?,
         training_epochs: optional_field(info, "training_epochs", &not_model)?,
         training_seconds: optional_field(info, "training_seconds", &not_model)?,
+        exact_calibration: optional_field(info, "exact_calibration", &not_model)?,
     })
 }
 

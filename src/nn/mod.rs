@@ -22,6 +22,7 @@
 
 pub mod adam;
 pub mod batch_norm;
+pub mod calibration;
 pub mod encoding;
 pub mod file;
 pub mod kernel;

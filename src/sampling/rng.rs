@@ -30,6 +30,10 @@ pub enum Domain {
     Evaluation = 7,
     /// Hard (near-silhouette) training rays, keyed by row.
     HardRays = 8,
+    /// The exact mode's calibration rays (never a training or evaluation ray).
+    Calibration = 9,
+    /// The rays that check a calibration's thresholds.
+    CalibrationHeldOut = 10,
 }
 
 /// SplitMix64's finaliser: a bijective mix of 64 bits.

@@ -31,6 +31,7 @@
 //! hard rays on, validation stays on Algorithm 1's rows, and each epoch also
 //! reports accuracy on the validation rows in the 0.01-rad silhouette band.
 
+pub mod calibrate;
 pub mod checkpoint;
 pub mod data;
 pub mod hook;
@@ -408,6 +409,7 @@ impl Run<'_> {
             training_samples: Some(rows_trained(history, epoch)),
             training_epochs: Some(epoch),
             training_seconds: None,
+            exact_calibration: None,
         }
     }
 }

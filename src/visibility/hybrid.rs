@@ -8,9 +8,17 @@
 //! the logit, `|z| ≥ ln((0.5 + τ) / (0.5 − τ))`, which is exact where σ saturates in
 //! f32: `τ = 0` is the pure network, `τ = 0.5` traces every network query. The
 //! confidence `τ` must lie in `[0, 0.5]` ([`HybridVisibility::new`] refuses others).
+//!
+//! The exact mode ([`HybridVisibility::with_thresholds`]) takes two logit
+//! thresholds instead of one τ ([`LogitThresholds`]): visible where
+//! `z ≤ visible_at_most`, else occluded where `z ≥ occluded_at_least`, else
+//! traced — the symmetric case `(−t, t)` is the τ hybrid exactly. The thresholds
+//! come from a calibration ([`crate::nn::calibration`]) that puts them where the
+//! network made no error on its calibration rays.
 
 use super::neural::{prepare_batch, trace_subset, QueryCounters, QueryCounts, RayClassifier};
 use crate::geometry::Ray;
+pub use crate::nn::calibration::LogitThresholds;
 use crate::visibility::Visibility;
 use crate::{Error, Result};
 use std::sync::Arc;
@@ -21,6 +29,15 @@ pub fn logit_threshold(tau: f32) -> f32 {
         f32::INFINITY
     } else {
         ((0.5 + tau) / (0.5 - tau)).ln()
+    }
+}
+
+/// The τ hybrid's thresholds: `(−t, t)` with `t` = [`logit_threshold`]`(τ)`.
+pub fn symmetric_thresholds(tau: f32) -> LogitThresholds {
+    let t = logit_threshold(tau);
+    LogitThresholds {
+        visible_at_most: -t,
+        occluded_at_least: t,
     }
 }
 
@@ -35,14 +52,14 @@ pub fn validate_confidence(tau: f32) -> Result<()> {
     }
 }
 
-/// Network answers where `|σ(z) − 0.5| ≥ τ`, ray tracing elsewhere.
+/// Network answers where it is trusted ([`LogitThresholds`]), ray tracing elsewhere.
 pub struct HybridVisibility {
     classifier: Arc<dyn RayClassifier>,
     tracer: Arc<dyn Visibility>,
     r_min: f32,
     r_max: f32,
-    tau: f32,
-    threshold: f32,
+    tau: Option<f32>,
+    thresholds: LogitThresholds,
     counters: QueryCounters,
 }
 
@@ -57,20 +74,40 @@ impl HybridVisibility {
         tau: f32,
     ) -> Result<Self> {
         validate_confidence(tau)?;
-        Ok(HybridVisibility {
+        let mut hybrid =
+            Self::with_thresholds(classifier, tracer, r_min, r_max, symmetric_thresholds(tau));
+        hybrid.tau = Some(tau);
+        Ok(hybrid)
+    }
+
+    /// The exact mode's back end: the network trusted only where `thresholds`
+    /// say (module docs).
+    pub fn with_thresholds(
+        classifier: Arc<dyn RayClassifier>,
+        tracer: Arc<dyn Visibility>,
+        r_min: f32,
+        r_max: f32,
+        thresholds: LogitThresholds,
+    ) -> Self {
+        HybridVisibility {
             classifier,
             tracer,
             r_min,
             r_max,
-            tau,
-            threshold: logit_threshold(tau),
+            tau: None,
+            thresholds,
             counters: QueryCounters::default(),
-        })
+        }
     }
 
-    /// The confidence τ.
-    pub fn confidence(&self) -> f32 {
+    /// The confidence τ (`None` for thresholds given directly).
+    pub fn confidence(&self) -> Option<f32> {
         self.tau
+    }
+
+    /// Where the network is trusted.
+    pub fn thresholds(&self) -> LogitThresholds {
+        self.thresholds
     }
 
     /// Segments answered by the network (`queried`), without it (`skipped`) and by
@@ -108,12 +145,14 @@ impl Visibility for HybridVisibility {
         }
         let mut queried = 0u64;
         for (&index, &z) in batch.network_index.iter().zip(&logits) {
-            // Confident: |σ(z) − ½| ≥ τ ⇔ |z| ≥ logit(½ + τ). NaN logits are traced.
-            if z.abs() >= self.threshold {
-                occluded[index] = z > 0.0;
-                queried += 1;
-            } else {
-                batch.trace_index.push(index);
+            // Trusted: for the τ hybrid |σ(z) − ½| ≥ τ ⇔ |z| ≥ logit(½ + τ). NaN
+            // logits are traced.
+            match self.thresholds.answer(z) {
+                Some(answer) => {
+                    occluded[index] = answer;
+                    queried += 1;
+                }
+                None => batch.trace_index.push(index),
             }
         }
         trace_subset(self.tracer.as_ref(), segments, &batch.trace_index, occluded);
@@ -227,5 +266,30 @@ mod tests {
             previous = fraction;
         }
         assert!(previous > 0.0);
+    }
+
+    #[test]
+    fn symmetric_thresholds_keep_the_tau_rule() {
+        // The τ hybrid's rule, written out: keep z > 0 where |z| ≥ logit(½ + τ).
+        for tau in [0.0f32, 0.02, 0.1, 0.3, 0.45, 0.5] {
+            let t = logit_threshold(tau);
+            let thresholds = symmetric_thresholds(tau);
+            for z in [
+                -1e9f32,
+                -5.0,
+                -t,
+                -0.3,
+                -0.0,
+                0.0,
+                0.3,
+                t,
+                5.0,
+                1e9,
+                f32::NAN,
+            ] {
+                let rule = (z.abs() >= t).then_some(z > 0.0);
+                assert_eq!(thresholds.answer(z), rule, "τ = {tau}, z = {z}");
+            }
+        }
     }
 }
