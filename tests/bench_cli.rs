@@ -143,6 +143,13 @@ fn the_segment_section_prices_each_model_under_its_name() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("m.safetensors");
     write_model(&model);
+    // A small stored calibration, so that the bench need not make one.
+    let calibrated = Command::new(env!("CARGO_BIN_EXE_rayvis"))
+        .args(["calibrate", model.to_str().unwrap(), "--scene", "scenes/sphere.toml"])
+        .args(["--rays", "20000", "--held-out-rays", "1000"])
+        .output()
+        .unwrap();
+    assert!(calibrated.status.success());
     let named = format!("tiny={}", model.display());
     let mut args = QUICK.to_vec();
     args.extend(["--segment-rounds", "2", "--model", &named]);
@@ -153,7 +160,7 @@ fn the_segment_section_prices_each_model_under_its_name() {
     } else {
         "bvh"
     };
-    for key in [reference, "bvh", "neural_tiny", "hybrid_tiny"] {
+    for key in [reference, "bvh", "neural_tiny", "hybrid_tiny", "exact_tiny"] {
         let ns = segments["ns_per_segment"][key].as_f64();
         assert!(
             ns.is_some_and(|ns| ns > 0.0 && ns.is_finite()),

@@ -12,7 +12,8 @@
 //! camera, its lights as given and soft, 4 spp) answered through the
 //! `Visibility` interface as the renderer calls it, by Embree, the BVH and each
 //! trained model given with `--model NAME=PATH` (its learned back end with
-//! routing and fallback tracing, and its hybrid), priced in rotated rounds
+//! routing and fallback tracing, its hybrid, and its exact mode with the model
+//! file's calibration for this scene or one made on the spot), priced in rotated rounds
 //! ([`crate::eval::segment_cost`]); the renderer's camera samples per second with
 //! the scene's light made soft (radius 0.5) at 4 spp. Without `--model` the
 //! segment section prices the geometric back ends only and says so. The `--json`
@@ -39,6 +40,7 @@ use crate::render::{render, RenderOptions, ShadowBackends};
 use crate::sampling::rng::Domain;
 use crate::scene::{with_radius, Scene};
 use crate::support::threads::with_threads;
+use crate::train::calibrate::calibration_for;
 use crate::visibility::hybrid::validate_confidence;
 use crate::visibility::Visibility;
 use crate::{Error, Result};
@@ -469,13 +471,22 @@ fn segment_section(
         Backend::Bvh => Vec::new(),
         _ => vec![(Backend::Bvh.name().to_string(), bvh.clone())],
     };
-    let priced: Vec<PricedModel> = models
-        .iter()
-        .map(|m| PricedModel {
+    // Each model's exact mode, calibrated on this scene (the file's, or made now).
+    let mut priced = Vec::new();
+    for m in models {
+        let (calibration, _) = calibration_for(
+            scene,
+            m.model.metadata().exact_calibration.as_ref(),
+            m.model.as_ref(),
+            reference.as_ref(),
+            &|note| eprintln!("  {}: {note}", m.name),
+        )?;
+        priced.push(PricedModel {
             name: m.name.clone(),
             classifier: m.model.clone(),
-        })
-        .collect();
+            exact: Some(calibration.thresholds),
+        });
+    }
     let settings = PricingSettings {
         rounds: args.segment_rounds,
         hybrid_confidence: args.confidence,

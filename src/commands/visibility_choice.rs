@@ -6,9 +6,9 @@
 
 use crate::accel::{build_backend, Backend, Tracer};
 use crate::eval::model_info::load_model;
-use crate::eval::settings::{calibration_for, CalibrationSource};
 use crate::nn::calibration::ExactCalibration;
 use crate::scene::Scene;
+use crate::train::calibrate::{calibration_for, CalibrationSource};
 use crate::visibility::hybrid::HybridVisibility;
 use crate::visibility::neural::{NeuralVisibility, QueryCounts};
 use crate::visibility::Visibility;
@@ -144,8 +144,13 @@ impl ChosenVisibility {
                 classifier, fallback, r_min, r_max, confidence,
             )?),
             _ => {
-                let found =
-                    calibration_for(scene, &info, fallback.as_ref(), &|m| eprintln!("{m}"))?;
+                let found = calibration_for(
+                    scene,
+                    info.exact_calibration.as_ref(),
+                    info.classifier.as_ref(),
+                    fallback.as_ref(),
+                    &|m| eprintln!("{m}"),
+                )?;
                 let thresholds = found.0.thresholds;
                 calibration = Some(found);
                 Arc::new(HybridVisibility::with_thresholds(

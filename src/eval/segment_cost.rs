@@ -6,8 +6,9 @@
 //! the ground truth, the other geometric back ends, and per trained model its
 //! learned back end (`neural_<NAME>`: routing, encoding, network, and ray tracing
 //! of the segments with an end inside the bounding sphere, all inside the timed
-//! call) and its hybrid at one confidence (`hybrid_<NAME>`), plus any further
-//! back ends the caller names (the exact mode). Besides, per model, the network
+//! call), its hybrid at one confidence (`hybrid_<NAME>`) and, given its
+//! thresholds, its exact mode (`exact_<NAME>`), plus any further back ends the
+//! caller names. Besides, per model, the network
 //! alone (`neural_<NAME>` in `ns_per_network_query`) on the inputs the routing
 //! hands it, grouped by the same batches.
 //!
@@ -26,7 +27,7 @@
 
 use super::segment_workload::SegmentWorkload;
 use crate::geometry::Ray;
-use crate::visibility::hybrid::HybridVisibility;
+use crate::visibility::hybrid::{HybridVisibility, LogitThresholds};
 use crate::visibility::neural::{
     segment_query, NeuralVisibility, QueryCounts, RayClassifier, SegmentQuery,
 };
@@ -70,10 +71,12 @@ impl PricingSettings {
 /// A trained model to price, by the name its keys carry.
 #[derive(Clone)]
 pub struct PricedModel {
-    /// The `NAME` of `neural_<NAME>` / `hybrid_<NAME>`.
+    /// The `NAME` of `neural_<NAME>` / `hybrid_<NAME>` / `exact_<NAME>`.
     pub name: String,
     /// The network.
     pub classifier: Arc<dyn RayClassifier>,
+    /// Its exact-mode thresholds, when the exact mode is priced too.
+    pub exact: Option<LogitThresholds>,
 }
 
 /// Every figure of one pricing (module docs); the `--json` object's `segments`.
@@ -171,6 +174,17 @@ pub fn price_segments(
         contenders.push((key.clone(), Contender::Backend(Arc::new(neural))));
         let hybrid_key = format!("hybrid_{}", model.name);
         contenders.push((hybrid_key, Contender::Backend(Arc::new(hybrid))));
+        if let Some(thresholds) = model.exact {
+            let exact = HybridVisibility::with_thresholds(
+                model.classifier.clone(),
+                truth_backend.clone(),
+                settings.r_min,
+                settings.r_max,
+                thresholds,
+            );
+            let exact_key = format!("exact_{}", model.name);
+            contenders.push((exact_key, Contender::Backend(Arc::new(exact))));
+        }
         let inputs = network_inputs(workload, settings.r_min, settings.r_max);
         networks.push((key, Contender::Network(model.classifier.clone(), inputs)));
     }
@@ -420,6 +434,10 @@ mod tests {
                 radius: crate::eval::fixtures::normalised_sphere_radius(),
                 sharpness: 1e4,
             }),
+            exact: Some(LogitThresholds {
+                visible_at_most: -50.0,
+                occluded_at_least: 50.0,
+            }),
         };
         let settings = PricingSettings {
             rounds: 3,
@@ -455,7 +473,15 @@ mod tests {
         let routing = pricing.routing["neural_oracle"];
         assert_eq!(routing.total(), n);
         assert!(routing.queried > 0);
-        for key in ["truth", "other", "neural_oracle", "hybrid_oracle"] {
+        // The exact mode traces what its thresholds do not trust: no error.
+        assert_eq!(pricing.disagreements["exact_oracle"], 0);
+        for key in [
+            "truth",
+            "other",
+            "neural_oracle",
+            "hybrid_oracle",
+            "exact_oracle",
+        ] {
             let ns = pricing.ns_per_segment[key];
             let [low, high] = pricing.ns_per_segment_spread[key];
             assert!(

@@ -6,11 +6,9 @@ use super::box_projection::BoxProjectionSettings;
 use super::sweep::SweepSettings;
 use crate::accel::{build_backend, Backend, Tracer};
 use crate::nn::calibration::ExactCalibration;
-use crate::scene::{Geometry, Scene};
-use crate::train::calibrate::{calibrate, CalibrationSettings};
+use crate::scene::Geometry;
 use crate::visibility::hybrid::validate_confidence;
 use crate::visibility::neural::RayClassifier;
-use crate::visibility::Visibility;
 use crate::{Error, Result};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -81,44 +79,6 @@ pub struct ModelInfo {
     pub training: TrainingRecord,
     /// The exact mode's calibration stored in the file, if any.
     pub exact_calibration: Option<ExactCalibration>,
-}
-
-/// Where an exact-mode calibration came from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum CalibrationSource {
-    /// The model file's, made on this scene (`rayvis calibrate`).
-    ModelFile,
-    /// Made for this run (the file has none for this scene), not stored.
-    MadeNow,
-}
-
-/// The exact mode's calibration of `model` on `scene`: the model file's when it
-/// was made on this scene, else a fresh one with the default settings
-/// ([`CalibrationSettings::default`]) labelled by `tracer` (announced through
-/// `note`).
-pub fn calibration_for(
-    scene: &Scene,
-    model: &ModelInfo,
-    tracer: &dyn Visibility,
-    note: &dyn Fn(&str),
-) -> Result<(ExactCalibration, CalibrationSource)> {
-    if let Some(stored) = &model.exact_calibration {
-        if stored.scene_hash == scene.content_hash {
-            return Ok((stored.clone(), CalibrationSource::ModelFile));
-        }
-    }
-    let settings = CalibrationSettings::default();
-    note(&format!(
-        "exact mode: {} holds no calibration for {}; calibrating on {} + {} fresh Algorithm-1 \
-         rays (`rayvis calibrate` stores one)",
-        model.path.display(),
-        scene.name,
-        settings.rays,
-        settings.held_out_rays
-    ));
-    let calibration = calibrate(scene, model.classifier.as_ref(), tracer, &settings)?;
-    Ok((calibration, CalibrationSource::MadeNow))
 }
 
 /// How a model was trained, from its file's metadata (`None` where the file

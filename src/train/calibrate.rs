@@ -188,6 +188,39 @@ fn next_up(v: f32) -> f32 {
     -next_down(-v)
 }
 
+/// Where an exact-mode calibration came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CalibrationSource {
+    /// The model file's, made on this scene (`rayvis calibrate`).
+    ModelFile,
+    /// Made for this run (the file has none for this scene), not stored.
+    MadeNow,
+}
+
+/// The exact mode's calibration of `classifier` on `scene`: `stored` (the model
+/// file's) when it was made on this scene, else a fresh one with the default
+/// settings labelled by `tracer`, announced through `note`.
+pub fn calibration_for(
+    scene: &Scene,
+    stored: Option<&ExactCalibration>,
+    classifier: &dyn RayClassifier,
+    tracer: &dyn Visibility,
+    note: &dyn Fn(&str),
+) -> Result<(ExactCalibration, CalibrationSource)> {
+    if let Some(stored) = stored.filter(|c| c.scene_hash == scene.content_hash) {
+        return Ok((stored.clone(), CalibrationSource::ModelFile));
+    }
+    let settings = CalibrationSettings::default();
+    note(&format!(
+        "exact mode: the model holds no calibration for {}; calibrating on {} + {} fresh \
+         Algorithm-1 rays (`rayvis calibrate` stores one)",
+        scene.name, settings.rays, settings.held_out_rays
+    ));
+    let calibration = calibrate(scene, classifier, tracer, &settings)?;
+    Ok((calibration, CalibrationSource::MadeNow))
+}
+
 /// Store `calibration` in the model file at `path`: the same weights and
 /// metadata with `exact_calibration` set, written atomically in its place.
 pub fn store_calibration(path: &Path, calibration: &ExactCalibration) -> Result<()> {
