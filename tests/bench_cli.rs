@@ -145,7 +145,12 @@ fn the_segment_section_prices_each_model_under_its_name() {
     write_model(&model);
     // A small stored calibration, so that the bench need not make one.
     let calibrated = Command::new(env!("CARGO_BIN_EXE_rayvis"))
-        .args(["calibrate", model.to_str().unwrap(), "--scene", "scenes/sphere.toml"])
+        .args([
+            "calibrate",
+            model.to_str().unwrap(),
+            "--scene",
+            "scenes/sphere.toml",
+        ])
         .args(["--rays", "20000", "--held-out-rays", "1000"])
         .output()
         .unwrap();

@@ -78,8 +78,8 @@ fn tiny_frontier_writes_csv_json_plot_and_page_with_every_kind_of_point() {
     ]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 
-    // The CSV: header, then per model a network row and one hybrid row per τ,
-    // then Embree and the BVH of that model's run.
+    // The CSV: header, then per model a network row, one hybrid row per τ and
+    // the exact row, then Embree and the BVH of that model's run.
     let csv = std::fs::read_to_string(out.join("frontier.csv")).unwrap();
     let lines: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
     let column = |name: &str| lines[0].iter().position(|h| *h == name).unwrap();
@@ -91,11 +91,13 @@ fn tiny_frontier_writes_csv_json_plot_and_page_with_every_kind_of_point() {
             ("fast", "network"),
             ("fast", "hybrid"),
             ("fast", "hybrid"),
+            ("fast", "exact"),
             ("embree", "embree"),
             ("bvh", "bvh"),
             ("old-run", "network"),
             ("old-run", "hybrid"),
             ("old-run", "hybrid"),
+            ("old-run", "exact"),
             ("embree", "embree"),
             ("bvh", "bvh"),
         ]
@@ -104,22 +106,29 @@ fn tiny_frontier_writes_csv_json_plot_and_page_with_every_kind_of_point() {
     assert_eq!(first[column("preset")], "fast");
     assert_eq!(first[column("training_samples")], "123456");
     assert_eq!(first[column("training_seconds")], "12.5");
-    let old = &lines[6];
+    let old = &lines[7];
     assert_eq!(old[column("preset")], "");
     assert_eq!(old[column("training_samples")], "");
     for row in &lines[1..] {
-        let ns: f64 = row[column("ns_per_query")].parse().unwrap();
+        // Every point is priced on the renderer's own segments.
+        let ns: f64 = row[column("ns_per_segment")].parse().unwrap();
         assert!(ns > 0.0, "{row:?}");
         let iou: f64 = row[column("min_iou")].parse().unwrap();
         assert!((0.0..=1.0).contains(&iou), "{row:?}");
     }
-    assert_eq!(lines[4][column("min_iou")], "1", "Embree is the truth");
+    assert_eq!(lines[5][column("min_iou")], "1", "Embree is the truth");
+    // The exact mode answers as the truth does wherever it renders: its
+    // differing pixels are counted, and the network row reports its own
+    // query cost beside the per-segment one.
+    assert!(lines[4][column("differing_pixels")].parse::<u64>().is_ok());
+    let network_query: f64 = lines[1][column("ns_per_network_query")].parse().unwrap();
+    assert!(network_query > 0.0);
 
     // The JSON holds the same rows; the plot and the page exist.
     let rows: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("frontier.json")).unwrap()).unwrap();
     assert_eq!(rows.as_array().unwrap().len(), lines.len() - 1);
-    assert!(rows[6]["preset"].is_null());
+    assert!(rows[7]["preset"].is_null());
     assert_eq!(rows[0]["training_epochs"], serde_json::Value::Null);
     let plot = image::open(out.join("frontier_sphere.png")).unwrap();
     assert_eq!((plot.width(), plot.height()), (720, 440));

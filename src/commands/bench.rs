@@ -40,7 +40,7 @@ use crate::render::{render, RenderOptions, ShadowBackends};
 use crate::sampling::rng::Domain;
 use crate::scene::{with_radius, Scene};
 use crate::support::threads::with_threads;
-use crate::train::calibrate::calibration_for;
+use crate::train::calibrate::{calibration_for, CalibrationSettings};
 use crate::visibility::hybrid::validate_confidence;
 use crate::visibility::Visibility;
 use crate::{Error, Result};
@@ -479,6 +479,7 @@ fn segment_section(
             m.model.metadata().exact_calibration.as_ref(),
             m.model.as_ref(),
             reference.as_ref(),
+            &CalibrationSettings::default(),
             &|note| eprintln!("  {}: {note}", m.name),
         )?;
         priced.push(PricedModel {
@@ -489,7 +490,7 @@ fn segment_section(
     }
     let settings = PricingSettings {
         rounds: args.segment_rounds,
-        hybrid_confidence: args.confidence,
+        hybrid_confidences: vec![args.confidence],
         ..PricingSettings::standard(scene.normalisation.r_min, scene.sampling.r_max)
     };
     let pricing = price_segments(

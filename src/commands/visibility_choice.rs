@@ -8,7 +8,7 @@ use crate::accel::{build_backend, Backend, Tracer};
 use crate::eval::model_info::load_model;
 use crate::nn::calibration::ExactCalibration;
 use crate::scene::Scene;
-use crate::train::calibrate::{calibration_for, CalibrationSource};
+use crate::train::calibrate::{calibration_for, CalibrationSettings, CalibrationSource};
 use crate::visibility::hybrid::HybridVisibility;
 use crate::visibility::neural::{NeuralVisibility, QueryCounts};
 use crate::visibility::Visibility;
@@ -149,6 +149,7 @@ impl ChosenVisibility {
                     info.exact_calibration.as_ref(),
                     info.classifier.as_ref(),
                     fallback.as_ref(),
+                    &CalibrationSettings::default(),
                     &|m| eprintln!("{m}"),
                 )?;
                 let thresholds = found.0.thresholds;

@@ -10,6 +10,7 @@
 //! reproducible on any thread count (timings aside).
 
 use super::box_projection::{box_projection, WallProjection};
+use super::exact::ExactSummary;
 use super::figures::{
     box_figures, confusion_figure, copy_model_figures, error_vs_time_plot, iou_plot,
 };
@@ -17,8 +18,10 @@ use super::ground::{iou_by_distance, mask_confusion, DistanceIou, GroundSettings
 use super::hybrid_sweep::{hybrid_sweep, HybridPoint};
 use super::per_ray::{per_ray_accuracy, PerRayAccuracy};
 use super::query_end::{query_end_study, QueryEndStudy};
+use super::renderer_cost::measure_renderer_cost;
 use super::report::Report;
 use super::report_text::{fill, Measurements};
+use super::segment_cost::SegmentPricing;
 use super::settings::{Backends, EvalSettings, ModelInfo};
 use super::summary::{
     mean, query_ns, BoxProjectionMse, ConfusionSummary, CrossingSummary, EvalSummary,
@@ -53,6 +56,8 @@ pub(crate) struct Measured {
     pub(crate) crossing: CrossingSummary,
     pub(crate) network_query_ns: f64,
     pub(crate) model_figures: Vec<(String, String)>,
+    pub(crate) exact: ExactSummary,
+    pub(crate) segments: SegmentPricing,
 }
 
 /// The measurements on the ground masks.
@@ -158,6 +163,8 @@ fn measure(
     error_vs_time_plot(&timing, dir)?;
     let (crossing, network_query_ns) =
         measure_crossing(scene, model, backends, settings, &segments)?;
+    let (exact, segments) =
+        measure_renderer_cost(scene, model, backends, settings, &ground, progress)?;
 
     confusion_figure(&per_ray.confusion, &dir.join("confusion.png"))?;
     let model_figures = copy_model_figures(model, dir)?;
@@ -172,6 +179,8 @@ fn measure(
         crossing,
         network_query_ns,
         model_figures,
+        exact,
+        segments,
     })
 }
 
@@ -334,6 +343,8 @@ fn summarise(
         reference_iou: measured.ground.reference_iou.clone(),
         query_end: measured.ground.query_end.clone(),
         training: model.training.clone(),
+        exact: measured.exact.clone(),
+        segments: measured.segments.clone(),
     }
 }
 

@@ -7,16 +7,20 @@
 //! one plot per scene `dir/frontier_<scene>.png` (lowest ground-shadow IoU over
 //! the light distances against ns per query, log x) and `dir/index.html`.
 //!
-//! One row per point: a model's network (`network`: ns per query is the classifier
-//! alone on the crossing set, [`super::timing`]), the same model's hybrid at every
-//! τ (`hybrid`: ns per query on the crossing set, which includes tracing what it
-//! hands back), and per scene the geometric back ends on that crossing set
-//! (`embree`, the ground truth, IoU 1 by definition; `bvh`, its IoU measured), all
-//! timed in the model's own run so that ratios are side by side. A value not
-//! measured for a kind of point, or not recorded in an older model file, is empty
-//! in the CSV, `null` in the JSON and "—" in the page.
+//! One row per point: a model's learned back end (`network`), the same model's
+//! hybrid at every τ (`hybrid`), its exact mode (`exact`), and per scene the
+//! geometric back ends (`embree`, the ground truth, IoU 1 by definition; `bvh`,
+//! its IoU measured). The cost of every point is its ns per segment on the
+//! shadow segments of the scene's own renders, answered through the
+//! `Visibility` interface as the renderer calls it — routing, network and
+//! fallback tracing included ([`super::segment_cost`]) — the median of the
+//! rounds, all timed in the model's own run so that ratios are side by side; the
+//! network alone is a column of its own. A value not measured for a kind of
+//! point, or not recorded in an older model file, is empty in the CSV, `null` in
+//! the JSON and "—" in the page.
 
 use super::evaluate::{evaluate, Progress};
+use super::renderer_cost::MODEL_KEY;
 use super::report::{number, percent, Block, Report};
 use super::settings::{Backends, EvalSettings, ModelInfo};
 use super::summary::EvalSummary;
@@ -36,6 +40,8 @@ pub enum PointKind {
     Network,
     /// A model's hybrid at one τ.
     Hybrid,
+    /// A model's exact mode.
+    Exact,
     /// Embree (the ground truth).
     Embree,
     /// The pure-Rust BVH.
@@ -47,6 +53,7 @@ impl PointKind {
         match self {
             PointKind::Network => "network",
             PointKind::Hybrid => "hybrid",
+            PointKind::Exact => "exact",
             PointKind::Embree => "embree",
             PointKind::Bvh => "bvh",
         }
@@ -79,12 +86,18 @@ pub struct FrontierRow {
     pub mask_false_positive_rate: Option<f64>,
     /// Shadow-region FLIP of the soft sweep.
     pub flip_shadow: Option<f64>,
-    /// ns per query (see the module docs).
-    pub ns_per_query: Option<f64>,
-    /// Embree's ns per query on the same crossing set, same run.
+    /// ns per segment on the renderer's segments, routing included (module docs).
+    pub ns_per_segment: Option<f64>,
+    /// The network alone, ns per network query (learned points).
+    pub ns_per_network_query: Option<f64>,
+    /// Embree's ns per segment on the same segments, same run.
     pub embree_ns: Option<f64>,
     /// Fraction of the network's segments handed back to ray tracing (hybrid).
     pub handed_back: Option<f64>,
+    /// Fraction of the renderer's segments ray traced (learned points).
+    pub traced_fraction: Option<f64>,
+    /// Pixels of the sweep's renders that differ from the truth's (exact).
+    pub differing_pixels: Option<u64>,
     /// Model file size in bytes.
     pub model_bytes: Option<u64>,
     /// Training time, seconds.
@@ -188,14 +201,20 @@ pub fn run_frontier(
     write_outputs(rows, dir)
 }
 
-/// The network point and the hybrid points of one model's evaluation.
+/// The key of the evaluated model's `back end` in the segment pricing.
+fn model_key(kind: &str) -> String {
+    format!("{kind}_{MODEL_KEY}")
+}
+
+/// The network point, the hybrid points and the exact point of one model's
+/// evaluation.
 fn model_rows(summary: &EvalSummary, label: &str) -> Vec<FrontierRow> {
-    let embree_ns = summary
-        .crossing
-        .query_ns
-        .get(&TimedBackend::Embree)
-        .copied();
+    let pricing = &summary.segments;
+    let ns = |key: &str| pricing.ns_per_segment.get(key).copied();
+    let traced = |key: &str| pricing.routing.get(key).map(|r| r.traced_fraction());
+    let embree_ns = ns(TimedBackend::Embree.name());
     let training = &summary.training;
+    let network_key = model_key("neural");
     let base = FrontierRow {
         scene: summary.scene.clone(),
         label: label.to_string(),
@@ -208,36 +227,65 @@ fn model_rows(summary: &EvalSummary, label: &str) -> Vec<FrontierRow> {
         mask_false_negative_rate: Some(summary.mask_false_negative_rate),
         mask_false_positive_rate: Some(summary.mask_false_positive_rate),
         flip_shadow: Some(summary.flip_shadow),
-        ns_per_query: Some(summary.network_query_ns),
+        ns_per_segment: ns(&network_key),
+        ns_per_network_query: pricing.ns_per_network_query.get(&network_key).copied(),
         embree_ns,
         handed_back: None,
+        traced_fraction: traced(&network_key),
+        differing_pixels: None,
         model_bytes: Some(training.model_bytes),
         training_seconds: training.seconds,
         training_samples: training.samples,
         report: Some(summary.report.clone()),
     };
-    let hybrid = summary.hybrid_sweep.iter().map(|point| FrontierRow {
-        kind: PointKind::Hybrid,
-        confidence: Some(point.confidence),
-        min_iou: Some(point.min_iou),
-        mean_iou: Some(point.mean_iou),
-        band_accuracy: None,
-        mask_false_negative_rate: Some(point.mask_false_negative_rate),
-        mask_false_positive_rate: Some(point.mask_false_positive_rate),
-        flip_shadow: None,
-        ns_per_query: point.crossing_ns,
-        handed_back: Some(point.handed_back),
-        ..base.clone()
+    let hybrid = summary.hybrid_sweep.iter().map(|point| {
+        let key = match point.confidence == pricing.hybrid_confidence {
+            true => model_key("hybrid"),
+            false => format!("{}@{}", model_key("hybrid"), point.confidence),
+        };
+        FrontierRow {
+            kind: PointKind::Hybrid,
+            confidence: Some(point.confidence),
+            min_iou: Some(point.min_iou),
+            mean_iou: Some(point.mean_iou),
+            band_accuracy: None,
+            mask_false_negative_rate: Some(point.mask_false_negative_rate),
+            mask_false_positive_rate: Some(point.mask_false_positive_rate),
+            flip_shadow: None,
+            ns_per_segment: ns(&key),
+            ns_per_network_query: None,
+            handed_back: Some(point.handed_back),
+            traced_fraction: traced(&key),
+            ..base.clone()
+        }
     });
-    std::iter::once(base.clone()).chain(hybrid).collect()
+    let exact = &summary.exact;
+    let exact_row = FrontierRow {
+        kind: PointKind::Exact,
+        min_iou: Some(exact.iou_min),
+        mean_iou: None,
+        band_accuracy: None,
+        mask_false_negative_rate: Some(exact.mask_false_negative_rate),
+        mask_false_positive_rate: Some(exact.mask_false_positive_rate),
+        flip_shadow: None,
+        ns_per_segment: ns(&model_key("exact")),
+        ns_per_network_query: None,
+        traced_fraction: traced(&model_key("exact")),
+        differing_pixels: Some(exact.differing_pixels),
+        ..base.clone()
+    };
+    std::iter::once(base.clone())
+        .chain(hybrid)
+        .chain(std::iter::once(exact_row))
+        .collect()
 }
 
-/// Embree and the BVH on the model run's crossing set.
+/// Embree and the BVH on the model run's segments.
 fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
-    let embree_ns = summary
-        .crossing
-        .query_ns
-        .get(&TimedBackend::Embree)
+    let pricing = &summary.segments;
+    let embree_ns = pricing
+        .ns_per_segment
+        .get(TimedBackend::Embree.name())
         .copied();
     [
         (PointKind::Embree, TimedBackend::Embree),
@@ -245,7 +293,7 @@ fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
     ]
     .into_iter()
     .filter_map(|(kind, backend)| {
-        let ns = summary.crossing.query_ns.get(&backend).copied()?;
+        let ns = pricing.ns_per_segment.get(backend.name()).copied()?;
         // The truth agrees with itself; another tracer's IoU is measured.
         let iou = match kind {
             PointKind::Embree => Some(1.0),
@@ -263,9 +311,12 @@ fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
             mask_false_negative_rate: None,
             mask_false_positive_rate: None,
             flip_shadow: None,
-            ns_per_query: Some(ns),
+            ns_per_segment: Some(ns),
+            ns_per_network_query: None,
             embree_ns,
             handed_back: None,
+            traced_fraction: None,
+            differing_pixels: None,
             model_bytes: None,
             training_seconds: None,
             training_samples: None,
@@ -276,7 +327,7 @@ fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
 }
 
 /// The CSV header, in the order of [`csv_cells`].
-pub const CSV_HEADER: [&str; 18] = [
+pub const CSV_HEADER: [&str; 21] = [
     "scene",
     "label",
     "kind",
@@ -288,9 +339,12 @@ pub const CSV_HEADER: [&str; 18] = [
     "mask_false_negative_rate",
     "mask_false_positive_rate",
     "flip_shadow",
-    "ns_per_query",
+    "ns_per_segment",
+    "ns_per_network_query",
     "embree_ns_same_run",
     "handed_back",
+    "traced_fraction",
+    "differing_pixels",
     "model_bytes",
     "training_seconds",
     "training_samples",
@@ -313,9 +367,12 @@ pub fn csv_cells(row: &FrontierRow) -> Vec<String> {
         f(row.mask_false_negative_rate),
         f(row.mask_false_positive_rate),
         f(row.flip_shadow),
-        f(row.ns_per_query),
+        f(row.ns_per_segment),
+        f(row.ns_per_network_query),
         f(row.embree_ns),
         f(row.handed_back),
+        f(row.traced_fraction),
+        u(row.differing_pixels),
         u(row.model_bytes),
         f(row.training_seconds),
         u(row.training_samples),
@@ -390,7 +447,7 @@ fn scene_names(rows: &[FrontierRow]) -> Vec<String> {
 /// model's network, one line per model's hybrid, the geometric back ends.
 fn frontier_plot(rows: &[FrontierRow], scene: &str, path: &Path) -> Result<()> {
     let of_scene: Vec<&FrontierRow> = rows.iter().filter(|r| r.scene == scene).collect();
-    let point = |r: &FrontierRow| Some((r.ns_per_query?, r.min_iou?));
+    let point = |r: &FrontierRow| Some((r.ns_per_segment?, r.min_iou?));
     let mut series: Vec<Series> = Vec::new();
     let mut labels: Vec<&str> = Vec::new();
     for r in &of_scene {
@@ -420,6 +477,13 @@ fn frontier_plot(rows: &[FrontierRow], scene: &str, path: &Path) -> Result<()> {
             SeriesStyle::LineAndMarkers,
             colour,
         ));
+        let exact = of(PointKind::Exact).filter_map(|r| point(r)).collect();
+        series.push(Series::new(
+            format!("{label}: exact mode"),
+            exact,
+            SeriesStyle::Markers,
+            colour,
+        ));
     }
     for (offset, kind) in [PointKind::Embree, PointKind::Bvh].into_iter().enumerate() {
         let points: Vec<(f64, f64)> = of_scene
@@ -436,7 +500,7 @@ fn frontier_plot(rows: &[FrontierRow], scene: &str, path: &Path) -> Result<()> {
     }
     let chart = Chart {
         title: format!("Accuracy against time — {scene}"),
-        x_label: "ns per query on the segments the network answers (2 threads, batched)".into(),
+        x_label: "ns per segment on the scene's own render segments (routing included)".into(),
         y_label: "lowest ground-shadow IoU over distances".into(),
         log_x: true,
         log_y: false,
@@ -450,17 +514,20 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
     let mut report = Report::new("rayvis frontier: what accuracy costs in time");
     let s = report.section("The frontier");
     s.push(Block::Paragraph(
-        "Each model on its scene: its network alone (the classifier's batched forward pass on the segments it \
-         answers), its hybrid over τ, and Embree and the BVH on the same segments, timed in the same run. IoU is \
-         the ground-shadow IoU by light distance (lowest and mean over the distances); light leak and phantom are \
-         image-space rates over the same masks; FLIP is over the soft sweep's shadow regions. Each model's full \
-         evaluation report is linked in the JSON and CSV."
+        "Each model on its scene: its learned back end, its hybrid over τ and its exact mode, and Embree and the \
+         BVH, each answering the same shadow segments — those the scene's own renders hand the renderer's \
+         receiver back end, batch by batch — through the interface the renderer calls, routing, network and \
+         fallback tracing included; the median of alternating rounds in the same run. The network alone is a \
+         column of its own. IoU is the ground-shadow IoU by light distance (lowest and mean over the \
+         distances); light leak and phantom are image-space rates over the same masks; FLIP is over the soft \
+         sweep's shadow regions; differing pixels count the exact mode's sweep renders against the truth's. \
+         Each model's full evaluation report is linked in the JSON and CSV."
             .into(),
     ));
     for name in plots {
         s.push(Block::Figure {
             source: name.clone(),
-            caption: format!("{name}: lowest IoU against ns per query (log scale)."),
+            caption: format!("{name}: lowest IoU against ns per segment (log scale)."),
         });
     }
     let dash = |v: Option<String>| v.unwrap_or_else(|| "—".into());
@@ -477,9 +544,12 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
             "light leak",
             "phantom",
             "FLIP (shadow)",
-            "ns / query",
-            "Embree ns",
+            "ns / segment",
+            "network alone, ns / query",
+            "Embree ns / segment",
             "handed back",
+            "traced",
+            "differing pixels",
             "model bytes",
             "training s",
             "training samples",
@@ -500,9 +570,12 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
                     dash(r.mask_false_negative_rate.map(percent)),
                     dash(r.mask_false_positive_rate.map(percent)),
                     dash(r.flip_shadow.map(number)),
-                    dash(r.ns_per_query.map(number)),
+                    dash(r.ns_per_segment.map(number)),
+                    dash(r.ns_per_network_query.map(number)),
                     dash(r.embree_ns.map(number)),
                     dash(r.handed_back.map(percent)),
+                    dash(r.traced_fraction.map(percent)),
+                    dash(r.differing_pixels.map(|n| n.to_string())),
                     dash(r.model_bytes.map(|b| b.to_string())),
                     dash(r.training_seconds.map(number)),
                     dash(r.training_samples.map(|n| n.to_string())),
@@ -560,9 +633,12 @@ mod tests {
             mask_false_negative_rate: None,
             mask_false_positive_rate: None,
             flip_shadow: None,
-            ns_per_query: Some(25.5),
+            ns_per_segment: Some(25.5),
+            ns_per_network_query: None,
             embree_ns: Some(25.5),
             handed_back: None,
+            traced_fraction: None,
+            differing_pixels: None,
             model_bytes: None,
             training_seconds: None,
             training_samples: None,
@@ -571,7 +647,7 @@ mod tests {
         let text = to_csv(&[row]);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines[0].split(',').count(), CSV_HEADER.len());
-        assert_eq!(lines[1], "s,l,embree,,,1,1,,,,,25.5,25.5,,,,,");
+        assert_eq!(lines[1], "s,l,embree,,,1,1,,,,,25.5,,25.5,,,,,,,");
     }
 
     #[test]

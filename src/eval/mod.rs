@@ -5,6 +5,7 @@
 pub mod box_projection;
 pub mod demo;
 pub mod evaluate;
+pub mod exact;
 pub mod figures;
 pub mod fixtures;
 pub mod flip;
@@ -16,6 +17,7 @@ pub mod learning;
 pub mod model_info;
 pub mod per_ray;
 pub mod query_end;
+pub mod renderer_cost;
 pub mod report;
 pub mod report_cost;
 pub mod report_text;

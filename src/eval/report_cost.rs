@@ -1,12 +1,14 @@
 //! The report's sections on cost and on the query end: every back end's ns per
 //! query on the timing set and on the crossing set, the network alone, the hybrid
-//! swept over τ, and the network asked from either end of a segment. Every number
+//! swept over τ, the network asked from either end of a segment, every back end
+//! on the renderer's own segments and the exact mode's renders. Every number
 //! comes from the run's [`EvalSummary`].
 
 use super::report::{number, percent, Block, Report};
 use super::settings::EvalSettings;
 use super::summary::EvalSummary;
 use super::timing::{TimedBackend, TimingRow};
+use crate::train::calibrate::CalibrationSource;
 
 /// The rows of a timing table.
 fn timing_rows(timing: &[TimingRow]) -> Vec<Vec<String>> {
@@ -154,4 +156,89 @@ pub fn query_end_section(report: &mut Report, summary: &EvalSummary) {
             row("shading point (eq. 4.5)", &study.shading_point),
         ],
     });
+}
+
+/// What each back end costs on the segments the renderer itself asks, and the
+/// exact mode's renders against the truth's.
+pub fn renderer_cost_section(report: &mut Report, summary: &EvalSummary) {
+    let s = report.section("Cost on the renderer's own segments, and the exact mode");
+    let pricing = &summary.segments;
+    s.push(Block::Paragraph(format!(
+        "The workload: {}. It asks {} shadow segments in {} batches (a ray tracer alone would be handed {} of them; \
+         the {} self-shadowing segments are always traced and not priced). Every back end answers the same \
+         batches, {} segments a pass, over {} rotated rounds; the figure is the median round, beside the fastest \
+         and slowest. Disagreements count answers that differ from {}'s.",
+        pricing.workload,
+        pricing.segments,
+        pricing.batches,
+        pricing.tracer_segments,
+        pricing.self_shadow_segments,
+        pricing.segments_per_pass,
+        pricing.rounds,
+        pricing.reference,
+    )));
+    let embree = pricing.ns_per_segment.get(&pricing.reference).copied();
+    let rows = pricing
+        .ns_per_segment
+        .iter()
+        .map(|(key, ns)| {
+            let spread = pricing.ns_per_segment_spread.get(key);
+            vec![
+                key.clone(),
+                number(*ns),
+                spread.map_or("–".into(), |[low, high]| {
+                    format!("{}–{}", number(*low), number(*high))
+                }),
+                embree.map_or("–".into(), |e| format!("{:.2}×", ns / e)),
+                pricing
+                    .routing
+                    .get(key)
+                    .map_or("–".into(), |r| percent(r.traced_fraction())),
+                pricing
+                    .disagreements
+                    .get(key)
+                    .map_or("–".into(), |d| d.to_string()),
+            ]
+        })
+        .collect();
+    s.push(Block::Table {
+        caption: "ns per segment on the renderer's workload (the network alone is in ns per network query below)"
+            .into(),
+        header: ["back end", "ns / segment", "rounds", "× truth", "traced", "disagreements"]
+            .map(String::from)
+            .to_vec(),
+        rows,
+    });
+    for (key, ns) in &pricing.ns_per_network_query {
+        s.push(Block::Paragraph(format!(
+            "The network of {key} alone, on the inputs of the segments it answers: {} ns per network query.",
+            number(*ns)
+        )));
+    }
+    let exact = &summary.exact;
+    s.push(Block::Paragraph(format!(
+        "The exact mode trusts the network only where its logit is at most {} (visible) or at least {} (occluded), \
+         thresholds fitted on {} fresh Algorithm-1 rays ({}) and checked on {} held-out ones ({} errors). Over {} \
+         renders of the light sweep ({} pixels), {} pixels differ from the ray-traced render (largest channel \
+         difference {}); it ray traced {} of the receiver's segments. Ground-shadow IoU: lowest mean over the \
+         distances {}, lowest single light {}; light leak {}, phantom {}.",
+        exact.thresholds.visible_at_most,
+        exact.thresholds.occluded_at_least,
+        exact.calibration.calibration_rays,
+        match exact.calibration_source {
+            CalibrationSource::ModelFile => "the model file's, from `rayvis calibrate`",
+            CalibrationSource::MadeNow => "made for this run; the model file has none for this scene",
+        },
+        exact.calibration.held_out_rays,
+        exact.calibration.held_out_errors,
+        exact.renders,
+        exact.pixels,
+        exact.differing_pixels,
+        number(exact.max_pixel_difference),
+        percent(exact.traced_fraction),
+        number(exact.iou_min),
+        number(exact.iou_min_over_lights),
+        percent(exact.mask_false_negative_rate),
+        percent(exact.mask_false_positive_rate),
+    )));
 }

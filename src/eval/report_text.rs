@@ -5,7 +5,7 @@ use super::box_projection::WallProjection;
 use super::ground::DistanceIou;
 use super::per_ray::PerRayAccuracy;
 use super::report::{number, percent, Block, Report};
-use super::report_cost::{query_end_section, timing_section};
+use super::report_cost::{query_end_section, renderer_cost_section, timing_section};
 use super::settings::{EvalSettings, ModelInfo};
 use super::summary::EvalSummary;
 use super::sweep::SweepResult;
@@ -48,6 +48,7 @@ pub fn fill(report: &mut Report, m: &Measurements) {
     ground_section(report, m);
     per_ray_section(report, m);
     timing_section(report, m.settings, m.summary);
+    renderer_cost_section(report, m.summary);
     query_end_section(report, m.summary);
     model_section(report, m);
     provenance_section(report, m);

@@ -40,14 +40,15 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// How much to measure.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct PricingSettings {
     /// Timed rounds (the median is reported).
     pub rounds: usize,
     /// Fewest segments one timed pass answers (the batches are repeated).
     pub min_segments: u64,
-    /// The hybrid's confidence τ.
-    pub hybrid_confidence: f32,
+    /// The hybrid's confidences τ: the first is `hybrid_<NAME>`, each other
+    /// `hybrid_<NAME>@<τ>`.
+    pub hybrid_confidences: Vec<f32>,
     /// The learned domain: bounding-sphere radius `r_min` and training radius `r_max`.
     pub r_min: f32,
     /// See `r_min`.
@@ -61,7 +62,7 @@ impl PricingSettings {
         PricingSettings {
             rounds: 5,
             min_segments: 1 << 19,
-            hybrid_confidence: 0.3,
+            hybrid_confidences: vec![0.3],
             r_min,
             r_max,
         }
@@ -99,8 +100,10 @@ pub struct SegmentPricing {
     pub rounds: usize,
     /// Segments answered per timed pass.
     pub segments_per_pass: u64,
-    /// The hybrid's confidence τ.
+    /// The confidence τ of `hybrid_<NAME>`.
     pub hybrid_confidence: f32,
+    /// Every hybrid τ priced (`hybrid_<NAME>@<τ>` after the first).
+    pub hybrid_confidences: Vec<f32>,
     /// Median ns per segment, by back end key.
     pub ns_per_segment: BTreeMap<String, f64>,
     /// `[lowest, highest]` round of ns per segment, by back end key.
@@ -163,17 +166,22 @@ pub fn price_segments(
             settings.r_min,
             settings.r_max,
         );
-        let hybrid = HybridVisibility::new(
-            model.classifier.clone(),
-            truth_backend.clone(),
-            settings.r_min,
-            settings.r_max,
-            settings.hybrid_confidence,
-        )?;
         let key = format!("neural_{}", model.name);
         contenders.push((key.clone(), Contender::Backend(Arc::new(neural))));
-        let hybrid_key = format!("hybrid_{}", model.name);
-        contenders.push((hybrid_key, Contender::Backend(Arc::new(hybrid))));
+        for (index, &tau) in settings.hybrid_confidences.iter().enumerate() {
+            let hybrid = HybridVisibility::new(
+                model.classifier.clone(),
+                truth_backend.clone(),
+                settings.r_min,
+                settings.r_max,
+                tau,
+            )?;
+            let hybrid_key = match index {
+                0 => format!("hybrid_{}", model.name),
+                _ => format!("hybrid_{}@{tau}", model.name),
+            };
+            contenders.push((hybrid_key, Contender::Backend(Arc::new(hybrid))));
+        }
         if let Some(thresholds) = model.exact {
             let exact = HybridVisibility::with_thresholds(
                 model.classifier.clone(),
@@ -238,7 +246,8 @@ pub fn price_segments(
         reference: reference.to_string(),
         rounds: settings.rounds.max(1),
         segments_per_pass,
-        hybrid_confidence: settings.hybrid_confidence,
+        hybrid_confidence: settings.hybrid_confidences.first().copied().unwrap_or(0.0),
+        hybrid_confidences: settings.hybrid_confidences.clone(),
         ns_per_segment,
         ns_per_segment_spread,
         ns_per_network_query,

@@ -7,6 +7,7 @@ use super::sweep::SweepSettings;
 use crate::accel::{build_backend, Backend, Tracer};
 use crate::nn::calibration::ExactCalibration;
 use crate::scene::Geometry;
+use crate::train::calibrate::CalibrationSettings;
 use crate::visibility::hybrid::validate_confidence;
 use crate::visibility::neural::RayClassifier;
 use crate::{Error, Result};
@@ -147,6 +148,12 @@ pub struct EvalSettings {
     pub timing_resolution: u32,
     /// Timing passes (best kept).
     pub timing_repeats: usize,
+    /// Timed rounds of the pricing on the renderer's segments (median kept).
+    pub segment_rounds: usize,
+    /// Fewest segments per timed pass of that pricing.
+    pub segment_min: u64,
+    /// The exact mode's calibration when the model file has none for the scene.
+    pub calibration: CalibrationSettings,
     /// The command line, for the report.
     pub command_line: String,
 }
@@ -167,6 +174,9 @@ impl EvalSettings {
             confidences: vec![0.1, 0.02, 0.2, 0.3, 0.4, 0.45],
             timing_resolution: 160,
             timing_repeats: 3,
+            segment_rounds: 5,
+            segment_min: 1 << 19,
+            calibration: CalibrationSettings::default(),
             command_line: String::new(),
         }
     }
@@ -183,6 +193,13 @@ impl EvalSettings {
         settings.confidences = vec![0.1, 0.4];
         settings.timing_resolution = 24;
         settings.timing_repeats = 1;
+        settings.segment_rounds = 1;
+        settings.segment_min = 1 << 12;
+        settings.calibration = CalibrationSettings {
+            rays: 100_000,
+            held_out_rays: 20_000,
+            seed: 1,
+        };
         settings
     }
 

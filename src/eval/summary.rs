@@ -8,9 +8,11 @@
 //! prints the same bytes. A rate over an empty set is 0 (see
 //! [`crate::metrics::Confusion`]); a value that could not be measured is `null`.
 
+use super::exact::ExactSummary;
 use super::hybrid_sweep::HybridPoint;
 use super::per_ray::RadiusBand;
 use super::query_end::QueryEndStudy;
+use super::segment_cost::SegmentPricing;
 use super::settings::TrainingRecord;
 use super::sweep::SweepRow;
 use super::timing::{TimedBackend, TimingRow};
@@ -119,6 +121,13 @@ pub struct EvalSummary {
     pub query_end: QueryEndStudy,
     /// How the model was trained (preset, samples, epochs, seconds, file size).
     pub training: TrainingRecord,
+    /// The exact mode: its thresholds, and the sweep rendered with it against
+    /// the truth (differing pixels, largest difference, traced fraction).
+    pub exact: ExactSummary,
+    /// Every back end priced on the shadow segments of the scene's own renders
+    /// (`ns_per_segment` keyed by back end: the ground truth's name, `bvh`,
+    /// `neural_model`, `hybrid_model`, `hybrid_model@τ`, `exact_model`).
+    pub segments: SegmentPricing,
 }
 
 /// The sweep's errors over the shadow regions (see [`super::shadow_region`]).

@@ -118,10 +118,13 @@ fn exposure_for(image: &RenderOutput) -> f32 {
 }
 
 /// The ray-traced and the learned render for one light.
-struct RenderPair {
-    position: Vec3,
-    truth: RenderOutput,
-    test: RenderOutput,
+pub(crate) struct RenderPair {
+    /// The light's position (centre).
+    pub(crate) position: Vec3,
+    /// Ray-traced shadows everywhere.
+    pub(crate) truth: RenderOutput,
+    /// The back end under test on the receiver's segments.
+    pub(crate) test: RenderOutput,
 }
 
 /// The point-light intensity of the sweep: the scene's first light's (a sphere
@@ -134,7 +137,7 @@ fn sweep_intensity(scene: &Scene) -> Vec3 {
 }
 
 /// Both renders for every sweep position, with a light of `radius` (0 = point).
-fn render_pairs(
+pub(crate) fn render_pairs(
     scene: &Scene,
     tracer: &dyn Tracer,
     learned: &dyn Visibility,

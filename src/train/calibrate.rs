@@ -29,7 +29,7 @@ use rayon::prelude::*;
 use std::path::Path;
 
 /// How many rays, from which seed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct CalibrationSettings {
     /// Calibration rays (at least 10⁷ for the exact mode's claim).
     pub rays: u64,
@@ -199,25 +199,25 @@ pub enum CalibrationSource {
 }
 
 /// The exact mode's calibration of `classifier` on `scene`: `stored` (the model
-/// file's) when it was made on this scene, else a fresh one with the default
-/// settings labelled by `tracer`, announced through `note`.
+/// file's) when it was made on this scene, else a fresh one with `settings`
+/// labelled by `tracer`, announced through `note`.
 pub fn calibration_for(
     scene: &Scene,
     stored: Option<&ExactCalibration>,
     classifier: &dyn RayClassifier,
     tracer: &dyn Visibility,
+    settings: &CalibrationSettings,
     note: &dyn Fn(&str),
 ) -> Result<(ExactCalibration, CalibrationSource)> {
     if let Some(stored) = stored.filter(|c| c.scene_hash == scene.content_hash) {
         return Ok((stored.clone(), CalibrationSource::ModelFile));
     }
-    let settings = CalibrationSettings::default();
     note(&format!(
         "exact mode: the model holds no calibration for {}; calibrating on {} + {} fresh \
          Algorithm-1 rays (`rayvis calibrate` stores one)",
         scene.name, settings.rays, settings.held_out_rays
     ));
-    let calibration = calibrate(scene, classifier, tracer, &settings)?;
+    let calibration = calibrate(scene, classifier, tracer, settings)?;
     Ok((calibration, CalibrationSource::MadeNow))
 }
 
