@@ -563,8 +563,8 @@ struct Validation<'a> {
     band: Option<&'a [bool]>,
 }
 
-/// Validate the epoch's weights, record the metrics, write `best.safetensors` if
-/// they improved, the checkpoint and the reports.
+/// Evaluate the epoch's weights on the validation rows, record the metrics,
+/// write `best.safetensors` if they improved, the checkpoint and the reports.
 fn finish_epoch(
     run: &Run,
     state: &mut RunState,
@@ -576,7 +576,7 @@ fn finish_epoch(
     let model = Model::from_network(&state.network, run.metadata(epoch, None, &[]));
     run.options.epoch_hook.call(epoch, &model)?;
     let (val_loss, confusion, band_confusion) =
-        validate_with_band(&model, validation.rows, validation.band);
+        evaluate_with_band(&model, validation.rows, validation.band);
     let per_row = |count: f64| count / tally.rows.max(1) as f64;
     let record = EpochMetrics {
         epoch,
@@ -841,13 +841,13 @@ fn train_epoch_fixed(
 }
 
 /// Mean loss and confusion of `model` on `rows`, in parallel, summed in a fixed order.
-pub fn validate(model: &Model, rows: &Rows) -> (f64, Confusion) {
-    let (loss, confusion, _) = validate_with_band(model, rows, None);
+pub fn evaluate(model: &Model, rows: &Rows) -> (f64, Confusion) {
+    let (loss, confusion, _) = evaluate_with_band(model, rows, None);
     (loss, confusion)
 }
 
-/// [`validate`], and the confusion over the rows flagged in `band` when given.
-pub fn validate_with_band(
+/// [`evaluate`], and the confusion over the rows flagged in `band` when given.
+pub fn evaluate_with_band(
     model: &Model,
     rows: &Rows,
     band: Option<&[bool]>,
