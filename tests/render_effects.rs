@@ -39,10 +39,14 @@ fn point_light_gives_exactly_one_segment_per_shading_point_and_no_light_sampling
     // Every light sample is resolved in exactly one way.
     assert_eq!(
         s.point_light_samples,
-        s.shadow_rays + s.culled_bounding_sphere + s.blocked_by_receiver
+        s.shadow_rays + s.visible_outside_bounding_sphere + s.blocked_by_receiver
     );
     assert_eq!(s.shadow_rays, s.shadow_rays_receiver + s.shadow_rays_self);
-    assert!(s.shadow_rays_self > 0 && s.shadow_rays_receiver > 0 && s.culled_bounding_sphere > 0);
+    assert!(
+        s.shadow_rays_self > 0
+            && s.shadow_rays_receiver > 0
+            && s.visible_outside_bounding_sphere > 0
+    );
     assert!(
         s.facing_away > 0,
         "the sphere's far side faces away from the light"
@@ -74,7 +78,7 @@ fn without_an_occluder_no_segment_is_traced() {
     assert!(!plan.occluder && !plan.self_shadowing);
     let s = render_brute(&scene, &options(2, 2)).stats;
     assert_eq!(s.shadow_rays, 0);
-    assert_eq!(s.culled_bounding_sphere, 0);
+    assert_eq!(s.visible_outside_bounding_sphere, 0);
 }
 
 #[test]

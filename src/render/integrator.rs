@@ -5,14 +5,14 @@
 //! tile reads once (camera frame, receiver planes, the sphere lights the camera
 //! may see, the occluder's bounding sphere), renders the tiles of
 //! [`TILE_SIZE`]² pixels in parallel ([`super::tile`], each worker reusing one
-//! [`Workspace`]), and copies them into the film in tile order, so the image
+//! [`TileBuffers`]), and copies them into the film in tile order, so the image
 //! does not depend on the thread count.
 
 use super::camera::PinholeCamera;
 use super::effects::EffectPlan;
 use super::segments::CullSpheres;
 use super::shading::{Plane, SphereLightShape};
-use super::tile::{render_tile, TileContext, TileResult, Workspace, TILE_SIZE};
+use super::tile::{render_tile, TileBuffers, TileContext, TileResult, TILE_SIZE};
 use super::{RenderOptions, RenderOutput, RenderStats, ShadowBackends};
 use crate::accel::Intersector;
 use crate::scene::{Light, ValidScene};
@@ -114,10 +114,10 @@ fn render_tiles(context: &TileContext, show_progress: bool) -> Vec<TileResult> {
     let progress = crate::support::progress::bar("render", "tiles", tile_count, show_progress);
     let tiles = (0..tile_count)
         .into_par_iter()
-        .map_init(Workspace::default, |workspace, tile| {
+        .map_init(TileBuffers::default, |buffers, tile| {
             let x0 = (tile % tiles_x as u64) as u32 * TILE_SIZE;
             let y0 = (tile / tiles_x as u64) as u32 * TILE_SIZE;
-            let result = render_tile(context, workspace, x0, y0);
+            let result = render_tile(context, buffers, x0, y0);
             progress.inc(1);
             result
         })

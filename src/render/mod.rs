@@ -134,8 +134,10 @@ pub struct RenderStats {
     pub inside_light_samples: u64,
     /// Light samples not in front of the shading point (no segment spawned).
     pub facing_away: u64,
-    /// Segments missing the occluder's bounding sphere: visible, not traced.
-    pub culled_bounding_sphere: u64,
+    /// Segments missing the occluder's bounding sphere: visible, not traced
+    /// (JSON key `culled_bounding_sphere`, kept for the readers of `--json`).
+    #[serde(rename = "culled_bounding_sphere")]
+    pub visible_outside_bounding_sphere: u64,
     /// Segments crossing a receiver plane: occluded analytically, not traced.
     pub blocked_by_receiver: u64,
     /// Segments found occluded by a back end.
@@ -159,7 +161,7 @@ impl RenderStats {
         self.cone_light_samples += other.cone_light_samples;
         self.inside_light_samples += other.inside_light_samples;
         self.facing_away += other.facing_away;
-        self.culled_bounding_sphere += other.culled_bounding_sphere;
+        self.visible_outside_bounding_sphere += other.visible_outside_bounding_sphere;
         self.blocked_by_receiver += other.blocked_by_receiver;
         self.occluded += other.occluded;
         self.seconds += other.seconds;

@@ -101,7 +101,7 @@ struct Sums {
 
 /// The buffers a worker reuses from tile to tile.
 #[derive(Default)]
-pub struct Workspace {
+pub struct TileBuffers {
     uniforms: Vec<Vec<f32>>,
     camera: CameraLanes,
     surface: SurfaceLanes,
@@ -115,7 +115,7 @@ crate::multiversion! {
     /// set level ([`crate::support::isa`]).
     pub fn render_tile(
         context: &TileContext,
-        workspace: &mut Workspace,
+        buffers: &mut TileBuffers,
         x0: u32,
         y0: u32,
     ) -> TileResult => tile_body
@@ -123,7 +123,7 @@ crate::multiversion! {
 
 /// The tile's waves, then its colours.
 #[inline(always)]
-fn tile_body(context: &TileContext, workspace: &mut Workspace, x0: u32, y0: u32) -> TileResult {
+fn tile_body(context: &TileContext, buffers: &mut TileBuffers, x0: u32, y0: u32) -> TileResult {
     let width = context.camera.width();
     let tile_width = TILE_SIZE.min(width - x0);
     let tile_height = TILE_SIZE.min(context.camera.height() - y0);
@@ -138,31 +138,24 @@ fn tile_body(context: &TileContext, workspace: &mut Workspace, x0: u32, y0: u32)
             .map(|&(x, y)| y as u64 * width as u64 + x as u64),
     );
     let lights = context.scene.lights.len();
-    workspace.sums.reset(pixels, lights);
-    workspace.uniforms.resize(2 + 2 * lights, Vec::new());
+    buffers.sums.reset(pixels, lights);
+    buffers.uniforms.resize(2 + 2 * lights, Vec::new());
     let mut stats = RenderStats::default();
     let passes_per_wave = (WAVE / pixels).max(1) as u32;
     let mut done = 0;
     while done < context.spp {
         let passes = passes_per_wave.min(context.spp - done) as usize;
-        wave(
-            context,
-            workspace,
-            &mut streams,
-            &raster,
-            passes,
-            &mut stats,
-        );
+        wave(context, buffers, &mut streams, &raster, passes, &mut stats);
         done += passes as u32;
     }
-    workspace.sums.finish(context, stats)
+    buffers.sums.finish(context, stats)
 }
 
 /// One wave of `passes` samples of every pixel of the tile (module docs).
 #[inline(always)]
 fn wave(
     context: &TileContext,
-    workspace: &mut Workspace,
+    buffers: &mut TileBuffers,
     streams: &mut PixelStreams,
     raster: &[(f32, f32)],
     passes: usize,
@@ -171,18 +164,18 @@ fn wave(
     let pixels = raster.len();
     let n = passes * pixels;
     // 1. Uniforms: pass by pass, each stream's numbers in draw order.
-    for column in &mut workspace.uniforms {
+    for column in &mut buffers.uniforms {
         column.resize(n, 0.0);
     }
     for pass in 0..passes {
-        for column in &mut workspace.uniforms {
+        for column in &mut buffers.uniforms {
             streams.draw(&mut column[pass * pixels..(pass + 1) * pixels]);
         }
     }
     // 2–3. Camera rays and what they see first.
-    let camera = &mut workspace.camera;
+    let camera = &mut buffers.camera;
     camera.reset(n);
-    camera_directions(&context.camera, raster, &workspace.uniforms, camera);
+    camera_directions(&context.camera, raster, &buffers.uniforms, camera);
     let eye = context.camera.eye();
     if let Some(cull) = context.cull {
         camera.trace_occluder(eye, cull.occluder_squared, context.tracer);
@@ -193,11 +186,11 @@ fn wave(
     camera.hit_lights(&context.emitters);
     count_camera(camera, stats);
     // 4. Shading points and what the pixels see directly.
-    let surface = &mut workspace.surface;
+    let surface = &mut buffers.surface;
     surface.reset(n);
     surface.on_planes(camera, eye, &context.planes);
     surface.on_occluder(camera, &context.scene.geometry);
-    workspace.sums.add_camera(
+    buffers.sums.add_camera(
         camera,
         surface,
         !context.emitters.is_empty(),
@@ -205,7 +198,7 @@ fn wave(
     );
     // 5. Light by light: samples, segments, sums.
     for (light_index, light) in context.scene.lights.iter().enumerate() {
-        light_pass(context, workspace, light_index, light, stats);
+        light_pass(context, buffers, light_index, light, stats);
     }
 }
 
@@ -251,19 +244,19 @@ fn count_camera(camera: &CameraLanes, stats: &mut RenderStats) {
 #[inline(always)]
 fn light_pass(
     context: &TileContext,
-    workspace: &mut Workspace,
+    buffers: &mut TileBuffers,
     light_index: usize,
     light: &Light,
     stats: &mut RenderStats,
 ) {
-    let Workspace {
+    let TileBuffers {
         uniforms,
         camera,
         surface,
         light: samples,
         segments,
         sums,
-    } = workspace;
+    } = buffers;
     let numbers = [
         &uniforms[2 + 2 * light_index][..],
         &uniforms[3 + 2 * light_index][..],
@@ -272,15 +265,15 @@ fn light_pass(
     segments.spawn(surface, samples);
     let surfaces = [&camera.kind[..], &camera.index[..]];
     segments.classify(&samples.lit, surfaces, &context.planes, context.cull);
-    let (blocked, culled) = segments.fate.iter().fold((0, 0), |(b, c), &fate| {
+    let (blocked, visible) = segments.fate.iter().fold((0, 0), |(b, v), &fate| {
         (
             b + u64::from(fate == BLOCKED),
-            c + u64::from(fate == VISIBLE),
+            v + u64::from(fate == VISIBLE),
         )
     });
     let traced = segments.trace(&camera.kind, context.shadows);
     sums.add_light(light_index, camera, samples, segments);
-    count_light(stats, counts, blocked, culled, context.cull.is_some());
+    count_light(stats, counts, blocked, visible, context.cull.is_some());
     stats.shadow_rays_receiver += traced.receiver;
     stats.shadow_rays_self += traced.occluder;
     stats.shadow_rays += traced.receiver + traced.occluder;
@@ -292,7 +285,7 @@ fn count_light(
     stats: &mut RenderStats,
     counts: SampleCounts,
     blocked: u64,
-    culled: u64,
+    visible: u64,
     occluder: bool,
 ) {
     stats.point_light_samples += counts.point;
@@ -300,8 +293,9 @@ fn count_light(
     stats.inside_light_samples += counts.inside;
     stats.facing_away += counts.facing_away;
     stats.blocked_by_receiver += blocked;
-    // Without an occluder nothing is culled: every segment is visible outright.
-    stats.culled_bounding_sphere += if occluder { culled } else { 0 };
+    // Without an occluder no segment is decided by the bounding sphere: every
+    // segment is visible outright.
+    stats.visible_outside_bounding_sphere += if occluder { visible } else { 0 };
 }
 
 impl Sums {
