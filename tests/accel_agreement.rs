@@ -113,7 +113,7 @@ fn backends_agree_on_algorithm1_occlusion_except_at_edges() {
                     assert!(
                         distance <= band,
                         "{name}: {} disagrees with brute force on {ray:?} (edge distance {distance})",
-                        Intersector::name(backend.as_ref())
+                        backend.name()
                     );
                 }
             }
@@ -144,7 +144,7 @@ fn backends_agree_on_closest_hits_of_random_rays() {
                         assert!(
                             relative <= 1e-4 && tie,
                             "{name}: {} {b:?} vs brute {a:?} on {ray:?}",
-                            Intersector::name(backend.as_ref())
+                            backend.name()
                         );
                         assert!((b.u + b.v) <= 1.0 + 1e-5 && b.u >= -1e-6 && b.v >= -1e-6);
                     }
@@ -153,7 +153,7 @@ fn backends_agree_on_closest_hits_of_random_rays() {
                         assert!(
                             distance <= band,
                             "{name}: {} hit/miss disagreement on {ray:?} ({distance})",
-                            Intersector::name(backend.as_ref())
+                            backend.name()
                         );
                     }
                 }

@@ -26,8 +26,8 @@ fn backends(geometry: &Geometry) -> Vec<Box<dyn Tracer>> {
 }
 
 /// The back end's short name.
-fn name(backend: &dyn Tracer) -> &'static str {
-    rayvis::accel::Intersector::name(backend)
+fn name(backend: &dyn Tracer) -> &str {
+    backend.name()
 }
 
 fn occluded(backend: &dyn Tracer, ray: &Ray) -> bool {

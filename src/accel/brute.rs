@@ -25,10 +25,6 @@ impl BruteForce {
 }
 
 impl Intersector for BruteForce {
-    fn name(&self) -> &'static str {
-        "brute"
-    }
-
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
         if !ray.is_valid() {
             return None;

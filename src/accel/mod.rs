@@ -38,11 +38,9 @@ pub struct Hit {
 }
 
 /// Closest-hit queries. Implementations are immutable and shared between threads;
-/// callers parallelise over batches.
+/// callers parallelise over batches. A back end's name is its
+/// [`crate::visibility::Visibility::name`] (every back end answers both queries).
 pub trait Intersector: Send + Sync {
-    /// Short name of the back end (`"embree"`, `"bvh"`, `"brute"`).
-    fn name(&self) -> &'static str;
-
     /// The closest hit with `0 < t ≤ ray.t_max`, if any.
     fn intersect(&self, ray: &Ray) -> Option<Hit>;
 
@@ -121,7 +119,8 @@ impl Backend {
     /// Every geometric back end, the ground truth first.
     pub const ALL: [Backend; 3] = [Backend::Embree, Backend::Bvh, Backend::Brute];
 
-    /// The name used on the command line, in JSON and by [`Intersector::name`].
+    /// The name used on the command line, in JSON and by the back end's
+    /// [`crate::visibility::Visibility::name`].
     pub fn name(self) -> &'static str {
         match self {
             Backend::Embree => "embree",

@@ -203,10 +203,6 @@ impl Bvh {
 }
 
 impl Intersector for Bvh {
-    fn name(&self) -> &'static str {
-        "bvh"
-    }
-
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
         if !is_traceable(ray) {
             return None;

@@ -255,10 +255,6 @@ impl Embree {
 }
 
 impl Intersector for Embree {
-    fn name(&self) -> &'static str {
-        "embree"
-    }
-
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
         if !is_traceable(ray) {
             return None;
