@@ -1,6 +1,7 @@
 //! Scenes: what is rendered and sampled, validated and flattened.
 //!
-//! A scene file (versioned TOML, see [`format`]) names one occluder (a mesh file,
+//! A scene file (versioned TOML, see [`format`]; its tables are [`records`] and
+//! [`occluder`]) names one occluder (a mesh file,
 //! an analytic sphere, a box or a procedural mesh), its normalisation, receivers,
 //! lights, a camera, albedos and the Algorithm-1 sampling parameters. Loading parses
 //! (unknown keys are errors), validates every field with a message naming the file
@@ -16,7 +17,9 @@
 pub mod format;
 pub mod mesh;
 pub mod normalise;
+pub mod occluder;
 pub mod procedural;
+pub mod records;
 pub mod triangulate;
 pub mod validated;
 

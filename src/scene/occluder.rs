@@ -1,0 +1,253 @@
+//! The `[occluder]` table: exactly one shape (an OBJ mesh, an analytic sphere, a
+//! cube, a torus, a UV sphere mesh, a lattice of rods) and an optional rotation,
+//! and how each shape is checked and built into geometry in source units (rotated,
+//! not yet normalised). Every error names its field (`occluder.torus.minor_radius`).
+
+use crate::scene::{mesh, procedural, Geometry, Sphere};
+use crate::{Error, Result};
+use glam::Vec3;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Most triangles a procedural occluder may have (guards memory).
+pub const MAX_PROCEDURAL_TRIANGLES: u64 = 50_000_000;
+
+/// `[occluder]`: exactly one shape key, plus an optional rotation.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OccluderFile {
+    /// OBJ file path relative to the scene file.
+    pub mesh: Option<PathBuf>,
+    /// Analytic sphere.
+    pub sphere: Option<SphereFile>,
+    /// Box of 12 triangles.
+    pub cube: Option<CubeFile>,
+    /// Procedural torus.
+    pub torus: Option<TorusFile>,
+    /// Procedural UV sphere mesh.
+    pub sphere_mesh: Option<SphereMeshFile>,
+    /// Procedural lattice of thin rods.
+    pub lattice: Option<LatticeFile>,
+    /// Euler angles (degrees) about x, then y, then z, applied before normalisation.
+    pub rotation_deg: Option<[f32; 3]>,
+}
+
+/// `occluder.sphere`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereFile {
+    /// Centre (default origin).
+    #[serde(default)]
+    pub center: [f32; 3],
+    /// Radius (default 1).
+    #[serde(default = "one")]
+    pub radius: f32,
+}
+
+/// `occluder.cube`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CubeFile {
+    /// Edge length (default 1).
+    #[serde(default = "one")]
+    pub size: f32,
+}
+
+/// `occluder.torus` (axis z before rotation).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TorusFile {
+    /// Radius of the tube's centre circle (default 1).
+    #[serde(default = "one")]
+    pub major_radius: f32,
+    /// Tube radius (default 0.4), smaller than `major_radius`.
+    #[serde(default = "default_minor_radius")]
+    pub minor_radius: f32,
+    /// Segments around the axis (default 64, ≥ 3).
+    #[serde(default = "default_major_segments")]
+    pub major_segments: u32,
+    /// Segments around the tube (default 32, ≥ 3).
+    #[serde(default = "default_minor_segments")]
+    pub minor_segments: u32,
+}
+
+/// `occluder.sphere_mesh`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereMeshFile {
+    /// Radius (default 1).
+    #[serde(default = "one")]
+    pub radius: f32,
+    /// Latitude bands (default 32, ≥ 2).
+    #[serde(default = "default_minor_segments")]
+    pub rings: u32,
+    /// Longitude slices (default 64, ≥ 3).
+    #[serde(default = "default_major_segments")]
+    pub segments: u32,
+}
+
+/// `occluder.lattice`: the grid lines of `cells³` cubes filling the unit cube, as
+/// rods (see [`procedural::lattice`]).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatticeFile {
+    /// Cubes along each edge (default 2, ≥ 1).
+    #[serde(default = "default_lattice_cells")]
+    pub cells: u32,
+    /// Rod radius in units of the cube's edge (default 0.04), below a quarter cell
+    /// so that the holes between rods stay open.
+    #[serde(default = "default_rod_radius")]
+    pub rod_radius: f32,
+    /// Sides of each rod's cross-section (default 8, ≥ 3).
+    #[serde(default = "default_rod_sides")]
+    pub sides: u32,
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+fn default_minor_radius() -> f32 {
+    0.4
+}
+
+fn default_major_segments() -> u32 {
+    64
+}
+
+fn default_minor_segments() -> u32 {
+    32
+}
+
+fn default_lattice_cells() -> u32 {
+    2
+}
+
+fn default_rod_radius() -> f32 {
+    0.04
+}
+
+fn default_rod_sides() -> u32 {
+    8
+}
+
+/// Build the occluder's geometry in source units (rotated, not yet normalised).
+pub(super) fn build_occluder(
+    path: &Path,
+    base: &Path,
+    occluder: &OccluderFile,
+    hasher: &mut blake3::Hasher,
+) -> Result<Geometry> {
+    let field = |message: String| Error::in_file(path, message);
+    let shapes = [
+        occluder.mesh.is_some(),
+        occluder.sphere.is_some(),
+        occluder.cube.is_some(),
+        occluder.torus.is_some(),
+        occluder.sphere_mesh.is_some(),
+        occluder.lattice.is_some(),
+    ];
+    let given = shapes.iter().filter(|&&s| s).count();
+    if given != 1 {
+        return Err(field(format!(
+            "occluder: give exactly one of `mesh`, `sphere`, `cube`, `torus`, `sphere_mesh`, `lattice` (got {given})"
+        )));
+    }
+    let mut geometry = if let Some(mesh_path) = &occluder.mesh {
+        let resolved = base.join(mesh_path);
+        let (mesh, bytes) = mesh::load_obj(&resolved)
+            .map_err(|e| Error::input(format!("{}: occluder.mesh: {e}", path.display())))?;
+        hasher.update(&bytes);
+        mesh.into_geometry()
+    } else if let Some(sphere) = &occluder.sphere {
+        Geometry {
+            spheres: vec![Sphere {
+                center: super::validated::finite_vector(
+                    "occluder.sphere.center",
+                    Vec3::from_array(sphere.center),
+                )
+                .map_err(field)?,
+                radius: positive("occluder.sphere.radius", sphere.radius).map_err(field)?,
+            }],
+            ..Geometry::default()
+        }
+    } else if let Some(cube) = &occluder.cube {
+        procedural::cube(positive("occluder.cube.size", cube.size).map_err(field)?)
+    } else if let Some(torus) = &occluder.torus {
+        let major = positive("occluder.torus.major_radius", torus.major_radius).map_err(field)?;
+        let minor = positive("occluder.torus.minor_radius", torus.minor_radius).map_err(field)?;
+        if minor >= major {
+            return Err(field(format!(
+                "occluder.torus.minor_radius: must be smaller than major_radius = {major} (a torus with a hole), got {minor}"
+            )));
+        }
+        check_segments("occluder.torus.major_segments", torus.major_segments, 3).map_err(field)?;
+        check_segments("occluder.torus.minor_segments", torus.minor_segments, 3).map_err(field)?;
+        let triangles = 2 * torus.major_segments as u64 * torus.minor_segments as u64;
+        check_triangle_budget("occluder.torus", triangles).map_err(field)?;
+        procedural::torus(major, minor, torus.major_segments, torus.minor_segments)
+    } else if let Some(sphere) = &occluder.sphere_mesh {
+        let radius = positive("occluder.sphere_mesh.radius", sphere.radius).map_err(field)?;
+        check_segments("occluder.sphere_mesh.rings", sphere.rings, 2).map_err(field)?;
+        check_segments("occluder.sphere_mesh.segments", sphere.segments, 3).map_err(field)?;
+        let triangles = 2 * sphere.segments as u64 * (sphere.rings as u64 - 1);
+        check_triangle_budget("occluder.sphere_mesh", triangles).map_err(field)?;
+        procedural::uv_sphere(radius, sphere.rings, sphere.segments)
+    } else if let Some(lattice) = &occluder.lattice {
+        build_lattice(lattice).map_err(field)?
+    } else {
+        unreachable!("exactly one shape was checked above")
+    };
+    if let Some(degrees) = occluder.rotation_deg {
+        if !degrees.iter().all(|d| d.is_finite()) {
+            return Err(field(format!(
+                "occluder.rotation_deg: angles must be finite, got {degrees:?}"
+            )));
+        }
+        procedural::rotate(&mut geometry, procedural::rotation_from_degrees(degrees));
+    }
+    Ok(geometry)
+}
+
+/// Check `occluder.lattice` and generate it.
+fn build_lattice(lattice: &LatticeFile) -> std::result::Result<Geometry, String> {
+    check_segments("occluder.lattice.cells", lattice.cells, 1)?;
+    check_segments("occluder.lattice.sides", lattice.sides, 3)?;
+    let radius = positive("occluder.lattice.rod_radius", lattice.rod_radius)?;
+    let quarter_cell = 0.25 / lattice.cells as f32;
+    if radius >= quarter_cell {
+        return Err(format!(
+            "occluder.lattice.rod_radius: must be below a quarter cell (1 / (4 · cells) = {quarter_cell}) so the lattice keeps its holes, got {radius}"
+        ));
+    }
+    let rods = 3 * (lattice.cells as u64 + 1).pow(2);
+    check_triangle_budget("occluder.lattice", rods * (4 * lattice.sides as u64 - 4))?;
+    Ok(procedural::lattice(lattice.cells, radius, lattice.sides))
+}
+
+/// Check a length is finite and > 0.
+fn positive(name: &str, value: f32) -> std::result::Result<f32, String> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(format!("{name}: must be a finite number > 0, got {value}"))
+    }
+}
+
+fn check_segments(name: &str, value: u32, least: u32) -> std::result::Result<(), String> {
+    if value < least {
+        Err(format!("{name}: must be at least {least}, got {value}"))
+    } else {
+        Ok(())
+    }
+}
+
+fn check_triangle_budget(name: &str, triangles: u64) -> std::result::Result<(), String> {
+    if triangles > MAX_PROCEDURAL_TRIANGLES {
+        Err(format!(
+            "{name}: {triangles} triangles exceed the limit of {MAX_PROCEDURAL_TRIANGLES}"
+        ))
+    } else {
+        Ok(())
+    }
+}
