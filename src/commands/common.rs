@@ -61,7 +61,7 @@ pub fn print_json(value: &serde_json::Value) {
 /// A `--model` path: the file itself, or a run folder's `best.safetensors`.
 pub fn model_file(path: &Path) -> Result<PathBuf> {
     if path.is_dir() {
-        let best = path.join("best.safetensors");
+        let best = path.join(crate::train::BEST_MODEL);
         if !best.is_file() {
             return Err(Error::in_file(
                 path,

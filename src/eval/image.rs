@@ -1,12 +1,14 @@
-//! Small image tools for the report: sRGB encoding, colour maps, panels, PNG files.
+//! Small image tools for the report: 8-bit sRGB images (the film's encoder,
+//! [`crate::render::film::to_srgb8`]), colour maps, panels, PNG files.
 //!
 //! Conventions: linear RGB images are `[f32; 3]` per pixel, row-major, row 0 at the
 //! top. PNGs are 8-bit sRGB; a linear value `v` is shown as `encode(exposure · v)`
 //! clamped to [0, 1] (the exposure is stated in the report). Scalar fields (raw
 //! network output, error maps) are shown through a colour map over a stated range.
 
-use crate::support::output::write_atomically;
-use crate::{Error, Result};
+use crate::render::film::to_srgb8;
+use crate::support::png::{write_png, PngPixels};
+use crate::Result;
 use std::path::Path;
 
 /// An 8-bit sRGB image, row-major, three bytes per pixel.
@@ -59,14 +61,7 @@ impl Rgb8Image {
 
     /// Write a PNG atomically (never a half-written file).
     pub fn write_png(&self, path: &Path) -> Result<()> {
-        let buffer = image::RgbImage::from_raw(self.width, self.height, self.data.clone())
-            .ok_or_else(|| Error::runtime("image buffer of the wrong size"))?;
-        write_atomically(path, |file| {
-            let mut writer = std::io::BufWriter::new(file);
-            buffer
-                .write_to(&mut writer, image::ImageFormat::Png)
-                .map_err(|e| Error::in_file(path, format!("cannot write PNG: {e}")))
-        })
+        write_png(path, self.width, self.height, &self.data, PngPixels::Rgb8)
     }
 }
 
@@ -92,35 +87,18 @@ pub fn grid(tiles: &[Rgb8Image], columns: usize, gap: u32) -> Rgb8Image {
     canvas
 }
 
-/// The sRGB transfer function on [0, 1].
-pub fn srgb_encode(linear: f32) -> f32 {
-    // IEC 61966-2-1: a linear toe below 0.0031308, a 1/2.4 power above.
-    let v = linear.clamp(0.0, 1.0);
-    if v <= 0.003_130_8 {
-        12.92 * v
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
-    }
-}
-
-/// A linear RGB film as 8-bit sRGB with `exposure` applied.
+/// A linear RGB film as 8-bit sRGB with the linear factor `exposure` applied
+/// ([`to_srgb8`]).
 pub fn linear_to_srgb8(width: u32, height: u32, rgb: &[[f32; 3]], exposure: f32) -> Rgb8Image {
     assert_eq!(
         rgb.len(),
         (width * height) as usize,
         "one pixel per position"
     );
-    let mut data = Vec::with_capacity(rgb.len() * 3);
-    for pixel in rgb {
-        for &channel in pixel {
-            let v = if channel.is_finite() { channel } else { 0.0 };
-            data.push((srgb_encode(exposure * v) * 255.0 + 0.5) as u8);
-        }
-    }
     Rgb8Image {
         width,
         height,
-        data,
+        data: to_srgb8(rgb, exposure),
     }
 }
 
@@ -242,6 +220,7 @@ mod tests {
 
     #[test]
     fn srgb_encoding_matches_the_standard_at_known_points() {
+        use crate::render::film::srgb_encode;
         assert_eq!(srgb_encode(0.0), 0.0);
         assert!((srgb_encode(1.0) - 1.0).abs() < 1e-6);
         // 18 % grey encodes to about 0.4613.

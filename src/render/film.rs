@@ -12,6 +12,7 @@
 //! channels, in f64; relative RMSE is RMSE divided by the reference's mean value.
 
 use crate::support::output::write_atomically;
+use crate::support::png::{write_png as write_png_pixels, PngPixels};
 use crate::{Error, Result};
 use std::path::Path;
 
@@ -27,12 +28,18 @@ pub fn srgb_encode(linear: f32) -> f32 {
     }
 }
 
-/// Encode linear RGB to 8-bit sRGB bytes with exposure `2^stops`.
-pub fn to_srgb8(rgb: &[[f32; 3]], exposure_stops: f32) -> Vec<u8> {
-    let scale = exposure_stops.exp2();
+/// Encode linear RGB to 8-bit sRGB bytes, each channel multiplied by the linear
+/// `exposure` factor (`2^stops` for an exposure in stops) first. NaN reads as 0;
+/// ±∞ clamp like every other value.
+pub fn to_srgb8(rgb: &[[f32; 3]], exposure: f32) -> Vec<u8> {
     // Expose, clamp and encode, then round to the nearest of 256 levels.
     rgb.iter()
-        .flat_map(|pixel| pixel.map(|c| (srgb_encode(c * scale) * 255.0 + 0.5) as u8))
+        .flat_map(|pixel| {
+            pixel.map(|c| {
+                let exposed = if c.is_nan() { 0.0 } else { c * exposure };
+                (srgb_encode(exposed) * 255.0 + 0.5) as u8
+            })
+        })
         .collect()
 }
 
@@ -107,8 +114,8 @@ pub fn write_png(
     exposure_stops: f32,
 ) -> Result<()> {
     check_size(path, width, height, rgb.len())?;
-    let bytes = to_srgb8(rgb, exposure_stops);
-    write_png_bytes(path, width, height, bytes, image::ColorType::Rgb8)
+    let bytes = to_srgb8(rgb, exposure_stops.exp2());
+    write_png_pixels(path, width, height, &bytes, PngPixels::Rgb8)
 }
 
 /// Write a single-channel image in [0, 1] as an 8-bit grey PNG (linear, no sRGB
@@ -118,8 +125,8 @@ pub fn write_grey_png(path: &Path, width: u32, height: u32, values: &[f32]) -> R
     let bytes = values
         .iter()
         .map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
-        .collect();
-    write_png_bytes(path, width, height, bytes, image::ColorType::L8)
+        .collect::<Vec<u8>>();
+    write_png_pixels(path, width, height, &bytes, PngPixels::Grey8)
 }
 
 /// Write RGB values in [0, 1] as an 8-bit PNG without exposure or sRGB curve
@@ -129,22 +136,8 @@ pub fn write_data_png(path: &Path, width: u32, height: u32, rgb: &[[f32; 3]]) ->
     let bytes = rgb
         .iter()
         .flat_map(|p| p.map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8))
-        .collect();
-    write_png_bytes(path, width, height, bytes, image::ColorType::Rgb8)
-}
-
-fn write_png_bytes(
-    path: &Path,
-    width: u32,
-    height: u32,
-    bytes: Vec<u8>,
-    color: image::ColorType,
-) -> Result<()> {
-    write_atomically(path, |file| {
-        let encoder = image::codecs::png::PngEncoder::new(std::io::BufWriter::new(file));
-        image::ImageEncoder::write_image(encoder, &bytes, width, height, color.into())
-            .map_err(|e| Error::runtime(format!("{}: cannot write PNG: {e}", path.display())))
-    })
+        .collect::<Vec<u8>>();
+    write_png_pixels(path, width, height, &bytes, PngPixels::Rgb8)
 }
 
 /// The PNG written beside an EXR: same path with the extension `png`.
@@ -239,7 +232,7 @@ mod tests {
         assert!((srgb_encode(0.003_130_8) - 0.040_45).abs() < 1e-4);
         assert!((srgb_encode(0.214_041_14) - 0.5).abs() < 1e-4);
         // 2·2⁻¹ = 1 → 255; 0.5·2⁻¹ = 0.25 → 0.5371 → 137.
-        assert_eq!(to_srgb8(&[[2.0, 0.5, 0.0]], -1.0), vec![255, 137, 0]);
+        assert_eq!(to_srgb8(&[[2.0, 0.5, 0.0]], 0.5), vec![255, 137, 0]);
     }
 
     #[test]

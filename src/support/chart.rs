@@ -10,7 +10,7 @@
 //! chart. Text needs the plot font ([`super::plot_font`]); without it the chart is
 //! drawn without any text rather than failing.
 
-use super::output::write_atomically;
+use super::png::{write_png, PngPixels};
 use crate::{Error, Result};
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
@@ -107,17 +107,7 @@ pub fn draw_charts(path: &Path, charts: &[Chart], width: u32, height: u32) -> Re
         });
         drawn.map_err(|e| Error::runtime(format!("{}: cannot draw: {e}", path.display())))?;
     }
-    write_png(path, width, height, &pixels)
-}
-
-/// Write 8-bit RGB `pixels` (row-major, `width × height × 3`) as a PNG, atomically.
-pub fn write_png(path: &Path, width: u32, height: u32, pixels: &[u8]) -> Result<()> {
-    use image::ImageEncoder;
-    write_atomically(path, |file| {
-        image::codecs::png::PngEncoder::new(std::io::BufWriter::new(file))
-            .write_image(pixels, width, height, image::ExtendedColorType::Rgb8)
-            .map_err(|e| Error::in_file(path, format!("cannot write PNG: {e}")))
-    })
+    write_png(path, width, height, &pixels, PngPixels::Rgb8)
 }
 
 /// The axis range that shows every usable value with a margin: a factor 1.5 on a

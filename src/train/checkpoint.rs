@@ -206,7 +206,7 @@ pub fn restore_best_model(
         let best = load(&source)?;
         return file::write(target, &best.network, metadata, &[], &[]);
     }
-    let previous = from.join("best.safetensors");
+    let previous = from.join(super::BEST_MODEL);
     if previous.is_file() && !same_file(&previous, target) {
         let bytes = std::fs::read(&previous)
             .map_err(|e| Error::in_file(&previous, format!("cannot read: {e}")))?;

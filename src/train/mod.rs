@@ -60,7 +60,7 @@ use reports::write_reports;
 use std::path::{Path, PathBuf};
 
 /// The best model's file name in the run directory.
-const BEST_MODEL: &str = "best.safetensors";
+pub const BEST_MODEL: &str = "best.safetensors";
 
 /// Training data read from files instead of generated.
 #[derive(Clone, Debug, PartialEq)]
@@ -245,7 +245,7 @@ pub fn train_from(
     Ok(TrainSummary {
         history: state.history,
         best_epoch: state.best_epoch,
-        best_model: run_dir.join("best.safetensors"),
+        best_model: run_dir.join(BEST_MODEL),
         train_samples_per_s: if throughput.seconds > 0.0 {
             throughput.rows as f64 / throughput.seconds
         } else {

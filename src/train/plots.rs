@@ -7,7 +7,8 @@
 
 use super::metrics::EpochMetrics;
 use crate::metrics::Confusion;
-use crate::support::chart::{draw_charts, write_png, Chart, Series, SeriesStyle};
+use crate::support::chart::{draw_charts, Chart, Series, SeriesStyle};
+use crate::support::png::{write_png, PngPixels};
 use crate::{Error, Result};
 use plotters::prelude::*;
 use std::path::Path;
@@ -128,5 +129,5 @@ pub fn confusion_matrix(path: &Path, confusion: &Confusion, title: &str) -> Resu
         Ok(())
     };
     draw().map_err(|e| plot_error(path, e))?;
-    write_png(path, SQUARE.0, SQUARE.1, &pixels)
+    write_png(path, SQUARE.0, SQUARE.1, &pixels, PngPixels::Rgb8)
 }
