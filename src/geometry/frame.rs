@@ -15,7 +15,9 @@ pub struct Frame {
 }
 
 impl Frame {
-    /// The frame whose `z` axis is the unit vector `z`.
+    /// The frame whose `z` axis is the unit vector `z` (inlined into the
+    /// samplers' vector loops).
+    #[inline(always)]
     pub fn from_z(z: Vec3) -> Self {
         // Duff et al. 2017, listing 3: copysign keeps it continuous except at z.z = 0.
         let sign = 1.0f32.copysign(z.z);
@@ -27,6 +29,7 @@ impl Frame {
     }
 
     /// Local coordinates → world coordinates.
+    #[inline(always)]
     pub fn to_world(&self, local: Vec3) -> Vec3 {
         local.x * self.x + local.y * self.y + local.z * self.z
     }

@@ -11,28 +11,29 @@
 //! - Point light of intensity I: exactly one deterministic sample,
 //!   `E = I cos θ / r²`; no random numbers are used.
 //! - Sphere light of radiance L, radius R, seen from outside: a direction uniform
-//!   in the subtended cone ([`SphereCone`], stable `1 − cos θ_max`), solid-angle pdf
-//!   `1/Ω`, `E = L cos θ Ω`; the light point is the near intersection of that
-//!   direction with the sphere.
+//!   in the subtended cone (stable `1 − cos θ_max`, [`uniform_cone_fast`]),
+//!   solid-angle pdf `1/Ω`, `E = L cos θ Ω`; the light point is the near
+//!   intersection of that direction with the sphere.
 //! - Shading point inside or on the sphere light: every direction reaches the
 //!   light, so the direction is cosine-distributed about the normal,
 //!   `E = π L` exactly, and the light point is the far intersection (the limit of
 //!   the outside case as the point approaches the sphere).
 //!
-//! [`LightLanes`] draws the same samples for a whole wave of shading points at
-//! once (one lane per camera sample, structure of arrays): point lights and the
-//! cone of a sphere light seen from outside in branch-free lane arithmetic (the
-//! cone's `sin`/`cos` of `2πu₂` by the polynomial of
-//! [`sin_cos_turns`], absolute error below 3e-7, instead of libm), and the rare
-//! points inside a sphere light through [`sample_light`], lane by lane. The
-//! estimate's light colour is factored out: a lane holds the scalar weight `w`
-//! with `E = colour · w` ([`light_colour`]), so the integrator sums scalars per
-//! pixel and multiplies by the colour once.
+//! One source, two forms: each case is one function of one shading point
+//! ([`point_lane`], [`cone_lane`], branch-free, and [`inside_sample`]);
+//! [`sample_light`] calls it for one point, and [`LightLanes`] for a whole wave
+//! of shading points at once (one lane per camera sample, structure of arrays),
+//! the first two on every lane of a loop that vectorises (the cone's `sin`/`cos`
+//! of `2πu₂` by the polynomial of [`crate::sampling::warps::sin_cos_turns`],
+//! absolute error below 3e-7, instead of libm), the rare points inside a sphere
+//! light lane by lane. The scalar and lane forms therefore give the same bits.
+//! The lanes factor the estimate's light colour out: a lane holds the scalar
+//! weight `w` with `E = colour · w` ([`light_colour`]), so the integrator sums
+//! scalars per pixel and multiplies by the colour once.
 
 use super::shading::{SurfaceLanes, OCCLUDER, RECEIVER};
 use crate::geometry::Frame;
-use crate::sampling::algorithm1::sin_cos_turns;
-use crate::sampling::warps::SphereCone;
+use crate::sampling::warps::uniform_cone_fast;
 use crate::scene::Light;
 use glam::Vec3;
 use std::f32::consts::PI;
@@ -62,6 +63,9 @@ pub struct LightSample {
 /// Sample `light` from `position` with unit `normal` (facing the viewer), using
 /// `(u1, u2) ∈ [0,1)²` for sphere lights. `None` when the sampled light point is
 /// not strictly in front of the surface (no segment should be spawned).
+///
+/// One lane of [`LightLanes::sample`]: both run [`point_lane`], [`cone_lane`] and
+/// [`inside_sample`], so the scalar and lane forms give the same bits.
 #[inline]
 pub fn sample_light(
     light: &Light,
@@ -75,19 +79,10 @@ pub fn sample_light(
             position: light_position,
             intensity,
         } => {
-            let to_light = light_position - position;
-            let distance_squared = to_light.length_squared();
-            if distance_squared == 0.0 {
-                return None;
-            }
-            // E = I cos θ / r² (inverse-square law).
-            let cos_theta = normal.dot(to_light) / distance_squared.sqrt();
-            if cos_theta <= 0.0 || !cos_theta.is_finite() {
-                return None;
-            }
-            Some(LightSample {
+            let (weight, front) = point_lane(light_position, position, normal);
+            front.then(|| LightSample {
                 point: light_position,
-                irradiance: intensity * (cos_theta / distance_squared),
+                irradiance: intensity * weight,
                 kind: SampleKind::Point,
             })
         }
@@ -95,46 +90,109 @@ pub fn sample_light(
             center,
             radius,
             radiance,
-        } => match SphereCone::new(position, center, radius) {
-            Some(cone) => {
-                let direction = cone.sample(u1, u2);
-                let cos_theta = normal.dot(direction);
-                if cos_theta <= 0.0 {
-                    return None;
-                }
-                // Near intersection of position + t·direction with the sphere:
-                // t = b − sqrt(R² − |c − x − b ω|²), with b = ω·(c − x); the
-                // perpendicular part is computed directly to avoid cancellation.
-                let to_center = center - position;
-                let b = direction.dot(to_center);
-                let perpendicular_squared = (to_center - b * direction).length_squared();
-                let t = b - (radius * radius - perpendicular_squared).max(0.0).sqrt();
-                // E = L cos θ / pdf with pdf = 1/Ω.
-                Some(LightSample {
-                    point: position + t.max(0.0) * direction,
-                    irradiance: radiance * (cos_theta * cone.solid_angle()),
-                    kind: SampleKind::Cone,
-                })
+        } => {
+            let cone = cone_lane(center, radius, position, normal, [u1, u2]);
+            if !cone.outside {
+                return inside_sample(center, radius, position, normal, [u1, u2]).map(|point| {
+                    LightSample {
+                        point,
+                        irradiance: radiance * PI,
+                        kind: SampleKind::Inside,
+                    }
+                });
             }
-            None => {
-                // Inside or on the light: cosine-weighted hemisphere, cos θ/pdf = π.
-                let local = cosine_hemisphere(u1, u2);
-                if local.z <= 0.0 {
-                    return None;
-                }
-                let direction = Frame::from_z(normal).to_world(local).normalize();
-                let to_center = center - position;
-                let b = direction.dot(to_center);
-                let perpendicular_squared = (to_center - b * direction).length_squared();
-                let t = b + (radius * radius - perpendicular_squared).max(0.0).sqrt();
-                Some(LightSample {
-                    point: position + t.max(0.0) * direction,
-                    irradiance: radiance * PI,
-                    kind: SampleKind::Inside,
-                })
-            }
-        },
+            cone.front.then(|| LightSample {
+                point: cone.target,
+                irradiance: radiance * cone.weight,
+                kind: SampleKind::Cone,
+            })
+        }
     }
+}
+
+/// A point light at `light` seen from `position` with unit `normal`: the weight
+/// `w = cos θ / r²` of the estimate `E = I·w` (inverse-square law) and whether
+/// the light is strictly in front (`cos θ > 0`, finite; `r² = 0` gives no sample).
+#[inline(always)]
+fn point_lane(light: Vec3, position: Vec3, normal: Vec3) -> (f32, bool) {
+    let to_light = light - position;
+    let distance_squared = to_light.length_squared();
+    let cos_theta = normal.dot(to_light) / distance_squared.sqrt();
+    let front = distance_squared != 0.0 && cos_theta > 0.0 && cos_theta.is_finite();
+    (cos_theta / distance_squared, front)
+}
+
+/// One lane's sample of a sphere light (see [`cone_lane`]).
+#[derive(Clone, Copy, Debug)]
+struct ConeLane {
+    /// The near intersection of the sampled direction with the sphere.
+    target: Vec3,
+    /// `w = cos θ · Ω` of the estimate `E = L·w`.
+    weight: f32,
+    /// The shading point is outside the sphere (else the cone is meaningless).
+    outside: bool,
+    /// The sampled direction is strictly in front of the surface.
+    front: bool,
+}
+
+/// A direction uniform in the cone a sphere light `(center, radius)` subtends
+/// from `position` (`sin²θ_max = R²/d²`, `1 − cos θ_max` without cancellation),
+/// drawn by [`uniform_cone_fast`] from `(u1, u2)`, and the estimate's weight
+/// `cos θ · Ω` (pdf `1/Ω`, `Ω = 2π(1 − cos θ_max)`); the light point is the near
+/// intersection `t = b − √(R² − |c − bω|²)`, `b = ω·c`, the perpendicular part
+/// computed directly to avoid cancellation.
+#[inline(always)]
+fn cone_lane(
+    center: Vec3,
+    radius: f32,
+    position: Vec3,
+    normal: Vec3,
+    [u1, u2]: [f32; 2],
+) -> ConeLane {
+    let c = center - position;
+    let radius_squared = radius * radius;
+    let distance_squared = c.length_squared();
+    let sin2 = radius_squared / distance_squared;
+    let cos_max = (1.0 - sin2).max(0.0).sqrt();
+    let one_minus_cos_max = sin2 / (1.0 + cos_max);
+    let axis = c / distance_squared.sqrt();
+    let direction = uniform_cone_fast(axis, one_minus_cos_max, u1, u2);
+    let cos_theta = normal.dot(direction);
+    let b = direction.dot(c);
+    let perpendicular = c - b * direction;
+    let t = b
+        - (radius_squared - perpendicular.length_squared())
+            .max(0.0)
+            .sqrt();
+    ConeLane {
+        target: position + t.max(0.0) * direction,
+        weight: cos_theta * (2.0 * PI * one_minus_cos_max),
+        outside: distance_squared > radius_squared,
+        front: cos_theta > 0.0,
+    }
+}
+
+/// From inside or on a sphere light every direction reaches it: a
+/// cosine-weighted direction about `normal` (so `cos θ / pdf = π`, `E = π L`
+/// exactly) and its far intersection with the sphere (the limit of the outside
+/// case as the point approaches the sphere). `None` on the tangent plane.
+fn inside_sample(
+    center: Vec3,
+    radius: f32,
+    position: Vec3,
+    normal: Vec3,
+    [u1, u2]: [f32; 2],
+) -> Option<Vec3> {
+    let local = cosine_hemisphere(u1, u2);
+    if local.z <= 0.0 {
+        return None;
+    }
+    let direction = Frame::from_z(normal).to_world(local).normalize();
+    let to_center = center - position;
+    let b = direction.dot(to_center);
+    let perpendicular_squared = (to_center - b * direction).length_squared();
+    let t = b + (radius * radius - perpendicular_squared).max(0.0).sqrt();
+    Some(position + t.max(0.0) * direction)
 }
 
 /// Cosine-distributed direction about +z (Malley's method: uniform disk, lifted);
@@ -220,7 +278,7 @@ impl LightLanes {
         self.count(light, kind)
     }
 
-    /// Point light at `position`: `w = cos θ / r²`, lit when `cos θ > 0`.
+    /// Point light at `position`: [`point_lane`] on every lane.
     #[inline(always)]
     fn point(&mut self, position: Vec3, surface: &SurfaceLanes, kind: &[u32]) {
         let n = kind.len();
@@ -229,20 +287,17 @@ impl LightLanes {
         let [tx, ty, tz] = &mut self.target;
         let (tx, ty, tz) = (&mut tx[..n], &mut ty[..n], &mut tz[..n]);
         for i in 0..n {
-            let (x, y, z) = (position.x - px[i], position.y - py[i], position.z - pz[i]);
-            let distance_squared = x * x + y * y + z * z;
-            // E = I cos θ / r² (inverse-square law); r² = 0 gives no sample.
-            let cos_theta = (nx[i] * x + ny[i] * y + nz[i] * z) / distance_squared.sqrt();
-            let front = distance_squared != 0.0 && cos_theta > 0.0 && cos_theta.is_finite();
+            let point = Vec3::new(px[i], py[i], pz[i]);
+            let normal = Vec3::new(nx[i], ny[i], nz[i]);
+            let (w, front) = point_lane(position, point, normal);
             lit[i] = on_surface(kind[i]) & front;
-            weight[i] = cos_theta / distance_squared;
+            weight[i] = w;
             (tx[i], ty[i], tz[i]) = (position.x, position.y, position.z);
         }
     }
 
-    /// Sphere light seen from outside: a direction uniform in the subtended cone,
-    /// `w = cos θ · Ω`, the light point the near intersection (module docs of
-    /// [`sample_light`]). Lanes inside the light are only marked.
+    /// Sphere light seen from outside: [`cone_lane`] on every lane. Lanes inside
+    /// the light are only marked.
     #[inline(always)]
     fn cone(
         &mut self,
@@ -259,53 +314,33 @@ impl LightLanes {
         let [tx, ty, tz] = &mut self.target;
         let (tx, ty, tz) = (&mut tx[..n], &mut ty[..n], &mut tz[..n]);
         let (u1, u2) = (&u1[..n], &u2[..n]);
-        let radius_squared = radius * radius;
         let mut any_inside = false;
         for i in 0..n {
-            // The cone toward the sphere: sin²θ_max = R²/d², 1 − cos θ_max stable.
-            let c = Vec3::new(center.x - px[i], center.y - py[i], center.z - pz[i]);
-            let distance_squared = c.x * c.x + c.y * c.y + c.z * c.z;
-            let sin2 = radius_squared / distance_squared;
-            let cos_max = (1.0 - sin2).max(0.0).sqrt();
-            let one_minus_cos_max = sin2 / (1.0 + cos_max);
-            let axis = c / distance_squared.sqrt();
-            let direction = cone_direction(axis, one_minus_cos_max, u1[i], u2[i]);
-            let cos_theta = nx[i] * direction.x + ny[i] * direction.y + nz[i] * direction.z;
-            // Near intersection t = b − √(R² − |c − b ω|²), b = ω·c.
-            let b = direction.dot(c);
-            let perpendicular = c - b * direction;
-            let t = b
-                - (radius_squared - perpendicular.length_squared())
-                    .max(0.0)
-                    .sqrt();
-            let t = t.max(0.0);
-            (tx[i], ty[i], tz[i]) = (
-                px[i] + t * direction.x,
-                py[i] + t * direction.y,
-                pz[i] + t * direction.z,
-            );
-            // E = L cos θ / pdf with pdf = 1/Ω, Ω = 2π (1 − cos θ_max).
-            weight[i] = cos_theta * (2.0 * PI * one_minus_cos_max);
-            let outside = distance_squared > radius_squared;
-            inside[i] = on_surface(kind[i]) & !outside;
-            lit[i] = on_surface(kind[i]) & outside & (cos_theta > 0.0);
+            let point = Vec3::new(px[i], py[i], pz[i]);
+            let normal = Vec3::new(nx[i], ny[i], nz[i]);
+            let sample = cone_lane(center, radius, point, normal, [u1[i], u2[i]]);
+            (tx[i], ty[i], tz[i]) = (sample.target.x, sample.target.y, sample.target.z);
+            weight[i] = sample.weight;
+            inside[i] = on_surface(kind[i]) & !sample.outside;
+            lit[i] = on_surface(kind[i]) & sample.outside & sample.front;
             any_inside |= inside[i];
         }
         self.any_inside = any_inside;
     }
 
-    /// The lanes inside a sphere light, one [`sample_light`] each.
+    /// The lanes inside a sphere light, one [`inside_sample`] each.
     fn inside_lanes(&mut self, light: &Light, surface: &SurfaceLanes, [u1, u2]: [&[f32]; 2]) {
-        if !self.any_inside {
+        let (true, Light::Sphere { center, radius, .. }) = (self.any_inside, *light) else {
             return;
-        }
+        };
         for i in (0..self.inside.len()).filter(|&i| self.inside[i]) {
             let point = surface.point(i);
-            let sample = sample_light(light, point.position, point.normal, u1[i], u2[i]);
-            self.lit[i] = sample.is_some();
-            if let Some(sample) = sample {
+            let target =
+                inside_sample(center, radius, point.position, point.normal, [u1[i], u2[i]]);
+            self.lit[i] = target.is_some();
+            if let Some(target) = target {
                 for axis in 0..3 {
-                    self.target[axis][i] = sample.point[axis];
+                    self.target[axis][i] = target[axis];
                 }
                 // E = π L exactly (cos θ / pdf = π for the cosine-weighted direction).
                 self.weight[i] = PI;
@@ -333,25 +368,6 @@ impl LightLanes {
         }
         counts
     }
-}
-
-/// A direction uniform in the cone of `1 − cos θ_max` about the unit `axis`
-/// (as [`SphereCone::sample`], with the polynomial `sin`/`cos`).
-#[inline(always)]
-fn cone_direction(axis: Vec3, one_minus_cos_max: f32, u1: f32, u2: f32) -> Vec3 {
-    // cos θ = 1 − u₁(1 − cos θ_max); sin²θ = (1 − cos θ)(1 + cos θ), exact for tiny angles.
-    let one_minus_cos = u1 * one_minus_cos_max;
-    let cos_theta = 1.0 - one_minus_cos;
-    let sin_theta = (one_minus_cos * (2.0 - one_minus_cos)).max(0.0).sqrt();
-    let (sin_phi, cos_phi) = sin_cos_turns(u2);
-    let (x, y, z) = (cos_phi * sin_theta, sin_phi * sin_theta, cos_theta);
-    // Duff et al. 2017 frame about `axis` (as `Frame::from_z`), inlined branch-free.
-    let sign = 1.0f32.copysign(axis.z);
-    let a = -1.0 / (sign + axis.z);
-    let b = axis.x * axis.y * a;
-    let tangent = Vec3::new(1.0 + sign * axis.x * axis.x * a, sign * b, -sign * axis.x);
-    let bitangent = Vec3::new(b, sign + axis.y * axis.y * a, -axis.y);
-    (x * tangent + y * bitangent + z * axis).normalize()
 }
 
 #[cfg(test)]

@@ -25,47 +25,13 @@
 
 use crate::geometry::Ray;
 use crate::sampling::rng::uniform_f32;
+use crate::sampling::warps::uniform_cone_fast;
 use crate::scene::{DirectionSampler, RadialLaw, SamplingParams};
 use glam::Vec3;
 use rand::RngCore;
 
 pub use crate::sampling::lanes::{Lanes, UNIFORMS_PER_RAY};
-
-/// `(sin 2πu, cos 2πu)` for `u ∈ [0, 1]`, branch-free, absolute error < 3e-7.
-///
-/// The turn `u` is reduced to the nearest quarter turn `q/4` and a remainder
-/// `r ∈ [−1/8, 1/8]`; `sin`/`cos` of `2πr ∈ [−π/4, π/4]` come from Taylor
-/// polynomials of degree 9 and 10 (truncation error below 4e-9), then the quadrant
-/// `q mod 4` rotates them. Only SSE2 operations (truncating conversion, selects),
-/// so loops over it vectorise on any x86-64.
-#[inline(always)]
-pub fn sin_cos_turns(u: f32) -> (f32, f32) {
-    // Nearest quarter turn; truncation is floor for the non-negative argument.
-    let q = (4.0 * u + 0.5) as i32;
-    let r = u - 0.25 * q as f32;
-    let a = r * std::f32::consts::TAU;
-    let a2 = a * a;
-    let sin = a
-        * (1.0
-            + a2 * (-1.0 / 6.0
-                + a2 * (1.0 / 120.0 + a2 * (-1.0 / 5040.0 + a2 * (1.0 / 362_880.0)))));
-    let cos = 1.0
-        + a2 * (-0.5
-            + a2 * (1.0 / 24.0
-                + a2 * (-1.0 / 720.0 + a2 * (1.0 / 40_320.0 + a2 * (-1.0 / 3_628_800.0)))));
-    let quadrant = q & 3;
-    // Rotate (sin, cos) by quadrant · 90°.
-    let swap = quadrant & 1 == 1;
-    let s = if swap { cos } else { sin };
-    let c = if swap { sin } else { cos };
-    let sin_sign = if quadrant >= 2 { -1.0 } else { 1.0 };
-    let cos_sign = if quadrant == 1 || quadrant == 2 {
-        -1.0
-    } else {
-        1.0
-    };
-    (sin_sign * s, cos_sign * c)
-}
+pub use crate::sampling::warps::sin_cos_turns;
 
 /// Cube root of a finite `x > 0` (normal range), branch-free: a bit-level first
 /// guess refined by three Newton steps; relative error ≈ 1 ulp.
@@ -102,27 +68,6 @@ pub fn uniform_sphere_fast(u1: f32, u2: f32) -> Vec3 {
     let r = 2.0 * (u1 * (1.0 - u1)).max(0.0).sqrt();
     let (sin_phi, cos_phi) = sin_cos_turns(u2);
     Vec3::new(r * cos_phi, r * sin_phi, z)
-}
-
-/// Direction uniform in the cone of half-angle `θ_max` around the unit `axis`,
-/// given `1 − cos θ_max` (in `(0, 1]` for Algorithm 1), for uniforms `(u1, u2)`:
-/// `1 − cos θ = u₁ (1 − cos θ_max)`, i.e. `cos θ = (1 − u₁) + u₁ cos θ_max`.
-#[inline(always)]
-pub fn uniform_cone_fast(axis: Vec3, one_minus_cos_theta_max: f32, u1: f32, u2: f32) -> Vec3 {
-    let one_minus_cos = u1 * one_minus_cos_theta_max;
-    let cos_theta = 1.0 - one_minus_cos;
-    // sin²θ = (1 − cos θ)(1 + cos θ), exact for tiny angles.
-    let sin_theta = (one_minus_cos * (2.0 - one_minus_cos)).max(0.0).sqrt();
-    let (sin_phi, cos_phi) = sin_cos_turns(u2);
-    // Duff et al. 2017 frame around `axis`, inlined (branch-free).
-    let sign = 1.0f32.copysign(axis.z);
-    let a = -1.0 / (sign + axis.z);
-    let b = axis.x * axis.y * a;
-    let tangent = Vec3::new(1.0 + sign * axis.x * axis.x * a, sign * b, -sign * axis.x);
-    let bitangent = Vec3::new(b, sign + axis.y * axis.y * a, -axis.y);
-    let world =
-        (cos_phi * sin_theta) * tangent + (sin_phi * sin_theta) * bitangent + cos_theta * axis;
-    world * (1.0 / world.length())
 }
 
 /// `1 − cos θ_max` of the cone from a point at distance `distance ≥ r_min` from the
@@ -333,17 +278,6 @@ mod tests {
             r_max: 7.0,
             radial,
             sampler,
-        }
-    }
-
-    #[test]
-    fn sin_cos_turns_matches_std_over_the_turn() {
-        for i in 0..=100_000 {
-            let u = i as f32 / 100_000.0;
-            let (s, c) = sin_cos_turns(u);
-            let (sd, cd) = (u as f64 * std::f64::consts::TAU).sin_cos();
-            assert!((s as f64 - sd).abs() < 3e-7, "sin at {u}: {s} vs {sd}");
-            assert!((c as f64 - cd).abs() < 3e-7, "cos at {u}: {c} vs {cd}");
         }
     }
 

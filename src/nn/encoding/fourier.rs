@@ -18,7 +18,7 @@
 //! `sin² + cos²` within a factor `(1 + η)²` of one, so the error at most doubles
 //! per octave: below `3·10⁻⁷·2ᵏ⁺¹` at octave `k` (2.4·10⁻⁶ at the presets' 4).
 
-use crate::sampling::algorithm1::sin_cos_turns;
+use crate::sampling::warps::sin_cos_turns;
 
 /// Width of `octaves` octaves over a `base`-wide row.
 pub fn fourier_width(base: usize, octaves: usize) -> usize {
