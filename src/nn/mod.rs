@@ -13,7 +13,9 @@
 //! - [`optimiser`]: one optimiser step of the whole network (dense layers, grid table);
 //! - [`preset`]: the training presets, each one typed record;
 //! - [`model`]: the inference model (batch norm folded into the weights);
-//! - [`file`]: the safetensors model/checkpoint file (PyTorch-style tensor names).
+//! - [`file`]: the safetensors model/checkpoint file (PyTorch-style tensor names);
+//! - `reference` (tests only): a plain implementation of the whole training step,
+//!   forward beside backward, that the fast one is checked against on every preset.
 //!
 //! Conventions: activations are row-major `batch × width`; a dense layer's weight is
 //! `out × in` row-major (PyTorch's `Linear.weight` layout), so `z = a · Wᵀ`. The
@@ -31,5 +33,7 @@ pub mod model;
 pub mod network;
 pub mod optimiser;
 pub mod preset;
+#[cfg(test)]
+mod reference;
 pub mod spec;
 pub mod train_step;
