@@ -420,4 +420,63 @@ mod tests {
         assert!((s.irradiance - Vec3::splat(2.0 * PI)).length() < 1e-5);
         assert!((s.point.length() - 10.0).abs() < 1e-4);
     }
+
+    #[test]
+    fn the_scalar_and_lane_forms_give_the_same_bits() {
+        // Shading points around three lights (a point light, a sphere light seen
+        // from outside and from inside), one lane each, every lane on a surface.
+        let lights = [
+            Light::Point {
+                position: Vec3::new(1.5, 1.0, 2.0),
+                intensity: Vec3::splat(10.0),
+            },
+            Light::Sphere {
+                center: Vec3::new(0.5, -0.3, 3.0),
+                radius: 0.7,
+                radiance: Vec3::ONE,
+            },
+            Light::Sphere {
+                center: Vec3::ZERO,
+                radius: 1.5,
+                radiance: Vec3::ONE,
+            },
+        ];
+        let n = 257;
+        let mut surface = SurfaceLanes::default();
+        let (mut u1, mut u2) = (Vec::new(), Vec::new());
+        for i in 0..n {
+            let t = i as f32 / n as f32;
+            let position = Vec3::new(3.0 * t - 1.5, (7.0 * t).sin(), (5.0 * t).cos() - 0.5);
+            let normal = Vec3::new((3.0 * t).cos(), 0.3, (3.0 * t).sin()).normalize();
+            for axis in 0..3 {
+                surface.position[axis].push(position[axis]);
+                surface.normal[axis].push(normal[axis]);
+                surface.error[axis].push(0.0);
+            }
+            u1.push((i as f32 * 0.618_034) % 1.0);
+            u2.push((i as f32 * 0.414_214) % 1.0);
+        }
+        let kind = vec![RECEIVER; n];
+        for light in &lights {
+            let mut lanes = LightLanes::default();
+            lanes.sample(light, &surface, &kind, [&u1, &u2]);
+            for i in 0..n {
+                let point = surface.point(i);
+                let sample = sample_light(light, point.position, point.normal, u1[i], u2[i]);
+                assert_eq!(lanes.lit[i], sample.is_some(), "{light:?}, lane {i}");
+                let Some(sample) = sample else { continue };
+                let target = Vec3::new(lanes.target[0][i], lanes.target[1][i], lanes.target[2][i]);
+                assert_eq!(
+                    target.to_array().map(f32::to_bits),
+                    sample.point.to_array().map(f32::to_bits)
+                );
+                let irradiance = light_colour(light) * lanes.weight[i];
+                assert_eq!(
+                    irradiance.to_array().map(f32::to_bits),
+                    sample.irradiance.to_array().map(f32::to_bits),
+                    "{light:?}, lane {i}"
+                );
+            }
+        }
+    }
 }
