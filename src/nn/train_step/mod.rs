@@ -25,7 +25,9 @@
 //! column sums. The thesis network takes three forward phases and two backward
 //! ones. With one block (batches under 512 rows) the arithmetic is the plain
 //! whole-batch one. Shapes and formulas are those of [`super::network`] and
-//! [`batch_norm`].
+//! [`batch_norm`]; a batch-norm layer's six pieces (three forward, three
+//! backward, split where each needs the whole batch) sit side by side in
+//! `batch_norm_layer`, and the block tasks are `phases`'.
 //!
 //! Memory. A block keeps only what must outlive a phase: its encoded input, the
 //! products `zₗ` of the hidden layers and the gradient passed down between
@@ -35,6 +37,7 @@
 //! block; stored, they would make the step's working set (about 1 MiB per 256-row
 //! block) stream from L3 or memory in every phase.
 
+mod batch_norm_layer;
 mod phases;
 
 use super::batch_norm::{self, BatchStatistics};
@@ -42,7 +45,7 @@ use super::encoding::grid::{self, GradientPart};
 use super::matmul;
 use super::network::Network;
 use crate::geometry::Ray;
-use phases::{map_blocks, sum_blocks, Batch, Block, Step, Stop};
+use phases::{map_blocks, Batch, Block, Step, Stop};
 use rayon::prelude::*;
 
 /// Rows per block of a large batch.
@@ -284,9 +287,8 @@ impl Network {
                     _ => unreachable!("every block stops at the same layer"),
                 })
                 .collect();
-            let statistics = &mut batch_statistics[layer];
-            merge_block_statistics(&parts, statistics);
-            batch_norm::finish_variance(input.rows, statistics);
+            // Batch norm, forward 2: the batch's statistics.
+            batch_norm_layer::merge_statistics(input.rows, &parts, &mut batch_statistics[layer]);
             let context = Step {
                 network: self,
                 transposed,
@@ -391,37 +393,12 @@ impl Network {
     }
 }
 
-/// Batch mean and summed squared deviations from per-block `(rows, mean, squared
-/// deviations)`, merged in block order (Chan, Golub & LeVeque's pairwise update, in
-/// f64); one block is taken as it is. Leaves the sums in `statistics.variance`.
-fn merge_block_statistics(parts: &[(usize, Vec<f32>, Vec<f32>)], statistics: &mut BatchStatistics) {
-    let columns = parts[0].1.len();
-    statistics.mean.clear();
-    statistics.variance.clear();
-    if let [(_, mean, squares)] = parts {
-        statistics.mean.extend_from_slice(mean);
-        statistics.variance.extend_from_slice(squares);
-        return;
+/// Add per-block column sums in block order into `total` (overwritten).
+fn sum_blocks<'a>(parts: impl Iterator<Item = &'a [f32]>, total: &mut [f32]) {
+    total.iter_mut().for_each(|t| *t = 0.0);
+    for part in parts {
+        total.iter_mut().zip(part).for_each(|(t, p)| *t += p);
     }
-    // Running (count, mean, M₂) in f64, one block at a time in block order.
-    let mut count = 0.0f64;
-    let mut mean = vec![0.0f64; columns];
-    let mut squares = vec![0.0f64; columns];
-    for (n, block_mean, block_squares) in parts {
-        let n = *n as f64;
-        let total = count + n;
-        for j in 0..columns {
-            // Chan et al.: δ = μ_b − μ; μ += δ·n_b/n; M₂ += M₂_b + δ²·n·n_b/n.
-            let delta = block_mean[j] as f64 - mean[j];
-            mean[j] += delta * n / total;
-            squares[j] += block_squares[j] as f64 + delta * delta * count * n / total;
-        }
-        count = total;
-    }
-    statistics.mean.extend(mean.iter().map(|&m| m as f32));
-    statistics
-        .variance
-        .extend(squares.iter().map(|&s| s as f32));
 }
 
 #[cfg(test)]

@@ -2,6 +2,7 @@
 //! between phases, the per-thread scratch, where a task stops, and the forward,
 //! loss and backward work of one block.
 
+use super::batch_norm_layer;
 use crate::geometry::Ray;
 use crate::nn::batch_norm::{self, BatchStatistics};
 use crate::nn::loss;
@@ -93,14 +94,6 @@ where
     }
 }
 
-/// Add per-block column sums in block order into `total` (overwritten).
-pub(super) fn sum_blocks<'a>(parts: impl Iterator<Item = &'a [f32]>, total: &mut [f32]) {
-    total.iter_mut().for_each(|t| *t = 0.0);
-    for part in parts {
-        total.iter_mut().zip(part).for_each(|(t, p)| *t += p);
-    }
-}
-
 /// The batch every block takes its rows from.
 #[derive(Clone, Copy)]
 pub(super) struct Batch<'a> {
@@ -136,9 +129,6 @@ impl Step<'_> {
     ) {
         while let Stop::Backward { layer, .. } = &stops[0] {
             let layer = *layer;
-            let slots = &self.network.layout.layers[layer];
-            let outputs = slots.outputs;
-            let mut totals = vec![0.0f32; 2 * outputs];
             let parts: Vec<Vec<f32>> = stops
                 .into_iter()
                 .map(|stop| match stop {
@@ -146,14 +136,11 @@ impl Step<'_> {
                     _ => unreachable!("every block stops at the same layer"),
                 })
                 .collect();
-            sum_blocks(parts.iter().map(|p| p.as_slice()), &mut totals);
-            let (d_gamma, d_beta) = totals.split_at(outputs);
-            if let (Some(gamma), Some(beta)) = (&slots.gamma, &slots.beta) {
-                gradients[gamma.clone()].copy_from_slice(d_gamma);
-                gradients[beta.clone()].copy_from_slice(d_beta);
-            }
+            // Batch norm, backward 2: the batch's sums, ∂γ and ∂β.
+            let slots = &self.network.layout.layers[layer];
+            let totals = batch_norm_layer::merge_backward(slots, &parts, gradients);
             stops = map_blocks(blocks, parallel, |block, scratch| {
-                self.backward(block, scratch, layer, Some(&totals), false)
+                self.hidden_backward(block, scratch, layer, Some(&totals))
             });
         }
     }
@@ -192,18 +179,17 @@ impl Step<'_> {
         // zₗ (n × outₗ) as the forward phase stored it, bias not added.
         let z = &block.products[index][..len];
         activation.resize(len, 0.0);
-        if let (Some(gamma), Some(beta)) = (&layer.gamma, &layer.beta) {
-            // aₗ₊₁ = ReLU(γ x̂ + β) with the batch's μ, σ² (merged before this phase).
-            normalised.resize(len, 0.0);
-            batch_norm::normalise(
-                layer.outputs,
+        if layer.gamma.is_some() {
+            // Batch norm, forward 3: aₗ₊₁ = ReLU(γ x̂ + β) with the batch's μ, σ²
+            // (merged before this phase).
+            let statistics = &self.statistics[index];
+            batch_norm_layer::normalise(
+                layer,
+                &network.parameters,
+                statistics,
                 z,
-                &self.statistics[index],
-                &network.parameters[gamma.clone()],
-                &network.parameters[beta.clone()],
                 normalised,
                 activation,
-                layer.relu,
             );
         } else {
             // aₗ₊₁ = ReLU(zₗ + bₗ).
@@ -249,12 +235,12 @@ impl Step<'_> {
             // zₗ = aₗ · Wₗᵀ (n × outₗ), kept for the later phases.
             let z = &mut block.products[index];
             z.resize(n * outputs, 0.0);
-            let mut mean = vec![0.0f32; outputs];
             let transposed = &self.transposed[index];
             if layer.gamma.is_some() {
-                // Batch norm: the block's column means of z (summed in the product
-                // kernel) and squared deviations about them; the batch's statistics
-                // need every block, so the phase stops here.
+                // Batch norm, forward 1: the block's column means of z (summed in
+                // the product kernel) and squared deviations about them; the batch's
+                // statistics need every block, so the phase stops here.
+                let mut sums = vec![0.0f32; outputs];
                 matmul::forward_transposed(
                     n,
                     outputs,
@@ -262,11 +248,9 @@ impl Step<'_> {
                     input,
                     transposed,
                     z,
-                    Some(&mut mean),
+                    Some(&mut sums),
                 );
-                batch_norm::finish_mean(n, &mut mean);
-                let mut squares = vec![0.0f32; outputs];
-                batch_norm::add_squared_deviations(outputs, z, &mean, &mut squares);
+                let (mean, squares) = batch_norm_layer::block_statistics(n, outputs, z, sums);
                 return Stop::Statistics {
                     layer: index,
                     rows: n,
@@ -311,35 +295,37 @@ impl Step<'_> {
         d_product.resize(n, 0.0);
         block.loss =
             loss::loss_sum_and_gradient(logits, labels, d_product, 1.0 / self.input.rows as f32);
-        // ∂b_L = Σ ∂z over the block; ∂z is also the output layer's ∂output.
+        // The output layer (no ReLU, no batch norm): ∂z is ∂L/∂logit, so
+        // ∂b_L = Σ ∂z over the block, and its input a_L is still in the scratch,
+        // where the forward pass left it.
         let d_bias = &mut block.d_biases[last];
         d_bias.clear();
         d_bias.resize(1, 0.0);
         batch_norm::add_column_sums(1, d_product, d_bias);
-        block.d_output.clear();
-        block.d_output.extend_from_slice(d_product);
-        self.backward(block, scratch, last, None, last > 0)
+        self.weight_gradient_term(block, scratch, last);
+        match self.below(block, scratch, last) {
+            Some(stop) => stop,
+            None => self.hidden_backward(block, scratch, last - 1, None),
+        }
     }
 
-    /// Backward from layer `top`, whose ∂output is the block's `d_output` (through
-    /// its ReLU); `totals` are the batch's `[Σdy·x̂ | Σdy]` when `top` has batch norm.
-    /// `fresh`: the scratch already holds layer `top − 1`'s output and `x̂` (the
-    /// forward pass just made them; `top` has no batch norm). Runs down to the next
-    /// batch-norm layer (its block sums) or through layer 0.
-    fn backward(
+    /// Backward from hidden layer `top`, whose ∂output is the block's `d_output`;
+    /// `totals` are the batch's `[Σdy·x̂ | Σdy]` when `top` has batch norm (a task
+    /// reaches the layers below `top` only through layers without it). Runs down to
+    /// the next batch-norm layer's stop or through layer 0.
+    pub(super) fn hidden_backward(
         &self,
         block: &mut Block,
         scratch: &mut Scratch,
         top: usize,
         totals: Option<&[f32]>,
-        mut fresh: bool,
     ) -> Stop {
         let mut index = top;
         loop {
             // ∂zₗ (n × outₗ) from the block's ∂output of layer l.
-            self.product_gradient(block, &mut scratch.d_product, index, totals, fresh);
+            self.product_gradient(block, &mut scratch.d_product, index, totals);
             // aₗ: the encoded input, or layer l − 1's output recomputed from its z.
-            if index > 0 && !fresh {
+            if index > 0 {
                 let Scratch {
                     normalised_below,
                     activation,
@@ -347,29 +333,34 @@ impl Step<'_> {
                 } = &mut *scratch;
                 self.activate(block, index - 1, normalised_below, activation);
             }
-            fresh = false;
             self.weight_gradient_term(block, scratch, index);
-            if index == 0 {
-                self.encoded_input_gradient(block, scratch);
-                return Stop::Finished;
-            }
-            if let Some(stop) = self.pass_down(block, scratch, index) {
+            if let Some(stop) = self.below(block, scratch, index) {
                 return stop;
             }
             index -= 1;
         }
     }
 
-    /// `∂zₗ` of layer `index` into `d_product` (n × outₗ): through batch norm from
-    /// the batch's `totals` `[Σdy·x̂ | Σdy]` when the layer has it, else `∂output`
-    /// itself (its ReLU mask was applied when `∂output` was made).
+    /// After layer `index`'s `∂z` and weight term: through layer 0, the encoded
+    /// input's gradient and the end; above it, on down to the layer below
+    /// ([`Step::pass_down`]: its stop when it has batch norm, `None` to go on).
+    fn below(&self, block: &mut Block, scratch: &mut Scratch, index: usize) -> Option<Stop> {
+        if index == 0 {
+            self.encoded_input_gradient(block, scratch);
+            return Some(Stop::Finished);
+        }
+        self.pass_down(block, scratch, index)
+    }
+
+    /// `∂zₗ` of hidden layer `index` into `d_product` (n × outₗ): through batch
+    /// norm from the batch's `totals` `[Σdy·x̂ | Σdy]` when the layer has it, else
+    /// `∂output` itself (its ReLU mask was applied when `∂output` was made).
     fn product_gradient(
         &self,
         block: &Block,
         d_product: &mut Vec<f32>,
         index: usize,
         totals: Option<&[f32]>,
-        fresh: bool,
     ) {
         let network = self.network;
         let n = block.rows;
@@ -377,26 +368,20 @@ impl Step<'_> {
         let outputs = layer.outputs;
         let dy = &block.d_output[..n * outputs];
         d_product.resize(n * outputs, 0.0);
-        let Some(gamma) = &layer.gamma else {
+        if layer.gamma.is_none() {
             d_product.copy_from_slice(dy);
             return;
-        };
-        assert!(
-            !fresh,
-            "a fresh input under a batch-norm layer would be overwritten"
-        );
-        let totals = totals.expect("batch sums for a batch-norm layer");
-        let (d_gamma, d_beta) = totals.split_at(outputs);
-        // ∂z = (γ/σ)·(dy − (Σdy + x̂·Σdy·x̂)/B), x̂ recomputed from z.
-        batch_norm::backward_input_from_products(
+        }
+        // Batch norm, backward 3: ∂z = (γ/σ)·(dy − (Σdy + x̂·Σdy·x̂)/B), x̂ from z.
+        let totals = totals.expect("the batch's sums of a batch-norm layer");
+        batch_norm_layer::input_gradient(
+            layer,
+            &network.parameters,
+            &self.statistics[index],
             self.input.rows,
-            outputs,
+            totals,
             dy,
             &block.products[index][..n * outputs],
-            &network.parameters[gamma.clone()],
-            &self.statistics[index],
-            d_gamma,
-            d_beta,
             d_product,
         );
     }
@@ -465,18 +450,11 @@ impl Step<'_> {
         let d_output = &mut block.d_output[..n * inputs];
         let activation = &activation[..n * inputs];
         if below.gamma.is_some() {
+            // Batch norm, backward 1: the ReLU mask and the block's [Σdy·x̂ | Σdy]
+            // of the layer below; their batch totals need every block.
             let normalised = &normalised_below[..n * inputs];
-            // Mask (when ReLU) and the block's [Σdy·x̂ | Σdy] of the layer below.
-            let mut sums = vec![0.0f32; 2 * inputs];
-            let (d_gamma, d_beta) = sums.split_at_mut(inputs);
-            if below.relu {
-                batch_norm::mask_relu_and_backward_sums(
-                    inputs, d_input, activation, normalised, d_output, d_gamma, d_beta,
-                );
-            } else {
-                d_output.copy_from_slice(d_input);
-                batch_norm::add_backward_sums(inputs, d_output, normalised, d_gamma, d_beta);
-            }
+            let sums =
+                batch_norm_layer::backward_sums(below, d_input, activation, normalised, d_output);
             return Some(Stop::Backward {
                 layer: index - 1,
                 sums,
