@@ -5,10 +5,11 @@
 //! square root. The moments share the parameter buffer's layout.
 //!
 //! A step is [`Adam::begin_step`] (count it, fix its factors) and then
-//! [`StepFactors::apply`] on dense ranges; a grid encoding's table, where a step
-//! touches a small part of a large buffer, takes [`StepFactors::apply_entries`]
-//! instead (lazy Adam: untouched entries are not stepped), so that the step's cost
-//! follows the batch, not the table.
+//! [`StepFactors::apply`] on dense ranges; a sparse table (a grid encoding's),
+//! where a step touches a small part of a large buffer, takes
+//! [`StepFactors::apply_touched`] over the [`TouchedEntries`] its backward pass
+//! listed instead (lazy Adam: untouched entries are not stepped), so that the
+//! step's cost follows the batch, not the table.
 
 use serde::{Deserialize, Serialize};
 
@@ -129,6 +130,51 @@ impl Adam {
     }
 }
 
+/// Which entries of a sparse table a step touched, per group of entries (a grid
+/// encoding's levels): a flag per entry and the list in first-touch order, what
+/// lazy Adam ([`StepFactors::apply_touched`]) updates.
+#[derive(Debug, Default)]
+pub struct TouchedEntries {
+    flags: Vec<Vec<bool>>,
+    entries: Vec<Vec<u32>>,
+}
+
+impl TouchedEntries {
+    /// No groups, nothing touched.
+    pub const NONE: TouchedEntries = TouchedEntries {
+        flags: Vec::new(),
+        entries: Vec::new(),
+    };
+
+    /// Forget the last step's entries and size the groups to `sizes` entries.
+    pub fn reset(&mut self, sizes: impl ExactSizeIterator<Item = usize>) {
+        self.flags.resize_with(sizes.len(), Vec::new);
+        self.entries.resize_with(sizes.len(), Vec::new);
+        for ((flags, entries), size) in self.flags.iter_mut().zip(&mut self.entries).zip(sizes) {
+            for &entry in entries.iter() {
+                flags[entry as usize] = false;
+            }
+            entries.clear();
+            flags.resize(size, false);
+        }
+    }
+
+    /// Per group, the entries touched, in first-touch order.
+    pub fn entries(&self) -> &[Vec<u32>] {
+        &self.entries
+    }
+
+    /// Per group and entry, whether it was touched.
+    pub fn flags(&self) -> &[Vec<bool>] {
+        &self.flags
+    }
+
+    /// Per group, its flags and its list, to be filled (one group per task).
+    pub fn groups_mut(&mut self) -> impl Iterator<Item = (&mut Vec<bool>, &mut Vec<u32>)> {
+        self.flags.iter_mut().zip(self.entries.iter_mut())
+    }
+}
+
 /// One Adam step's factors (from [`Adam::begin_step`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepFactors {
@@ -174,6 +220,29 @@ impl StepFactors {
                 self.apply_one(&mut parameters[i], gradients[i], &mut m[i], &mut v[i]);
                 gradients[i] = 0.0;
             }
+        }
+    }
+
+    /// Lazy Adam over one group of a table: the `width`-float entries a step
+    /// touched (`flags`, `entries` of [`TouchedEntries`]), their gradients zeroed.
+    /// A group the step mostly touched (more than an eighth of its entries) is
+    /// walked in index order ([`StepFactors::apply_flagged`]), any other through
+    /// its list ([`StepFactors::apply_entries`]): the same updates either way.
+    #[allow(clippy::too_many_arguments)] // the touched entries and the four buffers
+    pub fn apply_touched(
+        &self,
+        flags: &[bool],
+        entries: &[u32],
+        width: usize,
+        parameters: &mut [f32],
+        gradients: &mut [f32],
+        m: &mut [f32],
+        v: &mut [f32],
+    ) {
+        if entries.len() * 8 > flags.len() {
+            self.apply_flagged(flags, width, parameters, gradients, m, v)
+        } else {
+            self.apply_entries(entries, width, parameters, gradients, m, v)
         }
     }
 

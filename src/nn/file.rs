@@ -5,8 +5,10 @@
 //! norm); `layers.{i}.bn.weight` (γ), `layers.{i}.bn.bias` (β), `layers.{i}.bn.running_mean`,
 //! `layers.{i}.bn.running_var` `[out]`. Order inside a hidden layer: dense → batch norm
 //! (ε = 1e-5) → ReLU; the output layer is dense → logit (apply a sigmoid for a
-//! probability). A grid encoding's table is one tensor per level,
-//! `encoding.grid.levels.{l}` `[entries, features]` ([`crate::nn::encoding::grid`]).
+//! probability). Each encoding part with parameters names its own tensors
+//! ([`crate::nn::encoding::EncodingPart::tensors`]): a grid's table is one tensor
+//! per level, `encoding.grid.levels.{l}` `[entries, features]`
+//! ([`crate::nn::encoding::grid`]).
 //! A training checkpoint adds more tensors (e.g. Adam's moments), which [`read`]
 //! returns as `extra_tensors`.
 //!
@@ -25,7 +27,7 @@
 //! base name (`raw`, `spherical`) and it has no training record. The header's keys are written
 //! in sorted order, so the same model and metadata give the same bytes.
 
-use super::encoding::{Encoding, EncodingSpec};
+use super::encoding::{Encoder, Encoding, EncodingSpec};
 use super::network::Network;
 use super::preset::Preset;
 use super::spec::{Architecture, ParameterLayout};
@@ -144,20 +146,16 @@ const MODEL_KEYS: [&str; 17] = [
 /// Every model tensor: (name, range in its buffer, is-statistic, shape).
 fn model_tensors(
     layout: &ParameterLayout,
-    encoding: &EncodingSpec,
+    encoder: &Encoder,
 ) -> Vec<(String, std::ops::Range<usize>, bool, Vec<usize>)> {
     let mut tensors = Vec::new();
-    // A grid's table, level by level, after the dense layers in the buffer.
-    if let Some(grid) = &encoding.grid {
-        let features = grid.features as usize;
-        for (l, level) in grid.level_layout().iter().enumerate() {
-            let start = layout.encoding.start + level.offset;
-            tensors.push((
-                format!("encoding.grid.levels.{l}"),
-                start..start + level.entries * features,
-                false,
-                vec![level.entries, features],
-            ));
+    // Each encoding part's tensors (a grid's levels), after the dense layers in
+    // the buffer.
+    for placed in encoder.parts() {
+        let start = layout.encoding.start + placed.parameters.start;
+        for tensor in placed.part.tensors() {
+            let range = start + tensor.range.start..start + tensor.range.end;
+            tensors.push((tensor.name, range, false, tensor.shape));
         }
     }
     for (i, layer) in layout.layers.iter().enumerate() {
@@ -229,7 +227,7 @@ pub fn write(
         info.insert(key.clone(), value.clone());
     }
     let mut views: Vec<(String, TensorView<'_>)> = Vec::new();
-    for (name, range, statistic, shape) in model_tensors(&network.layout, &network.encoding) {
+    for (name, range, statistic, shape) in model_tensors(&network.layout, &network.encoder) {
         let buffer = if statistic {
             &network.statistics
         } else {
@@ -341,7 +339,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<NetworkFile> {
     }
     let mut network = Network::new(metadata.architecture.clone(), metadata.encoding, 0)
         .map_err(|e| not_model(e.to_string()))?;
-    let known = model_tensors(&network.layout, &network.encoding);
+    let known = model_tensors(&network.layout, &network.encoder);
     read_model_tensors(path, &tensors, &known, &mut network)?;
     // Everything else: a checkpoint's tensors and metadata keys.
     let mut extra_tensors = HashMap::new();

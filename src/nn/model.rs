@@ -9,9 +9,11 @@
 //! the normalised scene frame of [`ModelMetadata::normalisation`]) whatever the
 //! encoding, runs single-threaded (callers parallelise over batches) and writes one
 //! logit per row; `σ(logit)` is the probability that the ray is occluded (`y = 1`).
-//! A learned encoding's parameters (a grid's table) are kept as trained.
+//! The encoding answers through its parts' inference forms
+//! ([`crate::nn::encoding::InferenceEncoder`]), with a learned encoding's
+//! parameters (a grid's table) as trained.
 
-use super::encoding::EncodingSpec;
+use super::encoding::{EncodingSpec, InferenceEncoder};
 use super::file::{self, ModelMetadata};
 use super::matmul;
 use super::network::Network;
@@ -39,8 +41,8 @@ struct FoldedLayer {
 pub struct Model {
     metadata: ModelMetadata,
     layers: Vec<FoldedLayer>,
-    /// The encoding's parameters (empty when it has none).
-    encoding_parameters: Vec<f32>,
+    /// The encoding, ready for inference with its trained parameters.
+    encoder: InferenceEncoder,
 }
 
 thread_local! {
@@ -99,7 +101,9 @@ impl Model {
         Model {
             metadata,
             layers,
-            encoding_parameters: p[network.layout.encoding.clone()].to_vec(),
+            encoder: network
+                .encoder
+                .inference(&p[network.layout.encoding.clone()]),
         }
     }
 
@@ -146,7 +150,6 @@ impl Model {
             .map(|l| l.inputs.max(l.outputs))
             .max()
             .unwrap_or(1);
-        let encoding = self.encoding();
         SCRATCH.with(|scratch| {
             let (ping, pong, encoding_scratch) = &mut *scratch.borrow_mut();
             ping.resize(BLOCK_ROWS * widest, 0.0);
@@ -157,12 +160,8 @@ impl Model {
             {
                 let rows = logits.len();
                 let width = self.input_size();
-                encoding.encode(
-                    raw,
-                    &self.encoding_parameters,
-                    &mut ping[..rows * width],
-                    encoding_scratch,
-                );
+                self.encoder
+                    .encode(raw, &mut ping[..rows * width], encoding_scratch);
                 for layer in &self.layers {
                     let output = &mut pong[..rows * layer.outputs];
                     matmul::forward(

@@ -14,11 +14,12 @@
 //!
 //! Initialisation: He-normal weights `N(0, 2/inₗ)` (He et al. 2015) drawn from
 //! `rng::stream(seed, WeightInit, layer)`, zero biases and β, unit γ, running mean 0
-//! and running variance 1; a grid encoding's table from
-//! `rng::stream(seed, WeightInit, GRID_STREAM)` ([`grid::initial_table`]).
+//! and running variance 1; the `k`-th encoding part with parameters (a grid's
+//! table) by its own [`crate::nn::encoding::EncodingPart::initialise`] from
+//! `rng::stream(seed, WeightInit, ENCODING_STREAM + k)`.
 
 use super::batch_norm;
-use super::encoding::{grid, EncodingSpec};
+use super::encoding::{Encoder, EncodingSpec};
 use super::matmul;
 use super::spec::{Architecture, ParameterLayout};
 use crate::geometry::Ray;
@@ -31,6 +32,8 @@ pub struct Network {
     pub architecture: Architecture,
     /// Input encoding (its `input_size()` equals `architecture.input`).
     pub encoding: EncodingSpec,
+    /// Its parts, placed (derived from `encoding`).
+    pub encoder: Encoder,
     /// Offsets of every tensor, derived from `architecture`.
     pub layout: ParameterLayout,
     /// Trained parameters (`layout.parameters` values).
@@ -46,9 +49,9 @@ fn standard_normal(rng: &mut crate::sampling::rng::Pcg32) -> f32 {
     (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
 }
 
-/// Index of the weight-initialisation stream of an encoding's parameters (past
-/// any layer's index).
-const GRID_STREAM: u64 = 1 << 32;
+/// Index of the weight-initialisation stream of the first encoding part with
+/// parameters (past any layer's index); the next part's is one more.
+const ENCODING_STREAM: u64 = 1 << 32;
 
 impl Network {
     /// A freshly initialised network (see the module docs for the rule).
@@ -68,7 +71,8 @@ impl Network {
                 encoding.input_size()
             )));
         }
-        let layout = ParameterLayout::with_encoding(&architecture, encoding.parameter_count());
+        let encoder = Encoder::new(&encoding);
+        let layout = ParameterLayout::with_encoding(&architecture, encoder.parameter_count());
         let mut parameters = vec![0.0f32; layout.parameters];
         let mut statistics = vec![0.0f32; layout.statistics];
         for (index, layer) in layout.layers.iter().enumerate() {
@@ -86,14 +90,17 @@ impl Network {
                     .for_each(|v| *v = 1.0);
             }
         }
-        if let Some(spec) = &encoding.grid {
-            let mut rng = stream(seed, Domain::WeightInit, GRID_STREAM);
-            parameters[layout.encoding.clone()]
-                .copy_from_slice(&grid::initial_table(spec, &mut rng));
+        let block = &mut parameters[layout.encoding.clone()];
+        let parametric = encoder.parts().iter().filter(|p| !p.parameters.is_empty());
+        for (k, placed) in parametric.enumerate() {
+            let mut rng = stream(seed, Domain::WeightInit, ENCODING_STREAM + k as u64);
+            let own = &mut block[placed.parameters.clone()];
+            placed.part.initialise(&mut rng, own);
         }
         Ok(Network {
             architecture,
             encoding,
+            encoder,
             layout,
             parameters,
             statistics,
@@ -106,8 +113,9 @@ impl Network {
         let rows = raw.len() / Ray::ROW;
         let mut activation = vec![0.0f32; rows * self.architecture.input];
         let table = &self.parameters[self.layout.encoding.clone()];
-        self.encoding
-            .encode(raw, table, &mut activation, &mut Vec::new());
+        let (mut saved, mut scratch) = (Vec::new(), Vec::new());
+        self.encoder
+            .forward(raw, table, &mut activation, &mut saved, &mut scratch);
         for layer in &self.layout.layers {
             let mut output = vec![0.0f32; rows * layer.outputs];
             matmul::forward(

@@ -1,19 +1,22 @@
 //! One optimiser step of a whole [`Network`]: dense Adam over the dense layers'
-//! parameters, lazy Adam over the grid entries the step's batch touched.
+//! parameters, and each encoding part's own step over its parameters (lazy Adam
+//! over the grid entries the step's batch touched).
 //!
 //! Contract of [`step`]: after [`Network::train_step`] filled `gradients` and
-//! listed the touched grid entries in its workspace, the step counts one Adam step
-//! at `learning_rate`, updates every dense-layer parameter and exactly the touched
-//! entries of each grid level (in any order: each update reads only its own
-//! entry), and zeroes the grid gradients it read, so the buffer is ready for the
-//! next training step. Untouched entries keep their values and moments (lazy
-//! Adam), which keeps the step's cost proportional to the batch rather than to
-//! the table; levels run in parallel on the current pool when `parallel`.
+//! its workspace holds what each encoding part's backward pass recorded, the step
+//! counts one Adam step at `learning_rate`, updates every dense-layer parameter,
+//! and hands each encoding part with parameters its slices of the four buffers
+//! ([`crate::nn::encoding::EncodingPart::optimiser_step`]), which leaves the
+//! part's gradients zero, so the buffer is ready for the next training step. A
+//! grid updates exactly the touched entries of each level (lazy Adam: untouched
+//! entries keep their values and moments, and the step's cost follows the batch
+//! rather than the table); its levels run in parallel on the current pool when
+//! `parallel`.
 
 use super::adam::Adam;
+use super::encoding::part::AdamSlices;
 use super::network::Network;
 use super::train_step::Workspace;
-use rayon::prelude::*;
 
 /// One optimiser step (see the module docs).
 pub fn step(
@@ -26,7 +29,6 @@ pub fn step(
 ) {
     let factors = adam.begin_step(learning_rate);
     let dense = network.layout.dense();
-    let encoding = network.layout.encoding.clone();
     // The dense layers: every parameter.
     factors.apply(
         &mut network.parameters[dense.clone()],
@@ -34,47 +36,22 @@ pub fn step(
         &mut adam.first_moment[dense.clone()],
         &mut adam.second_moment[dense],
     );
-    let Some(spec) = &network.encoding.grid else {
-        return;
-    };
-    // The grid: per level, disjoint slices of the four buffers and its touched list.
-    let features = spec.features as usize;
-    let touched = workspace.touched();
-    let mut parameters = &mut network.parameters[encoding.clone()];
-    let mut level_gradients = &mut gradients[encoding.clone()];
-    let mut first = &mut adam.first_moment[encoding.clone()];
-    let mut second = &mut adam.second_moment[encoding];
-    let mut work = Vec::new();
-    let levels = spec.level_layout();
-    for (index, level) in levels.iter().enumerate() {
-        let length = level.entries * features;
-        let (p, p_rest) = std::mem::take(&mut parameters).split_at_mut(length);
-        let (g, g_rest) = std::mem::take(&mut level_gradients).split_at_mut(length);
-        let (m, m_rest) = std::mem::take(&mut first).split_at_mut(length);
-        let (v, v_rest) = std::mem::take(&mut second).split_at_mut(length);
-        work.push((index, p, g, m, v));
-        (parameters, level_gradients, first, second) = (p_rest, g_rest, m_rest, v_rest);
-    }
-    type Level<'a> = (
-        usize,
-        &'a mut [f32],
-        &'a mut [f32],
-        &'a mut [f32],
-        &'a mut [f32],
-    );
-    let run = |(index, p, g, m, v): Level<'_>| {
-        let entries = &touched.entries()[index];
-        // A level the batch mostly touched: walk its flags in index order instead.
-        if entries.len() * 8 > levels[index].entries {
-            factors.apply_flagged(&touched.flags()[index], features, p, g, m, v)
-        } else {
-            factors.apply_entries(entries, features, p, g, m, v)
+    // Each encoding part with parameters: its own step over its slices.
+    let start = network.layout.encoding.start;
+    for (index, placed) in network.encoder.parts().iter().enumerate() {
+        if placed.parameters.is_empty() {
+            continue;
         }
-    };
-    if parallel {
-        work.into_par_iter().for_each(run);
-    } else {
-        work.into_iter().for_each(run);
+        let range = start + placed.parameters.start..start + placed.parameters.end;
+        let slices = AdamSlices {
+            parameters: &mut network.parameters[range.clone()],
+            gradients: &mut gradients[range.clone()],
+            first_moment: &mut adam.first_moment[range.clone()],
+            second_moment: &mut adam.second_moment[range],
+        };
+        placed
+            .part
+            .optimiser_step(&factors, slices, workspace.touched(index), parallel);
     }
 }
 
@@ -161,7 +138,7 @@ mod tests {
         for (level, entries) in spec
             .level_layout()
             .iter()
-            .zip(workspace.touched().entries())
+            .zip(workspace.touched(1).entries())
         {
             for &entry in entries {
                 for f in 0..2 {

@@ -504,13 +504,16 @@ mod tests {
         error / scale.max(f64::MIN_POSITIVE)
     }
 
-    /// Which encoding parameters the fast step's workspace lists as touched.
+    /// Which encoding parameters the fast step's workspace lists as touched (the
+    /// grid's levels' entries, the grid the one part with parameters).
     fn touched_by_step(network: &Network, workspace: &Workspace) -> Vec<bool> {
         let mut touched = vec![false; network.layout.parameters];
         if let Some(grid) = &network.encoding.grid {
             let features = grid.features as usize;
             let levels = grid.level_layout();
-            for (level, entries) in levels.iter().zip(workspace.touched().entries()) {
+            let parts = network.encoder.parts();
+            let part = parts.iter().position(|p| !p.parameters.is_empty()).unwrap();
+            for (level, entries) in levels.iter().zip(workspace.touched(part).entries()) {
                 for &entry in entries {
                     let first =
                         network.layout.encoding.start + level.offset + entry as usize * features;

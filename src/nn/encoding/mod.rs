@@ -7,26 +7,31 @@
 //! - [`raw`]: the thesis's `(p, ω)` and `(p, θ, φ)`;
 //! - [`chord`]: where the ray's line enters and leaves the bounding sphere;
 //! - [`fourier`]: Fourier features (octaves) over a base encoding;
+//! - [`lifted`]: a base lifted by its octaves, the parameter-free part;
 //! - [`grid`]: a learned multi-resolution feature grid sampled along the chord.
 //!
-//! An [`EncodingSpec`] composes them: a parameter-free base ([`Encoding`]),
-//! optionally lifted by Fourier octaves, then optionally followed by grid
-//! features. The encoded row is `[fourier(base(x)) | grid(chord(x))]`. Only the
-//! grid has parameters (its table); they live at the end of the network's flat
-//! parameter buffer ([`crate::nn::spec::ParameterLayout`]), so the optimiser and
-//! the model file treat them as every other parameter.
-//!
-//! Backward: the parameter-free parts give their vector–Jacobian products with
-//! respect to the raw row ([`EncodingSpec::backward_input`], so that they
-//! compose); the grid gives its gradient with respect to the table
-//! ([`grid::accumulate_level`]).
+//! An [`EncodingSpec`] is the record (its JSON is what model files store);
+//! [`EncodingSpec::parts`] turns it into parts that each implement
+//! [`EncodingPart`] ([`part`]): a part owns its columns' computation and its
+//! learned parameters — count, initialisation, forward, backward, optimiser step,
+//! file tensors, inference form — so the training step, the optimiser and the
+//! model file treat every part alike, and an [`Encoder`] places the parts side by
+//! side: in the encoded row (columns, in the order `parts` lists them) and in the
+//! encoding's block of parameters at the end of the network's flat buffer
+//! ([`crate::nn::spec::ParameterLayout`]). A new encoding is a new file with its
+//! part, a field of the record and its line in [`EncodingSpec::parts`] (and, to be
+//! trained by default, a preset).
 
 pub mod chord;
 pub mod fourier;
 pub mod grid;
+pub mod lifted;
+pub mod part;
 pub mod raw;
 
-pub use grid::{GridLevel, GridSpec};
+pub use grid::{GridLevel, GridPart, GridSpec};
+pub use lifted::LiftedBase;
+pub use part::{Encoder, EncodingPart, InferenceEncoder};
 
 use crate::geometry::Ray;
 use serde::{Deserialize, Serialize};
@@ -132,19 +137,29 @@ impl From<Encoding> for EncodingSpec {
 }
 
 impl EncodingSpec {
-    /// Width of the lifted base part.
-    pub fn base_width(&self) -> usize {
-        fourier::fourier_width(self.base.input_size(), self.fourier_octaves as usize)
+    /// The parts this record describes, in column order: the base lifted by its
+    /// octaves, then the grid when there is one. The one place that maps the
+    /// record's fields to parts.
+    pub fn parts(&self) -> Vec<Box<dyn EncodingPart>> {
+        let mut parts: Vec<Box<dyn EncodingPart>> = vec![Box::new(LiftedBase {
+            base: self.base,
+            octaves: self.fourier_octaves as usize,
+            radius: self.sphere_radius,
+        })];
+        if let Some(grid) = self.grid {
+            parts.push(Box::new(GridPart::new(grid, self.sphere_radius)));
+        }
+        parts
     }
 
-    /// Width of the encoded input.
+    /// Width of the encoded input (the parts' widths added).
     pub fn input_size(&self) -> usize {
-        self.base_width() + self.grid.map_or(0, |g| g.width())
+        self.parts().iter().map(|part| part.width()).sum()
     }
 
-    /// Floats of trainable parameters (the grid's table; 0 without a grid).
+    /// Floats of trainable parameters (the parts' added; 0 without a grid).
     pub fn parameter_count(&self) -> usize {
-        self.grid.map_or(0, |g| g.parameter_count())
+        self.parts().iter().map(|part| part.parameter_count()).sum()
     }
 
     /// A short human-readable name, e.g. `chord+fourier6+grid8x2/2^16@4`.
@@ -179,72 +194,18 @@ impl EncodingSpec {
         self.grid.as_ref().map_or(Ok(()), |g| g.validate())
     }
 
-    /// Encode `raw` (`n × 6`) into `out` (`n × input_size()`); `table` is the
-    /// grid's (empty without a grid). `scratch` holds the base before its octaves.
-    pub fn encode(&self, raw: &[f32], table: &[f32], out: &mut [f32], scratch: &mut Vec<f32>) {
-        self.encode_keeping_points(raw, table, out, scratch, &mut Vec::new());
-    }
-
-    /// [`EncodingSpec::encode`], leaving the grid's chord points (`n × P`,
-    /// [`grid::chord_point_rows`]) in `points` for the backward pass.
-    pub fn encode_keeping_points(
-        &self,
-        raw: &[f32],
-        table: &[f32],
-        out: &mut [f32],
-        scratch: &mut Vec<f32>,
-        points: &mut Vec<glam::Vec3>,
-    ) {
-        let rows = raw.len() / Ray::ROW;
-        let width = self.input_size();
-        debug_assert_eq!(out.len(), rows * width);
-        let (base, lifted) = (self.base.input_size(), self.base_width());
-        if self.fourier_octaves == 0 && self.grid.is_none() {
-            // The base alone: straight into `out`.
-            self.base.encode(raw, self.sphere_radius, out);
-            return;
-        }
-        // The base (n × base), lifted by its octaves into the first columns.
-        scratch.resize(rows * base, 0.0);
-        self.base.encode(raw, self.sphere_radius, scratch);
-        let octaves = self.fourier_octaves as usize;
-        fourier::encode_fourier(scratch, base, octaves, out, width);
-        // Grid features in the columns after.
-        if let Some(grid) = &self.grid {
-            let levels = grid.level_layout();
-            grid::chord_point_rows(grid, raw, self.sphere_radius, points);
-            grid::encode_grid(grid, &levels, points, table, out, width, lifted);
-        }
-    }
-
-    /// Add `∂L/∂raw` to `d_raw` (`n × 6`) from `∂L/∂encoded` (`n × input_size()`)
-    /// through the parameter-free part: the Fourier octaves, then the base. The
-    /// grid's columns are left out (the grid's own gradient is with respect to its
-    /// table; the points it samples come from the chord, with no gradient kept).
-    pub fn backward_input(&self, raw: &[f32], d_encoded: &[f32], d_raw: &mut [f32]) {
-        let rows = raw.len() / Ray::ROW;
-        let (base, lifted, width) = (self.base.input_size(), self.base_width(), self.input_size());
-        // ∂L/∂base (n × base) from the octave groups of each row.
-        let mut base_values = vec![0.0f32; rows * base];
-        self.base.encode(raw, self.sphere_radius, &mut base_values);
-        let mut d_base = vec![0.0f32; rows * base];
-        let octaves = self.fourier_octaves as usize;
-        for ((values, d_row), d_values) in base_values
-            .chunks_exact(base)
-            .zip(d_encoded.chunks_exact(width))
-            .zip(d_base.chunks_exact_mut(base))
-        {
-            fourier::backward_fourier(values, octaves, &d_row[..lifted], d_values);
-        }
-        self.base
-            .backward_input(raw, self.sphere_radius, &d_base, d_raw);
+    /// Encode `raw` (`n × 6`) into `out` (`n × input_size()`) with the encoding's
+    /// `parameters` (empty without a grid), by every part's training forward pass
+    /// (for tests and one-off calls; the network and the model keep an
+    /// [`Encoder`]). `scratch` is the parts' scratch.
+    pub fn encode(&self, raw: &[f32], parameters: &[f32], out: &mut [f32], scratch: &mut Vec<f32>) {
+        Encoder::new(self).forward(raw, parameters, out, &mut Vec::new(), scratch);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sampling::rng::{stream, uniform_f32, Domain};
 
     #[test]
     fn names_round_trip() {
@@ -270,61 +231,14 @@ mod tests {
             grid: Some(grid),
             sphere_radius: 1.0,
         };
-        assert_eq!(spec.base_width(), 6 * 7);
-        assert_eq!(spec.input_size(), 42 + 3 * 4 * 2);
+        assert_eq!(spec.input_size(), 6 * 7 + 3 * 4 * 2);
+        let encoder = Encoder::new(&spec);
+        let columns: Vec<_> = encoder.parts().iter().map(|p| p.columns.clone()).collect();
+        assert_eq!(columns, vec![0..42, 42..66]);
+        assert_eq!(encoder.parameter_count(), grid.parameter_count());
         assert_eq!(spec.name(), "chord+fourier3+grid4x2/2^12@3");
         let json = serde_json::to_string(&spec).unwrap();
         assert_eq!(serde_json::from_str::<EncodingSpec>(&json).unwrap(), spec);
         assert_eq!(EncodingSpec::from(Encoding::Raw).input_size(), 6);
-    }
-
-    #[test]
-    fn composed_backward_matches_central_differences_of_the_inputs() {
-        // Fourier over each base: the composition's input gradient, by differences.
-        let mut rng = stream(8, Domain::Validation, 1);
-        let mut raw = Vec::new();
-        while raw.len() < 30 * 6 {
-            let p = [0, 1, 2].map(|_| 8.0 * uniform_f32(&mut rng) - 4.0);
-            let length = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-            if length < 1.5 {
-                continue;
-            }
-            // Toward a point near the centre, so that the chord is well inside.
-            let to: Vec<f32> = (0..3).map(|a| 0.3 * uniform_f32(&mut rng) - p[a]).collect();
-            let norm = (to[0] * to[0] + to[1] * to[1] + to[2] * to[2]).sqrt();
-            raw.extend_from_slice(&[p[0], p[1], p[2], to[0] / norm, to[1] / norm, to[2] / norm]);
-        }
-        for base in [Encoding::Raw, Encoding::Spherical, Encoding::Chord] {
-            let spec = EncodingSpec {
-                base,
-                fourier_octaves: 2,
-                grid: None,
-                sphere_radius: 1.0,
-            };
-            let width = spec.input_size();
-            // Small weights on positions: raw p reaches 4, where octave 1 turns fast.
-            let weights: Vec<f32> = (0..30 * width)
-                .map(|i| ((i * 5 % 11) as f32 - 5.0) / 50.0)
-                .collect();
-            let loss = |x: &[f32]| -> f64 {
-                let mut out = vec![0.0; 30 * width];
-                spec.encode(x, &[], &mut out, &mut Vec::new());
-                out.iter().zip(&weights).map(|(o, w)| (o * w) as f64).sum()
-            };
-            let mut analytic = vec![0.0f32; raw.len()];
-            spec.backward_input(&raw, &weights, &mut analytic);
-            let h = 5e-4f32;
-            for index in 0..raw.len() {
-                let (mut plus, mut minus) = (raw.clone(), raw.clone());
-                plus[index] += h;
-                minus[index] -= h;
-                let numeric = (loss(&plus) - loss(&minus)) / (2.0 * h as f64);
-                assert!(
-                    (numeric - analytic[index] as f64).abs() < 2e-2 * (1.0 + numeric.abs()),
-                    "{base:?}, input {index}: {numeric} vs {}",
-                    analytic[index]
-                );
-            }
-        }
     }
 }

@@ -40,13 +40,13 @@
 mod batch_norm_layer;
 mod phases;
 
+use super::adam::TouchedEntries;
 use super::batch_norm::{self, BatchStatistics};
-use super::encoding::grid::{self, GradientPart};
+use super::encoding::part::BlockGradient;
 use super::matmul;
 use super::network::Network;
 use crate::geometry::Ray;
 use phases::{map_blocks, Batch, Block, Step, Stop};
-use rayon::prelude::*;
 
 /// Rows per block of a large batch.
 pub const BLOCK_ROWS: usize = 256;
@@ -68,51 +68,17 @@ pub struct Workspace {
     transposed: Vec<Vec<f32>>,
     /// Batch statistics per layer.
     batch_statistics: Vec<BatchStatistics>,
-    /// The grid entries the last step touched.
-    touched: GridTouches,
-}
-
-/// Per grid level, which table entries a step touched: flags and the list in
-/// first-touch order (what the lazy optimiser step updates).
-#[derive(Debug, Default)]
-pub struct GridTouches {
-    flags: Vec<Vec<bool>>,
-    entries: Vec<Vec<u32>>,
-}
-
-/// One grid level's share of the backward pass: its slice of the table's
-/// gradient, its touched flags and its touched-entry list.
-type LevelWork<'a> = (&'a mut [f32], &'a mut Vec<bool>, &'a mut Vec<u32>);
-
-impl GridTouches {
-    /// Per level, the entries the last step touched, in first-touch order.
-    pub fn entries(&self) -> &[Vec<u32>] {
-        &self.entries
-    }
-
-    /// Per level and entry, whether the last step touched it.
-    pub fn flags(&self) -> &[Vec<bool>] {
-        &self.flags
-    }
-
-    /// Forget the last step's entries and size the flags for `levels`.
-    fn reset(&mut self, levels: &[grid::GridLevel]) {
-        self.flags.resize_with(levels.len(), Vec::new);
-        self.entries.resize_with(levels.len(), Vec::new);
-        for ((flags, entries), level) in self.flags.iter_mut().zip(&mut self.entries).zip(levels) {
-            for &entry in entries.iter() {
-                flags[entry as usize] = false;
-            }
-            entries.clear();
-            flags.resize(level.entries, false);
-        }
-    }
+    /// Per encoding part, what its backward pass recorded for its optimiser
+    /// step (a grid's touched entries).
+    touched: Vec<TouchedEntries>,
 }
 
 impl Workspace {
-    /// The grid entries the last [`Network::train_step`] touched.
-    pub fn touched(&self) -> &GridTouches {
-        &self.touched
+    /// What the last [`Network::train_step`] recorded for encoding part `part`'s
+    /// optimiser step (the entries a grid's batch touched); nothing before a step.
+    pub fn touched(&self, part: usize) -> &TouchedEntries {
+        const NONE: &TouchedEntries = &TouchedEntries::NONE;
+        self.touched.get(part).unwrap_or(NONE)
     }
 }
 
@@ -130,9 +96,10 @@ impl Network {
     /// `update_running`), then backward: fills `gradients` (layout-sized) and returns
     /// the batch's loss and accuracy. `raw` is `B × 6`, `labels` `B` values in {0, 1}.
     ///
-    /// The dense layers' gradients are written; an encoding's (a grid table's) are
-    /// *added*, at the entries the batch touches, which the workspace lists
-    /// ([`Workspace::touched`]): that part of `gradients` must be zero on entry —
+    /// The dense layers' gradients are written; an encoding part's (a grid table's)
+    /// are *added* by its backward pass (at the entries the batch touches, which the
+    /// workspace lists, [`Workspace::touched`]): that part of `gradients` must be
+    /// zero on entry —
     /// a fresh buffer, or one [`crate::nn::optimiser::step`] has used (it zeroes
     /// what it reads).
     pub fn train_step(
@@ -210,7 +177,7 @@ impl Network {
         };
         context.backward_phases(blocks, stops, gradients, parallel);
         self.sum_block_gradients(blocks, gradients);
-        self.accumulate_grid_gradients(blocks, gradients, touched, parallel);
+        self.accumulate_encoding_gradients(blocks, raw, gradients, touched, parallel);
         if update_running {
             self.update_running_statistics(rows, batch_statistics);
         }
@@ -325,53 +292,45 @@ impl Network {
         }
     }
 
-    /// Add `∂L/∂table` of a grid encoding into its part of `gradients`, level by
-    /// level (levels in parallel when `parallel`; inside a level, rows in batch
-    /// order: [`grid::accumulate_level`]), listing the touched entries.
-    fn accumulate_grid_gradients(
+    /// Add `∂L/∂parameters` of every encoding part with parameters into its part
+    /// of `gradients`, by the part's own backward pass over the blocks in order
+    /// (the blocks' raw rows, what the part's forward pass kept, ∂L/∂a₀), recording
+    /// in `touched` what its optimiser step needs.
+    fn accumulate_encoding_gradients(
         &self,
         blocks: &[Block],
+        raw: &[f32],
         gradients: &mut [f32],
-        touched: &mut GridTouches,
+        touched: &mut Vec<TouchedEntries>,
         parallel: bool,
     ) {
-        let Some(spec) = &self.encoding.grid else {
-            return;
-        };
-        let levels = spec.level_layout();
-        touched.reset(&levels);
-        // The blocks in order: their rows' chord points and ∂L/∂a₀ (n × in₀).
+        let parts = self.encoder.parts();
+        touched.resize_with(parts.len(), TouchedEntries::default);
         let width = self.architecture.input;
-        let parts: Vec<GradientPart<'_>> = blocks
-            .iter()
-            .map(|block| GradientPart {
-                points: &block.points,
-                d_encoded: &block.d_encoded[..block.rows * width],
-            })
-            .collect();
-        // One disjoint slice of the table's gradient per level.
-        let features = spec.features as usize;
-        let mut rest = &mut gradients[self.layout.encoding.clone()];
-        let mut work = Vec::with_capacity(levels.len());
-        for ((level, flags), entries) in levels
-            .iter()
-            .zip(touched.flags.iter_mut())
-            .zip(touched.entries.iter_mut())
-        {
-            let (slice, tail) = std::mem::take(&mut rest).split_at_mut(level.entries * features);
-            work.push((slice, flags, entries));
-            rest = tail;
-        }
-        let column = self.encoding.base_width();
-        let run = |(index, (slice, flags, entries)): (usize, LevelWork<'_>)| {
-            grid::accumulate_level(
-                spec, &levels, index, &parts, width, column, slice, flags, entries,
+        let start = self.layout.encoding.start;
+        for (index, placed) in parts.iter().enumerate() {
+            if placed.parameters.is_empty() {
+                continue;
+            }
+            let block_gradients: Vec<BlockGradient<'_>> = blocks
+                .iter()
+                .map(|block| BlockGradient {
+                    raw: &raw
+                        [block.first_row * Ray::ROW..(block.first_row + block.rows) * Ray::ROW],
+                    saved: &block.saved[index],
+                    d_encoded: &block.d_encoded[..block.rows * width],
+                })
+                .collect();
+            let gradient =
+                &mut gradients[start + placed.parameters.start..start + placed.parameters.end];
+            let columns = placed.columns(width);
+            placed.part.backward(
+                &block_gradients,
+                columns,
+                gradient,
+                &mut touched[index],
+                parallel,
             );
-        };
-        if parallel {
-            work.into_par_iter().enumerate().for_each(run);
-        } else {
-            work.into_iter().enumerate().for_each(run);
         }
     }
 

@@ -24,8 +24,8 @@ pub(super) struct Block {
     pub(super) input: Vec<f32>,
     /// ∂L/∂a₀ (kept only when the encoding has parameters).
     pub(super) d_encoded: Vec<f32>,
-    /// A grid encoding's chord points of the block's rows (`n × P`).
-    pub(super) points: Vec<glam::Vec3>,
+    /// Per encoding part, what its forward pass kept for its backward pass.
+    pub(super) saved: Vec<Vec<f32>>,
     /// Products `zₗ = aₗ · Wₗᵀ` of the hidden layers (bias not added).
     pub(super) products: Vec<Vec<f32>>,
     /// ∂L/∂(output of the layer the next backward phase starts at).
@@ -155,12 +155,12 @@ impl Step<'_> {
             .input
             .resize(block.rows * network.architecture.input, 0.0);
         let table = &network.parameters[network.layout.encoding.clone()];
-        network.encoding.encode_keeping_points(
+        network.encoder.forward(
             raw,
             table,
             &mut block.input,
+            &mut block.saved,
             &mut scratch.encoding,
-            &mut block.points,
         );
     }
 

@@ -18,7 +18,8 @@
 //! `P·L·F` floats, point-major: `[x₀: level 0 (F), level 1, …][x₁: …]…`.
 //!
 //! Parameters: one table of `Σ_l entries_l · F` floats, level-major, entry-major
-//! (`table[offset_l + e·F + f]`), initialised uniform in ±10⁻⁴ (instant-ngp).
+//! (`table[offset_l + e·F + f]`), initialised uniform in ±10⁻⁴ (instant-ngp,
+//! [`GridPart`]).
 //!
 //! Backward: the encoding is linear in the table, so `∂L/∂table[e]` is the sum
 //! over rows, points and the corners that read `e` of `w_corner · ∂L/∂feature`.
@@ -27,6 +28,13 @@
 //! touched (first touch first), so that the gradient is the same bits whatever
 //! the number of threads (levels are independent and may run in parallel), and
 //! the optimiser can update just those entries.
+//!
+//! As a part of an encoding (its parameters, forward and backward passes, lazy
+//! Adam over the touched entries, file tensors, inference): [`part`].
+
+pub mod part;
+
+pub use part::GridPart;
 
 use super::chord::chord_points;
 use crate::geometry::Ray;
@@ -212,12 +220,12 @@ fn row_points(spec: &GridSpec, row: &[f32], radius: f32, points: &mut [Vec3]) {
     }
 }
 
-/// The points along the chord of every raw row (`n × 6`) into `points` (`n × P`,
-/// resized), in unit coordinates: what [`encode_grid`] and [`accumulate_level`]
-/// sample the grid at.
-pub fn chord_point_rows(spec: &GridSpec, raw: &[f32], radius: f32, points: &mut Vec<Vec3>) {
+/// The points along the chord of every raw row (`n × 6`) into `points` (`n × P`),
+/// in unit coordinates: what [`encode_grid`] and [`accumulate_level`] sample the
+/// grid at.
+pub fn chord_point_rows(spec: &GridSpec, raw: &[f32], radius: f32, points: &mut [Vec3]) {
     let count = spec.points as usize;
-    points.resize(raw.len() / Ray::ROW * count, Vec3::ZERO);
+    debug_assert_eq!(points.len(), raw.len() / Ray::ROW * count);
     for (row, row_points_out) in raw
         .chunks_exact(Ray::ROW)
         .zip(points.chunks_exact_mut(count))
@@ -417,13 +425,6 @@ fn accumulate_rows(
     }
 }
 
-/// A fresh table: uniform in ±10⁻⁴, drawn from `rng`.
-pub fn initial_table(spec: &GridSpec, rng: &mut crate::sampling::rng::Pcg32) -> Vec<f32> {
-    (0..spec.parameter_count())
-        .map(|_| (2.0 * crate::sampling::rng::uniform_f32(rng) - 1.0) * 1e-4)
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -498,7 +499,7 @@ mod tests {
             .collect();
         let raw = rows(50);
         let mut out = vec![0.0f32; 50];
-        let mut points = Vec::new();
+        let mut points = vec![Vec3::ZERO; 50];
         chord_point_rows(&spec, &raw, 1.0, &mut points);
         encode_grid(&spec, &levels, &points, &table, &mut out, 1, 0);
         for (row, value) in raw.chunks_exact(6).zip(&out) {
@@ -521,7 +522,7 @@ mod tests {
                 .map(|_| uniform_f32(&mut rng) - 0.5)
                 .collect();
             let raw = rows(20);
-            let mut points = Vec::new();
+            let mut points = vec![Vec3::ZERO; 20 * 3];
             chord_point_rows(&spec, &raw, 1.0, &mut points);
             let width = spec.width() + 4; // two spare columns either side
             let weights: Vec<f32> = (0..20 * width)
