@@ -61,7 +61,7 @@
 //! The records are [`super::records`]'s and [`super::occluder`]'s; this file
 //! loads, checks and builds.
 
-use super::occluder::{build_occluder, OccluderFile};
+use super::occluder::{build_occluder, OccluderFile, OccluderShape};
 use super::records::{
     default_lights, default_receivers, AlbedoFile, CameraFile, LightFile, ReceiverFile,
     ReceiverKind, Rgb, SamplingFile, SceneFile, DEFAULT_LIGHT_INTENSITY,
@@ -126,8 +126,8 @@ pub fn load_mesh_as_scene(path: &Path) -> Result<Scene> {
         version: FORMAT_VERSION,
         description: None,
         occluder: OccluderFile {
-            mesh: Some(PathBuf::from(file_name)),
-            ..OccluderFile::default()
+            shape: OccluderShape::Mesh(PathBuf::from(file_name)),
+            rotation_deg: None,
         },
         sampling: SamplingFile::default(),
         lights: None,

@@ -2,34 +2,111 @@
 //! cube, a torus, a UV sphere mesh, a lattice of rods) and an optional rotation,
 //! and how each shape is checked and built into geometry in source units (rotated,
 //! not yet normalised). Every error names its field (`occluder.torus.minor_radius`).
+//!
+//! The shape is an enum ([`OccluderShape`]), read key by key: a table with no
+//! shape key or more than one is a parse error naming the keys it may hold (and
+//! toml's line), an unknown key one naming that key.
 
 use crate::scene::{mesh, procedural, Geometry, Sphere};
 use crate::{Error, Result};
 use glam::Vec3;
+use serde::de::{self, Deserializer, MapAccess, Visitor};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// Most triangles a procedural occluder may have (guards memory).
 pub const MAX_PROCEDURAL_TRIANGLES: u64 = 50_000_000;
 
-/// `[occluder]`: exactly one shape key, plus an optional rotation.
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// `[occluder]`: exactly one shape, plus an optional rotation.
+#[derive(Debug)]
 pub struct OccluderFile {
-    /// OBJ file path relative to the scene file.
-    pub mesh: Option<PathBuf>,
-    /// Analytic sphere.
-    pub sphere: Option<SphereFile>,
-    /// Box of 12 triangles.
-    pub cube: Option<CubeFile>,
-    /// Procedural torus.
-    pub torus: Option<TorusFile>,
-    /// Procedural UV sphere mesh.
-    pub sphere_mesh: Option<SphereMeshFile>,
-    /// Procedural lattice of thin rods.
-    pub lattice: Option<LatticeFile>,
+    /// The shape: the one shape key the table gives.
+    pub shape: OccluderShape,
     /// Euler angles (degrees) about x, then y, then z, applied before normalisation.
     pub rotation_deg: Option<[f32; 3]>,
+}
+
+/// The occluder's shapes (closed set), each under its own key of `[occluder]`.
+#[derive(Debug)]
+pub enum OccluderShape {
+    /// `mesh`: an OBJ file path relative to the scene file.
+    Mesh(PathBuf),
+    /// `sphere`: an analytic sphere.
+    Sphere(SphereFile),
+    /// `cube`: a box of 12 triangles.
+    Cube(CubeFile),
+    /// `torus`: a procedural torus.
+    Torus(TorusFile),
+    /// `sphere_mesh`: a procedural UV sphere mesh.
+    SphereMesh(SphereMeshFile),
+    /// `lattice`: a procedural lattice of thin rods.
+    Lattice(LatticeFile),
+}
+
+/// The keys `[occluder]` may hold: one per shape, and `rotation_deg`. Any other
+/// key is an error naming it and the keys allowed.
+#[derive(Debug, Deserialize)]
+#[serde(field_identifier, rename_all = "snake_case")]
+enum OccluderKey {
+    Mesh,
+    Sphere,
+    Cube,
+    Torus,
+    SphereMesh,
+    Lattice,
+    RotationDeg,
+}
+
+/// The shape keys, as the errors list them.
+const SHAPE_KEYS: &str = "`mesh`, `sphere`, `cube`, `torus`, `sphere_mesh`, `lattice`";
+
+impl<'de> Deserialize<'de> for OccluderFile {
+    /// The table key by key, each shape's value deserialised as its own record
+    /// (so that toml names the line of a bad value); then exactly one shape.
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> std::result::Result<Self, D::Error> {
+        struct OccluderVisitor;
+        impl<'de> Visitor<'de> for OccluderVisitor {
+            type Value = OccluderFile;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(
+                    f,
+                    "a table with one of {SHAPE_KEYS} and optionally `rotation_deg`"
+                )
+            }
+            fn visit_map<A: MapAccess<'de>>(
+                self,
+                mut map: A,
+            ) -> std::result::Result<OccluderFile, A::Error> {
+                let mut shapes = Vec::new();
+                let mut rotation_deg = None;
+                while let Some(key) = map.next_key::<OccluderKey>()? {
+                    shapes.push(match key {
+                        OccluderKey::Mesh => OccluderShape::Mesh(map.next_value()?),
+                        OccluderKey::Sphere => OccluderShape::Sphere(map.next_value()?),
+                        OccluderKey::Cube => OccluderShape::Cube(map.next_value()?),
+                        OccluderKey::Torus => OccluderShape::Torus(map.next_value()?),
+                        OccluderKey::SphereMesh => OccluderShape::SphereMesh(map.next_value()?),
+                        OccluderKey::Lattice => OccluderShape::Lattice(map.next_value()?),
+                        OccluderKey::RotationDeg => {
+                            rotation_deg = Some(map.next_value()?);
+                            continue;
+                        }
+                    });
+                }
+                match <[OccluderShape; 1]>::try_from(shapes) {
+                    Ok([shape]) => Ok(OccluderFile {
+                        shape,
+                        rotation_deg,
+                    }),
+                    Err(shapes) => Err(de::Error::custom(format!(
+                        "occluder: give exactly one of {SHAPE_KEYS} (got {})",
+                        shapes.len()
+                    ))),
+                }
+            }
+        }
+        deserializer.deserialize_map(OccluderVisitor)
+    }
 }
 
 /// `occluder.sphere`.
@@ -139,28 +216,15 @@ pub(super) fn build_occluder(
     hasher: &mut blake3::Hasher,
 ) -> Result<Geometry> {
     let field = |message: String| Error::in_file(path, message);
-    let shapes = [
-        occluder.mesh.is_some(),
-        occluder.sphere.is_some(),
-        occluder.cube.is_some(),
-        occluder.torus.is_some(),
-        occluder.sphere_mesh.is_some(),
-        occluder.lattice.is_some(),
-    ];
-    let given = shapes.iter().filter(|&&s| s).count();
-    if given != 1 {
-        return Err(field(format!(
-            "occluder: give exactly one of `mesh`, `sphere`, `cube`, `torus`, `sphere_mesh`, `lattice` (got {given})"
-        )));
-    }
-    let mut geometry = if let Some(mesh_path) = &occluder.mesh {
-        let resolved = base.join(mesh_path);
-        let (mesh, bytes) = mesh::load_obj(&resolved)
-            .map_err(|e| Error::input(format!("{}: occluder.mesh: {e}", path.display())))?;
-        hasher.update(&bytes);
-        mesh.into_geometry()
-    } else if let Some(sphere) = &occluder.sphere {
-        Geometry {
+    let mut geometry = match &occluder.shape {
+        OccluderShape::Mesh(mesh_path) => {
+            let resolved = base.join(mesh_path);
+            let (mesh, bytes) = mesh::load_obj(&resolved)
+                .map_err(|e| Error::input(format!("{}: occluder.mesh: {e}", path.display())))?;
+            hasher.update(&bytes);
+            mesh.into_geometry()
+        }
+        OccluderShape::Sphere(sphere) => Geometry {
             spheres: vec![Sphere {
                 center: super::validated::finite_vector(
                     "occluder.sphere.center",
@@ -170,33 +234,13 @@ pub(super) fn build_occluder(
                 radius: positive("occluder.sphere.radius", sphere.radius).map_err(field)?,
             }],
             ..Geometry::default()
+        },
+        OccluderShape::Cube(cube) => {
+            procedural::cube(positive("occluder.cube.size", cube.size).map_err(field)?)
         }
-    } else if let Some(cube) = &occluder.cube {
-        procedural::cube(positive("occluder.cube.size", cube.size).map_err(field)?)
-    } else if let Some(torus) = &occluder.torus {
-        let major = positive("occluder.torus.major_radius", torus.major_radius).map_err(field)?;
-        let minor = positive("occluder.torus.minor_radius", torus.minor_radius).map_err(field)?;
-        if minor >= major {
-            return Err(field(format!(
-                "occluder.torus.minor_radius: must be smaller than major_radius = {major} (a torus with a hole), got {minor}"
-            )));
-        }
-        check_segments("occluder.torus.major_segments", torus.major_segments, 3).map_err(field)?;
-        check_segments("occluder.torus.minor_segments", torus.minor_segments, 3).map_err(field)?;
-        let triangles = 2 * torus.major_segments as u64 * torus.minor_segments as u64;
-        check_triangle_budget("occluder.torus", triangles).map_err(field)?;
-        procedural::torus(major, minor, torus.major_segments, torus.minor_segments)
-    } else if let Some(sphere) = &occluder.sphere_mesh {
-        let radius = positive("occluder.sphere_mesh.radius", sphere.radius).map_err(field)?;
-        check_segments("occluder.sphere_mesh.rings", sphere.rings, 2).map_err(field)?;
-        check_segments("occluder.sphere_mesh.segments", sphere.segments, 3).map_err(field)?;
-        let triangles = 2 * sphere.segments as u64 * (sphere.rings as u64 - 1);
-        check_triangle_budget("occluder.sphere_mesh", triangles).map_err(field)?;
-        procedural::uv_sphere(radius, sphere.rings, sphere.segments)
-    } else if let Some(lattice) = &occluder.lattice {
-        build_lattice(lattice).map_err(field)?
-    } else {
-        unreachable!("exactly one shape was checked above")
+        OccluderShape::Torus(torus) => build_torus(torus).map_err(field)?,
+        OccluderShape::SphereMesh(sphere) => build_sphere_mesh(sphere).map_err(field)?,
+        OccluderShape::Lattice(lattice) => build_lattice(lattice).map_err(field)?,
     };
     if let Some(degrees) = occluder.rotation_deg {
         if !degrees.iter().all(|d| d.is_finite()) {
@@ -207,6 +251,37 @@ pub(super) fn build_occluder(
         procedural::rotate(&mut geometry, procedural::rotation_from_degrees(degrees));
     }
     Ok(geometry)
+}
+
+/// Check `occluder.torus` and generate it.
+fn build_torus(torus: &TorusFile) -> std::result::Result<Geometry, String> {
+    let major = positive("occluder.torus.major_radius", torus.major_radius)?;
+    let minor = positive("occluder.torus.minor_radius", torus.minor_radius)?;
+    if minor >= major {
+        return Err(format!(
+            "occluder.torus.minor_radius: must be smaller than major_radius = {major} (a torus with a hole), got {minor}"
+        ));
+    }
+    check_segments("occluder.torus.major_segments", torus.major_segments, 3)?;
+    check_segments("occluder.torus.minor_segments", torus.minor_segments, 3)?;
+    let triangles = 2 * torus.major_segments as u64 * torus.minor_segments as u64;
+    check_triangle_budget("occluder.torus", triangles)?;
+    Ok(procedural::torus(
+        major,
+        minor,
+        torus.major_segments,
+        torus.minor_segments,
+    ))
+}
+
+/// Check `occluder.sphere_mesh` and generate it.
+fn build_sphere_mesh(sphere: &SphereMeshFile) -> std::result::Result<Geometry, String> {
+    let radius = positive("occluder.sphere_mesh.radius", sphere.radius)?;
+    check_segments("occluder.sphere_mesh.rings", sphere.rings, 2)?;
+    check_segments("occluder.sphere_mesh.segments", sphere.segments, 3)?;
+    let triangles = 2 * sphere.segments as u64 * (sphere.rings as u64 - 1);
+    check_triangle_budget("occluder.sphere_mesh", triangles)?;
+    Ok(procedural::uv_sphere(radius, sphere.rings, sphere.segments))
 }
 
 /// Check `occluder.lattice` and generate it.
