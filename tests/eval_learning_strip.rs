@@ -4,15 +4,19 @@
 
 use rayvis::eval::fixtures::analytic_sphere_scene;
 use rayvis::eval::learning::LearningStrip;
+use rayvis::nn::preset::{Preset, PresetName};
 use rayvis::train::{train, TrainOptions};
 use std::sync::Arc;
 
 fn options() -> TrainOptions {
     TrainOptions {
-        epochs: 2,
-        train_samples: 6000,
-        val_samples: 3000,
-        batch: 128,
+        preset: Preset {
+            epochs: 2,
+            train_samples: 6000,
+            val_samples: 3000,
+            batch: 128,
+            ..Preset::builtin(PresetName::Thesis)
+        },
         threads: 1,
         backend: rayvis::accel::Backend::Brute,
         ..TrainOptions::default()

@@ -4,6 +4,7 @@
 use glam::Vec3;
 use rayvis::accel::brute::BruteForce;
 use rayvis::nn::file;
+use rayvis::nn::preset::{Preset, PresetName};
 use rayvis::scene::{DirectionSampler, Geometry, RadialLaw, SamplingParams, Sphere};
 use rayvis::train::data::Generator;
 use rayvis::train::{checkpoint, train_from, DataSource, Provenance, TrainOptions};
@@ -43,13 +44,22 @@ fn provenance() -> Provenance {
 
 fn small_options() -> TrainOptions {
     TrainOptions {
-        epochs: 2,
-        train_samples: 6000,
-        val_samples: 3000,
-        batch: 128,
+        preset: Preset {
+            epochs: 2,
+            train_samples: 6000,
+            val_samples: 3000,
+            batch: 128,
+            ..Preset::builtin(PresetName::Thesis)
+        },
         threads: 1,
         ..TrainOptions::default()
     }
+}
+
+/// `options` with its preset record changed by `change`.
+fn with_preset(mut options: TrainOptions, change: impl FnOnce(&mut Preset)) -> TrainOptions {
+    change(&mut options.preset);
+    options
 }
 
 fn weights(path: &Path) -> (Vec<f32>, Vec<f32>) {
@@ -60,11 +70,10 @@ fn weights(path: &Path) -> (Vec<f32>, Vec<f32>) {
 #[test]
 fn a_short_run_learns_the_sphere_and_writes_every_output() {
     let directory = tempfile::tempdir().unwrap();
-    let options = TrainOptions {
-        epochs: 3,
-        train_samples: 20_000,
-        ..small_options()
-    };
+    let options = with_preset(small_options(), |p| {
+        p.epochs = 3;
+        p.train_samples = 20_000;
+    });
     let summary = train_from(&sphere_source(1), &provenance(), &options, directory.path()).unwrap();
     assert_eq!(summary.history.len(), 3);
     let best = &summary.history[summary.best_epoch as usize - 1];
@@ -112,10 +121,7 @@ fn same_seed_gives_the_same_weights_on_one_and_two_threads() {
     let one = tempfile::tempdir().unwrap();
     let two = tempfile::tempdir().unwrap();
     // Batch 512 also exercises the multi-threaded GEMM path.
-    let options = TrainOptions {
-        batch: 512,
-        ..small_options()
-    };
+    let options = with_preset(small_options(), |p| p.batch = 512);
     train_from(&sphere_source(2), &provenance(), &options, one.path()).unwrap();
     train_from(
         &sphere_source(2),
@@ -146,10 +152,7 @@ fn resuming_gives_the_same_result_as_an_uninterrupted_run() {
         train_from(
             &sphere_source(3),
             &provenance(),
-            &TrainOptions {
-                epochs: 1,
-                ..options.clone()
-            },
+            &with_preset(options.clone(), |p| p.epochs = 1),
             interrupted.path(),
         )
         .unwrap();
@@ -197,39 +200,12 @@ fn a_non_finite_loss_stops_with_epoch_and_step_and_keeps_the_last_good_checkpoin
 fn bad_options_are_input_errors() {
     let directory = tempfile::tempdir().unwrap();
     let cases = [
-        TrainOptions {
-            batch: 0,
-            ..small_options()
-        },
-        TrainOptions {
-            batch: 1,
-            ..small_options()
-        },
-        TrainOptions {
-            adam: rayvis::nn::adam::AdamConfig {
-                learning_rate: 0.0,
-                ..Default::default()
-            },
-            ..small_options()
-        },
-        TrainOptions {
-            adam: rayvis::nn::adam::AdamConfig {
-                learning_rate: f32::NAN,
-                ..Default::default()
-            },
-            ..small_options()
-        },
-        TrainOptions {
-            adam: rayvis::nn::adam::AdamConfig {
-                learning_rate: -1.0,
-                ..Default::default()
-            },
-            ..small_options()
-        },
-        TrainOptions {
-            val_samples: u64::MAX / 64,
-            ..small_options()
-        },
+        with_preset(small_options(), |p| p.batch = 0),
+        with_preset(small_options(), |p| p.batch = 1),
+        with_preset(small_options(), |p| p.adam.learning_rate = 0.0),
+        with_preset(small_options(), |p| p.adam.learning_rate = f32::NAN),
+        with_preset(small_options(), |p| p.adam.learning_rate = -1.0),
+        with_preset(small_options(), |p| p.val_samples = u64::MAX / 64),
         TrainOptions {
             resume: Some(directory.path().join("never-trained")),
             ..small_options()
@@ -247,16 +223,14 @@ fn bad_options_are_input_errors() {
 #[test]
 fn resuming_with_different_options_is_refused() {
     let directory = tempfile::tempdir().unwrap();
-    let options = TrainOptions {
-        epochs: 1,
-        ..small_options()
-    };
+    let options = with_preset(small_options(), |p| p.epochs = 1);
     train_from(&sphere_source(6), &provenance(), &options, directory.path()).unwrap();
     let changed = TrainOptions {
-        batch: 64,
-        epochs: 2,
         resume: Some(directory.path().to_path_buf()),
-        ..small_options()
+        ..with_preset(small_options(), |p| {
+            p.batch = 64;
+            p.epochs = 2;
+        })
     };
     match train_from(&sphere_source(6), &provenance(), &changed, directory.path()) {
         Err(Error::Input(message)) => assert!(message.contains("batch"), "{message}"),

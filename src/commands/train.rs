@@ -137,7 +137,7 @@ pub fn run(args: &Args) -> Result<()> {
     options.validate()?;
     let scene = args.scene_args.load(scene_path)?;
     // The learning-process strip (the model's ground shadows every few epochs).
-    let strip = LearningStrip::with_ground_truth(&scene, options.epochs, &run_dir)?;
+    let strip = LearningStrip::with_ground_truth(&scene, options.preset.epochs, &run_dir)?;
     options.epoch_hook = std::sync::Arc::new(strip).hook();
     let summary = train::train(&scene, &options, &run_dir)?;
     if args.json {

@@ -149,13 +149,15 @@ fn train_step(
     let training = train(
         scene,
         &TrainOptions {
-            epochs: options.epochs,
-            train_samples: options.train_samples,
-            val_samples: options.val_samples,
             seed: options.seed,
             progress: true,
             epoch_hook: strip.hook(),
-            ..TrainOptions::from_preset(&Preset::builtin(options.preset))
+            ..TrainOptions::from_preset(&Preset {
+                epochs: options.epochs,
+                train_samples: options.train_samples,
+                val_samples: options.val_samples,
+                ..Preset::builtin(options.preset)
+            })
         },
         &run_dir,
     )?;

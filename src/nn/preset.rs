@@ -1,8 +1,11 @@
 //! Training presets: each a small typed record of everything a run sets — the
 //! network's shape, its encoding, the optimiser and its schedule, the batch, the
 //! training budget and hard-ray oversampling — in one place (after tiny-cuda-nn's
-//! configs). `rayvis train --preset NAME` starts from one; explicit flags override
-//! its fields; the model file records the preset's name and the settings used.
+//! configs). `rayvis train --preset NAME` starts from one; `--set` and explicit
+//! flags override its fields. It is the one source of every training
+//! hyper-parameter: the trainer's options hold the record itself, and the resume
+//! fingerprint and the model file's `preset_settings` are computed from the whole
+//! record (`crate::train::options`), so a field added here needs no line there.
 //!
 //! The built-in presets are a closed set ([`PresetName`]); [`Preset::all`] lists
 //! them with one-line descriptions (what `rayvis train --help` and `rayvis bench`

@@ -39,15 +39,15 @@ impl Run<'_> {
     ) -> ModelMetadata {
         ModelMetadata {
             architecture: self.options.architecture(),
-            encoding: self.options.encoding,
+            encoding: self.options.preset.encoding,
             scene_hash: self.provenance.scene_hash.clone(),
             scene_name: self.provenance.scene_name.clone(),
             normalisation: self.provenance.normalisation,
             sampling: self.provenance.sampling,
             epoch,
             validation_accuracy: accuracy,
-            preset: Some(self.options.preset.clone()),
-            preset_settings: Some(self.options.preset_settings()),
+            preset: Some(self.options.preset.name.clone()),
+            preset_settings: Some(self.options.preset.clone()),
             training_samples: Some(rows_trained(history, epoch)),
             training_epochs: Some(epoch),
             training_seconds: None,
@@ -55,7 +55,7 @@ impl Run<'_> {
     }
 }
 
-/// Epochs `history.len() + 1 ..= options.epochs` on the current pool.
+/// Epochs `history.len() + 1 ..= options.preset.epochs` on the current pool.
 pub(super) fn run_epochs(
     run: &Run,
     state: &mut RunState,
@@ -68,13 +68,13 @@ pub(super) fn run_epochs(
     let (validation, fixed_train): (&Rows, Option<&Rows>) = match run.source {
         DataSource::Arrays { train, validation } => (validation, Some(train)),
         DataSource::Generated(generator) => {
-            let val_rows = options.val_samples as usize;
+            let val_rows = options.preset.val_samples as usize;
             generated_validation = generator.rows(Domain::Validation, 0, val_rows);
             generated_train = options.fixed_set.then(|| {
                 generator.training_rows(
                     0,
-                    options.train_samples as usize,
-                    options.hard_rays.as_ref(),
+                    options.preset.train_samples as usize,
+                    options.preset.hard_rays.as_ref(),
                 )
             });
             (&generated_validation, generated_train.as_ref())
@@ -87,10 +87,10 @@ pub(super) fn run_epochs(
         }
         DataSource::Arrays { .. } => None,
     };
-    let epoch_rows = fixed_train.map_or(options.train_samples, |t| t.len() as u64);
-    state.total_steps = options.epochs * epoch_rows.div_ceil(options.batch as u64);
-    for epoch in state.history.len() as u64 + 1..=options.epochs {
-        let note = progress_note(run.run_dir, epoch, options.epochs);
+    let epoch_rows = fixed_train.map_or(options.preset.train_samples, |t| t.len() as u64);
+    state.total_steps = options.preset.epochs * epoch_rows.div_ceil(options.preset.batch as u64);
+    for epoch in state.history.len() as u64 + 1..=options.preset.epochs {
+        let note = progress_note(run.run_dir, epoch, options.preset.epochs);
         crate::support::interrupt::set_progress(Some(note), epoch > 1);
         let started = Instant::now();
         let tally = match (fixed_train, run.source) {
@@ -167,7 +167,7 @@ fn finish_epoch(
     if run.options.progress {
         eprintln!(
             "epoch {epoch}/{}: train loss {:.4} acc {:.4} | val loss {:.4} acc {:.4} band {:.4} | {:.0} samples/s",
-            run.options.epochs,
+            run.options.preset.epochs,
             record.train_loss,
             record.train_accuracy,
             record.val_loss,
@@ -277,15 +277,17 @@ fn step(
         } else {
             "none (diverged in the first epoch)".into()
         };
-        let step_in_epoch = tally.rows / options.batch as u64 + 1;
+        let step_in_epoch = tally.rows / options.preset.batch as u64 + 1;
         return Err(Error::runtime(format!(
             "training diverged: non-finite loss or gradient at epoch {epoch}, step {step_in_epoch} of the epoch (global step {step_number}); last good checkpoint: {last_good}"
         )));
     }
     // The schedule's rate for this step, then dense Adam and lazy Adam on the grid.
-    let rate = options
-        .schedule
-        .rate(options.adam.learning_rate, step_number, state.total_steps);
+    let rate = options.preset.schedule.rate(
+        options.preset.adam.learning_rate,
+        step_number,
+        state.total_steps,
+    );
     optimiser::step(
         &mut state.adam,
         &mut state.network,
@@ -302,7 +304,7 @@ fn step(
 }
 
 fn progress_bar(options: &TrainOptions, epoch: u64, rows: u64) -> indicatif::ProgressBar {
-    let label = format!("epoch {epoch}/{}", options.epochs);
+    let label = format!("epoch {epoch}/{}", options.preset.epochs);
     crate::support::progress::bar(&label, "rows", rows, options.progress)
 }
 
@@ -315,7 +317,7 @@ fn train_epoch_generated(
     options: &TrainOptions,
     run_dir: &Path,
 ) -> Result<EpochTally> {
-    let chunk = CHUNK_ROWS.div_ceil(options.batch) * options.batch;
+    let chunk = CHUNK_ROWS.div_ceil(options.preset.batch) * options.preset.batch;
     let first_row = (epoch - 1) * rows;
     let bar = progress_bar(options, epoch, rows);
     let mut tally = EpochTally::default();
@@ -325,7 +327,7 @@ fn train_epoch_generated(
     let result = std::thread::scope(|scope| -> Result<()> {
         let (sender, receiver) = std::sync::mpsc::sync_channel::<Rows>(2);
         let pool = crate::support::threads::pool(pool_threads)?;
-        let hard_rays = options.hard_rays.as_ref();
+        let hard_rays = options.preset.hard_rays.as_ref();
         scope.spawn(move || {
             let mut offset = 0u64;
             while offset < rows {
@@ -341,8 +343,8 @@ fn train_epoch_generated(
         for rows in receiver {
             for (x, y) in rows
                 .x
-                .chunks(options.batch * Ray::ROW)
-                .zip(rows.y.chunks(options.batch))
+                .chunks(options.preset.batch * Ray::ROW)
+                .zip(rows.y.chunks(options.preset.batch))
             {
                 step(
                     state,
@@ -361,7 +363,7 @@ fn train_epoch_generated(
         Ok(())
     });
     bar.finish_and_clear();
-    tally.hard = data::count_hard_rows(first_row, rows, options.hard_rays.as_ref());
+    tally.hard = data::count_hard_rows(first_row, rows, options.preset.hard_rays.as_ref());
     result.map(|_| tally)
 }
 
@@ -379,10 +381,10 @@ fn train_epoch_fixed(
     let mut workspace = Workspace::default();
     let mut gradients = vec![0.0f32; state.network.layout.parameters];
     let (mut x, mut y) = (
-        Vec::with_capacity(options.batch * Ray::ROW),
-        Vec::with_capacity(options.batch),
+        Vec::with_capacity(options.preset.batch * Ray::ROW),
+        Vec::with_capacity(options.preset.batch),
     );
-    for (index, batch) in order.chunks(options.batch).enumerate() {
+    for (index, batch) in order.chunks(options.preset.batch).enumerate() {
         x.clear();
         y.clear();
         for &row in batch {

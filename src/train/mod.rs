@@ -19,11 +19,12 @@
 //! batches of 512 rows or more run their row blocks on the pool
 //! ([`crate::nn::train_step`]).
 //!
-//! Presets: [`TrainOptions::from_preset`] takes every setting from a
-//! [`crate::nn::preset::Preset`]; the model files record the preset's name and the settings as run
-//! ([`TrainOptions::preset_settings`]) with the rows and epochs trained (the
-//! seconds are in `metrics.jsonl`: wall-clock time in the model would make a
-//! resumed run's bytes differ from an uninterrupted one's).
+//! Presets: the [`crate::nn::preset::Preset`] record in [`TrainOptions::preset`]
+//! is the one source of every training hyper-parameter; the model files record
+//! its name and the whole record as run (`preset_settings`) with the rows and
+//! epochs trained (the seconds are in `metrics.jsonl`: wall-clock time in the
+//! model would make a resumed run's bytes differ from an uninterrupted one's), and
+//! the resume fingerprint is computed from the whole record ([`options`]).
 //! The learning rate of step `t` is the schedule's ([`crate::nn::adam::Schedule`])
 //! over the run's `epochs · ⌈N/B⌉` steps, `epochs` as this call gives it: a run
 //! resumed with more epochs goes on from its checkpoint under the longer horizon
@@ -173,7 +174,7 @@ struct RunState {
 fn for_scene(options: &TrainOptions, provenance: &Provenance) -> TrainOptions {
     let mut options = options.clone();
     if let Some(sampling) = &provenance.sampling {
-        options.encoding.sphere_radius = sampling.r_min;
+        options.preset.encoding.sphere_radius = sampling.r_min;
     }
     options
 }
@@ -223,8 +224,12 @@ pub fn train_from(
     let mut state = match &options.resume {
         Some(from) => resume_state(&run, from)?,
         None => {
-            let network = Network::new(options.architecture(), options.encoding, options.seed)?;
-            let adam = Adam::new(options.adam, network.layout.parameters);
+            let network = Network::new(
+                options.architecture(),
+                options.preset.encoding,
+                options.seed,
+            )?;
+            let adam = Adam::new(options.preset.adam, network.layout.parameters);
             RunState {
                 network,
                 adam,

@@ -1,44 +1,33 @@
-//! The settings of a run ([`TrainOptions`]): what it trains, from which data, on
-//! how many threads, and the fingerprint of what decides its result (a resumed run
-//! must match it).
+//! The settings of a run ([`TrainOptions`]): the preset record, the one source of
+//! every training hyper-parameter (the network's shape, its encoding, the
+//! optimiser and its schedule, the batch, the budget, hard rays), and how this run
+//! goes about it (seed, threads, data, ground truth, resume, progress).
+//!
+//! The resume fingerprint is computed from the whole record: its JSON, every field
+//! but those a resumed run may change ([`RESUMABLE_FIELDS`]: `epochs`, so that a
+//! run can be extended), beside the run's own settings that decide the result. A
+//! field added to the record enters the fingerprint and the model files' metadata
+//! (`preset_settings`, the record as run) without a line here.
 
 use super::data;
 use super::hook;
 use super::{DataFiles, DataSource};
-use crate::nn::adam::{AdamConfig, Schedule};
-use crate::nn::encoding::EncodingSpec;
 use crate::nn::preset::{Preset, PresetName};
 use crate::nn::spec::Architecture;
-use crate::sampling::hard_rays::HardRays;
 use crate::{Error, Result};
 use std::path::PathBuf;
 
-/// Every knob of a run; [`Default`] gives the thesis's values (Table 4.1, §4.2:
-/// the `thesis` preset).
+/// The preset fields a resumed run may change (left out of the fingerprint).
+pub const RESUMABLE_FIELDS: [&str; 1] = ["epochs"];
+
+/// Every knob of a run; [`Default`] is the `thesis` preset (Table 4.1, §4.2)
+/// with seed 0.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrainOptions {
-    /// Name of the preset the settings came from (recorded in the model files).
-    pub preset: String,
-    /// Epochs (30).
-    pub epochs: u64,
-    /// Training samples per epoch (8 × 10⁶).
-    pub train_samples: u64,
-    /// Validation samples (2 × 10⁶).
-    pub val_samples: u64,
-    /// Rows per batch (128).
-    pub batch: usize,
-    /// Adam (η = 0.001, β₁ = 0.9, β₂ = 0.999, ε = 1e-8).
-    pub adam: AdamConfig,
-    /// Hidden widths ([128, 128]).
-    pub hidden: Vec<usize>,
-    /// Batch normalisation after each hidden dense layer (on).
-    pub batch_norm: bool,
-    /// Input encoding (raw `(p, ω)`); its sphere radius is the scene's `r_min`.
-    pub encoding: EncodingSpec,
-    /// Learning-rate schedule (constant).
-    pub schedule: Schedule,
-    /// Hard-ray oversampling of generated training rows (none).
-    pub hard_rays: Option<HardRays>,
+    /// Every training hyper-parameter, as the run uses them (flags applied; the
+    /// encoding's sphere radius is set to the scene's `r_min` at training). The
+    /// model files record it whole.
+    pub preset: Preset,
     /// Seed of every random stream (0).
     pub seed: u64,
     /// Worker threads (0 = all cores).
@@ -67,21 +56,11 @@ impl Default for TrainOptions {
 }
 
 impl TrainOptions {
-    /// Every setting of `preset`, with seed 0, all cores, the build's ground truth
-    /// for labels, fresh generated data and no progress output.
+    /// The run of `preset`, with seed 0, all cores, the build's ground truth for
+    /// labels, fresh generated data and no progress output.
     pub fn from_preset(preset: &Preset) -> TrainOptions {
         TrainOptions {
-            preset: preset.name.clone(),
-            epochs: preset.epochs,
-            train_samples: preset.train_samples,
-            val_samples: preset.val_samples,
-            batch: preset.batch,
-            adam: preset.adam,
-            hidden: preset.hidden.clone(),
-            batch_norm: preset.batch_norm,
-            encoding: preset.encoding,
-            schedule: preset.schedule,
-            hard_rays: preset.hard_rays,
+            preset: preset.clone(),
             seed: 0,
             threads: 0,
             fixed_set: false,
@@ -94,80 +73,61 @@ impl TrainOptions {
         }
     }
 
-    /// The settings as this run uses them, as a preset record under the preset's
-    /// name (what the model files record).
-    pub fn preset_settings(&self) -> Preset {
-        Preset {
-            name: self.preset.clone(),
-            hidden: self.hidden.clone(),
-            batch_norm: self.batch_norm,
-            encoding: self.encoding,
-            adam: self.adam,
-            schedule: self.schedule,
-            batch: self.batch,
-            epochs: self.epochs,
-            train_samples: self.train_samples,
-            val_samples: self.val_samples,
-            hard_rays: self.hard_rays,
-        }
-    }
-
     /// Reject values no run can use (input errors naming the option).
     pub fn validate(&self) -> Result<()> {
-        if self.batch < 2 {
+        let preset = &self.preset;
+        if preset.batch < 2 {
             return Err(Error::input(format!(
                 "--batch must be at least 2 (batch normalisation needs two rows), got {}",
-                self.batch
+                preset.batch
             )));
         }
-        let rate = self.adam.learning_rate;
+        let rate = preset.adam.learning_rate;
         if !rate.is_finite() || rate <= 0.0 {
             return Err(Error::input(format!(
                 "--lr must be a finite number > 0, got {rate}"
             )));
         }
-        if self.epochs == 0 {
+        if preset.epochs == 0 {
             return Err(Error::input("--epochs must be at least 1"));
         }
         if self.data.is_none() {
-            if self.train_samples < 2 {
+            if preset.train_samples < 2 {
                 return Err(Error::input(format!(
                     "--train-samples must be at least 2, got {}",
-                    self.train_samples
+                    preset.train_samples
                 )));
             }
-            if self.val_samples == 0 {
+            if preset.val_samples == 0 {
                 return Err(Error::input("--val-samples must be at least 1"));
             }
-            data::check_fits_in_memory(self.val_samples, "--val-samples")?;
+            data::check_fits_in_memory(preset.val_samples, "--val-samples")?;
             if self.fixed_set {
-                data::check_permutable(self.train_samples, "--train-samples with --fixed-set")?;
+                data::check_permutable(preset.train_samples, "--train-samples with --fixed-set")?;
                 data::check_fits_in_memory(
-                    self.train_samples + self.val_samples,
+                    preset.train_samples + preset.val_samples,
                     "--train-samples with --fixed-set",
                 )?;
             }
         }
-        if let Some(hard_rays) = &self.hard_rays {
+        if let Some(hard_rays) = &preset.hard_rays {
             hard_rays.validate()?;
         }
-        self.encoding.validate()?;
+        preset.encoding.validate()?;
         self.architecture().validate()
     }
 
     /// The network shape these options describe.
     pub fn architecture(&self) -> Architecture {
-        Architecture {
-            input: self.encoding.input_size(),
-            hidden: self.hidden.clone(),
-            batch_norm: self.batch_norm,
-        }
+        self.preset.architecture()
     }
 
-    /// What decides the result (everything but epochs, threads, progress, paths):
-    /// `--data`/`--val` arrays enter by content (row counts and BLAKE3 hashes of
-    /// their bytes), so a file regenerated under the same name is told apart and
-    /// two spellings of one path are not.
+    /// What decides the result: the preset record but for [`RESUMABLE_FIELDS`]
+    /// (with `--data`/`--val`, the sample counts come from the files and are left
+    /// out too), the seed, the back end, the data and the scene. `--data`/`--val`
+    /// arrays enter by content (row counts and BLAKE3 hashes of their bytes), so a
+    /// file regenerated under the same name is told apart and two spellings of one
+    /// path are not. One flat object, so that a refused resume names the fields.
     pub(super) fn fingerprint(&self, scene_hash: &str, source: &DataSource) -> serde_json::Value {
         let data = match source {
             DataSource::Arrays { train, validation } => Some([
@@ -177,21 +137,202 @@ impl TrainOptions {
             DataSource::Generated(_) => None,
         };
         let generated = data.is_none();
-        serde_json::json!({
+        let mut record = match serde_json::to_value(&self.preset) {
+            Ok(serde_json::Value::Object(record)) => record,
+            _ => unreachable!("a preset serialises to a JSON object"),
+        };
+        for field in RESUMABLE_FIELDS {
+            record.remove(field);
+        }
+        if !generated {
+            record.insert("train_samples".into(), serde_json::Value::Null);
+            record.insert("val_samples".into(), serde_json::Value::Null);
+        }
+        let run = serde_json::json!({
             "seed": self.seed,
-            "batch": self.batch,
-            // Floats as their exact f32 text: a JSON round trip through f64 must not change them.
-            "adam": format!("{:?}", self.adam),
-            "architecture": self.architecture(),
-            "encoding": self.encoding,
-            "schedule": self.schedule,
-            "hard_rays": self.hard_rays,
-            "train_samples": generated.then_some(self.train_samples),
-            "val_samples": generated.then_some(self.val_samples),
             "fixed_set": self.fixed_set || !generated,
             "backend": self.backend,
             "data": data,
             "scene_hash": scene_hash,
+        });
+        if let serde_json::Value::Object(run) = run {
+            record.extend(run);
+        }
+        serde_json::Value::Object(record)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::brute::BruteForce;
+    use crate::scene::{DirectionSampler, Geometry, RadialLaw, SamplingParams};
+    use serde_json::Value;
+    use std::sync::Arc;
+
+    fn generated() -> DataSource {
+        DataSource::Generated(super::super::data::Generator {
+            sampling: SamplingParams {
+                alpha: 0.15,
+                r_min: 1.0,
+                r_max: 7.0,
+                radial: RadialLaw::Uniform,
+                sampler: DirectionSampler::Cone,
+            },
+            visibility: Arc::new(BruteForce::new(&Geometry::default())),
+            seed: 0,
         })
+    }
+
+    /// Every node of `value` by its dotted path (objects by key, arrays by
+    /// index), the root left out.
+    fn nodes(value: &Value, path: &str, out: &mut Vec<(String, Value)>) {
+        let children: Vec<(String, &Value)> = match value {
+            Value::Object(map) => map.iter().map(|(k, v)| (k.clone(), v)).collect(),
+            Value::Array(items) => (items.iter().enumerate())
+                .map(|(i, v)| (i.to_string(), v))
+                .collect(),
+            _ => Vec::new(),
+        };
+        for (key, child) in children {
+            let child_path = if path.is_empty() {
+                key
+            } else {
+                format!("{path}.{key}")
+            };
+            out.push((child_path.clone(), child.clone()));
+            nodes(child, &child_path, out);
+        }
+    }
+
+    /// `value` with the node at `path` replaced by `new`.
+    fn replaced(value: &Value, path: &str, new: Value) -> Value {
+        let mut value = value.clone();
+        let mut slot = &mut value;
+        for key in path.split('.') {
+            slot = match slot {
+                Value::Object(map) => map.get_mut(key).unwrap(),
+                Value::Array(items) => &mut items[key.parse::<usize>().unwrap()],
+                _ => unreachable!("{path} runs through a leaf"),
+            };
+        }
+        *slot = new;
+        value
+    }
+
+    /// Other values for a node: a leaf changed in place (a number moved, a flag
+    /// flipped, a name extended), and what the other presets hold there (an
+    /// enum's other variant, `null` against a record).
+    fn variations(path: &str, value: &Value, others: &[Value]) -> Vec<Value> {
+        let mut candidates: Vec<Value> = match value {
+            Value::Number(n) if n.is_u64() => vec![(n.as_u64().unwrap() + 1).into()],
+            Value::Number(n) => vec![(n.as_f64().unwrap() * 1.5 + 0.125).into()],
+            Value::Bool(b) => vec![(!b).into()],
+            Value::String(s) => vec![format!("{s}-changed").into()],
+            _ => Vec::new(),
+        };
+        for other in others {
+            let mut found = Vec::new();
+            nodes(other, "", &mut found);
+            candidates.extend(
+                (found.into_iter())
+                    .filter(|(p, v)| p == path && v != value)
+                    .map(|(_, v)| v),
+            );
+        }
+        candidates
+    }
+
+    #[test]
+    fn changing_any_preset_field_changes_the_fingerprint() {
+        let source = generated();
+        let records: Vec<Value> = (Preset::all().iter())
+            .map(|(_, preset)| serde_json::to_value(preset).unwrap())
+            .collect();
+        let (mut checked, mut covered, mut paths) = (0, Vec::new(), Vec::new());
+        for record in &records {
+            let preset: Preset = serde_json::from_value(record.clone()).unwrap();
+            let base = TrainOptions::from_preset(&preset).fingerprint("scene", &source);
+            let mut fields = Vec::new();
+            nodes(record, "", &mut fields);
+            for (path, value) in fields {
+                // Every variation that is still a preset record moves the
+                // fingerprint, but for the fields a resumed run may change.
+                let mut parsed = 0;
+                for new in variations(&path, &value, &records) {
+                    let Ok(changed) =
+                        serde_json::from_value::<Preset>(replaced(record, &path, new))
+                    else {
+                        continue;
+                    };
+                    parsed += 1;
+                    let fingerprint =
+                        TrainOptions::from_preset(&changed).fingerprint("scene", &source);
+                    let top = path.split('.').next().unwrap();
+                    if RESUMABLE_FIELDS.contains(&top) {
+                        assert_eq!(fingerprint, base, "{path}");
+                    } else {
+                        assert_ne!(fingerprint, base, "{path} is not in the fingerprint");
+                    }
+                }
+                if parsed > 0 {
+                    covered.push(path.clone());
+                }
+                paths.push(path);
+                checked += parsed;
+            }
+        }
+        // Every field was changed, itself or with the record it sits in (an enum's
+        // tag changes only with its variant's fields).
+        for path in &paths {
+            let is_covered = covered
+                .iter()
+                .any(|c| path == c || path.starts_with(&format!("{c}.")));
+            assert!(is_covered, "{path}: no variation of it is a preset record");
+        }
+        assert!(checked > 30, "{checked} variations");
+    }
+
+    #[test]
+    fn the_run_settings_that_decide_the_result_are_in_the_fingerprint() {
+        let source = generated();
+        let base_options = TrainOptions::default();
+        let base = base_options.fingerprint("scene", &source);
+        let deciding = [
+            TrainOptions {
+                seed: 1,
+                ..TrainOptions::default()
+            },
+            TrainOptions {
+                fixed_set: true,
+                ..TrainOptions::default()
+            },
+            TrainOptions {
+                backend: crate::accel::Backend::Brute,
+                ..TrainOptions::default()
+            },
+        ];
+        for options in deciding {
+            assert_ne!(options.fingerprint("scene", &source), base, "{options:?}");
+        }
+        assert_ne!(base_options.fingerprint("another scene", &source), base);
+        let not_deciding = [
+            TrainOptions {
+                threads: 3,
+                progress: true,
+                resume: Some("elsewhere".into()),
+                ..TrainOptions::default()
+            },
+            TrainOptions {
+                preset: Preset {
+                    epochs: 99,
+                    ..Preset::builtin(PresetName::Thesis)
+                },
+                ..TrainOptions::default()
+            },
+        ];
+        for options in not_deciding {
+            assert_eq!(options.fingerprint("scene", &source), base, "{options:?}");
+        }
     }
 }
