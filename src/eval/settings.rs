@@ -5,6 +5,7 @@
 use super::box_projection::BoxProjectionSettings;
 use super::sweep::SweepSettings;
 use crate::accel::{build_backend, Backend, Tracer};
+use crate::nn::calibration::ExactCalibration;
 use crate::scene::Geometry;
 use crate::visibility::hybrid::validate_confidence;
 use crate::visibility::neural::RayClassifier;
@@ -76,6 +77,8 @@ pub struct ModelInfo {
     pub run_dir: Option<PathBuf>,
     /// How it was trained, where the file says.
     pub training: TrainingRecord,
+    /// The exact mode's calibration stored in the file, if any.
+    pub exact_calibration: Option<ExactCalibration>,
 }
 
 /// How a model was trained, from its file's metadata (`None` where the file

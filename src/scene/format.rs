@@ -22,6 +22,8 @@
 //! # sphere_mesh = { radius = 1, rings = 32, segments = 64 }
 //! # lattice = { cells = 2, rod_radius = 0.04, sides = 8 }  thin rods on a cubic grid
 //! rotation_deg = [0, 45, 0]       # optional, about x then y then z, before normalisation
+//! subdivisions = 3                # optional: each triangle split into a grid of 4ⁿ
+//!                                 # (edges cut in 2ⁿ parts: same surface, 4ⁿ× the triangles)
 //!
 //! [sampling]                      # Algorithm 1 (thesis Table 4.1)
 //! alpha = 0.15                    # bounding-sphere expansion, in [0, 1)
@@ -128,6 +130,7 @@ pub fn load_mesh_as_scene(path: &Path) -> Result<Scene> {
         occluder: OccluderFile {
             shape: OccluderShape::Mesh(PathBuf::from(file_name)),
             rotation_deg: None,
+            subdivisions: None,
         },
         sampling: SamplingFile::default(),
         lights: None,

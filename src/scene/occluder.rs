@@ -24,6 +24,10 @@ pub struct OccluderFile {
     pub shape: OccluderShape,
     /// Euler angles (degrees) about x, then y, then z, applied before normalisation.
     pub rotation_deg: Option<[f32; 3]>,
+    /// Split each triangle into a grid of 4ⁿ coplanar ones, each edge cut into
+    /// 2ⁿ parts (the same surface, so the same visibility, with 4ⁿ times the
+    /// triangles; see [`procedural::subdivided_flat`]).
+    pub subdivisions: Option<u32>,
 }
 
 /// The occluder's shapes (closed set), each under its own key of `[occluder]`.
@@ -43,8 +47,8 @@ pub enum OccluderShape {
     Lattice(LatticeFile),
 }
 
-/// The keys `[occluder]` may hold: one per shape, and `rotation_deg`. Any other
-/// key is an error naming it and the keys allowed.
+/// The keys `[occluder]` may hold: one per shape, `rotation_deg` and
+/// `subdivisions`. Any other key is an error naming it and the keys allowed.
 #[derive(Debug, Deserialize)]
 #[serde(field_identifier, rename_all = "snake_case")]
 enum OccluderKey {
@@ -55,6 +59,7 @@ enum OccluderKey {
     SphereMesh,
     Lattice,
     RotationDeg,
+    Subdivisions,
 }
 
 /// The shape keys, as the errors list them.
@@ -70,7 +75,7 @@ impl<'de> Deserialize<'de> for OccluderFile {
             fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
                 write!(
                     f,
-                    "a table with one of {SHAPE_KEYS} and optionally `rotation_deg`"
+                    "a table with one of {SHAPE_KEYS}, and optionally `rotation_deg` and `subdivisions`"
                 )
             }
             fn visit_map<A: MapAccess<'de>>(
@@ -78,7 +83,7 @@ impl<'de> Deserialize<'de> for OccluderFile {
                 mut map: A,
             ) -> std::result::Result<OccluderFile, A::Error> {
                 let mut shapes = Vec::new();
-                let mut rotation_deg = None;
+                let (mut rotation_deg, mut subdivisions) = (None, None);
                 while let Some(key) = map.next_key::<OccluderKey>()? {
                     shapes.push(match key {
                         OccluderKey::Mesh => OccluderShape::Mesh(map.next_value()?),
@@ -91,12 +96,17 @@ impl<'de> Deserialize<'de> for OccluderFile {
                             rotation_deg = Some(map.next_value()?);
                             continue;
                         }
+                        OccluderKey::Subdivisions => {
+                            subdivisions = Some(map.next_value()?);
+                            continue;
+                        }
                     });
                 }
                 match <[OccluderShape; 1]>::try_from(shapes) {
                     Ok([shape]) => Ok(OccluderFile {
                         shape,
                         rotation_deg,
+                        subdivisions,
                     }),
                     Err(shapes) => Err(de::Error::custom(format!(
                         "occluder: give exactly one of {SHAPE_KEYS} (got {})",
@@ -242,6 +252,14 @@ pub(super) fn build_occluder(
         OccluderShape::SphereMesh(sphere) => build_sphere_mesh(sphere).map_err(field)?,
         OccluderShape::Lattice(lattice) => build_lattice(lattice).map_err(field)?,
     };
+    if let Some(levels) = occluder.subdivisions {
+        let triangles = geometry.triangle_count() as u64;
+        // 4ⁿ per triangle; past 2³¹ edge points per edge the indices overflow.
+        let factor = 4u64.checked_pow(levels.min(31)).unwrap_or(u64::MAX);
+        check_triangle_budget("occluder.subdivisions", triangles.saturating_mul(factor))
+            .map_err(field)?;
+        geometry = procedural::subdivided_flat(geometry, levels);
+    }
     if let Some(degrees) = occluder.rotation_deg {
         if !degrees.iter().all(|d| d.is_finite()) {
             return Err(field(format!(

@@ -37,6 +37,7 @@
 //! the reports written after each epoch (`reports`), [`checkpoint`], [`data`],
 //! [`hook`], [`metrics`], [`plots`].
 
+pub mod calibrate;
 pub mod checkpoint;
 pub mod data;
 mod epochs;
