@@ -19,56 +19,50 @@
 //! batches of 512 rows or more run their row blocks on the pool
 //! ([`crate::nn::train_step`]).
 //!
-//! Presets: [`TrainOptions::from_preset`] takes every setting from a
-//! [`Preset`]; the model files record the preset's name and the settings as run
-//! ([`TrainOptions::preset_settings`]) with the rows and epochs trained (the
-//! seconds are in `metrics.jsonl`: wall-clock time in the model would make a
-//! resumed run's bytes differ from an uninterrupted one's).
+//! Presets: the [`crate::nn::preset::Preset`] record in [`TrainOptions::preset`]
+//! is the one source of every training hyper-parameter; the model files record
+//! its name and the whole record as run (`preset_settings`) with the rows and
+//! epochs trained (the seconds are in `metrics.jsonl`: wall-clock time in the
+//! model would make a resumed run's bytes differ from an uninterrupted one's), and
+//! the resume fingerprint is computed from the whole record ([`options`]).
 //! The learning rate of step `t` is the schedule's ([`crate::nn::adam::Schedule`])
 //! over the run's `epochs · ⌈N/B⌉` steps, `epochs` as this call gives it: a run
 //! resumed with more epochs goes on from its checkpoint under the longer horizon
 //! (which equals a fresh run of that length only for the constant schedule). With
 //! hard rays on, validation stays on Algorithm 1's rows, and each epoch also
 //! reports accuracy on the validation rows in the 0.01-rad silhouette band.
+//!
+//! Files: [`options`] (the settings of a run and its resume fingerprint), the
+//! epoch loop and its steps (`epochs`), [`evaluate`] (a model on labelled rows),
+//! the reports written after each epoch (`reports`), [`checkpoint`], [`data`],
+//! [`hook`], [`metrics`], [`plots`].
 
 pub mod calibrate;
 pub mod checkpoint;
 pub mod data;
+mod epochs;
+pub mod evaluate;
 pub mod hook;
 pub mod metrics;
+pub mod options;
 pub mod plots;
+mod reports;
 
-use crate::geometry::Ray;
-use crate::metrics::Confusion;
-use crate::nn::adam::{Adam, AdamConfig, Schedule};
-use crate::nn::encoding::EncodingSpec;
-use crate::nn::file::{self, ModelMetadata};
-use crate::nn::loss::binary_cross_entropy;
-use crate::nn::model::Model;
+pub use evaluate::{evaluate, evaluate_with_band};
+pub use options::TrainOptions;
+
+use crate::nn::adam::Adam;
 use crate::nn::network::Network;
-use crate::nn::optimiser;
-use crate::nn::preset::{Preset, PresetName};
-use crate::nn::spec::Architecture;
-use crate::nn::train_step::Workspace;
-use crate::sampling::hard_rays::HardRays;
-use crate::sampling::rng::Domain;
 use crate::scene::{Normalisation, SamplingParams, Scene};
 use crate::{Error, Result};
-use checkpoint::CheckpointRecord;
 use data::{Generator, Rows};
+use epochs::{resume_state, run_epochs};
 use metrics::EpochMetrics;
-use rayon::prelude::*;
+use reports::write_reports;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// The best model's file name in the run directory.
-const BEST_MODEL: &str = "best.safetensors";
-/// Rows per generated chunk sent to the trainer (rounded to whole batches).
-const CHUNK_ROWS: usize = 65_536;
-/// Rows per validation task.
-const VALIDATION_TASK_ROWS: usize = 4096;
-/// Batches at least this large run their row blocks on the pool.
-const PARALLEL_GEMM_ROWS: usize = 512;
+pub const BEST_MODEL: &str = "best.safetensors";
 
 /// Training data read from files instead of generated.
 #[derive(Clone, Debug, PartialEq)]
@@ -81,189 +75,6 @@ pub struct DataFiles {
 
 /// Half-width of the silhouette band of the per-epoch band accuracy, radians.
 pub const VALIDATION_BAND_ANGLE: f32 = 0.01;
-
-/// Every knob of a run; [`Default`] gives the thesis's values (Table 4.1, §4.2:
-/// the `thesis` preset).
-#[derive(Clone, Debug, PartialEq)]
-pub struct TrainOptions {
-    /// Name of the preset the settings came from (recorded in the model files).
-    pub preset: String,
-    /// Epochs (30).
-    pub epochs: u64,
-    /// Training samples per epoch (8 × 10⁶).
-    pub train_samples: u64,
-    /// Validation samples (2 × 10⁶).
-    pub val_samples: u64,
-    /// Rows per batch (128).
-    pub batch: usize,
-    /// Adam (η = 0.001, β₁ = 0.9, β₂ = 0.999, ε = 1e-8).
-    pub adam: AdamConfig,
-    /// Hidden widths ([128, 128]).
-    pub hidden: Vec<usize>,
-    /// Batch normalisation after each hidden dense layer (on).
-    pub batch_norm: bool,
-    /// Input encoding (raw `(p, ω)`); its sphere radius is the scene's `r_min`.
-    pub encoding: EncodingSpec,
-    /// Learning-rate schedule (constant).
-    pub schedule: Schedule,
-    /// Hard-ray oversampling of generated training rows (none).
-    pub hard_rays: Option<HardRays>,
-    /// Seed of every random stream (0).
-    pub seed: u64,
-    /// Worker threads (0 = all cores).
-    pub threads: usize,
-    /// Train on one fixed set, shuffled each epoch, instead of fresh samples.
-    pub fixed_set: bool,
-    /// Ground-truth back end for generated labels (Embree).
-    pub backend: crate::accel::Backend,
-    /// Train on these files instead of generated data (sample counts then come from the files).
-    pub data: Option<DataFiles>,
-    /// Continue from the newest checkpoint in this run directory.
-    pub resume: Option<PathBuf>,
-    /// Show progress bars on stderr.
-    pub progress: bool,
-    /// Called with each trained epoch's model (see [`hook`]).
-    pub epoch_hook: hook::EpochHook,
-    /// Test hook: make the loss of this (1-based, global) step non-finite.
-    #[doc(hidden)]
-    pub inject_nan_at_step: Option<u64>,
-}
-
-impl Default for TrainOptions {
-    fn default() -> Self {
-        TrainOptions::from_preset(&Preset::builtin(PresetName::Thesis))
-    }
-}
-
-impl TrainOptions {
-    /// Every setting of `preset`, with seed 0, all cores, the build's ground truth
-    /// for labels, fresh generated data and no progress output.
-    pub fn from_preset(preset: &Preset) -> TrainOptions {
-        TrainOptions {
-            preset: preset.name.clone(),
-            epochs: preset.epochs,
-            train_samples: preset.train_samples,
-            val_samples: preset.val_samples,
-            batch: preset.batch,
-            adam: preset.adam,
-            hidden: preset.hidden.clone(),
-            batch_norm: preset.batch_norm,
-            encoding: preset.encoding,
-            schedule: preset.schedule,
-            hard_rays: preset.hard_rays,
-            seed: 0,
-            threads: 0,
-            fixed_set: false,
-            backend: crate::accel::Backend::ground_truth(),
-            data: None,
-            resume: None,
-            progress: false,
-            epoch_hook: hook::EpochHook::default(),
-            inject_nan_at_step: None,
-        }
-    }
-
-    /// The settings as this run uses them, as a preset record under the preset's
-    /// name (what the model files record).
-    pub fn preset_settings(&self) -> Preset {
-        Preset {
-            name: self.preset.clone(),
-            hidden: self.hidden.clone(),
-            batch_norm: self.batch_norm,
-            encoding: self.encoding,
-            adam: self.adam,
-            schedule: self.schedule,
-            batch: self.batch,
-            epochs: self.epochs,
-            train_samples: self.train_samples,
-            val_samples: self.val_samples,
-            hard_rays: self.hard_rays,
-        }
-    }
-
-    /// Reject values no run can use (input errors naming the option).
-    pub fn validate(&self) -> Result<()> {
-        if self.batch < 2 {
-            return Err(Error::input(format!(
-                "--batch must be at least 2 (batch normalisation needs two rows), got {}",
-                self.batch
-            )));
-        }
-        let rate = self.adam.learning_rate;
-        if !rate.is_finite() || rate <= 0.0 {
-            return Err(Error::input(format!(
-                "--lr must be a finite number > 0, got {rate}"
-            )));
-        }
-        if self.epochs == 0 {
-            return Err(Error::input("--epochs must be at least 1"));
-        }
-        if self.data.is_none() {
-            if self.train_samples < 2 {
-                return Err(Error::input(format!(
-                    "--train-samples must be at least 2, got {}",
-                    self.train_samples
-                )));
-            }
-            if self.val_samples == 0 {
-                return Err(Error::input("--val-samples must be at least 1"));
-            }
-            data::check_fits_in_memory(self.val_samples, "--val-samples")?;
-            if self.fixed_set {
-                data::check_permutable(self.train_samples, "--train-samples with --fixed-set")?;
-                data::check_fits_in_memory(
-                    self.train_samples + self.val_samples,
-                    "--train-samples with --fixed-set",
-                )?;
-            }
-        }
-        if let Some(hard_rays) = &self.hard_rays {
-            hard_rays.validate()?;
-        }
-        self.encoding.validate()?;
-        self.architecture().validate()
-    }
-
-    /// The network shape these options describe.
-    pub fn architecture(&self) -> Architecture {
-        Architecture {
-            input: self.encoding.input_size(),
-            hidden: self.hidden.clone(),
-            batch_norm: self.batch_norm,
-        }
-    }
-
-    /// What decides the result (everything but epochs, threads, progress, paths):
-    /// `--data`/`--val` arrays enter by content (row counts and BLAKE3 hashes of
-    /// their bytes), so a file regenerated under the same name is told apart and
-    /// two spellings of one path are not.
-    fn fingerprint(&self, scene_hash: &str, source: &DataSource) -> serde_json::Value {
-        let data = match source {
-            DataSource::Arrays { train, validation } => Some([
-                data::content_fingerprint(train),
-                data::content_fingerprint(validation),
-            ]),
-            DataSource::Generated(_) => None,
-        };
-        let generated = data.is_none();
-        serde_json::json!({
-            "seed": self.seed,
-            "batch": self.batch,
-            // Floats as their exact f32 text: a JSON round trip through f64 must not change them.
-            "adam": format!("{:?}", self.adam),
-            "architecture": self.architecture(),
-            "encoding": self.encoding,
-            "schedule": self.schedule,
-            "hard_rays": self.hard_rays,
-            "train_samples": generated.then_some(self.train_samples),
-            "val_samples": generated.then_some(self.val_samples),
-            "fixed_set": self.fixed_set || !generated,
-            "backend": self.backend,
-            "data": data,
-            "scene_hash": scene_hash,
-        })
-    }
-}
 
 /// Where the training data comes from.
 #[derive(Clone)]
@@ -364,7 +175,7 @@ struct RunState {
 fn for_scene(options: &TrainOptions, provenance: &Provenance) -> TrainOptions {
     let mut options = options.clone();
     if let Some(sampling) = &provenance.sampling {
-        options.encoding.sphere_radius = sampling.r_min;
+        options.preset.encoding.sphere_radius = sampling.r_min;
     }
     options
 }
@@ -382,36 +193,6 @@ struct Run<'a> {
     options: &'a TrainOptions,
     run_dir: &'a Path,
     fingerprint: serde_json::Value,
-}
-
-impl Run<'_> {
-    /// Model metadata for the weights of `epoch` (with their validation accuracy),
-    /// the rows trained summed over the first `epoch` epochs of `history`. The
-    /// wall-clock time stays out of the file (in `metrics.jsonl`), so that a
-    /// resumed run writes the same bytes as one never stopped.
-    fn metadata(
-        &self,
-        epoch: u64,
-        accuracy: Option<f64>,
-        history: &[EpochMetrics],
-    ) -> ModelMetadata {
-        ModelMetadata {
-            architecture: self.options.architecture(),
-            encoding: self.options.encoding,
-            scene_hash: self.provenance.scene_hash.clone(),
-            scene_name: self.provenance.scene_name.clone(),
-            normalisation: self.provenance.normalisation,
-            sampling: self.provenance.sampling,
-            epoch,
-            validation_accuracy: accuracy,
-            preset: Some(self.options.preset.clone()),
-            preset_settings: Some(self.options.preset_settings()),
-            training_samples: Some(rows_trained(history, epoch)),
-            training_epochs: Some(epoch),
-            training_seconds: None,
-            exact_calibration: None,
-        }
-    }
 }
 
 /// Rows and seconds trained in this call.
@@ -444,8 +225,12 @@ pub fn train_from(
     let mut state = match &options.resume {
         Some(from) => resume_state(&run, from)?,
         None => {
-            let network = Network::new(options.architecture(), options.encoding, options.seed)?;
-            let adam = Adam::new(options.adam, network.layout.parameters);
+            let network = Network::new(
+                options.architecture(),
+                options.preset.encoding,
+                options.seed,
+            )?;
+            let adam = Adam::new(options.preset.adam, network.layout.parameters);
             RunState {
                 network,
                 adam,
@@ -466,7 +251,7 @@ pub fn train_from(
     Ok(TrainSummary {
         history: state.history,
         best_epoch: state.best_epoch,
-        best_model: run_dir.join("best.safetensors"),
+        best_model: run_dir.join(BEST_MODEL),
         train_samples_per_s: if throughput.seconds > 0.0 {
             throughput.rows as f64 / throughput.seconds
         } else {
@@ -490,448 +275,4 @@ fn check_arrays(source: &DataSource) -> Result<()> {
         )));
     }
     data::check_permutable(train.len() as u64, "--data")
-}
-
-/// Epochs `history.len() + 1 ..= options.epochs` on the current pool.
-fn run_epochs(run: &Run, state: &mut RunState, throughput: &mut Throughput) -> Result<()> {
-    let options = run.options;
-    // The fixed sets: validation always, training rows in fixed-set mode.
-    let generated_validation;
-    let generated_train;
-    let (validation, fixed_train): (&Rows, Option<&Rows>) = match run.source {
-        DataSource::Arrays { train, validation } => (validation, Some(train)),
-        DataSource::Generated(generator) => {
-            let val_rows = options.val_samples as usize;
-            generated_validation = generator.rows(Domain::Validation, 0, val_rows);
-            generated_train = options.fixed_set.then(|| {
-                generator.training_rows(
-                    0,
-                    options.train_samples as usize,
-                    options.hard_rays.as_ref(),
-                )
-            });
-            (&generated_validation, generated_train.as_ref())
-        }
-    };
-    // Which validation rows lie in the silhouette band (generated data only).
-    let band = match run.source {
-        DataSource::Generated(generator) => {
-            Some(generator.band_membership(validation, VALIDATION_BAND_ANGLE))
-        }
-        DataSource::Arrays { .. } => None,
-    };
-    let epoch_rows = fixed_train.map_or(options.train_samples, |t| t.len() as u64);
-    state.total_steps = options.epochs * epoch_rows.div_ceil(options.batch as u64);
-    for epoch in state.history.len() as u64 + 1..=options.epochs {
-        let note = progress_note(run.run_dir, epoch, options.epochs);
-        crate::support::interrupt::set_progress(Some(note), epoch > 1);
-        let started = Instant::now();
-        let tally = match (fixed_train, run.source) {
-            (Some(rows), _) => train_epoch_fixed(state, rows, epoch, options, run.run_dir)?,
-            (None, DataSource::Generated(generator)) => {
-                train_epoch_generated(state, generator, epoch, epoch_rows, options, run.run_dir)?
-            }
-            (None, DataSource::Arrays { .. }) => unreachable!("arrays always give a fixed set"),
-        };
-        let seconds = started.elapsed().as_secs_f64();
-        throughput.rows += tally.rows;
-        throughput.seconds += seconds;
-        let validation = Validation {
-            rows: validation,
-            band: band.as_deref(),
-        };
-        finish_epoch(run, state, epoch, &tally, seconds, &validation)?;
-    }
-    Ok(())
-}
-
-/// What the signal handler says while `epoch` runs: the last complete checkpoint.
-fn progress_note(run_dir: &Path, epoch: u64, epochs: u64) -> String {
-    let kept = if epoch > 1 {
-        format!(
-            "the last completed epoch, {}, is kept in {}",
-            epoch - 1,
-            checkpoint::path(run_dir, epoch - 1).display()
-        )
-    } else {
-        "no epoch was completed, nothing was saved".to_string()
-    };
-    format!("epoch {epoch} of {epochs} was in progress; {kept}")
-}
-
-/// The validation rows, and which of them lie in the silhouette band.
-struct Validation<'a> {
-    rows: &'a Rows,
-    band: Option<&'a [bool]>,
-}
-
-/// Validate the epoch's weights, record the metrics, write `best.safetensors` if
-/// they improved, the checkpoint and the reports.
-fn finish_epoch(
-    run: &Run,
-    state: &mut RunState,
-    epoch: u64,
-    tally: &EpochTally,
-    seconds: f64,
-    validation: &Validation,
-) -> Result<()> {
-    let model = Model::from_network(&state.network, run.metadata(epoch, None, &[]));
-    run.options.epoch_hook.call(epoch, &model)?;
-    let (val_loss, confusion, band_confusion) =
-        validate_with_band(&model, validation.rows, validation.band);
-    let per_row = |count: f64| count / tally.rows.max(1) as f64;
-    let record = EpochMetrics {
-        epoch,
-        steps: state.adam.step,
-        train_loss: per_row(tally.loss_sum),
-        train_accuracy: per_row(tally.correct as f64),
-        val_loss,
-        val_accuracy: confusion.accuracy(),
-        train_occluded_fraction: per_row(tally.occluded as f64),
-        val_occluded_fraction: validation.rows.positive_fraction(),
-        val_confusion: confusion,
-        train_seconds: seconds,
-        train_samples_per_s: tally.rows as f64 / seconds.max(1e-9),
-        train_rows: tally.rows,
-        hard_rows: tally.hard,
-        val_band_rows: band_confusion.map_or(0, |c| c.total()),
-        val_band_accuracy: band_confusion.map(|c| c.accuracy()),
-    };
-    if run.options.progress {
-        eprintln!(
-            "epoch {epoch}/{}: train loss {:.4} acc {:.4} | val loss {:.4} acc {:.4} band {:.4} | {:.0} samples/s",
-            run.options.epochs,
-            record.train_loss,
-            record.train_accuracy,
-            record.val_loss,
-            record.val_accuracy,
-            record.val_band_accuracy.unwrap_or(f64::NAN),
-            record.train_samples_per_s
-        );
-    }
-    let improved = state.best_epoch == 0
-        || record.val_accuracy > state.history[state.best_epoch as usize - 1].val_accuracy;
-    let accuracy = record.val_accuracy;
-    state.history.push(record);
-    let metadata = run.metadata(epoch, Some(accuracy), &state.history);
-    if improved {
-        state.best_epoch = epoch;
-        let best = run.run_dir.join(BEST_MODEL);
-        file::write(&best, &state.network, &metadata, &[], &[])?;
-    }
-    let checkpoint_record = CheckpointRecord {
-        epoch,
-        step: state.adam.step,
-        adam: state.adam.config,
-        best_epoch: state.best_epoch,
-        history: state.history.clone(),
-        fingerprint: run.fingerprint.clone(),
-    };
-    let path = checkpoint::path(run.run_dir, epoch);
-    checkpoint::save(
-        &path,
-        &state.network,
-        &state.adam,
-        &checkpoint_record,
-        &metadata,
-    )?;
-    write_reports(run.run_dir, &state.history, false, state.best_epoch)
-}
-
-/// The state saved in the newest checkpoint of `from`, after checking that it
-/// was made with the same options, with `best.safetensors` of the run directory
-/// restored to that checkpoint's best epoch ([`checkpoint::restore_best_model`]).
-fn resume_state(run: &Run, from: &Path) -> Result<RunState> {
-    let latest = checkpoint::latest(from)?.ok_or_else(|| {
-        Error::in_file(
-            from,
-            "no checkpoint to resume from (expected checkpoints/epoch-NNN.safetensors)",
-        )
-    })?;
-    let loaded = checkpoint::load(&latest)?;
-    checkpoint::check_fingerprint(&latest, &loaded.record.fingerprint, &run.fingerprint)?;
-    let record = &loaded.record;
-    let accuracy = (record.history.get(record.best_epoch.max(1) as usize - 1))
-        .map(|metrics| metrics.val_accuracy);
-    let metadata = run.metadata(record.best_epoch, accuracy, &record.history);
-    checkpoint::restore_best_model(from, &run.run_dir.join(BEST_MODEL), record, &metadata)?;
-    Ok(RunState {
-        network: loaded.network,
-        adam: loaded.adam,
-        history: loaded.record.history,
-        best_epoch: loaded.record.best_epoch,
-        total_steps: 0,
-    })
-}
-
-/// Sums over one epoch's batches.
-#[derive(Default)]
-struct EpochTally {
-    rows: u64,
-    loss_sum: f64,
-    correct: u64,
-    occluded: u64,
-    /// Hard rows among the rows.
-    hard: u64,
-}
-
-#[allow(clippy::too_many_arguments)] // the loop's state, passed explicitly
-/// One optimiser step on `x`/`y`, with the divergence check.
-fn step(
-    state: &mut RunState,
-    workspace: &mut Workspace,
-    gradients: &mut [f32],
-    x: &[f32],
-    y: &[u8],
-    epoch: u64,
-    options: &TrainOptions,
-    run_dir: &Path,
-    tally: &mut EpochTally,
-) -> Result<()> {
-    let rows = y.len();
-    if rows < 2 {
-        return Ok(()); // batch norm cannot use a batch of one (module docs)
-    }
-    let threads = if rows >= PARALLEL_GEMM_ROWS {
-        rayon::current_num_threads()
-    } else {
-        1
-    };
-    let mut result = state
-        .network
-        .train_step(workspace, x, y, gradients, true, threads);
-    let step_number = state.adam.step + 1;
-    if options.inject_nan_at_step == Some(step_number) {
-        result.loss = f64::NAN;
-    }
-    if !result.loss.is_finite() || !optimiser::gradients_are_finite(gradients) {
-        let last_good = if epoch > 1 {
-            checkpoint::path(run_dir, epoch - 1).display().to_string()
-        } else {
-            "none (diverged in the first epoch)".into()
-        };
-        let step_in_epoch = tally.rows / options.batch as u64 + 1;
-        return Err(Error::runtime(format!(
-            "training diverged: non-finite loss or gradient at epoch {epoch}, step {step_in_epoch} of the epoch (global step {step_number}); last good checkpoint: {last_good}"
-        )));
-    }
-    // The schedule's rate for this step, then dense Adam and lazy Adam on the grid.
-    let rate = options
-        .schedule
-        .rate(options.adam.learning_rate, step_number, state.total_steps);
-    optimiser::step(
-        &mut state.adam,
-        &mut state.network,
-        gradients,
-        workspace,
-        rate,
-        threads > 1,
-    );
-    tally.rows += rows as u64;
-    tally.loss_sum += result.loss * rows as f64;
-    tally.correct += result.correct as u64;
-    tally.occluded += data::count_positive(y) as u64;
-    Ok(())
-}
-
-fn progress_bar(options: &TrainOptions, epoch: u64, rows: u64) -> indicatif::ProgressBar {
-    let label = format!("epoch {epoch}/{}", options.epochs);
-    crate::support::progress::bar(&label, "rows", rows, options.progress)
-}
-
-/// An epoch of fresh rows `(e−1)·N … e·N − 1`, generated on a producer thread.
-fn train_epoch_generated(
-    state: &mut RunState,
-    generator: &Generator,
-    epoch: u64,
-    rows: u64,
-    options: &TrainOptions,
-    run_dir: &Path,
-) -> Result<EpochTally> {
-    let chunk = CHUNK_ROWS.div_ceil(options.batch) * options.batch;
-    let first_row = (epoch - 1) * rows;
-    let bar = progress_bar(options, epoch, rows);
-    let mut tally = EpochTally::default();
-    let mut workspace = Workspace::default();
-    let mut gradients = vec![0.0f32; state.network.layout.parameters];
-    let pool_threads = rayon::current_num_threads();
-    let result = std::thread::scope(|scope| -> Result<()> {
-        let (sender, receiver) = std::sync::mpsc::sync_channel::<Rows>(2);
-        let pool = crate::support::threads::pool(pool_threads)?;
-        let hard_rays = options.hard_rays.as_ref();
-        scope.spawn(move || {
-            let mut offset = 0u64;
-            while offset < rows {
-                let count = (rows - offset).min(chunk as u64) as usize;
-                let rows =
-                    pool.install(|| generator.training_rows(first_row + offset, count, hard_rays));
-                if sender.send(rows).is_err() {
-                    return; // the trainer stopped (error): stop generating
-                }
-                offset += count as u64;
-            }
-        });
-        for rows in receiver {
-            for (x, y) in rows
-                .x
-                .chunks(options.batch * Ray::ROW)
-                .zip(rows.y.chunks(options.batch))
-            {
-                step(
-                    state,
-                    &mut workspace,
-                    &mut gradients,
-                    x,
-                    y,
-                    epoch,
-                    options,
-                    run_dir,
-                    &mut tally,
-                )?;
-            }
-            bar.inc(rows.len() as u64);
-        }
-        Ok(())
-    });
-    bar.finish_and_clear();
-    tally.hard = data::count_hard_rows(first_row, rows, options.hard_rays.as_ref());
-    result.map(|_| tally)
-}
-
-/// An epoch over a fixed set in the order of `permutation(seed, epoch)`.
-fn train_epoch_fixed(
-    state: &mut RunState,
-    rows: &Rows,
-    epoch: u64,
-    options: &TrainOptions,
-    run_dir: &Path,
-) -> Result<EpochTally> {
-    let order = data::permutation(rows.len(), options.seed, epoch);
-    let bar = progress_bar(options, epoch, rows.len() as u64);
-    let mut tally = EpochTally::default();
-    let mut workspace = Workspace::default();
-    let mut gradients = vec![0.0f32; state.network.layout.parameters];
-    let (mut x, mut y) = (
-        Vec::with_capacity(options.batch * Ray::ROW),
-        Vec::with_capacity(options.batch),
-    );
-    for (index, batch) in order.chunks(options.batch).enumerate() {
-        x.clear();
-        y.clear();
-        for &row in batch {
-            let row = row as usize;
-            x.extend_from_slice(&rows.x[row * Ray::ROW..(row + 1) * Ray::ROW]);
-            y.push(rows.y[row]);
-        }
-        step(
-            state,
-            &mut workspace,
-            &mut gradients,
-            &x,
-            &y,
-            epoch,
-            options,
-            run_dir,
-            &mut tally,
-        )?;
-        if index % 64 == 0 {
-            bar.set_position(tally.rows);
-        }
-    }
-    bar.finish_and_clear();
-    Ok(tally)
-}
-
-/// Mean loss and confusion of `model` on `rows`, in parallel, summed in a fixed order.
-pub fn validate(model: &Model, rows: &Rows) -> (f64, Confusion) {
-    let (loss, confusion, _) = validate_with_band(model, rows, None);
-    (loss, confusion)
-}
-
-/// [`validate`], and the confusion over the rows flagged in `band` when given.
-pub fn validate_with_band(
-    model: &Model,
-    rows: &Rows,
-    band: Option<&[bool]>,
-) -> (f64, Confusion, Option<Confusion>) {
-    let no_flags = vec![false; VALIDATION_TASK_ROWS];
-    let flags = |task: usize, len: usize| -> &[bool] {
-        band.map_or(&no_flags[..len], |b| {
-            &b[task * VALIDATION_TASK_ROWS..task * VALIDATION_TASK_ROWS + len]
-        })
-    };
-    let parts: Vec<(f64, Confusion, Confusion)> = rows
-        .x
-        .par_chunks(VALIDATION_TASK_ROWS * Ray::ROW)
-        .zip(rows.y.par_chunks(VALIDATION_TASK_ROWS))
-        .enumerate()
-        .map(|(task, (x, y))| {
-            let mut logits = vec![0.0f32; y.len()];
-            model.logits_batch(x, &mut logits);
-            let (mut confusion, mut in_band) = (Confusion::default(), Confusion::default());
-            let mut loss = 0.0f64;
-            for ((&z, &label), &flag) in logits.iter().zip(y).zip(flags(task, y.len())) {
-                loss += binary_cross_entropy(z, label as f32) as f64;
-                confusion.add(label == 1, z > 0.0);
-                if flag {
-                    in_band.add(label == 1, z > 0.0);
-                }
-            }
-            (loss, confusion, in_band)
-        })
-        .collect();
-    let (loss, confusion, in_band) = parts.into_iter().fold(
-        (0.0, Confusion::default(), Confusion::default()),
-        |(l, c, b), (pl, pc, pb)| (l + pl, c.merged(pc), b.merged(pb)),
-    );
-    (
-        loss / rows.len().max(1) as f64,
-        confusion,
-        band.map(|_| in_band),
-    )
-}
-
-/// `metrics.jsonl` and the curves every epoch; the confusion matrix at the end.
-fn write_reports(
-    run_dir: &Path,
-    history: &[EpochMetrics],
-    finished: bool,
-    best_epoch: u64,
-) -> Result<()> {
-    let jsonl = metrics::to_jsonl(history);
-    let path = run_dir.join("metrics.jsonl");
-    crate::support::output::write_atomically(&path, |file| {
-        use std::io::Write;
-        file.write_all(jsonl.as_bytes())
-            .map_err(|e| Error::runtime(format!("{}: {e}", path.display())))
-    })?;
-    plots::training_curves(&run_dir.join("training_curves.png"), history)?;
-    if finished && best_epoch > 0 {
-        let best = &history[best_epoch as usize - 1];
-        let confusion = best.val_confusion;
-        let json = serde_json::json!({
-            "epoch": best_epoch,
-            "counts": confusion,
-            "normalised": confusion.normalised(),
-            "rows": ["true escapes (y = 0)", "true occluded (y = 1)"],
-            "columns": ["predicted escapes", "predicted occluded"],
-            "accuracy": confusion.accuracy(),
-        });
-        let path = run_dir.join("confusion_matrix.json");
-        crate::support::output::write_atomically(&path, |file| {
-            use std::io::Write;
-            file.write_all(
-                serde_json::to_string_pretty(&json)
-                    .unwrap_or_default()
-                    .as_bytes(),
-            )
-            .map_err(|e| Error::runtime(format!("{}: {e}", path.display())))
-        })?;
-        plots::confusion_matrix(
-            &run_dir.join("confusion_matrix.png"),
-            &confusion,
-            &format!("best model (epoch {best_epoch}), validation, row-normalised"),
-        )?;
-    }
-    Ok(())
 }
