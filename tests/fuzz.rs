@@ -472,5 +472,5 @@ fn forged_sizes_are_refused_without_allocating_them() {
     let length = u64::from_le_bytes(model[..8].try_into().unwrap()) + grown;
     model[..8].copy_from_slice(&length.to_le_bytes());
     let error = file::parse(Path::new("forged.safetensors"), &model).unwrap_err();
-    assert!(error.to_string().contains("needs more weights"), "{error}");
+    assert!(error.to_string().contains("parameters"), "{error}");
 }

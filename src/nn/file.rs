@@ -255,22 +255,51 @@ fn view(data: &[f32], shape: Vec<usize>) -> Result<TensorView<'_>> {
         .map_err(|e| Error::runtime(format!("cannot lay out a tensor: {e}")))
 }
 
-/// True when the dense weights `architecture` calls for (f32, one output) fit in
-/// `bytes`: checked before the network is allocated, so that a forged
-/// architecture cannot ask for more memory than the file would fill.
-fn weights_fit(architecture: &Architecture, bytes: usize) -> bool {
-    let widths: Vec<usize> = std::iter::once(architecture.input)
-        .chain(architecture.hidden.iter().copied())
-        .chain(std::iter::once(1))
-        .collect();
-    let weights = widths.windows(2).try_fold(0usize, |sum, pair| {
-        pair[0]
-            .checked_mul(pair[1])
-            .and_then(|w| sum.checked_add(w))
-    });
-    weights
-        .and_then(|w| w.checked_mul(4))
-        .is_some_and(|need| need <= bytes)
+/// Every float [`Network::new`] allocates for `architecture` and `encoding`
+/// (dense weights, biases, batch norm's γ, β and running statistics, a grid's
+/// table), counted with checked arithmetic and without allocating; `None` when
+/// the count overflows. Each of them is a tensor the file must hold.
+fn declared_floats(architecture: &Architecture, encoding: &EncodingSpec) -> Option<u64> {
+    let shapes = architecture.dense_shapes();
+    let last = shapes.len() - 1;
+    let mut floats = encoding.parameter_count() as u64;
+    for (index, &(inputs, outputs)) in shapes.iter().enumerate() {
+        let (inputs, outputs) = (inputs as u64, outputs as u64);
+        // A hidden layer with batch norm: γ, β, running mean and variance; any
+        // other layer: a bias.
+        let per_output = if index < last && architecture.batch_norm {
+            4
+        } else {
+            1
+        };
+        let layer = inputs
+            .checked_mul(outputs)?
+            .checked_add(outputs.checked_mul(per_output)?)?;
+        floats = floats.checked_add(layer)?;
+    }
+    Some(floats)
+}
+
+/// Refuse metadata whose network needs more floats than the file's tensors
+/// hold (`tensor_bytes`), before the network is allocated: a forged architecture
+/// or grid must not make a small file ask for gigabytes.
+fn check_declared_size(path: &Path, metadata: &ModelMetadata, tensor_bytes: u64) -> Result<()> {
+    let grid = metadata.encoding.parameter_count() as u64;
+    match declared_floats(&metadata.architecture, &metadata.encoding) {
+        Some(floats) if floats.saturating_mul(4) <= tensor_bytes => Ok(()),
+        declared => Err(Error::in_file(
+            path,
+            format!(
+                "not a rayvis model: its metadata (hidden layers {:?}, encoding {}) asks for {} \
+                 parameters ({grid} of them the grid's table), more than the file's {tensor_bytes} \
+                 bytes of tensors hold ({} floats)",
+                metadata.architecture.hidden,
+                metadata.encoding.name(),
+                declared.map_or("more than 2^64".to_string(), |n| n.to_string()),
+                tensor_bytes / 4
+            ),
+        )),
+    }
 }
 
 /// The serialised file with its JSON header's keys (tensor names, metadata
@@ -331,14 +360,13 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<NetworkFile> {
     let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| not_model(format!("{e}")))?;
     let info = header.metadata().clone().unwrap_or_default();
     let metadata = read_metadata(path, &info)?;
-    // A forged architecture must not make us allocate more than the file holds.
-    if !weights_fit(&metadata.architecture, bytes.len()) {
-        return Err(not_model(format!(
-            "the architecture {:?} needs more weights than the file's {} bytes hold",
-            metadata.architecture.hidden,
-            bytes.len()
-        )));
-    }
+    // Forged metadata must not make us allocate more than the file holds.
+    let tensor_bytes: u64 = tensors
+        .tensors()
+        .iter()
+        .map(|(_, view)| view.data().len() as u64)
+        .sum();
+    check_declared_size(path, &metadata, tensor_bytes)?;
     let mut network = Network::new(metadata.architecture.clone(), metadata.encoding, 0)
         .map_err(|e| not_model(e.to_string()))?;
     let known = model_tensors(&network.layout, &network.encoding);

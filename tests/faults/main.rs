@@ -7,6 +7,9 @@
 //! of these gives the same bytes as a run never stopped; resuming never damages
 //! `best.safetensors`, however the run directory is spelled.
 
+mod bounded;
+mod model_files;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

@@ -1,0 +1,122 @@
+//! Hostile model files (issue 23): metadata that asks for more memory than the
+//! file holds, reached through every command that loads a model.
+
+use super::bounded::{assert_input_error, rayvis_bounded};
+use super::repository;
+use rayvis::nn::encoding::{Encoding, EncodingSpec, GridSpec};
+use rayvis::nn::file::{self, ModelMetadata};
+use rayvis::nn::network::Network;
+use rayvis::nn::spec::Architecture;
+use std::path::Path;
+
+/// A small valid model with a grid encoding of 4 levels × 16 features at one
+/// point (a 70-wide input) and a table of 2⁴ entries a level.
+pub fn small_grid_model() -> Vec<u8> {
+    let encoding = EncodingSpec {
+        base: Encoding::Raw,
+        fourier_octaves: 0,
+        grid: Some(GridSpec {
+            levels: 4,
+            features: 16,
+            base_resolution: 1,
+            growth: 1.0,
+            log2_table: 4,
+            points: 1,
+        }),
+        sphere_radius: 1.0,
+    };
+    let architecture = Architecture {
+        input: encoding.input_size(),
+        hidden: vec![4],
+        batch_norm: false,
+    };
+    let network = Network::new(architecture, encoding, 0).unwrap();
+    let directory = tempfile::tempdir().unwrap();
+    let path = directory.path().join("grid.safetensors");
+    file::write(
+        &path,
+        &network,
+        &ModelMetadata::untrained(&network),
+        &[],
+        &[],
+    )
+    .unwrap();
+    std::fs::read(path).unwrap()
+}
+
+/// `bytes` (a safetensors file) with its JSON header changed by `change` and the
+/// header's length prefix fixed, so that only what `change` did is wrong.
+pub fn with_header(bytes: &[u8], change: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+    let length = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + length]).unwrap();
+    change(&mut header);
+    let mut text = serde_json::to_vec(&header).unwrap();
+    text.resize(text.len().next_multiple_of(8), b' ');
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + length..]);
+    out
+}
+
+/// The issue's bomb: [`small_grid_model`] whose metadata says 2²⁶ entries a level
+/// at base resolution 4096 (every level hashed): 4 × 16 × 2²⁶ floats, 16 GiB,
+/// in a file of a few kilobytes.
+pub fn grid_bomb() -> Vec<u8> {
+    with_header(&small_grid_model(), |header| {
+        let metadata = &mut header["__metadata__"];
+        let mut encoding: serde_json::Value =
+            serde_json::from_str(metadata["encoding"].as_str().unwrap()).unwrap();
+        encoding["grid"]["log2_table"] = 26.into();
+        encoding["grid"]["base_resolution"] = 4096.into();
+        metadata["encoding"] = encoding.to_string().into();
+    })
+}
+
+/// Issue 23, bug 1: the 16 GiB grid bomb through `eval`, `render --model` and
+/// `train --resume` (a checkpoint that is the bomb): an input error naming the
+/// file and the parameter count (exit 2) before anything that size is allocated,
+/// where the address-space limit used to abort the process (exit 134).
+#[test]
+fn a_grid_model_that_asks_for_16_gib_is_refused_before_allocating() {
+    let directory = tempfile::tempdir().unwrap();
+    let root = directory.path();
+    let bomb = grid_bomb();
+    assert!(bomb.len() < 8192, "{} bytes", bomb.len());
+    std::fs::write(root.join("bomb.safetensors"), &bomb).unwrap();
+    std::fs::create_dir_all(root.join("run/checkpoints")).unwrap();
+    std::fs::write(root.join("run/checkpoints/epoch-001.safetensors"), &bomb).unwrap();
+    let bunny = repository().join("scenes/bunny.toml");
+    let sphere = repository().join("scenes/sphere.toml");
+    let (bunny, sphere) = (bunny.to_str().unwrap(), sphere.to_str().unwrap());
+    let commands: [(&str, Vec<&str>); 3] = [
+        (
+            "eval",
+            vec!["eval", bunny, "--model", "bomb.safetensors", "-o", "ev"],
+        ),
+        (
+            "render --model",
+            vec![
+                "render",
+                bunny,
+                "-o",
+                "out.exr",
+                "--visibility",
+                "neural",
+                "--model",
+                "bomb.safetensors",
+            ],
+        ),
+        (
+            "train --resume",
+            vec!["train", sphere, "--resume", "run", "--threads", "1"],
+        ),
+    ];
+    for (what, arguments) in commands {
+        let ended = rayvis_bounded(root, &arguments, 120);
+        assert_input_error(&ended, &["safetensors", "parameters"], what);
+    }
+    // The loader itself, in this process (safe once it refuses).
+    let error = file::parse(Path::new("bomb.safetensors"), &bomb).unwrap_err();
+    assert!(error.to_string().contains("4294967296"), "{error}");
+    assert!(rayvis::train::checkpoint::parse(Path::new("bomb.safetensors"), &bomb).is_err());
+}
