@@ -16,7 +16,7 @@ fn main() -> ExitCode {
         }
     };
     if let Err(error) = rayvis::support::interrupt::install() {
-        eprintln!("rayvis: error: {error}");
+        report(&error);
         return ExitCode::from(error.exit_code() as u8);
     }
     let arguments: Vec<String> = std::env::args().collect();
@@ -24,8 +24,15 @@ fn main() -> ExitCode {
     match rayvis::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("rayvis: error: {error}");
+            report(&error);
             ExitCode::from(error.exit_code() as u8)
         }
     }
+}
+
+/// Print `error` to stderr; a stderr that cannot be written (`/dev/full`, a
+/// closed pipe) does not turn the exit code into a panic's.
+fn report(error: &rayvis::Error) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "rayvis: error: {error}");
 }

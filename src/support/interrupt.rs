@@ -10,6 +10,14 @@
 //! signal number (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP) through
 //! `_exit`, so no other thread runs on. Outputs already complete stay.
 //!
+//! The handler never panics on its way out: the message is written with
+//! writes whose errors are ignored (stderr may be `/dev/full`, a closed pipe
+//! after `| tee` was stopped, or a terminal gone with an ssh connection), so the
+//! registry of outputs, which it keeps locked from the moment the partials are
+//! removed, is never left held by a thread that died. Should the thread end any
+//! other way, the default dispositions of the three signals are restored first,
+//! so a later signal still ends the process.
+//!
 //! SIGXFSZ (a write past `ulimit -f`) gets a handler that does nothing, so the
 //! write fails with `EFBIG` and is reported as an error naming the output instead
 //! of the signal killing the process.
@@ -66,22 +74,45 @@ pub fn set_resume_hint(resume: impl Into<String>, restart: impl Into<String>) {
     with_notes(|notes| notes.resume = Some((resume.into(), restart.into())));
 }
 
+/// The signals that stop a run.
+const STOPPING: [i32; 3] = [
+    signal_hook::consts::SIGINT,
+    signal_hook::consts::SIGTERM,
+    signal_hook::consts::SIGHUP,
+];
+
 /// Install the handlers (once, from the binary's `main`).
 pub fn install() -> Result<()> {
-    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM, SIGXFSZ};
+    use signal_hook::consts::SIGXFSZ;
     let failed = |e: std::io::Error| Error::runtime(format!("cannot install signal handlers: {e}"));
     signal_hook::flag::register(SIGXFSZ, Arc::new(AtomicBool::new(false))).map_err(failed)?;
-    let mut signals =
-        signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]).map_err(failed)?;
+    let signals = signal_hook::iterator::Signals::new(STOPPING).map_err(failed)?;
     std::thread::Builder::new()
         .name("rayvis-signals".into())
         .spawn(move || {
+            // Declared first, dropped last: after `signals` has unregistered.
+            let _defaults = RestoreDefaults;
+            let mut signals = signals;
             if let Some(signal) = signals.forever().next() {
                 stop(signal);
             }
         })
         .map_err(failed)?;
     Ok(())
+}
+
+/// Puts back the default dispositions of [`STOPPING`] when dropped: signal-hook
+/// unregistering its actions leaves its own handler in place, which would make
+/// every later SIGINT, SIGTERM and SIGHUP do nothing.
+struct RestoreDefaults;
+
+impl Drop for RestoreDefaults {
+    fn drop(&mut self) {
+        for signal in STOPPING {
+            // SAFETY: resetting a disposition to SIG_DFL has no preconditions.
+            unsafe { libc::signal(signal, libc::SIG_DFL) };
+        }
+    }
 }
 
 /// The name of a handled signal.
@@ -95,8 +126,23 @@ fn signal_name(signal: i32) -> &'static str {
 }
 
 /// Remove partial outputs, say what was stopped, exit with 128 + `signal`.
+/// Nothing here may panic once the partials are gone (the registry stays
+/// locked): the message is built under `catch_unwind` and written with errors
+/// ignored.
 fn stop(signal: i32) -> ! {
     let discarded = crate::support::output::discard_partials_for_exit();
+    if let Ok(message) = std::panic::catch_unwind(|| stop_message(signal, &discarded)) {
+        use std::io::Write;
+        let mut stderr = std::io::stderr().lock();
+        let _ = stderr.write_all(message.as_bytes());
+        let _ = stderr.flush();
+    }
+    signal_hook::low_level::exit(128 + signal)
+}
+
+/// What the handler says: the signal and activity, the outputs `discarded`, the
+/// run's progress and how to continue or start again; one line each.
+fn stop_message(signal: i32, discarded: &[std::path::PathBuf]) -> String {
     let notes = NOTES
         .lock()
         .unwrap_or_else(|poisoned| poisoned.into_inner());
@@ -106,7 +152,7 @@ fn stop(signal: i32) -> ! {
         stopped += &format!(": {activity}");
     }
     lines.push(stopped);
-    for output in &discarded {
+    for output in discarded {
         lines.push(format!(
             "rayvis: {}: not written (unfinished; its partial data was removed)",
             output.display()
@@ -126,8 +172,7 @@ fn stop(signal: i32) -> ! {
     } else {
         ""
     };
-    eprintln!("{clear}{}", lines.join("\n"));
-    signal_hook::low_level::exit(128 + signal)
+    format!("{clear}{}\n", lines.join("\n"))
 }
 
 /// `arguments` as one shell command line (single-quoted where needed).
@@ -160,5 +205,25 @@ mod tests {
             shell_line(&arguments),
             r"rayvis train 'my scene.toml' 'it'\''s' -o run/a"
         );
+    }
+
+    /// The disposition of `signal` now (SIG_DFL, SIG_IGN or a handler's address).
+    fn disposition(signal: i32) -> libc::sighandler_t {
+        // SAFETY: sigaction with a null new action only reads the current one.
+        unsafe {
+            let mut current: libc::sigaction = std::mem::zeroed();
+            assert_eq!(libc::sigaction(signal, std::ptr::null(), &mut current), 0);
+            current.sa_sigaction
+        }
+    }
+
+    #[test]
+    fn the_guard_restores_default_dispositions_that_unregistering_leaves_behind() {
+        let signals = signal_hook::iterator::Signals::new(STOPPING).unwrap();
+        drop(signals);
+        // signal-hook's own handler is still installed after unregistering.
+        assert!(STOPPING.iter().all(|&s| disposition(s) != libc::SIG_DFL));
+        drop(RestoreDefaults);
+        assert!(STOPPING.iter().all(|&s| disposition(s) == libc::SIG_DFL));
     }
 }

@@ -9,6 +9,7 @@
 
 mod bounded;
 mod model_files;
+mod signals;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
