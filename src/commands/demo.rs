@@ -34,6 +34,9 @@ pub struct Args {
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Write into an output folder that holds files (an earlier demo's), replacing them.
+    #[arg(long)]
+    pub force: bool,
     /// Print one JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,
@@ -44,12 +47,7 @@ pub struct Args {
 
 /// Run `rayvis demo`.
 pub fn run(args: &Args) -> Result<()> {
-    if args.output.exists() && !args.output.is_dir() {
-        return Err(Error::in_file(
-            &args.output,
-            "-o: exists and is not a folder",
-        ));
-    }
+    crate::support::clobber::set_force(args.force);
     if args.epochs == 0 || args.train_samples == 0 {
         return Err(Error::input(
             "--epochs and --train-samples must be at least 1",
@@ -66,6 +64,7 @@ pub fn run(args: &Args) -> Result<()> {
             }
         }
     };
+    crate::support::output::claim_folder(&args.output, args.force)?;
     let scene = args.scene_args.load(&scene_path)?;
     let mut options = DemoOptions {
         epochs: args.epochs,

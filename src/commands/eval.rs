@@ -4,7 +4,8 @@
 //!
 //! Bad input (exit 2, before any work): a file that is not a model or whose input
 //! size does not match, a model for another scene unless `--force`, τ outside
-//! [0, 0.5], an output path that is a file.
+//! [0, 0.5], an output path that is a file, a report folder that holds files
+//! unless `--force` ([`crate::support::output::claim_folder`]).
 
 use super::common::{print_json, SceneArgs};
 use super::eval_args::EvalArgs;
@@ -33,7 +34,8 @@ pub struct Args {
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Evaluate a model trained on another scene (the mismatch is still warned about).
+    /// Evaluate a model trained on another scene (the mismatch is still warned
+    /// about), and write into a report folder that holds files, replacing them.
     #[arg(long)]
     pub force: bool,
     /// Print one JSON summary as the last line of stdout.
@@ -47,6 +49,7 @@ pub struct Args {
 /// Run `rayvis eval`.
 pub fn run(args: &Args) -> Result<()> {
     let settings = args.eval.settings()?;
+    crate::support::clobber::set_force(args.force);
     if args.output.exists() && !args.output.is_dir() {
         return Err(Error::in_file(
             &args.output,
@@ -55,8 +58,7 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let scene = args.scene_args.load(&args.scene)?;
     let model = load_model(&args.model, &scene, args.force, &|m| eprintln!("{m}"))?;
-    std::fs::create_dir_all(&args.output)
-        .map_err(|e| Error::in_file(&args.output, format!("cannot create the folder: {e}")))?;
+    crate::support::output::claim_folder(&args.output, args.force)?;
     let summary = with_threads(args.threads, || -> Result<EvalSummary> {
         let backends = Backends::standard(&scene.geometry)?;
         let bar = crate::support::progress::spinner();

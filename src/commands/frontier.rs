@@ -8,7 +8,8 @@
 //! `best.safetensors`). Each model goes to the `--scene` whose content hash its
 //! file records. Bad input (exit 2, before any work): a model that is missing or
 //! not a model, a model trained on none of the scenes given, τ outside [0, 0.5],
-//! an output path that is a file.
+//! an output path that is a file, an output folder that holds files unless
+//! `--force`.
 
 use super::common::print_json;
 use super::eval_args::EvalArgs;
@@ -38,6 +39,9 @@ pub struct Args {
     /// Worker threads (0 = all cores); ns per query is measured on these.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Write into an output folder that holds files, replacing them.
+    #[arg(long)]
+    pub force: bool,
     /// Print one JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,
@@ -64,6 +68,7 @@ fn model_file(path: &Path) -> Result<PathBuf> {
 /// Run `rayvis frontier`.
 pub fn run(args: &Args) -> Result<()> {
     let settings = args.eval.settings()?;
+    crate::support::clobber::set_force(args.force);
     if args.output.exists() && !args.output.is_dir() {
         return Err(Error::in_file(
             &args.output,
@@ -99,8 +104,7 @@ pub fn run(args: &Args) -> Result<()> {
             Ok(FrontierModel { scene, model })
         })
         .collect::<Result<_>>()?;
-    std::fs::create_dir_all(&args.output)
-        .map_err(|e| Error::in_file(&args.output, format!("cannot create the folder: {e}")))?;
+    crate::support::output::claim_folder(&args.output, args.force)?;
     let result = with_threads(args.threads, || {
         let bar = crate::support::progress::spinner();
         let start = std::time::Instant::now();

@@ -37,6 +37,7 @@ pub struct Args {
 
 /// Run `rayvis info`.
 pub fn run(args: &Args) -> Result<()> {
+    crate::support::clobber::set_force(args.force);
     if let Some(out) = &args.export_obj {
         check_output_path(out, args.force)?;
     }

@@ -89,6 +89,7 @@ pub struct Args {
 /// Run `rayvis render`: check every argument and output path, load the scene,
 /// build the back ends, then render once or run the sweep.
 pub fn run(args: &Args) -> Result<()> {
+    crate::support::clobber::set_force(args.force);
     let sweep_plan = check_arguments(args)?;
     let scene = load_scene(args)?;
     let plan = EffectPlan::for_render(&scene, args.hide_lights);

@@ -79,6 +79,7 @@ pub fn run(args: &Args) -> Result<()> {
         Some(text) => Shard::parse(text)?,
         None => Shard::WHOLE,
     };
+    crate::support::clobber::set_force(args.force);
     check_output_path(&args.out, args.force)?;
     let mut scene = args.scene_args.load(&args.scene)?;
     let overrides = SamplingOverrides {

@@ -1,7 +1,8 @@
 //! Output files: the up-front check that an output path can be written, and the
 //! atomic write that never leaves a partial file under a name a user would open.
 //!
-//! Contract of [`write_output`] (and [`write_atomically`], its replacing form):
+//! Contract of [`write_output`] (and [`write_atomically`], what every writer
+//! calls):
 //! - the output appears under its name only complete, written and `fsync`ed, and
 //!   the directory entry is `fsync`ed after it appears (so it survives a power
 //!   loss once the call returns);
@@ -9,19 +10,24 @@
 //!   `O_TMPFILE` (ext4, XFS, Btrfs, tmpfs): it is an anonymous inode in the
 //!   output's directory, linked to its name with `linkat` when complete. SIGKILL or
 //!   a power loss then leaves nothing (the kernel frees an unlinked inode). Where
-//!   `O_TMPFILE` is refused, and always when the environment variable
-//!   `RAYVIS_NAMED_PARTIALS=1` is set (tests use it), the partial is a hidden file
-//!   `.rayvis-partial-<random>-<pid>@<host>` beside the output; a SIGKILL can
-//!   leave one, and the next rayvis on the same host that writes into that
-//!   directory removes every such file whose process is gone (Linux: `/proc/<pid>`
-//!   absent; partials of other hosts are left alone);
-//! - [`Existing::Refuse`] (what [`write_atomically`] uses for a name that is free
-//!   when the write begins) never replaces a file that appeared after the up-front
-//!   check ([`check_output_path`]): the name is taken with `linkat` or
-//!   `renameat2(RENAME_NOREPLACE)` (or `link` + `unlink` where that flag is not
-//!   supported), which fail if it exists; two writers racing for one name thus
-//!   end with one complete file and one clear error. [`Existing::Replace`] swaps
-//!   the complete file in with `rename` (readers see the old file or the new one);
+//!   `O_TMPFILE` is refused, the partial is a hidden file beside the output,
+//!   locked by its writer; the next rayvis that writes into that directory removes
+//!   the ones whose lock it can take ([`crate::support::partial`]);
+//! - the name is taken without replacing (`linkat`, or `renameat2(RENAME_NOREPLACE)`,
+//!   or `link` + `unlink` where that flag is not supported), so the no-clobber rule
+//!   ([`crate::support::clobber`]) is decided at that moment: a file found at the
+//!   name is replaced (atomically, by `rename`: readers see the old file or the
+//!   new one) only under [`Existing::Replace`] (`--force`) or, under
+//!   [`Existing::ReplaceOwn`], when it is this run's own; otherwise the write fails
+//!   naming the output and the file found is left as it is. Two writers racing for
+//!   one name thus end with one complete file and one clear error;
+//! - a file system that can do none of `linkat`, `RENAME_NOREPLACE` and hard
+//!   links cannot take a name without possibly replacing what appeared there:
+//!   [`check_output_path`] and [`claim_folder`] find that out before any work and
+//!   refuse it without `--force` (with `--force` the output is renamed into place);
+//! - a symbolic link at an output path is never written through: a dangling one
+//!   is refused up front, a live one is refused without `--force` and replaced
+//!   (the link itself; its target is left as it is) with it;
 //! - the file is created with mode `0666` less the process umask, as other tools do;
 //! - a failed write (an error from the writer, a full disk, `ulimit -f`) leaves
 //!   nothing behind, and the error names the output.
@@ -31,6 +37,11 @@
 //! waits for a rename in progress, removes named partials and reports which
 //! outputs were not written.
 
+use super::clobber;
+use super::partial::{
+    create_named, named_partials_forced, open_anonymous, partial_name, pretends_without,
+    remove_stale,
+};
 use crate::{Error, Result};
 use std::fs::File;
 use std::io;
@@ -38,11 +49,11 @@ use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
 
-/// Prefix of partial-file names (the writer's PID and a random suffix follow).
-pub const PARTIAL_PREFIX: &str = ".rayvis-partial-";
+pub use super::partial::PARTIAL_PREFIX;
 
-/// Check that `path`'s directory exists and is writable, and (unless `force`)
-/// that `path` does not exist. Errors are input errors naming the path.
+/// Check that `path`'s directory exists and is writable, that a file can be put
+/// in place there without replacing another (see the module docs), and (unless
+/// `force`) that `path` does not exist. Errors are input errors naming the path.
 pub fn check_output_path(path: &Path, force: bool) -> Result<()> {
     let parent = directory_of(path);
     if !parent.is_dir() {
@@ -51,69 +62,140 @@ pub fn check_output_path(path: &Path, force: bool) -> Result<()> {
     if path.is_dir() {
         return Err(Error::in_file(path, "output path is a directory"));
     }
+    check_link(path, force)?;
     if path.exists() && !force {
         return Err(Error::in_file(
             path,
             "output file exists (pass --force to overwrite)",
         ));
     }
-    // Writability: create what the write will create, a partial file (nameless
-    // where possible, so that even a SIGKILL here leaves nothing), and drop it.
-    if open_anonymous(&parent).is_some() {
+    probe_directory(path, &parent, force)
+}
+
+/// A symbolic link at output `path`: refused when it dangles, and without
+/// `force` when it is live (with it, the link is what gets replaced).
+fn check_link(path: &Path, force: bool) -> Result<()> {
+    let is_link = std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink());
+    if !is_link {
         return Ok(());
     }
-    match create_named(&parent) {
-        Ok((_, name)) => {
-            let _ = std::fs::remove_file(name);
-            Ok(())
-        }
-        Err(e) => Err(Error::in_file(
+    let target = std::fs::read_link(path).unwrap_or_default();
+    if !path.exists() {
+        return Err(Error::in_file(
             path,
-            format!("output directory is not writable ({e})"),
-        )),
+            format!(
+                "is a symbolic link to {}, which does not exist; rayvis never writes through \
+                 a link: remove the link, or name the file to write",
+                target.display()
+            ),
+        ));
+    }
+    if !force {
+        return Err(Error::in_file(
+            path,
+            format!(
+                "is a symbolic link to {} (pass --force to replace the link itself with the \
+                 output; {} is left as it is)",
+                target.display(),
+                target.display()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Take `directory` as a report folder: created when missing; refused when it
+/// is not a folder, or (without `force`) when it holds anything, so an earlier
+/// report is never overwritten; checked like [`check_output_path`]'s directory.
+pub fn claim_folder(directory: &Path, force: bool) -> Result<()> {
+    if directory.exists() && !directory.is_dir() {
+        return Err(Error::in_file(directory, "-o: exists and is not a folder"));
+    }
+    if !force {
+        if let Ok(mut entries) = std::fs::read_dir(directory) {
+            if entries.next().is_some() {
+                return Err(Error::in_file(
+                    directory,
+                    "-o: the folder holds files already (an earlier report?); pass --force to \
+                     write this one into it, replacing files of the same names",
+                ));
+            }
+        }
+    }
+    std::fs::create_dir_all(directory)
+        .map_err(|e| Error::in_file(directory, format!("cannot create the folder: {e}")))?;
+    probe_directory(directory, directory, force)
+}
+
+/// The directory checks of [`check_output_path`] for a folder outputs will be
+/// written into (a training run's): writable, and able to publish without
+/// replacing unless `force`.
+pub fn check_publishing(directory: &Path, force: bool) -> Result<()> {
+    probe_directory(directory, directory, force)
+}
+
+/// Put a partial file in `directory` the way a write will and publish it under
+/// a fresh hidden name the way a write would without replacing, then remove it:
+/// an input error naming `output` when the directory is not writable, or when
+/// nothing can be published there without possibly replacing and `force` is
+/// not given.
+fn probe_directory(output: &Path, directory: &Path, force: bool) -> Result<()> {
+    let mut partial = Partial::create(output).map_err(|error| {
+        Error::in_file(
+            output,
+            format!("output directory is not writable ({error})"),
+        )
+    })?;
+    let probe = directory.join(partial_name());
+    let placed = partial.place(&probe, Way::Keep, &mut registry());
+    let _ = std::fs::remove_file(&probe);
+    if let Some(name) = partial.name.take() {
+        let _ = std::fs::remove_file(name);
+    }
+    match placed {
+        Err(Error::Input(message)) if message.contains(NO_SAFE_PUBLISH) && force => Ok(()),
+        Err(error) => Err(error),
+        Ok(_) => Ok(()),
     }
 }
 
 /// What to do when the output's name is taken at the moment the complete file
-/// is put in place.
+/// is put in place ([`crate::support::clobber`]'s rule).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Existing {
-    /// Fail (the output that appeared is left untouched).
+    /// Fail (the file found is left untouched).
     Refuse,
-    /// Replace it atomically.
+    /// Replace it only when it is this run's own, unchanged since; else fail.
+    ReplaceOwn,
+    /// Replace it atomically (`--force`).
     Replace,
 }
 
 impl Existing {
-    /// `Replace` when `path` exists now, else `Refuse`: a file that was there when
-    /// the write began (the caller's checks accepted it) is replaced, one that
-    /// appears while the output is being written is not.
-    pub fn as_found(path: &Path) -> Existing {
-        if path.exists() {
-            Existing::Replace
-        } else {
-            Existing::Refuse
-        }
+    /// The rule for this process: [`Existing::Replace`] when the command was
+    /// given `--force` ([`clobber::set_force`]), else [`Existing::ReplaceOwn`].
+    pub fn for_this_run() -> Existing {
+        Existing::from_force(clobber::force())
     }
 
-    /// `Replace` when `force` (a `--force` flag), else `Refuse`.
+    /// `Replace` when `force` (a `--force` flag), else `ReplaceOwn`.
     pub fn from_force(force: bool) -> Existing {
         if force {
             Existing::Replace
         } else {
-            Existing::Refuse
+            Existing::ReplaceOwn
         }
     }
 }
 
-/// Write a file atomically: [`write_output`] with [`Existing::as_found`] (a file
-/// that existed when the write began is replaced; one that appeared meanwhile,
-/// say from a second rayvis writing the same name, is kept and this write fails).
+/// Write a file atomically under this run's rule ([`Existing::for_this_run`]):
+/// an existing file, whenever it appeared, is replaced only with `--force` or
+/// when it is this run's own.
 pub fn write_atomically(
     path: &Path,
     write: impl FnOnce(&mut std::fs::File) -> Result<()>,
 ) -> Result<()> {
-    write_output(path, Existing::as_found(path), write)
+    write_output(path, Existing::for_this_run(), write)
 }
 
 /// Write `path`: `write` fills a partial file in `path`'s directory, which gets
@@ -127,7 +209,6 @@ pub fn write_output(
     write(&mut partial.file).map_err(|error| name_the_output(path, error))?;
     partial.commit(existing)
 }
-
 /// A writer's error, naming the output when it does not, with the hint of
 /// [`space_hint`] when an I/O error in it says the disk or the size limit is full.
 fn name_the_output(path: &Path, error: Error) -> Error {
@@ -216,12 +297,20 @@ pub fn discard_partials_for_exit() -> Vec<PathBuf> {
     outputs
 }
 
-/// True when partial files must be named (`RAYVIS_NAMED_PARTIALS` set and not `0`).
-fn named_partials_forced() -> bool {
-    std::env::var_os("RAYVIS_NAMED_PARTIALS").is_some_and(|v| !v.is_empty() && v != "0")
+/// How a complete file takes a name.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Way {
+    /// Without replacing: fails (`Ok(false)`) when the name is taken.
+    Keep,
+    /// Replacing whatever is at the name.
+    Replace,
 }
 
-/// A partial output: an open file that has no name yet, or a hidden PID name.
+/// Words in the error of a file system that cannot publish without replacing
+/// (the probe recognises its own error by them).
+const NO_SAFE_PUBLISH: &str = "offers neither renameat2(RENAME_NOREPLACE) nor hard links";
+
+/// A partial output: an open file that has no name yet, or a hidden name.
 struct Partial {
     file: File,
     output: PathBuf,
@@ -262,8 +351,8 @@ impl Partial {
         })
     }
 
-    /// Flush the file to disk, give it its name (see [`Existing`]), flush the
-    /// directory entry.
+    /// Flush the file to disk, give it its name under `existing`'s rule,
+    /// record it as this run's own, flush the directory entry.
     fn commit(self, existing: Existing) -> Result<()> {
         let output = self.output.clone();
         self.file
@@ -271,20 +360,39 @@ impl Partial {
             .map_err(|e| io_failure(&output, "cannot flush the file to disk", &e))?;
         // Held until the name is in place: a signal handler waits for it.
         let mut registry = registry();
-        let placed = match &self.name {
-            None => self.link_anonymous(existing, &mut registry),
-            Some(name) => place_named(name, &output, existing),
+        let placed = if existing == Existing::Replace {
+            self.place(&output, Way::Replace, &mut registry)?
+        } else {
+            match self.place(&output, Way::Keep, &mut registry)? {
+                true => true,
+                false if may_replace(&output, existing) => {
+                    self.place(&output, Way::Replace, &mut registry)?
+                }
+                false => false,
+            }
         };
-        placed?;
+        if !placed {
+            return Err(refused(&output));
+        }
+        clobber::published(&output);
         registry.live.retain(|(id, ..)| *id != self.id);
         drop(registry);
         sync_directory(&self.directory)
             .map_err(|e| io_failure(&output, "cannot flush the directory entry", &e))
     }
 
-    /// Name the anonymous file `output`: `linkat` straight to it (refusing an
+    /// Give the complete file the name `target` the `way` asked: `Ok(false)`
+    /// when `Way::Keep` found the name taken.
+    fn place(&self, target: &Path, way: Way, registry: &mut Registry) -> Result<bool> {
+        match &self.name {
+            None => self.link_anonymous(target, way, registry),
+            Some(name) => place_named(name, target, way),
+        }
+    }
+
+    /// Name the anonymous file `target`: `linkat` straight to it (refusing an
     /// existing name), or to a hidden name that `rename` then moves over it.
-    fn link_anonymous(&self, existing: Existing, registry: &mut Registry) -> Result<()> {
+    fn link_anonymous(&self, target: &Path, way: Way, registry: &mut Registry) -> Result<bool> {
         let source = format!("/proc/self/fd/{}", self.file.as_raw_fd());
         let link = |target: &Path| {
             rustix::fs::linkat(
@@ -295,30 +403,35 @@ impl Partial {
                 rustix::fs::AtFlags::SYMLINK_FOLLOW,
             )
         };
-        match existing {
-            Existing::Refuse => link(&self.output).map_err(|e| refused_or_failed(&self.output, e)),
-            Existing::Replace => {
-                // The hidden name is registered so that a handler could remove it;
-                // the registry is held, so none runs until it is renamed.
-                let hidden = loop {
-                    let candidate = self.directory.join(partial_name());
-                    match link(&candidate) {
-                        Ok(()) => break candidate,
-                        Err(rustix::io::Errno::EXIST) => continue,
-                        Err(e) => {
-                            return Err(io_failure(&self.output, "cannot link the file", &e.into()))
-                        }
-                    }
-                };
-                if let Some(entry) = registry.live.iter_mut().find(|(id, ..)| *id == self.id) {
-                    entry.2 = Some(hidden.clone());
-                }
-                std::fs::rename(&hidden, &self.output).map_err(|e| {
-                    let _ = std::fs::remove_file(&hidden);
-                    io_failure(&self.output, "cannot rename into place", &e)
-                })
-            }
+        if way == Way::Keep {
+            return match link(target) {
+                Ok(()) => Ok(true),
+                Err(rustix::io::Errno::EXIST) => Ok(false),
+                Err(e) => Err(io_failure(
+                    target,
+                    "cannot put the file in place",
+                    &e.into(),
+                )),
+            };
         }
+        // The hidden name is registered so that a handler could remove it;
+        // the registry is held, so none runs until it is renamed.
+        let hidden = loop {
+            let candidate = self.directory.join(partial_name());
+            match link(&candidate) {
+                Ok(()) => break candidate,
+                Err(rustix::io::Errno::EXIST) => continue,
+                Err(e) => return Err(io_failure(target, "cannot link the file", &e.into())),
+            }
+        };
+        if let Some(entry) = registry.live.iter_mut().find(|(id, ..)| *id == self.id) {
+            entry.2 = Some(hidden.clone());
+        }
+        std::fs::rename(&hidden, target).map_err(|e| {
+            let _ = std::fs::remove_file(&hidden);
+            io_failure(target, "cannot rename into place", &e)
+        })?;
+        Ok(true)
     }
 }
 
@@ -334,115 +447,99 @@ impl Drop for Partial {
     }
 }
 
-/// The error when the output's name was taken (`EEXIST`) or another failure.
-fn refused_or_failed(output: &Path, error: rustix::io::Errno) -> Error {
-    if error == rustix::io::Errno::EXIST {
-        Error::in_file(
-            output,
-            "appeared while this run was writing it (another rayvis writing the same \
-             file?); it was left as it is and this run's output was discarded (pass \
-             --force to overwrite)",
-        )
-    } else {
-        io_failure(output, "cannot put the file in place", &error.into())
+/// Whether `existing` lets the file found at `output` be replaced.
+fn may_replace(output: &Path, existing: Existing) -> bool {
+    match existing {
+        Existing::Refuse => false,
+        Existing::ReplaceOwn => clobber::is_own(output),
+        Existing::Replace => true,
     }
 }
 
-/// An `O_TMPFILE` inode in `directory`, mode 0666 less the umask, that
-/// `/proc/self/fd` can name (for `linkat`); None where either is unavailable.
-fn open_anonymous(directory: &Path) -> Option<File> {
-    use rustix::fs::{Mode, OFlags};
-    let descriptor = rustix::fs::openat(
-        rustix::fs::CWD,
-        directory,
-        OFlags::TMPFILE | OFlags::RDWR | OFlags::CLOEXEC,
-        Mode::from_raw_mode(0o666),
+/// The error when the output's name was taken by a file the rule keeps.
+fn refused(output: &Path) -> Error {
+    let link = std::fs::symlink_metadata(output).is_ok_and(|m| m.file_type().is_symlink());
+    let what = if link { "a symbolic link" } else { "a file" };
+    Error::in_file(
+        output,
+        format!(
+            "{what} of that name appeared while this run was working, or is not this run's \
+             own; it was left as it is and this run's output was discarded (pass --force to \
+             overwrite)"
+        ),
     )
-    .ok()?;
-    let file = File::from(descriptor);
-    let named = Path::new(&format!("/proc/self/fd/{}", file.as_raw_fd())).exists();
-    named.then_some(file)
 }
 
-/// A fresh hidden name: the prefix, 64 random bits, this process's PID and host
-/// (`.rayvis-partial-<random>-<pid>@<host>`; the host keeps another machine's
-/// writer into a shared directory safe from this one's sweep).
-fn partial_name() -> String {
-    use std::hash::{BuildHasher, Hasher};
-    let random = std::collections::hash_map::RandomState::new()
-        .build_hasher()
-        .finish();
-    partial_name_for(random, std::process::id())
-}
-
-/// The hidden name for `random` and `pid` on this host.
-fn partial_name_for(random: u64, pid: u32) -> String {
-    format!("{PARTIAL_PREFIX}{random:016x}-{pid}@{}", host_name())
-}
-
-/// This machine's host name (Linux: `/proc/sys/kernel/hostname`), with anything
-/// but letters, digits, `.`, `_` and `-` replaced by `_`.
-fn host_name() -> String {
-    let name = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
-    name.trim()
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || ".-_".contains(c) {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
-}
-
-/// Create a new hidden partial in `directory` (mode 0666 less the umask).
-fn create_named(directory: &Path) -> io::Result<(File, PathBuf)> {
-    use std::os::unix::fs::OpenOptionsExt;
-    loop {
-        let name = directory.join(partial_name());
-        match std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create_new(true)
-            .mode(0o666)
-            .open(&name)
-        {
-            Ok(file) => return Ok((file, name)),
-            Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(e),
-        }
-    }
-}
-
-/// Move the complete named partial `name` to `output` (see [`Existing`]).
-fn place_named(name: &Path, output: &Path, existing: Existing) -> Result<()> {
-    if existing == Existing::Replace {
+/// Move the complete named partial `name` to `output` the `way` asked.
+fn place_named(name: &Path, output: &Path, way: Way) -> Result<bool> {
+    if way == Way::Replace {
         return std::fs::rename(name, output)
+            .map(|()| true)
             .map_err(|e| io_failure(output, "cannot rename into place", &e));
     }
-    let no_replace = rustix::fs::renameat_with(
-        rustix::fs::CWD,
-        name,
-        rustix::fs::CWD,
-        output,
-        rustix::fs::RenameFlags::NOREPLACE,
-    );
+    let no_replace = if pretends_without("noreplace") {
+        Err(rustix::io::Errno::INVAL)
+    } else {
+        rustix::fs::renameat_with(
+            rustix::fs::CWD,
+            name,
+            rustix::fs::CWD,
+            output,
+            rustix::fs::RenameFlags::NOREPLACE,
+        )
+    };
     match no_replace {
-        Ok(()) => Ok(()),
+        Ok(()) => Ok(true),
+        Err(rustix::io::Errno::EXIST) => Ok(false),
         // The file system does not support the flag: link (fails if the name is
         // taken), then drop the hidden name.
-        Err(rustix::io::Errno::INVAL) | Err(rustix::io::Errno::NOSYS) => {
-            std::fs::hard_link(name, output).map_err(|e| {
-                refused_or_failed(
-                    output,
-                    rustix::io::Errno::from_io_error(&e).unwrap_or(rustix::io::Errno::IO),
-                )
-            })?;
+        Err(rustix::io::Errno::INVAL) | Err(rustix::io::Errno::NOSYS) => link_named(name, output),
+        Err(e) => Err(io_failure(
+            output,
+            "cannot put the file in place",
+            &e.into(),
+        )),
+    }
+}
+
+/// `link` `name` to `output` and unlink `name`: `Ok(false)` when `output` is
+/// taken; an input error when the file system has no hard links either.
+fn link_named(name: &Path, output: &Path) -> Result<bool> {
+    link_named_on(name, output, pretends_without("link"))
+}
+
+/// [`link_named`], as on a file system without hard links when `no_links`.
+fn link_named_on(name: &Path, output: &Path, no_links: bool) -> Result<bool> {
+    let linked = if no_links {
+        Err(io::Error::from_raw_os_error(libc::EPERM))
+    } else {
+        std::fs::hard_link(name, output)
+    };
+    match linked.map_err(|e| e.raw_os_error()) {
+        Ok(()) => {
             let _ = std::fs::remove_file(name);
-            Ok(())
+            Ok(true)
         }
-        Err(e) => Err(refused_or_failed(output, e)),
+        Err(Some(libc::EEXIST)) => Ok(false),
+        Err(Some(libc::EPERM | libc::EOPNOTSUPP | libc::EMLINK | libc::ENOSYS)) => {
+            Err(Error::in_file(
+                output,
+                format!(
+                    "the file system of {} {NO_SAFE_PUBLISH}, so an output cannot be put in \
+                     place without replacing a file that might appear at its name meanwhile; \
+                     pass --force to write it anyway (renamed into place, replacing)",
+                    directory_of(output).display()
+                ),
+            ))
+        }
+        Err(code) => Err(io_failure(
+            output,
+            "cannot put the file in place",
+            &code.map_or_else(
+                || io::Error::other("link failed"),
+                io::Error::from_raw_os_error,
+            ),
+        )),
     }
 }
 
@@ -455,8 +552,8 @@ fn sync_directory(directory: &Path) -> io::Result<()> {
     }
 }
 
-/// Remove, once per directory and process, the named partials of processes that
-/// no longer exist (left by a SIGKILL or a power loss).
+/// Remove, once per directory and process, the named partials no process holds
+/// ([`remove_stale`]: left by a SIGKILL or a power loss).
 fn sweep_stale_partials(directory: &Path) {
     let key = directory
         .canonicalize()
@@ -468,33 +565,7 @@ fn sweep_stale_partials(directory: &Path) {
         }
         registry.swept.push(key);
     }
-    let Ok(entries) = std::fs::read_dir(directory) else {
-        return;
-    };
-    let host = host_name();
-    for entry in entries.flatten() {
-        let name = entry.file_name();
-        // `<random>-<pid>@<host>`: only this host's partials can be checked.
-        let Some((pid, owner)) = name
-            .to_str()
-            .and_then(|n| n.strip_prefix(PARTIAL_PREFIX))
-            .and_then(|rest| rest.split_once('-'))
-            .and_then(|(_, rest)| rest.split_once('@'))
-        else {
-            continue;
-        };
-        let Ok(pid) = pid.parse::<u32>() else {
-            continue;
-        };
-        if owner == host && pid != std::process::id() && !process_exists(pid) {
-            let _ = std::fs::remove_file(entry.path());
-        }
-    }
-}
-
-/// True while a process with this PID exists (Linux: its `/proc` entry).
-fn process_exists(pid: u32) -> bool {
-    Path::new(&format!("/proc/{pid}")).exists()
+    remove_stale(directory);
 }
 
 #[cfg(test)]
@@ -531,6 +602,22 @@ mod tests {
     }
 
     #[test]
+    fn replace_own_replaces_this_runs_file_and_nobody_elses() {
+        let directory = tempfile::tempdir().unwrap();
+        let path = directory.path().join("metrics.jsonl");
+        write_text(&path, Existing::ReplaceOwn, "epoch 1").unwrap();
+        write_text(&path, Existing::ReplaceOwn, "epochs 1-2").unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "epochs 1-2");
+        // Rewritten in place by someone else: no longer this run's.
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        std::fs::write(&path, "precious").unwrap();
+        let error = write_text(&path, Existing::ReplaceOwn, "epochs 1-3").unwrap_err();
+        assert!(matches!(error, Error::Input(_)), "{error}");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "precious");
+        assert_eq!(names(directory.path()), ["metrics.jsonl"]);
+    }
+
+    #[test]
     fn a_failed_write_leaves_nothing_and_names_the_output() {
         let directory = tempfile::tempdir().unwrap();
         let path = directory.path().join("out.bin");
@@ -562,34 +649,86 @@ mod tests {
 
     #[test]
     fn named_partials_have_no_output_name_until_complete_and_stale_ones_are_swept() {
+        use crate::support::partial::partial_name_for;
         let directory = tempfile::tempdir().unwrap();
-        // A partial left by a process that no longer exists, and one of ours.
+        // A partial left by a process that no longer exists: nobody holds it.
         let mut child = std::process::Command::new("true").spawn().unwrap();
         let dead = child.id();
         child.wait().unwrap();
         let stale = directory.path().join(partial_name_for(0, dead));
         std::fs::write(&stale, "stale").unwrap();
-        // The same PID on another host may be alive there: kept.
-        let elsewhere = directory
-            .path()
-            .join(format!("{PARTIAL_PREFIX}00-{dead}@elsewhere"));
-        std::fs::write(&elsewhere, "elsewhere").unwrap();
         let path = directory.path().join("out.txt");
         let (file, name) = create_named(directory.path()).unwrap();
-        drop(file);
         assert!(name
             .file_name()
             .unwrap()
             .to_str()
             .unwrap()
             .starts_with(PARTIAL_PREFIX));
-        place_named(&name, &path, Existing::Refuse).unwrap();
-        assert!(!name.exists() && path.exists());
+        // Ours is locked while open: the sweep keeps it.
         sweep_stale_partials(directory.path());
-        assert!(!stale.exists() || process_exists(dead));
-        assert!(elsewhere.exists());
-        let (_, other) = create_named(directory.path()).unwrap();
-        let error = place_named(&other, &path, Existing::Refuse).unwrap_err();
-        assert!(error.to_string().contains("appeared while"), "{error}");
+        assert!(!stale.exists() && name.exists());
+        drop(file);
+        assert!(place_named(&name, &path, Way::Keep).unwrap());
+        assert!(!name.exists() && path.exists());
+        let (_file, other) = create_named(directory.path()).unwrap();
+        assert!(!place_named(&other, &path, Way::Keep).unwrap());
+    }
+
+    /// A file system without `RENAME_NOREPLACE` and hard links (simulated):
+    /// the probe refuses the directory without `--force` and accepts it with.
+    #[test]
+    fn a_directory_that_cannot_publish_safely_is_refused_without_force() {
+        let directory = tempfile::tempdir().unwrap();
+        let path = directory.path().join("out.npz");
+        let (_file, name) = create_named(directory.path()).unwrap();
+        // What place_named does on such a file system, once the flag is refused.
+        let error = link_named_on(&name, &path, true).unwrap_err();
+        assert!(error.to_string().contains(NO_SAFE_PUBLISH), "{error}");
+        assert!(!path.exists());
+    }
+
+    /// Issue 23: a file that appears after the up-front check, before the write
+    /// begins (a render's minutes), is not replaced without `--force`.
+    #[test]
+    fn a_file_that_appears_after_the_check_is_not_replaced() {
+        let directory = tempfile::tempdir().unwrap();
+        let path = directory.path().join("out.exr");
+        check_output_path(&path, false).unwrap();
+        std::fs::write(&path, "precious").unwrap();
+        let error = write_atomically(&path, |file| {
+            file.write_all(b"the render").map_err(Error::from)
+        })
+        .unwrap_err();
+        assert!(error.to_string().contains("out.exr"), "{error}");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "precious");
+        assert_eq!(names(directory.path()), ["out.exr"]);
+    }
+
+    /// Issue 23: the sweep decides by the writer's lock, not by the PID and host
+    /// in the name: a locked partial whose named process is gone is kept (a live
+    /// writer in another PID namespace, or under `hidepid=2`), an unlocked one
+    /// named for another host is removed (its writer is gone, whatever its name).
+    #[test]
+    fn stale_partials_are_told_by_their_lock_not_their_name() {
+        use crate::support::partial::partial_name_for;
+        let directory = tempfile::tempdir().unwrap();
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let live = directory.path().join(partial_name_for(1, dead));
+        std::fs::write(&live, "a live writer's data").unwrap();
+        let holder = File::open(&live).unwrap();
+        // SAFETY: flock on a descriptor this test owns.
+        assert_eq!(unsafe { libc::flock(holder.as_raw_fd(), libc::LOCK_EX) }, 0);
+        let gone = directory.path().join(format!(
+            "{PARTIAL_PREFIX}00-{}@elsewhere",
+            std::process::id()
+        ));
+        std::fs::write(&gone, "left by a SIGKILL").unwrap();
+        sweep_stale_partials(directory.path());
+        assert!(live.exists(), "a locked partial was removed");
+        assert!(!gone.exists(), "an unlocked partial was kept");
+        drop(holder);
     }
 }

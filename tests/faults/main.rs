@@ -9,6 +9,7 @@
 
 mod bounded;
 mod model_files;
+mod outputs;
 mod signals;
 
 use std::path::{Path, PathBuf};
