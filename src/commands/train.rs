@@ -84,6 +84,11 @@ pub struct Flags {
     /// Validation file for --data.
     #[arg(long, value_name = "VAL.npz", requires = "data")]
     pub val: Option<PathBuf>,
+    /// Start the run again in a RUN_DIR that holds an earlier run's files (its
+    /// checkpoints are removed, its other files replaced as they are rewritten),
+    /// and train on --data/--val sampled for another scene.
+    #[arg(long)]
+    pub force: bool,
     /// Print a JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,
@@ -106,13 +111,13 @@ pub fn run(args: &Args) -> Result<()> {
     if run_dir.exists() && !run_dir.is_dir() {
         return Err(Error::in_file(&run_dir, "run directory is a file"));
     }
-    if args.resume.is_none() && super::super::train::checkpoint::latest(&run_dir)?.is_some() {
-        return Err(Error::in_file(
-            &run_dir,
-            "already holds checkpoints: pass --resume to continue it, or choose another -o",
-        ));
+    crate::support::clobber::set_force(args.force);
+    // Starting again replaces what the stopped run wrote: that takes --force.
+    let mut restart: Vec<String> = std::env::args().collect();
+    if !args.force {
+        restart.push("--force".into());
     }
-    let restart = crate::support::interrupt::shell_line(&std::env::args().collect::<Vec<_>>());
+    let restart = crate::support::interrupt::shell_line(&restart);
     crate::support::interrupt::set_resume_hint(
         resume_command(&run_dir, args.resume.is_some()),
         restart,

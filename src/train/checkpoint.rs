@@ -218,6 +218,66 @@ pub fn restore_best_model(
     Ok(())
 }
 
+/// Take the run directory's files for this run before it writes any: a resumed
+/// run (`resuming`) adopts every file of `run_dir` and its checkpoints (they
+/// are the run it continues, [`crate::support::clobber::adopt`]); a fresh one
+/// refuses a folder that holds any, unless `--force`
+/// ([`crate::support::clobber::force`]), which removes the earlier run's
+/// checkpoints (a later `--resume` must not find them) and adopts the rest, to
+/// be replaced as the new run writes them. Also checks that outputs can be
+/// published there ([`crate::support::output::check_publishing`]).
+pub fn claim_run_files(run_dir: &Path, resuming: bool) -> Result<()> {
+    use crate::support::clobber;
+    let force = clobber::force();
+    crate::support::output::check_publishing(run_dir, force)?;
+    let checkpoints = run_dir.join(DIRECTORY);
+    let files: Vec<PathBuf> = [run_dir, checkpoints.as_path()]
+        .iter()
+        .filter_map(|directory| std::fs::read_dir(directory).ok())
+        .flat_map(|entries| entries.flatten())
+        .filter(|entry| entry.file_type().is_ok_and(|kind| kind.is_file()))
+        .filter(|entry| !entry.file_name().to_string_lossy().starts_with('.'))
+        .map(|entry| entry.path())
+        .collect();
+    if !resuming && !files.is_empty() {
+        if !force {
+            let mut names: Vec<String> = files
+                .iter()
+                .filter_map(|p| p.strip_prefix(run_dir).ok())
+                .map(|p| p.display().to_string())
+                .collect();
+            names.sort();
+            let shown = names.iter().take(3).cloned().collect::<Vec<_>>().join(", ");
+            let more = names.len().saturating_sub(3);
+            let more = if more > 0 {
+                format!(" and {more} more")
+            } else {
+                String::new()
+            };
+            return Err(Error::in_file(
+                run_dir,
+                format!(
+                    "holds an earlier run's files ({shown}{more}): pass --resume to continue \
+                     it, --force to start it again here, or choose another -o"
+                ),
+            ));
+        }
+        for file in files
+            .iter()
+            .filter(|f| f.parent() == Some(checkpoints.as_path()))
+        {
+            std::fs::remove_file(file).map_err(|e| {
+                Error::in_file(
+                    file,
+                    format!("cannot remove the earlier run's checkpoint: {e}"),
+                )
+            })?;
+        }
+    }
+    files.iter().for_each(|file| clobber::adopt(file));
+    Ok(())
+}
+
 /// True when `a` and `b` name one file (same device and inode), however spelled.
 fn same_file(a: &Path, b: &Path) -> bool {
     use std::os::unix::fs::MetadataExt;

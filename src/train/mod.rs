@@ -13,6 +13,11 @@
 //! A non-finite loss or gradient stops the run with an error naming the epoch and
 //! step; checkpoints already written (the last good one) are kept.
 //!
+//! The run directory is locked for the run's life ([`crate::support::lock`]):
+//! a second run into it fails at once naming the first. A fresh run refuses a
+//! directory that holds an earlier run's files unless `--force`; a resumed one
+//! takes them for its own ([`checkpoint::claim_run_files`]).
+//!
 //! Batch size: batches of at least two rows (batch norm's unbiased running variance
 //! needs two); a final remainder of one row is skipped. Small batches use one
 //! thread for the network's GEMMs, leaving the other threads to data generation;
@@ -431,6 +436,9 @@ pub fn train_from(
     check_arrays(source)?;
     std::fs::create_dir_all(run_dir.join(checkpoint::DIRECTORY))
         .map_err(|e| Error::in_file(run_dir, format!("cannot create the run directory: {e}")))?;
+    // Held until the run ends: a second run into this folder fails at once.
+    let _lock = crate::support::lock::DirectoryLock::acquire(run_dir, "training")?;
+    checkpoint::claim_run_files(run_dir, options.resume.is_some())?;
     let pool = crate::support::threads::pool(options.threads)?;
     let run = Run {
         source,

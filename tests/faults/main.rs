@@ -495,8 +495,9 @@ fn a_full_disk_or_file_size_limit_gives_a_clear_error_and_leaves_nothing() {
     eprintln!("disk-full / file-size-limit faults injected: {cases}");
 }
 
-/// Files a finished `train` run directory holds.
-const RUN_FILES: [&str; 8] = [
+/// Files a finished `train` run directory holds (the lock file is hidden).
+const RUN_FILES: [&str; 9] = [
+    ".rayvis-lock",
     "best.safetensors",
     "checkpoints",
     "confusion_matrix.json",
@@ -632,11 +633,13 @@ fn train_killed_at_random_moments_then_resumed_gives_the_same_result() {
         let resumable = rayvis::train::checkpoint::latest(&root.join(&run))
             .unwrap()
             .is_some();
-        let resume: &[&'static str] = if resumable { &["--resume"] } else { &[] };
         let mut again = arguments(&["-o"]);
         again.push(run.clone());
         if resumable {
-            again.extend([resume[0].to_string(), format!("./{run}/")]);
+            again.extend(["--resume".to_string(), format!("./{run}/")]);
+        } else {
+            // What the stop message says: starting again takes --force.
+            again.push("--force".to_string());
         }
         let output = rayvis_in(root, &again.iter().map(String::as_str).collect::<Vec<_>>());
         assert!(

@@ -1,10 +1,11 @@
 //! One no-clobber rule for every output (issue 23): without `--force` an
 //! existing file (or report folder) is never replaced, whenever it appeared,
-//! decided when the output is published; with `--force` it is. Symbolic links
-//! at output paths and file systems that cannot publish without replacing.
+//! decided when the output is published; with `--force` it is. Concurrent
+//! `train -o RUN` runs, symbolic links at output paths and file systems that
+//! cannot publish without replacing.
 
 use super::bounded::{assert_input_error, run_bounded, Ended};
-use super::repository;
+use super::{repository, writes_into};
 use rayvis::nn::encoding::Encoding;
 use rayvis::nn::file::ModelMetadata;
 use rayvis::nn::network::Network;
@@ -134,6 +135,55 @@ fn report_folders_are_not_replaced_without_force() {
     );
 }
 
+/// Two `rayvis train -o RUN` at once: the second fails at once, naming the
+/// first (its process id), and the first runs on untouched.
+#[test]
+fn a_second_train_into_a_running_run_directory_fails_at_once_naming_the_first() {
+    let directory = tempfile::tempdir().unwrap();
+    let root = directory.path();
+    let scene = repository().join("scenes/sphere.toml");
+    let arguments = |epochs: &'static str| {
+        let mut all = vec![
+            "train",
+            scene.to_str().unwrap(),
+            "-o",
+            "run",
+            "--epochs",
+            epochs,
+        ];
+        all.extend_from_slice(&["--train-samples", "200000", "--val-samples", "1024"]);
+        all.extend_from_slice(&["--threads", "1"]);
+        all.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    std::fs::create_dir(root.join("run")).unwrap();
+    let mut first = Command::new(env!("CARGO_BIN_EXE_rayvis"))
+        .current_dir(root)
+        .args(arguments("50"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !writes_into(first.id(), &root.join("run")) {
+        assert!(
+            started.elapsed().as_secs() < 60,
+            "the first run never started"
+        );
+        assert!(first.try_wait().unwrap().is_none(), "the first run ended");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut second = Command::new(env!("CARGO_BIN_EXE_rayvis"));
+    second.current_dir(root).args(arguments("1"));
+    let ended = run_bounded(&mut second, Duration::from_secs(20));
+    let still_running = first.try_wait().unwrap().is_none();
+    // SAFETY: kill(2) on our own child, not yet reaped.
+    unsafe { libc::kill(first.id() as i32, libc::SIGTERM) };
+    first.wait().unwrap();
+    assert_input_error(&ended, &["run", &first.id().to_string()], "the second run");
+    assert!(ended.took < Duration::from_secs(10), "{:?}", ended.took);
+    assert!(still_running, "the first run was disturbed");
+}
+
 /// Symbolic links at an output path, decided once for every output: a dangling
 /// link is refused before any work (it used to fail after the run as if a file
 /// had appeared); a live one is refused without `--force` naming the link, and
@@ -211,4 +261,39 @@ fn a_file_system_that_cannot_publish_safely_is_refused_at_start_up() {
     let forced = sample(true);
     assert_eq!(forced.code, Some(0), "{}", forced.stderr);
     assert!(root.join("out.npz").is_file());
+}
+
+/// A fresh `train -o RUN` into a folder that holds an earlier run's files
+/// without checkpoints (its `best.safetensors` kept, say): refused naming them,
+/// `--resume` and `--force`; with `--force` the run starts again there. The
+/// check used to look at checkpoints only, and the model was replaced.
+#[test]
+fn a_fresh_train_does_not_replace_an_earlier_runs_files_without_force() {
+    let directory = tempfile::tempdir().unwrap();
+    let root = directory.path();
+    std::fs::create_dir(root.join("run")).unwrap();
+    std::fs::write(root.join("run/best.safetensors"), "precious").unwrap();
+    let scene = repository().join("scenes/sphere.toml");
+    let train = |force: bool| {
+        let mut arguments = vec!["train", scene.to_str().unwrap(), "-o", "run"];
+        arguments.extend(["--epochs", "1", "--train-samples", "2000"]);
+        arguments.extend(["--val-samples", "100", "--threads", "1"]);
+        if force {
+            arguments.push("--force");
+        }
+        rayvis(root, &arguments, 120)
+    };
+    let refused = train(false);
+    assert_input_error(
+        &refused,
+        &["best.safetensors", "--resume", "--force"],
+        "without --force",
+    );
+    assert_eq!(
+        std::fs::read(root.join("run/best.safetensors")).unwrap(),
+        b"precious"
+    );
+    let forced = train(true);
+    assert_eq!(forced.code, Some(0), "{}", forced.stderr);
+    assert!(rayvis::nn::file::read(&root.join("run/best.safetensors")).is_ok());
 }
