@@ -310,8 +310,8 @@ fn check_rows(path: &Path, x: &ndarray::Array2<f32>, y: &ndarray::Array1<u8>) ->
 }
 
 /// Check that the shape in a `.npy` header asks for no more elements than the
-/// bytes after the header (every element takes at least one byte). Errors say
-/// what is wrong with the header.
+/// bytes after the header (every element takes at least one byte), and that no
+/// key is named twice. Errors say what is wrong with the header.
 fn check_npy_shape(bytes: &[u8]) -> std::result::Result<(), String> {
     // Magic, version, then the header's length (2 bytes in v1, 4 in v2 and v3).
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
@@ -329,6 +329,16 @@ fn check_npy_shape(bytes: &[u8]) -> std::result::Result<(), String> {
         .get(start..start.saturating_add(length))
         .and_then(|h| std::str::from_utf8(h).ok())
         .ok_or("the .npy header is cut short or not text")?;
+    // Each key once: the decoder and this check must read the same shape (a
+    // header naming `shape` twice passed here on the first and was decoded on
+    // the last).
+    for key in ["descr", "fortran_order", "shape"] {
+        let count = header.matches(&format!("'{key}'")).count()
+            + header.matches(&format!("\"{key}\"")).count();
+        if count > 1 {
+            return Err(format!("the .npy header names `{key}` twice"));
+        }
+    }
     // The tuple after the `shape` key: `(N, 6)`, `(N,)` or `()`.
     let after_key = header
         .split_once("'shape'")

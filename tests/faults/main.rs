@@ -8,6 +8,7 @@
 //! `best.safetensors`, however the run directory is spelled.
 
 mod bounded;
+mod inputs;
 mod model_files;
 mod outputs;
 mod signals;
