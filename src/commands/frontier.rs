@@ -59,7 +59,7 @@ fn model_file(path: &Path) -> Result<PathBuf> {
         }
         return Ok(best);
     }
-    if !path.is_file() {
+    if !path.exists() {
         return Err(Error::in_file(path, "--model: no such file or folder"));
     }
     Ok(path.to_path_buf())

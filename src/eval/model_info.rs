@@ -25,7 +25,7 @@ pub fn load_model(
     force: bool,
     warn: &dyn Fn(&str),
 ) -> Result<ModelInfo> {
-    if !path.is_file() {
+    if !path.exists() {
         return Err(Error::in_file(path, "--model: no such file"));
     }
     let model = Model::load(path)?;
@@ -73,8 +73,7 @@ pub fn load_model(
 
 /// The training record of the model file at `path` (see the module docs).
 pub fn training_record(path: &Path) -> Result<TrainingRecord> {
-    let bytes =
-        std::fs::read(path).map_err(|e| Error::in_file(path, format!("cannot read: {e}")))?;
+    let bytes = crate::nn::file::read_bytes(path)?;
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
         .map_err(|e| Error::in_file(path, format!("not a safetensors file ({e})")))?;
     let info = header.metadata().clone().unwrap_or_default();

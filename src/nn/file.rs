@@ -30,6 +30,7 @@ use super::network::Network;
 use super::preset::Preset;
 use super::spec::{Architecture, ParameterLayout};
 use crate::scene::{Normalisation, SamplingParams};
+pub use crate::support::input::MODEL_FILE_LIMIT;
 use crate::{Error, Result};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
@@ -345,11 +346,16 @@ mod erased {
 }
 
 /// Read a model or checkpoint file. Errors name the file and what is wrong (not a
-/// safetensors file, not a rayvis model, another version, a missing or misshapen tensor).
+/// regular file of at most [`MODEL_FILE_LIMIT`], not a safetensors file, not a
+/// rayvis model, another version, a missing or misshapen tensor).
 pub fn read(path: &Path) -> Result<NetworkFile> {
-    let bytes =
-        std::fs::read(path).map_err(|e| Error::in_file(path, format!("cannot read: {e}")))?;
-    parse(path, &bytes)
+    parse(path, &read_bytes(path)?)
+}
+
+/// The bytes of the model or checkpoint file `path` (a regular file of at most
+/// [`MODEL_FILE_LIMIT`]).
+pub fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    crate::support::input::read_regular(path, MODEL_FILE_LIMIT, "a model file")
 }
 
 /// [`read`] on the bytes of a file (`path` names it in errors).

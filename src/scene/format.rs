@@ -418,7 +418,11 @@ pub fn load_scene_file(path: &Path) -> Result<Scene> {
     {
         return load_mesh_as_scene(path);
     }
-    let bytes = mesh::read_input_file(path)?;
+    let bytes = mesh::read_input_file(
+        path,
+        crate::support::input::SCENE_FILE_LIMIT,
+        "a scene file",
+    )?;
     let text = mesh::decode_text(path, &bytes)?;
     let file = parse_scene_text(path, text)?;
     let mut hasher = blake3::Hasher::new();

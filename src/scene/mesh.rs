@@ -71,22 +71,19 @@ pub fn count_degenerate(geometry: &Geometry) -> usize {
         .count()
 }
 
-/// Read the bytes of `path`: input errors for a missing file, a directory, or a
-/// file that cannot be read.
-pub fn read_input_file(path: &Path) -> Result<Vec<u8>> {
-    if path.is_dir() {
-        return Err(Error::in_file(path, "is a directory, not a file"));
-    }
-    std::fs::read(path).map_err(|e| match e.kind() {
-        std::io::ErrorKind::NotFound => Error::in_file(path, "file not found"),
-        _ => Error::in_file(path, format!("cannot read file: {e}")),
-    })
+/// Read the bytes of `path`, a regular file of at most `limit` bytes (`what`
+/// names it): input errors for a missing file, a directory, a device or FIFO,
+/// a file over the cap, or one that cannot be read
+/// ([`crate::support::input::read_regular`]).
+pub fn read_input_file(path: &Path, limit: u64, what: &str) -> Result<Vec<u8>> {
+    crate::support::input::read_regular(path, limit, what)
 }
 
-/// Load and validate an OBJ file. Returns the mesh and the file's bytes (for
-/// content hashes).
+/// Load and validate an OBJ file (a regular file of at most
+/// [`crate::support::input::MESH_FILE_LIMIT`]). Returns the mesh and the file's
+/// bytes (for content hashes).
 pub fn load_obj(path: &Path) -> Result<(Mesh, Vec<u8>)> {
-    let bytes = read_input_file(path)?;
+    let bytes = read_input_file(path, crate::support::input::MESH_FILE_LIMIT, "a mesh file")?;
     let mesh = parse_obj(path, &bytes)?;
     Ok((mesh, bytes))
 }

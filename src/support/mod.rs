@@ -1,11 +1,13 @@
 //! Bottom-layer helpers that every stage uses and that depend on nothing of the
-//! crate but [`crate::Error`]: atomic output files, their partials, the
+//! crate but [`crate::Error`]: bounded reads of the user's files, atomic output
+//! files, their partials, the
 //! no-clobber rule and the locks that tell live writers from dead ones, clean
 //! stops on signals, the thread pool, progress bars, the plot font, the one
 //! chart builder and a cache prefetch hint.
 
 pub mod chart;
 pub mod clobber;
+pub mod input;
 pub mod interrupt;
 pub mod lock;
 pub mod output;

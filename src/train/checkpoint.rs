@@ -106,9 +106,7 @@ pub fn latest(run_dir: &Path) -> Result<Option<PathBuf>> {
 
 /// Read a checkpoint written by [`save`].
 pub fn load(path: &Path) -> Result<Checkpoint> {
-    let bytes =
-        std::fs::read(path).map_err(|e| Error::in_file(path, format!("cannot read: {e}")))?;
-    parse(path, &bytes)
+    parse(path, &file::read_bytes(path)?)
 }
 
 /// [`load`] on the bytes of a file (`path` names it in errors).
@@ -208,8 +206,7 @@ pub fn restore_best_model(
     }
     let previous = from.join("best.safetensors");
     if previous.is_file() && !same_file(&previous, target) {
-        let bytes = std::fs::read(&previous)
-            .map_err(|e| Error::in_file(&previous, format!("cannot read: {e}")))?;
+        let bytes = file::read_bytes(&previous)?;
         crate::support::output::write_atomically(target, |file| {
             use std::io::Write;
             file.write_all(&bytes).map_err(Error::from)

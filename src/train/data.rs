@@ -214,8 +214,7 @@ pub fn permutation(n: usize, seed: u64, epoch: u64) -> Vec<u32> {
 /// Read `x` (`N × 6` f32) and `y` (`N` u8) from a `rayvis sample` `.npz` file.
 /// Wrong names, shapes or dtypes are input errors naming the file and the array.
 pub fn read_npz(path: &Path) -> Result<Rows> {
-    let file =
-        std::fs::File::open(path).map_err(|e| Error::in_file(path, format!("cannot open: {e}")))?;
+    let (file, _) = crate::support::input::open_regular(path, u64::MAX, "a dataset")?;
     read_npz_from(path, file)
 }
 

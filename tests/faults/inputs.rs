@@ -1,4 +1,5 @@
-//! Hostile inputs (issue 23): archives with duplicate header keys.
+//! Hostile inputs (issue 23): archives with duplicate header keys, scene files
+//! that name devices, FIFOs and huge files.
 
 use super::bounded::{assert_input_error, rayvis_bounded};
 use super::repository;
@@ -70,4 +71,58 @@ fn an_npz_header_with_a_duplicate_key_is_refused() {
         rayvis::train::data::read_npz_from(Path::new("dup.npz"), std::io::Cursor::new(&bytes))
             .unwrap_err();
     assert!(error.to_string().contains("twice"), "{error}");
+}
+
+/// A scene file `scene.toml` in `directory` whose occluder is `mesh`.
+fn scene_with_mesh(directory: &Path, mesh: &Path) -> String {
+    let bunny = std::fs::read_to_string(repository().join("scenes/bunny.toml")).unwrap();
+    let text = bunny.replace(
+        "mesh = \"bunny.obj\"",
+        &format!("mesh = {:?}", mesh.to_str().unwrap()),
+    );
+    assert_ne!(text, bunny);
+    std::fs::write(directory.join("scene.toml"), text).unwrap();
+    "scene.toml".into()
+}
+
+/// Make a FIFO at `path`.
+pub fn make_fifo(path: &Path) {
+    let name = std::ffi::CString::new(path.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo on a NUL-terminated path the test owns.
+    assert_eq!(unsafe { libc::mkfifo(name.as_ptr(), 0o644) }, 0);
+}
+
+/// Scene and mesh paths that are devices, FIFOs or huge files: an input error
+/// naming the file in time, where `/dev/zero` was read until memory ran out and
+/// a FIFO was waited on for good.
+#[test]
+fn scene_and_mesh_paths_must_be_bounded_regular_files() {
+    let directory = tempfile::tempdir().unwrap();
+    let root = directory.path();
+    make_fifo(&root.join("mesh.fifo"));
+    make_fifo(&root.join("scene.fifo"));
+    // A sparse OBJ just over the cap (no disk blocks behind it).
+    let huge = std::fs::File::create(root.join("huge.obj")).unwrap();
+    huge.set_len(rayvis::support::input::MESH_FILE_LIMIT + 1)
+        .unwrap();
+    let cases: [(&str, &Path, &[&str]); 3] = [
+        (
+            "/dev/zero",
+            Path::new("/dev/zero"),
+            &["/dev/zero", "regular file"],
+        ),
+        (
+            "a FIFO",
+            &root.join("mesh.fifo"),
+            &["mesh.fifo", "regular file"],
+        ),
+        ("a huge file", &root.join("huge.obj"), &["huge.obj", "GiB"]),
+    ];
+    for (what, mesh, words) in cases {
+        let scene = scene_with_mesh(root, mesh);
+        let ended = rayvis_bounded(root, &["info", &scene], 30);
+        assert_input_error(&ended, words, what);
+    }
+    let ended = rayvis_bounded(root, &["info", "scene.fifo"], 30);
+    assert_input_error(&ended, &["scene.fifo", "regular file"], "a FIFO scene");
 }

@@ -120,3 +120,28 @@ fn a_grid_model_that_asks_for_16_gib_is_refused_before_allocating() {
     assert!(error.to_string().contains("4294967296"), "{error}");
     assert!(rayvis::train::checkpoint::parse(Path::new("bomb.safetensors"), &bomb).is_err());
 }
+
+/// `--model` paths that are not regular files or are larger than the cap: an
+/// input error in time (a FIFO used to be opened and waited on for good).
+#[test]
+fn model_paths_must_be_bounded_regular_files() {
+    let directory = tempfile::tempdir().unwrap();
+    let root = directory.path();
+    super::inputs::make_fifo(&root.join("model.fifo"));
+    // A sparse file just over the cap (no disk blocks behind it).
+    let huge = std::fs::File::create(root.join("huge.safetensors")).unwrap();
+    huge.set_len(rayvis::support::input::MODEL_FILE_LIMIT + 1)
+        .unwrap();
+    let scene = repository().join("scenes/sphere.toml");
+    let scene = scene.to_str().unwrap();
+    for (model, words) in [
+        ("model.fifo", &["model.fifo", "regular file"][..]),
+        ("huge.safetensors", &["huge.safetensors", "GiB"][..]),
+    ] {
+        let arguments = ["eval", scene, "--model", model, "-o", "ev", "--quick"];
+        let ended = rayvis_bounded(root, &arguments, 30);
+        assert_input_error(&ended, words, model);
+    }
+    let error = rayvis::nn::model::Model::load(&root.join("huge.safetensors")).unwrap_err();
+    assert!(error.to_string().contains("GiB"), "{error}");
+}
