@@ -141,6 +141,18 @@ pub fn run(args: &Args) -> Result<()> {
     };
     options.validate()?;
     let scene = args.scene_args.load(scene_path)?;
+    // --data/--val must have been sampled for this scene (their metadata says).
+    for path in args.data.iter().chain(&args.val) {
+        let checked = crate::train::data::check_dataset_scene(
+            path,
+            &scene.name,
+            &scene.content_hash,
+            args.force,
+        )?;
+        if let Some(warning) = checked {
+            eprintln!("{warning}");
+        }
+    }
     // The learning-process strip (the model's ground shadows every few epochs).
     let strip = LearningStrip::with_ground_truth(&scene, options.epochs, &run_dir)?;
     options.epoch_hook = std::sync::Arc::new(strip).hook();

@@ -11,6 +11,11 @@
 //! `i` of the `Dataset` stream is replaced by a hard row when the law says so,
 //! keyed by `i` too ([`Generator::training_rows`]); validation rows never are.
 //!
+//! Files: [`read_npz`] reads regular files only, each `.npy` header checked
+//! against the bytes it holds (and for keys named twice) before anything is
+//! allocated; [`check_dataset_scene`] compares the scene hash in a file's
+//! `meta` with the run's scene.
+//!
 //! Generation runs on a producer thread (work spread over the rayon pool) that
 //! sends chunks through a bounded channel of depth 2, so the next chunk is being
 //! labelled while the network trains on the current one.
@@ -312,22 +317,7 @@ fn check_rows(path: &Path, x: &ndarray::Array2<f32>, y: &ndarray::Array1<u8>) ->
 /// bytes after the header (every element takes at least one byte), and that no
 /// key is named twice. Errors say what is wrong with the header.
 fn check_npy_shape(bytes: &[u8]) -> std::result::Result<(), String> {
-    // Magic, version, then the header's length (2 bytes in v1, 4 in v2 and v3).
-    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err("not a .npy array".into());
-    }
-    let (length, start): (usize, usize) = match bytes[6] {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => {
-            let length = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-            (length as usize, 12)
-        }
-        version => return Err(format!(".npy version {version} is not supported")),
-    };
-    let header = bytes
-        .get(start..start.saturating_add(length))
-        .and_then(|h| std::str::from_utf8(h).ok())
-        .ok_or("the .npy header is cut short or not text")?;
+    let (header, data_start) = npy_header(bytes)?;
     // Each key once: the decoder and this check must read the same shape (a
     // header naming `shape` twice passed here on the first and was decoded on
     // the last).
@@ -362,7 +352,7 @@ fn check_npy_shape(bytes: &[u8]) -> std::result::Result<(), String> {
             .checked_mul(value)
             .ok_or("the shape's element count overflows")?;
     }
-    let data = (bytes.len() - (start + length).min(bytes.len())) as u64;
+    let data = (bytes.len() - data_start.min(bytes.len())) as u64;
     if elements > data {
         return Err(format!(
             "the header's shape ({}) asks for {elements} elements but only {data} bytes follow",
@@ -370,6 +360,97 @@ fn check_npy_shape(bytes: &[u8]) -> std::result::Result<(), String> {
         ));
     }
     Ok(())
+}
+
+/// The header text of a `.npy` member and the offset its data starts at.
+fn npy_header(bytes: &[u8]) -> std::result::Result<(&str, usize), String> {
+    // Magic, version, then the header's length (2 bytes in v1, 4 in v2 and v3).
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("not a .npy array".into());
+    }
+    let (length, start): (usize, usize) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => {
+            let length = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+            (length as usize, 12)
+        }
+        version => return Err(format!(".npy version {version} is not supported")),
+    };
+    let header = bytes
+        .get(start..start.saturating_add(length))
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or("the .npy header is cut short or not text")?;
+    Ok((header, start + length))
+}
+
+/// The largest `meta` member read (its JSON is a few kilobytes).
+const META_LIMIT: u64 = 1 << 20;
+
+/// The `meta` object of a `rayvis sample` file (`json.loads` of its `meta.npy`
+/// bytes); `None` for an archive without one (made by other tools). Errors
+/// name the file: not an archive, a `meta` that is not a `.npy` of JSON.
+pub fn read_npz_metadata(path: &Path) -> Result<Option<serde_json::Value>> {
+    let (file, _) = crate::support::input::open_regular(path, u64::MAX, "a dataset")?;
+    let mut archive = zip::ZipArchive::new(file)
+        .map_err(|e| Error::in_file(path, format!("not an .npz file ({e})")))?;
+    let Some(name) = archive
+        .file_names()
+        .find(|n| *n == "meta" || *n == "meta.npy")
+        .map(str::to_string)
+    else {
+        return Ok(None);
+    };
+    let bad = |why: String| Error::in_file(path, format!("array `meta` cannot be read ({why})"));
+    let member = archive.by_name(&name).map_err(|e| bad(e.to_string()))?;
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(&mut std::io::Read::take(member, META_LIMIT), &mut bytes)
+        .map_err(|e| bad(e.to_string()))?;
+    check_npy_shape(&bytes).map_err(&bad)?;
+    let (_, start) = npy_header(&bytes).map_err(&bad)?;
+    serde_json::from_slice(&bytes[start.min(bytes.len())..])
+        .map(Some)
+        .map_err(|e| bad(format!("not JSON: {e}")))
+}
+
+/// Check that the dataset `path` was sampled for the scene whose content hash
+/// is `scene_hash` (named `scene_name`), as its `meta` says: an input error
+/// naming both scenes unless `force`, then a warning (returned) instead. A file
+/// without `meta` cannot be checked and is accepted with a note.
+pub fn check_dataset_scene(
+    path: &Path,
+    scene_name: &str,
+    scene_hash: &str,
+    force: bool,
+) -> Result<Option<String>> {
+    let Some(meta) = read_npz_metadata(path)? else {
+        return Ok(Some(format!(
+            "note: {}: no metadata, so the scene it was sampled for cannot be checked",
+            path.display()
+        )));
+    };
+    let hash = meta["scene_content_hash"].as_str().unwrap_or_default();
+    if hash == scene_hash {
+        return Ok(None);
+    }
+    let short = |hash: &str| hash.chars().take(12).collect::<String>();
+    let message = format!(
+        "the dataset was sampled for scene {:?} (hash {}) but this run trains on {scene_name:?} \
+         (hash {})",
+        meta["scene"].as_str().unwrap_or("?"),
+        short(hash),
+        short(scene_hash)
+    );
+    if force {
+        Ok(Some(format!(
+            "warning: {}: {message} (training on it anyway: --force)",
+            path.display()
+        )))
+    } else {
+        Err(Error::in_file(
+            path,
+            format!("{message}; pass --force to train on it anyway"),
+        ))
+    }
 }
 
 /// Refuse a data set that would not fit in memory (`rows` rows of 25 bytes, with

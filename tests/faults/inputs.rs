@@ -1,5 +1,5 @@
 //! Hostile inputs (issue 23): archives with duplicate header keys, scene files
-//! that name devices, FIFOs and huge files.
+//! that name devices, FIFOs and huge files, datasets made for another scene.
 
 use super::bounded::{assert_input_error, rayvis_bounded};
 use super::repository;
@@ -125,4 +125,57 @@ fn scene_and_mesh_paths_must_be_bounded_regular_files() {
     }
     let ended = rayvis_bounded(root, &["info", "scene.fifo"], 30);
     assert_input_error(&ended, &["scene.fifo", "regular file"], "a FIFO scene");
+}
+
+/// `train --data/--val` with a dataset sampled for another scene (its metadata
+/// names the scene): refused unless `--force`, which warns and trains.
+#[test]
+fn a_dataset_made_for_another_scene_is_refused_without_force() {
+    let directory = tempfile::tempdir().unwrap();
+    let root = directory.path();
+    let bunny = repository().join("scenes/bunny.toml");
+    let sphere = repository().join("scenes/sphere.toml");
+    let sample = [
+        "sample",
+        bunny.to_str().unwrap(),
+        "-n",
+        "2000",
+        "-o",
+        "bunny.npz",
+        "--no-reference",
+        "--threads",
+        "1",
+    ];
+    let ended = rayvis_bounded(root, &sample, 120);
+    assert_eq!(ended.code, Some(0), "{}", ended.stderr);
+    let train = |run: &str, force: bool| {
+        let mut arguments = vec![
+            "train",
+            sphere.to_str().unwrap(),
+            "--data",
+            "bunny.npz",
+            "--val",
+            "bunny.npz",
+            "--epochs",
+            "1",
+            "--threads",
+            "1",
+            "-o",
+        ];
+        arguments.push(run);
+        if force {
+            arguments.push("--force");
+        }
+        rayvis_bounded(root, &arguments, 120)
+    };
+    let refused = train("run", false);
+    assert_input_error(
+        &refused,
+        &["bunny.npz", "bunny", "--force"],
+        "without --force",
+    );
+    assert!(!root.join("run/best.safetensors").exists());
+    let forced = train("forced", true);
+    assert_eq!(forced.code, Some(0), "{}", forced.stderr);
+    assert!(forced.stderr.contains("warning"), "{}", forced.stderr);
 }
