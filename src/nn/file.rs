@@ -21,6 +21,14 @@
 //! seconds, which live in the run's `metrics.jsonl`). A checkpoint adds its own keys,
 //! returned as `extra_metadata`.
 //!
+//! Checkpoints add `content_blake3` ([`CHECKSUM_KEY`]): a BLAKE3 over every other
+//! metadata pair and every tensor, which [`parse`] verifies when present, so a
+//! file damaged after it was written is refused rather than resumed from. On
+//! reading, the metadata's size is checked before anything is allocated (every
+//! parameter it declares, a grid's table included, must be in the file's
+//! tensors), and batch norm's running statistics must be finite (variances
+//! ≥ 0).
+//!
 //! Version 1 (before encodings were records) still loads: its `encoding` is a bare
 //! base name (`raw`, `spherical`) and it has no training record. The header's keys are written
 //! in sorted order, so the same model and metadata give the same bytes.
@@ -198,6 +206,49 @@ pub fn write(
     extra_metadata: &[(String, String)],
     extra_tensors: &[(&str, &[f32])],
 ) -> Result<()> {
+    let bytes = serialise(
+        path,
+        network,
+        metadata,
+        extra_metadata,
+        extra_tensors,
+        false,
+    )?;
+    write_bytes(path, &bytes)
+}
+
+/// [`write`] with the content checksum ([`CHECKSUM_KEY`]) that [`parse`]
+/// verifies: what checkpoints are written with.
+pub fn write_with_checksum(
+    path: &Path,
+    network: &Network,
+    metadata: &ModelMetadata,
+    extra_metadata: &[(String, String)],
+    extra_tensors: &[(&str, &[f32])],
+) -> Result<()> {
+    let bytes = serialise(path, network, metadata, extra_metadata, extra_tensors, true)?;
+    write_bytes(path, &bytes)
+}
+
+/// Put `bytes` at `path` atomically.
+fn write_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
+    crate::support::output::write_atomically(path, |file| {
+        use std::io::Write;
+        file.write_all(bytes)
+            .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))
+    })
+}
+
+/// The file's bytes: header (sorted keys) and tensors; with `checksum`, the
+/// metadata also holds [`CHECKSUM_KEY`] over everything else.
+fn serialise(
+    path: &Path,
+    network: &Network,
+    metadata: &ModelMetadata,
+    extra_metadata: &[(String, String)],
+    extra_tensors: &[(&str, &[f32])],
+    checksum: bool,
+) -> Result<Vec<u8>> {
     let json = |value: &dyn erased::Json| value.to_json();
     let mut info: HashMap<String, String> = HashMap::new();
     info.insert("format".into(), FORMAT.into());
@@ -241,14 +292,75 @@ pub fn write(
     for &(name, data) in extra_tensors {
         views.push((name.to_string(), view(data, vec![data.len()])?));
     }
-    let bytes = safetensors::tensor::serialize(views, &Some(info))
+    if checksum {
+        let parts = views
+            .iter()
+            .map(|(name, view)| (name.as_str(), view.dtype(), view.shape(), view.data()));
+        let sum = content_checksum(&info, parts);
+        info.insert(CHECKSUM_KEY.into(), sum);
+    }
+    safetensors::tensor::serialize(views, &Some(info))
         .and_then(sorted_header)
-        .map_err(|e| Error::runtime(format!("{}: cannot serialise: {e}", path.display())))?;
-    crate::support::output::write_atomically(path, |file| {
-        use std::io::Write;
-        file.write_all(&bytes)
-            .map_err(|e| Error::runtime(format!("{}: cannot write: {e}", path.display())))
-    })
+        .map_err(|e| Error::runtime(format!("{}: cannot serialise: {e}", path.display())))
+}
+
+/// The metadata key of a file's content checksum (checkpoints carry one).
+pub const CHECKSUM_KEY: &str = "content_blake3";
+
+/// BLAKE3 (hex) over every metadata pair but [`CHECKSUM_KEY`]'s, in key order,
+/// and every tensor (name, dtype, shape, data) in name order, each part
+/// length-prefixed: the same for the values written and the values read.
+fn content_checksum<'a>(
+    info: &HashMap<String, String>,
+    tensors: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>,
+) -> String {
+    let mut hasher = blake3::Hasher::new();
+    let mut part = |bytes: &[u8]| {
+        hasher.update(&(bytes.len() as u64).to_le_bytes());
+        hasher.update(bytes);
+    };
+    let mut pairs: Vec<(&String, &String)> =
+        info.iter().filter(|(k, _)| *k != CHECKSUM_KEY).collect();
+    pairs.sort();
+    for (key, value) in pairs {
+        part(key.as_bytes());
+        part(value.as_bytes());
+    }
+    let mut tensors: Vec<_> = tensors.collect();
+    tensors.sort_by(|a, b| a.0.cmp(b.0));
+    for (name, dtype, shape, data) in tensors {
+        part(name.as_bytes());
+        part(format!("{dtype:?}").as_bytes());
+        part(bytemuck::cast_slice(
+            &shape.iter().map(|&d| d as u64).collect::<Vec<u64>>(),
+        ));
+        part(data);
+    }
+    hasher.finalize().to_hex().to_string()
+}
+
+/// Ok when `info` holds no checksum or the one that `tensors` and `info` give;
+/// else an input error naming the file: it changed after it was written.
+fn verify_checksum(
+    path: &Path,
+    info: &HashMap<String, String>,
+    tensors: &SafeTensors,
+) -> Result<()> {
+    let Some(recorded) = info.get(CHECKSUM_KEY) else {
+        return Ok(());
+    };
+    let views = tensors.tensors();
+    let parts = views
+        .iter()
+        .map(|(name, view)| (name.as_str(), view.dtype(), view.shape(), view.data()));
+    if content_checksum(info, parts) == *recorded {
+        return Ok(());
+    }
+    Err(Error::in_file(
+        path,
+        "the content checksum does not match: the file was changed or damaged after it was \
+         written",
+    ))
 }
 
 fn view(data: &[f32], shape: Vec<usize>) -> Result<TensorView<'_>> {
@@ -365,6 +477,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<NetworkFile> {
         .map_err(|e| not_model(format!("not a safetensors file ({e})")))?;
     let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| not_model(format!("{e}")))?;
     let info = header.metadata().clone().unwrap_or_default();
+    verify_checksum(path, &info, &tensors)?;
     let metadata = read_metadata(path, &info)?;
     // Forged metadata must not make us allocate more than the file holds.
     let tensor_bytes: u64 = tensors
@@ -377,6 +490,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<NetworkFile> {
         .map_err(|e| not_model(e.to_string()))?;
     let known = model_tensors(&network.layout, &network.encoding);
     read_model_tensors(path, &tensors, &known, &mut network)?;
+    check_statistics(path, &network)?;
     // Everything else: a checkpoint's tensors and metadata keys.
     let mut extra_tensors = HashMap::new();
     for (name, view) in tensors.tensors() {
@@ -387,7 +501,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<NetworkFile> {
     }
     let extra_metadata = info
         .iter()
-        .filter(|(k, _)| !MODEL_KEYS.contains(&k.as_str()))
+        .filter(|(k, _)| !MODEL_KEYS.contains(&k.as_str()) && *k != CHECKSUM_KEY)
         .map(|(k, v)| (k.clone(), v.clone()))
         .collect();
     Ok(NetworkFile {
@@ -507,6 +621,36 @@ fn optional_field<T: serde::de::DeserializeOwned>(
         None => Ok(None),
         Some(_) => field(info, key, not_model),
     }
+}
+
+/// Batch norm's running statistics must be ones training can produce: means
+/// finite, variances finite and ≥ 0 (a NaN or negative variance would make
+/// every prediction NaN); an input error names the tensor and the value.
+fn check_statistics(path: &Path, network: &Network) -> Result<()> {
+    for (index, layer) in network.layout.layers.iter().enumerate() {
+        let checks = [
+            ("running_mean", &layer.running_mean, "finite"),
+            ("running_var", &layer.running_variance, "finite and ≥ 0"),
+        ];
+        for (suffix, range, rule) in checks {
+            let Some(range) = range else { continue };
+            let values = &network.statistics[range.clone()];
+            let bad = values
+                .iter()
+                .position(|&v| !v.is_finite() || (suffix == "running_var" && v < 0.0));
+            if let Some(at) = bad {
+                return Err(Error::in_file(
+                    path,
+                    format!(
+                        "not a rayvis model: tensor `layers.{index}.bn.{suffix}` holds {} at \
+                         index {at} (it must be {rule})",
+                        values[at]
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Fill `network`'s parameters and statistics from the `known` model tensors,

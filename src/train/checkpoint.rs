@@ -7,7 +7,9 @@
 //! every random stream is keyed by (seed, epoch), that is the whole state: resuming
 //! from epoch `e` gives the same bytes as never stopping. Files get their name only
 //! when complete ([`crate::support::output`]), so a checkpoint on disk is always
-//! whole, and resuming restores `best.safetensors` from the checkpoint of the best
+//! whole; each carries a content checksum ([`file::CHECKSUM_KEY`]), so one
+//! damaged later is refused, and [`newest_intact`] passes over such files to the
+//! newest that loads. Resuming restores `best.safetensors` from the checkpoint of the best
 //! epoch ([`restore_best_model`]) rather than copying it onto itself.
 
 use super::metrics::EpochMetrics;
@@ -68,7 +70,7 @@ pub fn save(
 ) -> Result<()> {
     let record_json = serde_json::to_string(record)
         .map_err(|e| Error::runtime(format!("cannot encode checkpoint: {e}")))?;
-    file::write(
+    file::write_with_checksum(
         path,
         network,
         metadata,
@@ -102,6 +104,57 @@ pub fn latest(run_dir: &Path) -> Result<Option<PathBuf>> {
         }
     }
     Ok(best.map(|(_, p)| p))
+}
+
+/// The newest checkpoint of `run_dir` that loads, with the newer ones that did
+/// not and why (damaged, cut short, hostile); `Ok(None)` when there are no
+/// checkpoints; an input error listing every failure when none loads.
+pub fn newest_intact(run_dir: &Path) -> Result<Option<IntactCheckpoint>> {
+    let directory = run_dir.join(DIRECTORY);
+    let Ok(entries) = std::fs::read_dir(&directory) else {
+        return Ok(None);
+    };
+    let mut epochs: Vec<(u64, PathBuf)> = entries
+        .flatten()
+        .filter_map(|entry| {
+            let name = entry.file_name().to_string_lossy().to_string();
+            let number = name.strip_prefix("epoch-")?.strip_suffix(".safetensors")?;
+            Some((number.parse::<u64>().ok()?, entry.path()))
+        })
+        .collect();
+    if epochs.is_empty() {
+        return Ok(None);
+    }
+    epochs.sort_by(|a, b| b.0.cmp(&a.0));
+    let mut skipped = Vec::new();
+    for (_, path) in epochs {
+        match load(&path) {
+            Ok(checkpoint) => {
+                return Ok(Some(IntactCheckpoint {
+                    path,
+                    checkpoint,
+                    skipped,
+                }))
+            }
+            Err(error) => skipped.push((path, error)),
+        }
+    }
+    let reasons: Vec<String> = skipped.iter().map(|(_, e)| e.to_string()).collect();
+    Err(Error::input(format!(
+        "no intact checkpoint to resume from: {}",
+        reasons.join("; ")
+    )))
+}
+
+/// What [`newest_intact`] found.
+#[derive(Debug)]
+pub struct IntactCheckpoint {
+    /// Its file.
+    pub path: PathBuf,
+    /// What it holds.
+    pub checkpoint: Checkpoint,
+    /// Newer checkpoints that did not load, newest first, with their errors.
+    pub skipped: Vec<(PathBuf, Error)>,
 }
 
 /// Read a checkpoint written by [`save`].
@@ -200,8 +253,8 @@ pub fn restore_best_model(
         return Ok(());
     }
     let source = path(from, record.best_epoch);
-    if source.is_file() {
-        let best = load(&source)?;
+    // A damaged checkpoint of the best epoch falls back to the folder's model.
+    if let Ok(best) = load(&source) {
         return file::write(target, &best.network, metadata, &[], &[]);
     }
     let previous = from.join("best.safetensors");

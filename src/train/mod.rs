@@ -648,13 +648,21 @@ fn finish_epoch(
 /// was made with the same options, with `best.safetensors` of the run directory
 /// restored to that checkpoint's best epoch ([`checkpoint::restore_best_model`]).
 fn resume_state(run: &Run, from: &Path) -> Result<RunState> {
-    let latest = checkpoint::latest(from)?.ok_or_else(|| {
+    let intact = checkpoint::newest_intact(from)?.ok_or_else(|| {
         Error::in_file(
             from,
             "no checkpoint to resume from (expected checkpoints/epoch-NNN.safetensors)",
         )
     })?;
-    let loaded = checkpoint::load(&latest)?;
+    // Newer checkpoints that did not load are passed over, and said so.
+    for (path, error) in &intact.skipped {
+        eprintln!(
+            "warning: {error}; passed over {}, resuming from {}",
+            path.display(),
+            intact.path.display()
+        );
+    }
+    let (latest, loaded) = (intact.path, intact.checkpoint);
     checkpoint::check_fingerprint(&latest, &loaded.record.fingerprint, &run.fingerprint)?;
     let record = &loaded.record;
     let accuracy = (record.history.get(record.best_epoch.max(1) as usize - 1))

@@ -11,6 +11,7 @@ mod bounded;
 mod inputs;
 mod model_files;
 mod outputs;
+mod runs;
 mod signals;
 
 use std::path::{Path, PathBuf};

@@ -121,6 +121,99 @@ fn a_grid_model_that_asks_for_16_gib_is_refused_before_allocating() {
     assert!(rayvis::train::checkpoint::parse(Path::new("bomb.safetensors"), &bomb).is_err());
 }
 
+/// A batch-norm network of one hidden layer of 4, seeded.
+fn batch_norm_network() -> Network {
+    let architecture = Architecture {
+        input: 6,
+        hidden: vec![4],
+        batch_norm: true,
+    };
+    Network::new(architecture, Encoding::Raw, 3).unwrap()
+}
+
+/// Running statistics that no training can produce (a NaN or infinite mean, a
+/// negative or NaN variance) are refused when the file is read, naming the
+/// tensor; a zero variance (a constant feature) still loads.
+#[test]
+fn batch_norm_statistics_that_are_nan_or_negative_are_refused() {
+    let directory = tempfile::tempdir().unwrap();
+    let path = directory.path().join("model.safetensors");
+    let clean = batch_norm_network();
+    let layer = clean.layout.layers[0].clone();
+    let mean = layer.running_mean.clone().unwrap();
+    let variance = layer.running_variance.clone().unwrap();
+    let cases = [
+        ("running_mean", mean.start, f32::NAN, false),
+        ("running_mean", mean.start + 1, f32::INFINITY, false),
+        ("running_var", variance.start, -1.0, false),
+        ("running_var", variance.start + 2, f32::NAN, false),
+        ("running_var", variance.start + 3, 0.0, true),
+    ];
+    for (tensor, index, value, loads) in cases {
+        let mut network = clean.clone();
+        network.statistics[index] = value;
+        let metadata = ModelMetadata::untrained(&network);
+        std::fs::remove_file(&path).ok();
+        file::write(&path, &network, &metadata, &[], &[]).unwrap();
+        match file::read(&path) {
+            Ok(_) => assert!(loads, "{tensor} = {value} was accepted"),
+            Err(error) => {
+                assert!(!loads, "{tensor} = {value}: {error}");
+                let message = error.to_string();
+                assert!(
+                    matches!(error, rayvis::Error::Input(_))
+                        && message.contains(&format!("layers.0.bn.{tensor}")),
+                    "{message}"
+                );
+            }
+        }
+    }
+}
+
+/// A checkpoint damaged after it was written (one bit of a tensor, one digit
+/// of its record) is refused by its checksum, naming the file, instead of
+/// resuming from weights nobody trained.
+#[test]
+fn a_damaged_checkpoint_is_refused_by_its_checksum() {
+    use rayvis::nn::adam::{Adam, AdamConfig};
+    use rayvis::train::checkpoint::{self, CheckpointRecord};
+    let directory = tempfile::tempdir().unwrap();
+    let path = directory.path().join("epoch-001.safetensors");
+    let network = batch_norm_network();
+    let adam = Adam::new(AdamConfig::default(), network.layout.parameters);
+    let record = CheckpointRecord {
+        epoch: 1,
+        step: 12345,
+        adam: AdamConfig::default(),
+        best_epoch: 1,
+        history: Vec::new(),
+        fingerprint: serde_json::json!({"seed": 0}),
+    };
+    let metadata = ModelMetadata::untrained(&network);
+    checkpoint::save(&path, &network, &adam, &record, &metadata).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(checkpoint::parse(&path, &bytes).is_ok());
+    // One bit of the last tensor's data (the end of the file).
+    let mut flipped = bytes.clone();
+    let last = flipped.len() - 3;
+    flipped[last] ^= 0x10;
+    // One digit of the step count in the record (same length, still JSON).
+    let at = bytes
+        .windows(5)
+        .position(|window| window == b"12345")
+        .unwrap();
+    let mut digit = bytes.clone();
+    digit[at] = b'9';
+    for (what, damaged) in [("a flipped bit", flipped), ("a changed digit", digit)] {
+        let error = checkpoint::parse(&path, &damaged).unwrap_err();
+        let message = error.to_string();
+        assert!(
+            message.contains("epoch-001.safetensors") && message.contains("checksum"),
+            "{what}: {message}"
+        );
+    }
+}
+
 /// `--model` paths that are not regular files or are larger than the cap: an
 /// input error in time (a FIFO used to be opened and waited on for good).
 #[test]
