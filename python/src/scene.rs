@@ -136,6 +136,9 @@ impl Scene {
         if start.checked_add(count).is_none() {
             return Err(bad_argument("rows: start + count overflows 64 bits"));
         }
+        // Refused before the allocation: overcommit would let it succeed and the
+        // kernel kill the process while the rows are written.
+        rayvis::train::data::check_fits_in_memory(count, "count").map_err(raise)?;
         let count = usize::try_from(count).map_err(|_| bad_argument("count: too large"))?;
         let mut x = zeroed::<f32>(count.saturating_mul(6), "x")?;
         let mut y = zeroed::<u8>(count, "y")?;

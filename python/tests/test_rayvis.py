@@ -203,3 +203,12 @@ def test_torch_dataset_streams_disjoint_reproducible_batches():
     data.set_epoch(1)
     fresh = next(iter(data))[0].numpy()
     assert fresh.tobytes() == scene.sample_rows(6 * 512, 512, seed=4)[0].tobytes()
+
+
+def test_a_row_count_no_memory_can_hold_is_refused_naming_the_limit():
+    # Issue 23: a count reached the allocator, which refused only an array
+    # larger than the kernel would promise; below that, overcommit let it
+    # through and the kernel killed the process as the rows were written.
+    scene = rayvis.load_scene(CUBE)
+    with pytest.raises(rayvis.RayvisError, match="GiB available"):
+        scene.sample_rows(0, 10**13)

@@ -3,6 +3,10 @@
 //! `--quick` for [`EvalSettings::tiny`], every τ checked before any work.
 
 use crate::eval::settings::EvalSettings;
+
+/// The most `--rays` an evaluation draws (2²⁶: their rows and labels take
+/// about 2 GiB).
+pub const MAX_RAYS: usize = 1 << 26;
 use crate::visibility::hybrid::validate_confidence;
 use crate::{Error, Result};
 
@@ -42,6 +46,12 @@ impl EvalArgs {
         };
         settings.seed = self.seed;
         settings.confidences = self.confidence.clone();
+        if self.rays > MAX_RAYS {
+            return Err(Error::input(format!(
+                "--rays must be at most {MAX_RAYS} (the limit), got {}",
+                self.rays
+            )));
+        }
         if !self.quick {
             settings.per_ray_count = self.rays;
         }

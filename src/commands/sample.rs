@@ -81,6 +81,10 @@ pub fn run(args: &Args) -> Result<()> {
     };
     crate::support::clobber::set_force(args.force);
     check_output_path(&args.out, args.force)?;
+    check_free_space(
+        &args.out,
+        shard.rows(args.samples).end - shard.rows(args.samples).start,
+    )?;
     let mut scene = args.scene_args.load(&args.scene)?;
     let overrides = SamplingOverrides {
         alpha: args.alpha,
@@ -107,6 +111,41 @@ pub fn run(args: &Args) -> Result<()> {
     let summary = with_threads(args.threads, || run_sample_job(&job, geometry, &on_rows))??;
     bar.finish_and_clear();
     report(args, &job, &summary);
+    Ok(())
+}
+
+/// Bytes a dataset of `rows` rows takes on disk while it is written: 24 bytes
+/// of `x` and 1 of `y` a row in the archive, 1 a row in the label spill file
+/// beside it, and headers.
+fn dataset_bytes(rows: u64) -> u64 {
+    rows.saturating_mul(26).saturating_add(64 << 10)
+}
+
+/// Refuse, before any work, a dataset that cannot fit in the free space of the
+/// output's file system (`statvfs`: blocks available to this user); the error
+/// names both sizes. Where the file system does not say, nothing is refused.
+fn check_free_space(out: &std::path::Path, rows: u64) -> Result<()> {
+    let directory = match out.parent() {
+        Some(parent) if !parent.as_os_str().is_empty() => parent,
+        _ => std::path::Path::new("."),
+    };
+    let Ok(stats) = rustix::fs::statvfs(directory) else {
+        return Ok(());
+    };
+    let free = stats.f_bavail.saturating_mul(stats.f_frsize);
+    let needed = dataset_bytes(rows);
+    if needed > free {
+        let megabytes = |bytes: u64| bytes as f64 / 1e6;
+        return Err(Error::in_file(
+            out,
+            format!(
+                "{rows} rows need {:.1} MB while written, but its file system has {:.1} MB \
+                 free: free some space, write elsewhere or sample fewer rows",
+                megabytes(needed),
+                megabytes(free)
+            ),
+        ));
+    }
     Ok(())
 }
 

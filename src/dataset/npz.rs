@@ -57,8 +57,13 @@ pub fn npy_header_of_length(descr: &str, shape: &[u64], length: usize) -> Vec<u8
     bytes
 }
 
+/// A zip error while writing; an I/O error keeps its OS code in the text (the
+/// output's error then says when the disk or the size limit is full).
 fn zip_error(error: zip::result::ZipError) -> Error {
-    Error::runtime(format!("writing the .npz archive: {error}"))
+    match error {
+        zip::result::ZipError::Io(io) => Error::runtime(format!("writing the .npz archive: {io}")),
+        other => Error::runtime(format!("writing the .npz archive: {other}")),
+    }
 }
 
 fn member_options() -> SimpleFileOptions {

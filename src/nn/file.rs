@@ -372,7 +372,7 @@ fn view(data: &[f32], shape: Vec<usize>) -> Result<TensorView<'_>> {
 /// (dense weights, biases, batch norm's γ, β and running statistics, a grid's
 /// table), counted with checked arithmetic and without allocating; `None` when
 /// the count overflows. Each of them is a tensor the file must hold.
-fn declared_floats(architecture: &Architecture, encoding: &EncodingSpec) -> Option<u64> {
+pub fn declared_floats(architecture: &Architecture, encoding: &EncodingSpec) -> Option<u64> {
     let shapes = architecture.dense_shapes();
     let last = shapes.len() - 1;
     let mut floats = encoding.parameter_count() as u64;

@@ -50,6 +50,10 @@ pub const MAX_PIXELS: u64 = 1 << 26;
 /// Most camera samples per pixel.
 pub const MAX_SPP: u32 = 1 << 20;
 
+/// The most camera samples (pixels × spp) a render takes: 2⁴⁰, hours on any
+/// machine this runs on.
+pub const MAX_CAMERA_SAMPLES: u64 = 1 << 40;
+
 /// The shadow back ends of a render.
 #[derive(Clone, Copy)]
 pub struct ShadowBackends<'a> {
@@ -192,7 +196,7 @@ pub struct RenderOutput {
 /// Render `scene` with camera rays through `tracer` and shadow segments through
 /// `shadows`. Errors (all `Error::Input`): a scene that [`ValidScene::new`]
 /// refuses (the message names the field), a resolution above [`MAX_PIXELS`],
-/// `spp` 0 or above [`MAX_SPP`].
+/// `spp` 0 or above [`MAX_SPP`], pixels × spp above [`MAX_CAMERA_SAMPLES`].
 pub fn render(
     scene: &Scene,
     tracer: &dyn Intersector,
@@ -225,6 +229,14 @@ fn check_options(scene: &ValidScene, options: &RenderOptions) -> Result<()> {
         return Err(Error::input(format!(
             "--spp: must be in 1..={MAX_SPP}, got {}",
             options.spp
+        )));
+    }
+    let samples = pixels * options.spp as u64;
+    if samples > MAX_CAMERA_SAMPLES {
+        return Err(Error::input(format!(
+            "--spp: {}×{} pixels × {} spp = {samples} camera samples, more than the \
+             {MAX_CAMERA_SAMPLES} a render takes",
+            camera.width, camera.height, options.spp
         )));
     }
     Ok(())

@@ -73,6 +73,12 @@ const CHUNK_ROWS: usize = 65_536;
 const VALIDATION_TASK_ROWS: usize = 4096;
 /// Batches at least this large run their row blocks on the pool.
 const PARALLEL_GEMM_ROWS: usize = 512;
+/// The largest batch a run takes (its activations are `batch × width` floats
+/// a layer).
+pub const MAX_BATCH: usize = 1 << 20;
+/// The most parameters a run trains (2²⁸: with their gradients and Adam's two
+/// moments, 4 GiB).
+pub const MAX_TRAINED_PARAMETERS: u64 = 1 << 28;
 
 /// Training data read from files instead of generated.
 #[derive(Clone, Debug, PartialEq)]
@@ -193,6 +199,12 @@ impl TrainOptions {
                 self.batch
             )));
         }
+        if self.batch > MAX_BATCH {
+            return Err(Error::input(format!(
+                "--batch must be at most {MAX_BATCH} rows, got {}",
+                self.batch
+            )));
+        }
         let rate = self.adam.learning_rate;
         if !rate.is_finite() || rate <= 0.0 {
             return Err(Error::input(format!(
@@ -225,7 +237,25 @@ impl TrainOptions {
             hard_rays.validate()?;
         }
         self.encoding.validate()?;
-        self.architecture().validate()
+        self.architecture().validate()?;
+        self.check_network_size()
+    }
+
+    /// The network's parameter count (dense layers and a grid's table) must be
+    /// at most [`MAX_TRAINED_PARAMETERS`]: an input error naming `--hidden` and
+    /// the count, before anything that size is allocated.
+    fn check_network_size(&self) -> Result<()> {
+        let count = file::declared_floats(&self.architecture(), &self.encoding);
+        match count {
+            Some(count) if count <= MAX_TRAINED_PARAMETERS => Ok(()),
+            _ => Err(Error::input(format!(
+                "--hidden {:?} with the {} encoding: the network would have {} parameters, more \
+                 than the {MAX_TRAINED_PARAMETERS} a run trains",
+                self.hidden,
+                self.encoding.name(),
+                count.map_or("more than 2^64".to_string(), |n| n.to_string())
+            ))),
+        }
     }
 
     /// The network shape these options describe.

@@ -1,9 +1,11 @@
 //! Hostile inputs (issue 23): archives with duplicate header keys, scene files
-//! that name devices, FIFOs and huge files, datasets made for another scene.
+//! that name devices, FIFOs and huge files, datasets made for another scene,
+//! counts no machine can hold and datasets no disk can.
 
-use super::bounded::{assert_input_error, rayvis_bounded};
+use super::bounded::{assert_input_error, rayvis_bounded, run_bounded};
 use super::repository;
 use std::path::Path;
+use std::time::Duration;
 
 /// A stored `.npz` of `members` (name, `.npy` header dictionary, data).
 pub fn npz_with_headers(members: &[(&str, &str, &[u8])]) -> Vec<u8> {
@@ -178,4 +180,113 @@ fn a_dataset_made_for_another_scene_is_refused_without_force() {
     let forced = train("forced", true);
     assert_eq!(forced.code, Some(0), "{}", forced.stderr);
     assert!(forced.stderr.contains("warning"), "{}", forced.stderr);
+}
+
+/// Counts no run can hold: an input error naming the option and its limit,
+/// before any work, where they used to abort (`--hidden`, `--rays`), run on
+/// (`--batch` larger than any epoch, a render of 2⁴⁶ samples) or spend minutes
+/// starting 65 535 threads.
+#[test]
+fn unbounded_counts_are_input_errors_naming_the_limit() {
+    let directory = tempfile::tempdir().unwrap();
+    let root = directory.path();
+    let sphere = repository().join("scenes/sphere.toml");
+    let sphere = sphere.to_str().unwrap();
+    let model = root.join("model.safetensors");
+    super::outputs::write_sphere_model(&model);
+    let train = |extra: &[&'static str]| {
+        let mut arguments = vec!["train", sphere, "-o", "run", "--epochs", "1"];
+        arguments.extend_from_slice(&["--train-samples", "100", "--val-samples", "10"]);
+        arguments.extend_from_slice(extra);
+        arguments
+    };
+    let cases: [(&str, Vec<&str>, &[&str]); 6] = [
+        (
+            "--hidden",
+            train(&["--hidden", "1000000,1000000"]),
+            &["--hidden", "parameters"],
+        ),
+        (
+            "--batch",
+            train(&["--batch", "100000000000"]),
+            &["--batch", "1048576"],
+        ),
+        (
+            "--threads",
+            vec![
+                "sample",
+                sphere,
+                "-n",
+                "1000",
+                "-o",
+                "t.npz",
+                "--threads",
+                "65535",
+            ],
+            &["--threads", "1024"],
+        ),
+        (
+            "--rays",
+            vec![
+                "eval",
+                sphere,
+                "--model",
+                "model.safetensors",
+                "-o",
+                "ev",
+                "--rays",
+                "100000000000000",
+            ],
+            &["--rays", "limit"],
+        ),
+        (
+            "render size × spp",
+            vec![
+                "render", sphere, "-o", "big.exr", "--width", "8192", "--height", "8192", "--spp",
+                "1048576",
+            ],
+            &["--spp", "samples"],
+        ),
+        (
+            "render --threads",
+            vec!["render", sphere, "-o", "r.exr", "--threads", "65535"],
+            &["--threads", "1024"],
+        ),
+    ];
+    for (what, arguments, words) in cases {
+        let ended = rayvis_bounded(root, &arguments, 20);
+        assert_input_error(&ended, words, what);
+        assert!(
+            ended.took < Duration::from_secs(10),
+            "{what}: {:?}",
+            ended.took
+        );
+    }
+    assert!(!root.join("run").join("best.safetensors").exists());
+}
+
+/// `sample` into a file system without room for the dataset (a 16 MB tmpfs,
+/// where the test may mount one): an input error before any work naming the
+/// space needed and free, where the run used to fail at the end with a full disk.
+#[test]
+fn sample_checks_free_space_before_a_run_that_cannot_fit() {
+    let Some(disk) = super::SmallDisk::mount(16) else {
+        eprintln!("no tmpfs could be mounted here: the free-space case was not run");
+        return;
+    };
+    let bunny = repository().join("scenes/bunny.toml");
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_rayvis"));
+    command.current_dir(disk.0.path()).args([
+        "sample",
+        bunny.to_str().unwrap(),
+        "-n",
+        "2000000",
+        "-o",
+        "out.npz",
+        "--no-reference",
+    ]);
+    let ended = run_bounded(&mut command, Duration::from_secs(60));
+    assert_input_error(&ended, &["out.npz", "free", "MB"], "16 MB disk");
+    assert!(ended.took < Duration::from_secs(5), "{:?}", ended.took);
+    assert_eq!(std::fs::read_dir(disk.0.path()).unwrap().count(), 0);
 }

@@ -404,10 +404,50 @@ impl Drop for SmallDisk {
     }
 }
 
-/// A full disk (a 16 MB tmpfs, where the test may mount one) and a file-size
-/// limit (`ulimit -f`, always): a clear message naming the output and the cause,
-/// exit 1, nothing left behind; for `sample` (both kinds of partial file) and for
-/// a model file written by `train`.
+/// Bytes free to this user on the file system of `directory` (`statvfs`).
+fn free_bytes(directory: &Path) -> u64 {
+    let name = std::ffi::CString::new(directory.to_str().unwrap()).unwrap();
+    // SAFETY: statvfs on a NUL-terminated path into a zeroed struct we own.
+    unsafe {
+        let mut stats: libc::statvfs = std::mem::zeroed();
+        assert_eq!(libc::statvfs(name.as_ptr(), &mut stats), 0);
+        stats.f_bavail as u64 * stats.f_frsize as u64
+    }
+}
+
+/// A sample that fits the disk when it starts (so its free-space check passes),
+/// slowed by brute-force labels, and a filler file that takes all but 64 kB
+/// of the free space once the sample writes: the disk fills during its write.
+fn fill_disk_during_sample(directory: &Path, named: bool) -> Output {
+    let mut command = sample_command(directory, "20000", "out.npz", named);
+    command.args(["--backend", "brute"]);
+    let child = command.spawn().unwrap();
+    let started = std::time::Instant::now();
+    while !writes_into(child.id(), directory) {
+        assert!(started.elapsed().as_secs() < 60, "never opened its output");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let filler = free_bytes(directory).saturating_sub(64 << 10);
+    let file = std::fs::File::create(directory.join("filler")).unwrap();
+    // Written, not sparse: tmpfs counts the pages.
+    let block = vec![0x5au8; 1 << 20];
+    let mut left = filler as usize;
+    while left > 0 {
+        let take = left.min(block.len());
+        if std::io::Write::write_all(&mut &file, &block[..take]).is_err() {
+            break;
+        }
+        left -= take;
+    }
+    drop(file);
+    child.wait_with_output().unwrap()
+}
+
+/// A full disk (a 16 MB tmpfs, where the test may mount one, filled while the
+/// sample writes: a run that cannot fit is refused before it starts) and a
+/// file-size limit (`ulimit -f`, always): a clear message naming the output and
+/// the cause, exit 1, nothing left behind; for `sample` (both kinds of partial
+/// file) and for a model file written by `train`.
 #[test]
 fn a_full_disk_or_file_size_limit_gives_a_clear_error_and_leaves_nothing() {
     use std::os::unix::process::CommandExt;
@@ -475,9 +515,7 @@ fn a_full_disk_or_file_size_limit_gives_a_clear_error_and_leaves_nothing() {
     match SmallDisk::mount(16) {
         Some(disk) => {
             for named in [false, true] {
-                let output = sample_command(disk.0.path(), "2000000", "out.npz", named)
-                    .output()
-                    .unwrap();
+                let output = fill_disk_during_sample(disk.0.path(), named);
                 let message = stderr(&output);
                 assert_eq!(output.status.code(), Some(1), "{message}");
                 assert!(
@@ -485,10 +523,11 @@ fn a_full_disk_or_file_size_limit_gives_a_clear_error_and_leaves_nothing() {
                     "{message}"
                 );
                 assert_eq!(
-                    strays(disk.0.path(), &[]),
+                    strays(disk.0.path(), &["filler"]),
                     Vec::<String>::new(),
                     "{message}"
                 );
+                std::fs::remove_file(disk.0.path().join("filler")).unwrap();
                 cases += 1;
             }
         }
