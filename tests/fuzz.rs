@@ -3,11 +3,14 @@
 //! `.npz` datasets ([`data::read_npz_from`]) and `.safetensors` models
 //! ([`file::parse`]).
 //!
-//! Each case is arbitrary bytes, or a valid file of that kind changed by a
+//! Each case is arbitrary bytes, or a seed file of that kind changed by a
 //! sequence of structure-aware mutations (lines deleted, duplicated or swapped,
 //! numbers replaced by edge values, `.npy` shapes and dtypes and safetensors
 //! header fields rewritten, then byte flips, truncations and insertions). The
-//! contract: every case is answered with a result or an error, never a panic,
+//! seeds include hostile files found by reading the code (issue 23): models
+//! with grid encodings (whose metadata can ask for a 16 GiB table),
+//! archives whose `.npy` headers name a key twice, and scenes whose mesh is a
+//! device or a FIFO. The contract: every case is answered with a result or an error, never a panic,
 //! within one second. The default suite runs 20 000 cases (5 000 a reader); for a
 //! longer run, `RAYVIS_FUZZ_CASES=200000 cargo test --test fuzz -- --ignored`
 //! runs that many per reader (the test profile is optimised).
@@ -284,12 +287,36 @@ fn obj_seeds() -> Vec<Vec<u8>> {
     seeds
 }
 
-fn toml_seeds() -> Vec<Vec<u8>> {
+/// The shipped scenes, and the bunny with its mesh replaced by devices and by
+/// `fifo` (a FIFO nobody writes to: opening it for reading would wait).
+fn toml_seeds(fifo: &Path) -> Vec<Vec<u8>> {
     let scenes = ["sphere.toml", "cube.toml", "torus.toml", "bunny_soft.toml"];
-    scenes
+    let mut seeds: Vec<Vec<u8>> = scenes
         .iter()
         .map(|name| std::fs::read(repository().join("scenes").join(name)).unwrap())
-        .collect()
+        .collect();
+    let bunny = std::fs::read_to_string(repository().join("scenes/bunny.toml")).unwrap();
+    for mesh in [
+        "/dev/zero",
+        "/dev/urandom",
+        "/dev/stdin",
+        fifo.to_str().unwrap(),
+    ] {
+        let text = bunny.replace("mesh = \"bunny.obj\"", &format!("mesh = {mesh:?}"));
+        assert_ne!(text, bunny);
+        seeds.push(text.into_bytes());
+    }
+    seeds
+}
+
+/// A temporary folder holding the FIFO `mesh.fifo`, for [`toml_seeds`].
+fn fifo_folder() -> (tempfile::TempDir, PathBuf) {
+    let directory = tempfile::tempdir().unwrap();
+    let fifo = directory.path().join("mesh.fifo");
+    let name = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo on a NUL-terminated path this test owns.
+    assert_eq!(unsafe { libc::mkfifo(name.as_ptr(), 0o644) }, 0);
+    (directory, fifo)
 }
 
 fn npz_seeds() -> Vec<Vec<u8>> {
@@ -303,23 +330,78 @@ fn npz_seeds() -> Vec<Vec<u8>> {
         writer.add_array("y", &y).unwrap();
         seeds.push(writer.finish().unwrap().into_inner());
     }
+    // Headers that name a key twice: equal values, and a second shape of 10¹²
+    // rows over the bytes of 2.
+    let header = |shape: &str| {
+        format!("{{'descr': '<f4', 'fortran_order': False, 'shape': (2, 6), 'shape': {shape}, }}")
+    };
+    for shape in ["(2, 6)", "(1000000000000, 6)"] {
+        seeds.push(npz_of(&[
+            ("x.npy", &header(shape), &[0; 48]),
+            (
+                "y.npy",
+                "{'descr': '|u1', 'fortran_order': False, 'shape': (2,), }",
+                &[0, 1],
+            ),
+        ]));
+    }
     seeds
+}
+
+/// A stored `.npz` of `members` (name, `.npy` header dictionary, data).
+fn npz_of(members: &[(&str, &str, &[u8])]) -> Vec<u8> {
+    let mut archive = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let stored =
+        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    for (name, dictionary, data) in members {
+        let mut header = dictionary.to_string();
+        while (10 + header.len() + 1) % 64 != 0 {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+        bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        bytes.extend_from_slice(header.as_bytes());
+        bytes.extend_from_slice(data);
+        archive.start_file(*name, stored).unwrap();
+        std::io::Write::write_all(&mut archive, &bytes).unwrap();
+    }
+    archive.finish().unwrap().into_inner()
 }
 
 fn safetensors_seeds() -> Vec<Vec<u8>> {
     use rayvis::nn::adam::{Adam, AdamConfig};
+    use rayvis::nn::encoding::{Encoding, EncodingSpec, GridSpec};
     use rayvis::nn::network::Network;
     use rayvis::nn::spec::Architecture;
     let directory = tempfile::tempdir().unwrap();
     let mut seeds = Vec::new();
-    for (hidden, batch_norm) in [(vec![4], true), (vec![3, 5], false)] {
+    // A grid of 2 levels × 2 features at 2 points over the chord, 2⁴ entries a level.
+    let grid = EncodingSpec {
+        base: Encoding::Chord,
+        fourier_octaves: 0,
+        grid: Some(GridSpec {
+            levels: 2,
+            features: 2,
+            base_resolution: 2,
+            growth: 1.5,
+            log2_table: 4,
+            points: 2,
+        }),
+        sphere_radius: 1.0,
+    };
+    let shapes = [
+        (vec![4], true, EncodingSpec::from(Encoding::Raw)),
+        (vec![3, 5], false, EncodingSpec::from(Encoding::Raw)),
+        (vec![4], true, grid),
+    ];
+    for (hidden, batch_norm, encoding) in shapes {
         let architecture = Architecture {
-            input: 6,
+            input: encoding.input_size(),
             hidden,
             batch_norm,
         };
-        let network =
-            Network::new(architecture.clone(), rayvis::nn::encoding::Encoding::Raw, 1).unwrap();
+        let network = Network::new(architecture.clone(), encoding, 1).unwrap();
         let metadata = file::ModelMetadata {
             architecture,
             encoding: network.encoding,
@@ -347,7 +429,35 @@ fn safetensors_seeds() -> Vec<Vec<u8>> {
         rayvis::train::checkpoint::save(&checkpoint, &network, &adam, &record, &metadata).unwrap();
         seeds.push(std::fs::read(&checkpoint).unwrap());
     }
+    // The grid model asking for 2²⁶ entries a level at base resolution 4096
+    // (every level hashed), and its checkpoint: 2 × 2 × 2²⁶ floats (1 GiB)
+    // declared in a few kilobytes.
+    for seed in seeds[4..6].to_vec() {
+        seeds.push(with_metadata(&seed, |metadata| {
+            let mut encoding: serde_json::Value =
+                serde_json::from_str(metadata["encoding"].as_str().unwrap()).unwrap();
+            encoding["grid"]["log2_table"] = 26.into();
+            encoding["grid"]["base_resolution"] = 4096.into();
+            metadata["encoding"] = encoding.to_string().into();
+            // Without its checksum, so that the checkpoint reaches the size check.
+            metadata.as_object_mut().unwrap().remove("content_blake3");
+        }));
+    }
     seeds
+}
+
+/// `bytes` (a safetensors file) with its `__metadata__` changed by `change`
+/// and the header's length prefix fixed.
+fn with_metadata(bytes: &[u8], change: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+    let length = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + length]).unwrap();
+    change(&mut header["__metadata__"]);
+    let mut text = serde_json::to_vec(&header).unwrap();
+    text.resize(text.len().next_multiple_of(8), b' ');
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + length..]);
+    out
 }
 
 fn read_obj(bytes: &[u8]) -> bool {
@@ -380,14 +490,24 @@ fn obj_reader_answers_every_input() {
 
 #[test]
 fn toml_reader_answers_every_input() {
-    fuzz("TOML", &toml_seeds(), cases(5000), read_toml);
+    let (_folder, fifo) = fifo_folder();
+    fuzz("TOML", &toml_seeds(&fifo), cases(5000), read_toml);
+    // The device and FIFO scenes themselves: refused, in time.
+    for seed in &toml_seeds(&fifo)[4..] {
+        let started = Instant::now();
+        assert!(!read_toml(seed));
+        assert!(started.elapsed() < CASE_LIMIT);
+    }
 }
 
 #[test]
 fn npz_reader_answers_every_input() {
     let (_, read) = fuzz(".npz", &npz_seeds(), cases(5000), read_npz);
-    // The seeds themselves read: mutations that keep a file valid exist.
-    assert!(npz_seeds().iter().all(|seed| read_npz(seed)));
+    // The valid seeds read (mutations that keep a file valid exist); those
+    // naming a key twice do not.
+    let seeds = npz_seeds();
+    assert!(seeds[..3].iter().all(|seed| read_npz(seed)));
+    assert!(seeds[3..].iter().all(|seed| !read_npz(seed)));
     let _ = read;
 }
 
@@ -399,11 +519,14 @@ fn safetensors_reader_answers_every_input() {
         cases(5000),
         read_safetensors,
     );
-    assert!(safetensors_seeds()
+    // The checkpoints read, grid ones included; the grid bombs do not.
+    let seeds = safetensors_seeds();
+    assert!(seeds[..6]
         .iter()
         .skip(1)
         .step_by(2)
         .all(|seed| read_safetensors(seed)));
+    assert!(seeds[6..].iter().all(|seed| !read_safetensors(seed)));
 }
 
 /// The longer run: `RAYVIS_FUZZ_CASES=200000 cargo test --test fuzz -- --ignored`
@@ -412,8 +535,9 @@ fn safetensors_reader_answers_every_input() {
 #[ignore = "long fuzz run; see the module docs for the command"]
 fn long_fuzz_run() {
     let n = cases(200_000);
+    let (_folder, fifo) = fifo_folder();
     fuzz("OBJ (long)", &obj_seeds(), n, read_obj);
-    fuzz("TOML (long)", &toml_seeds(), n, read_toml);
+    fuzz("TOML (long)", &toml_seeds(&fifo), n, read_toml);
     fuzz(".npz (long)", &npz_seeds(), n, read_npz);
     fuzz(
         ".safetensors (long)",
