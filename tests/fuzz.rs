@@ -432,8 +432,9 @@ fn safetensors_seeds() -> Vec<Vec<u8>> {
     // The grid model asking for 2²⁶ entries a level at base resolution 4096
     // (every level hashed), and its checkpoint: 2 × 2 × 2²⁶ floats (1 GiB)
     // declared in a few kilobytes.
-    for seed in seeds[4..6].to_vec() {
-        seeds.push(with_metadata(&seed, |metadata| {
+    let grids: Vec<Vec<u8>> = seeds[4..6].to_vec();
+    for seed in &grids {
+        seeds.push(with_metadata(seed, |metadata| {
             let mut encoding: serde_json::Value =
                 serde_json::from_str(metadata["encoding"].as_str().unwrap()).unwrap();
             encoding["grid"]["log2_table"] = 26.into();

@@ -25,9 +25,9 @@ pub const MODEL_FILE_LIMIT: u64 = 8 << 30;
 pub fn size_text(bytes: u64) -> String {
     const MIB: u64 = 1 << 20;
     const GIB: u64 = 1 << 30;
-    if bytes >= GIB && bytes % GIB == 0 {
+    if bytes >= GIB && bytes.is_multiple_of(GIB) {
         format!("{} GiB", bytes / GIB)
-    } else if bytes < GIB && bytes % MIB == 0 {
+    } else if bytes < GIB && bytes.is_multiple_of(MIB) {
         format!("{} MiB", bytes / MIB)
     } else {
         format!("{:.1} GiB", bytes as f64 / GIB as f64)

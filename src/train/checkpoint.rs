@@ -125,7 +125,7 @@ pub fn newest_intact(run_dir: &Path) -> Result<Option<IntactCheckpoint>> {
     if epochs.is_empty() {
         return Ok(None);
     }
-    epochs.sort_by(|a, b| b.0.cmp(&a.0));
+    epochs.sort_by_key(|(epoch, _)| std::cmp::Reverse(*epoch));
     let mut skipped = Vec::new();
     for (_, path) in epochs {
         match load(&path) {
