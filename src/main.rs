@@ -18,7 +18,7 @@ fn main() -> ExitCode {
     if let Err(error) = rayvis::support::isa::check_environment()
         .and_then(|()| rayvis::support::interrupt::install())
     {
-        eprintln!("rayvis: error: {error}");
+        report(&error);
         return ExitCode::from(error.exit_code() as u8);
     }
     let arguments: Vec<String> = std::env::args().collect();
@@ -26,8 +26,15 @@ fn main() -> ExitCode {
     match rayvis::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("rayvis: error: {error}");
+            report(&error);
             ExitCode::from(error.exit_code() as u8)
         }
     }
+}
+
+/// Print `error` to stderr; a stderr that cannot be written (`/dev/full`, a
+/// closed pipe) does not turn the exit code into a panic's.
+fn report(error: &rayvis::Error) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "rayvis: error: {error}");
 }

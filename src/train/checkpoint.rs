@@ -7,7 +7,9 @@
 //! every random stream is keyed by (seed, epoch), that is the whole state: resuming
 //! from epoch `e` gives the same bytes as never stopping. Files get their name only
 //! when complete ([`crate::support::output`]), so a checkpoint on disk is always
-//! whole, and resuming restores `best.safetensors` from the checkpoint of the best
+//! whole; each carries a content checksum ([`file::CHECKSUM_KEY`]), so one
+//! damaged later is refused, and [`newest_intact`] passes over such files to the
+//! newest that loads. Resuming restores `best.safetensors` from the checkpoint of the best
 //! epoch ([`restore_best_model`]) rather than copying it onto itself.
 
 use super::metrics::EpochMetrics;
@@ -68,7 +70,7 @@ pub fn save(
 ) -> Result<()> {
     let record_json = serde_json::to_string(record)
         .map_err(|e| Error::runtime(format!("cannot encode checkpoint: {e}")))?;
-    file::write(
+    file::write_with_checksum(
         path,
         network,
         metadata,
@@ -104,11 +106,60 @@ pub fn latest(run_dir: &Path) -> Result<Option<PathBuf>> {
     Ok(best.map(|(_, p)| p))
 }
 
+/// The newest checkpoint of `run_dir` that loads, with the newer ones that did
+/// not and why (damaged, cut short, hostile); `Ok(None)` when there are no
+/// checkpoints; an input error listing every failure when none loads.
+pub fn newest_intact(run_dir: &Path) -> Result<Option<IntactCheckpoint>> {
+    let directory = run_dir.join(DIRECTORY);
+    let Ok(entries) = std::fs::read_dir(&directory) else {
+        return Ok(None);
+    };
+    let mut epochs: Vec<(u64, PathBuf)> = entries
+        .flatten()
+        .filter_map(|entry| {
+            let name = entry.file_name().to_string_lossy().to_string();
+            let number = name.strip_prefix("epoch-")?.strip_suffix(".safetensors")?;
+            Some((number.parse::<u64>().ok()?, entry.path()))
+        })
+        .collect();
+    if epochs.is_empty() {
+        return Ok(None);
+    }
+    epochs.sort_by_key(|(epoch, _)| std::cmp::Reverse(*epoch));
+    let mut skipped = Vec::new();
+    for (_, path) in epochs {
+        match load(&path) {
+            Ok(checkpoint) => {
+                return Ok(Some(IntactCheckpoint {
+                    path,
+                    checkpoint,
+                    skipped,
+                }))
+            }
+            Err(error) => skipped.push((path, error)),
+        }
+    }
+    let reasons: Vec<String> = skipped.iter().map(|(_, e)| e.to_string()).collect();
+    Err(Error::input(format!(
+        "no intact checkpoint to resume from: {}",
+        reasons.join("; ")
+    )))
+}
+
+/// What [`newest_intact`] found.
+#[derive(Debug)]
+pub struct IntactCheckpoint {
+    /// Its file.
+    pub path: PathBuf,
+    /// What it holds.
+    pub checkpoint: Checkpoint,
+    /// Newer checkpoints that did not load, newest first, with their errors.
+    pub skipped: Vec<(PathBuf, Error)>,
+}
+
 /// Read a checkpoint written by [`save`].
 pub fn load(path: &Path) -> Result<Checkpoint> {
-    let bytes =
-        std::fs::read(path).map_err(|e| Error::in_file(path, format!("cannot read: {e}")))?;
-    parse(path, &bytes)
+    parse(path, &file::read_bytes(path)?)
 }
 
 /// [`load`] on the bytes of a file (`path` names it in errors).
@@ -202,19 +253,78 @@ pub fn restore_best_model(
         return Ok(());
     }
     let source = path(from, record.best_epoch);
-    if source.is_file() {
-        let best = load(&source)?;
+    // A damaged checkpoint of the best epoch falls back to the folder's model.
+    if let Ok(best) = load(&source) {
         return file::write(target, &best.network, metadata, &[], &[]);
     }
     let previous = from.join(super::BEST_MODEL);
     if previous.is_file() && !same_file(&previous, target) {
-        let bytes = std::fs::read(&previous)
-            .map_err(|e| Error::in_file(&previous, format!("cannot read: {e}")))?;
+        let bytes = file::read_bytes(&previous)?;
         crate::support::output::write_atomically(target, |file| {
             use std::io::Write;
             file.write_all(&bytes).map_err(Error::from)
         })?;
     }
+    Ok(())
+}
+
+/// Take the run directory's files for this run before it writes any: a resumed
+/// run (`resuming`) adopts every file of `run_dir` and its checkpoints (they
+/// are the run it continues, [`crate::support::clobber::adopt`]); a fresh one
+/// refuses a folder that holds any, unless `--force`
+/// ([`crate::support::clobber::force`]), which removes the earlier run's
+/// checkpoints (a later `--resume` must not find them) and adopts the rest, to
+/// be replaced as the new run writes them. Also checks that outputs can be
+/// published there ([`crate::support::output::check_publishing`]).
+pub fn claim_run_files(run_dir: &Path, resuming: bool) -> Result<()> {
+    use crate::support::clobber;
+    let force = clobber::force();
+    crate::support::output::check_publishing(run_dir, force)?;
+    let checkpoints = run_dir.join(DIRECTORY);
+    let files: Vec<PathBuf> = [run_dir, checkpoints.as_path()]
+        .iter()
+        .filter_map(|directory| std::fs::read_dir(directory).ok())
+        .flat_map(|entries| entries.flatten())
+        .filter(|entry| entry.file_type().is_ok_and(|kind| kind.is_file()))
+        .filter(|entry| !entry.file_name().to_string_lossy().starts_with('.'))
+        .map(|entry| entry.path())
+        .collect();
+    if !resuming && !files.is_empty() {
+        if !force {
+            let mut names: Vec<String> = files
+                .iter()
+                .filter_map(|p| p.strip_prefix(run_dir).ok())
+                .map(|p| p.display().to_string())
+                .collect();
+            names.sort();
+            let shown = names.iter().take(3).cloned().collect::<Vec<_>>().join(", ");
+            let more = names.len().saturating_sub(3);
+            let more = if more > 0 {
+                format!(" and {more} more")
+            } else {
+                String::new()
+            };
+            return Err(Error::in_file(
+                run_dir,
+                format!(
+                    "holds an earlier run's files ({shown}{more}): pass --resume to continue \
+                     it, --force to start it again here, or choose another -o"
+                ),
+            ));
+        }
+        for file in files
+            .iter()
+            .filter(|f| f.parent() == Some(checkpoints.as_path()))
+        {
+            std::fs::remove_file(file).map_err(|e| {
+                Error::in_file(
+                    file,
+                    format!("cannot remove the earlier run's checkpoint: {e}"),
+                )
+            })?;
+        }
+    }
+    files.iter().for_each(|file| clobber::adopt(file));
     Ok(())
 }
 

@@ -17,6 +17,13 @@ use crate::nn::spec::Architecture;
 use crate::{Error, Result};
 use std::path::PathBuf;
 
+/// The largest batch a run takes (its activations are `batch × width` floats
+/// a layer).
+pub const MAX_BATCH: usize = 1 << 20;
+/// The most parameters a run trains (2²⁸: with their gradients and Adam's two
+/// moments, 4 GiB).
+pub const MAX_TRAINED_PARAMETERS: u64 = 1 << 28;
+
 /// The preset fields a resumed run may change (left out of the fingerprint).
 pub const RESUMABLE_FIELDS: [&str; 1] = ["epochs"];
 
@@ -82,6 +89,12 @@ impl TrainOptions {
                 preset.batch
             )));
         }
+        if preset.batch > MAX_BATCH {
+            return Err(Error::input(format!(
+                "--batch must be at most {MAX_BATCH} rows, got {}",
+                preset.batch
+            )));
+        }
         let rate = preset.adam.learning_rate;
         if !rate.is_finite() || rate <= 0.0 {
             return Err(Error::input(format!(
@@ -114,7 +127,25 @@ impl TrainOptions {
             hard_rays.validate()?;
         }
         preset.encoding.validate()?;
-        self.architecture().validate()
+        self.architecture().validate()?;
+        self.check_network_size()
+    }
+
+    /// The network's parameter count (dense layers and a grid's table) must be
+    /// at most [`MAX_TRAINED_PARAMETERS`]: an input error naming `--hidden` and
+    /// the count, before anything that size is allocated.
+    fn check_network_size(&self) -> Result<()> {
+        let count = crate::nn::file::declared_floats(&self.architecture(), &self.preset.encoding);
+        match count {
+            Some(count) if count <= MAX_TRAINED_PARAMETERS => Ok(()),
+            _ => Err(Error::input(format!(
+                "--hidden {:?} with the {} encoding: the network would have {} parameters, more \
+                 than the {MAX_TRAINED_PARAMETERS} a run trains",
+                self.preset.hidden,
+                self.preset.encoding.name(),
+                count.map_or("more than 2^64".to_string(), |n| n.to_string())
+            ))),
+        }
     }
 
     /// The network shape these options describe.
