@@ -223,7 +223,11 @@ pub fn calibration_for(
 
 /// Store `calibration` in the model file at `path`: the same weights and
 /// metadata with `exact_calibration` set, written atomically in its place.
+/// The file read is the one replaced: it is adopted as this run's own when
+/// read, so that the no-clobber rule lets it be replaced without `--force`
+/// unless it changed in between.
 pub fn store_calibration(path: &Path, calibration: &ExactCalibration) -> Result<()> {
+    crate::support::clobber::adopt(path);
     let mut model = file::read(path)?;
     model.metadata.exact_calibration = Some(calibration.clone());
     let extra_metadata: Vec<(String, String)> = model.extra_metadata.into_iter().collect();
