@@ -247,3 +247,61 @@ fn bad_model_arguments_exit_2_naming_the_argument() {
     assert_eq!(output.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&output.stderr).contains("given twice"));
 }
+
+#[test]
+fn two_scenes_make_a_ladder_with_ratios_crossings_and_a_plot() {
+    let dir = tempfile::tempdir().unwrap();
+    let plot = dir.path().join("ladder.png");
+    let plot_arg = plot.to_str().unwrap();
+    let mut args = vec!["scenes/bunny.toml"];
+    args.extend(QUICK);
+    args.extend(["--segment-rounds", "1", "--ladder-plot", plot_arg]);
+    let summary = bench(&args);
+    let ladder = &summary["ladder"];
+    // Rungs in order of triangles, whatever order the scenes came in.
+    let triangles: Vec<u64> = ladder["triangles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_u64().unwrap())
+        .collect();
+    let bunny = summary["scenes"][0]["triangles"].as_u64().unwrap();
+    let sphere = summary["scenes"][1]["triangles"].as_u64().unwrap();
+    assert_eq!(triangles, vec![sphere.min(bunny), sphere.max(bunny)]);
+    let reference = ladder["reference"].as_str().unwrap();
+    assert_eq!(reference, summary["scenes"][0]["segments"]["reference"]);
+    if reference == "embree" {
+        // The BVH's ratio at each rung is its price over Embree's there.
+        let ratios = ladder["ratio_to_reference"]["bvh"].as_array().unwrap();
+        assert_eq!(ratios.len(), 2);
+        let scene_of = |t: u64| {
+            (0..2)
+                .find(|&i| summary["scenes"][i]["triangles"] == t)
+                .unwrap()
+        };
+        for (rung, ratio) in triangles.iter().zip(ratios) {
+            let prices = &summary["scenes"][scene_of(*rung)]["segments"]["ns_per_segment"];
+            let expected = prices["bvh"].as_f64().unwrap() / prices["embree"].as_f64().unwrap();
+            assert!((ratio.as_f64().unwrap() - expected).abs() < 1e-9 * expected);
+        }
+        assert!(ladder["crossing"]["bvh"].is_object());
+    }
+    assert_eq!(ladder["plot"], plot_arg);
+    let image = image::open(&plot).unwrap();
+    assert_eq!((image.width(), image.height()), (900, 560));
+
+    // The plot exists now: without --force it is refused before any work,
+    // naming it; with --no-segments there is nothing to draw.
+    let output = run_bench(&args);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("ladder.png") && !stderr.contains("bench: "),
+        "{stderr}"
+    );
+    let mut without = QUICK.to_vec();
+    without.extend(["--no-segments", "--ladder-plot", plot_arg, "--force"]);
+    let output = run_bench(&without);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("--no-segments"));
+}

@@ -23,6 +23,7 @@
 //! ([`Backend::ground_truth`]: Embree, or the BVH in a build without Embree),
 //! named in `threaded.reference`; Embree's fields are then `null`.
 
+use super::bench_ladder::{ladder, ladder_chart, Ladder, LadderRung};
 use crate::accel::bvh::Bvh;
 use crate::accel::{build_backend, Backend, Tracer};
 use crate::commands::common::{model_file, print_json, SceneArgs};
@@ -82,6 +83,13 @@ pub struct Args {
     /// Skip the segment section.
     #[arg(long)]
     pub no_segments: bool,
+    /// Draw the complexity ladder (ns per segment against triangles, every
+    /// back end, log-log) of the scenes given into this PNG.
+    #[arg(long, value_name = "OUT.png")]
+    pub ladder_plot: Option<PathBuf>,
+    /// Replace an existing `--ladder-plot` file.
+    #[arg(long)]
+    pub force: bool,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     pub json: bool,
@@ -99,6 +107,10 @@ pub struct BenchSummary {
     pub rays: usize,
     /// One entry per scene, in the order given.
     pub scenes: Vec<SceneBench>,
+    /// The scenes' segment prices against their triangle counts, with each
+    /// back end's crossing of the reference (`null` without the segment
+    /// section or with fewer than two scenes).
+    pub ladder: Option<Ladder>,
 }
 
 /// Every measurement of one scene.
@@ -196,6 +208,15 @@ pub fn run(args: &Args) -> Result<()> {
         return Err(Error::input("--rays: must be at least 1"));
     }
     validate_confidence(args.confidence)?;
+    crate::support::clobber::set_force(args.force);
+    if let Some(plot) = &args.ladder_plot {
+        if args.no_segments {
+            return Err(Error::input(
+                "--ladder-plot needs the segment section (drop --no-segments)",
+            ));
+        }
+        crate::support::output::check_output_path(plot, args.force)?;
+    }
     // Every model is loaded before any work, so that a bad path stops at once.
     let models = load_models(&args.models)?;
     let scenes = if args.scenes.is_empty() {
@@ -215,15 +236,57 @@ pub fn run(args: &Args) -> Result<()> {
         );
         reports.push(bench_scene(&scene, path, args, &models)?);
     }
+    let ladder = ladder_of(&reports, args.ladder_plot.as_deref())?;
     let summary = BenchSummary {
         threads: args.threads,
         rays: args.rays,
         scenes: reports,
+        ladder,
     };
     if args.json {
         print_json(&serde_json::to_value(&summary).unwrap_or_default());
     }
     Ok(())
+}
+
+/// The ladder over the scenes' segment sections (two or more), printed, and
+/// drawn when asked.
+fn ladder_of(reports: &[SceneBench], plot: Option<&Path>) -> Result<Option<Ladder>> {
+    let rungs: Vec<LadderRung> = reports
+        .iter()
+        .filter_map(|report| {
+            let segments = report.segments.as_ref()?;
+            Some(LadderRung {
+                scene: report.scene.clone(),
+                triangles: report.triangles as u64,
+                ns_per_segment: segments.pricing.ns_per_segment.clone(),
+            })
+        })
+        .collect();
+    let Some(first) = reports.iter().find_map(|r| r.segments.as_ref()) else {
+        return Ok(None);
+    };
+    if rungs.len() < 2 {
+        return Ok(None);
+    }
+    let reference = first.pricing.reference.clone();
+    let mut found = ladder(&rungs, &reference);
+    for (key, crossing) in &found.crossing {
+        let at = match (crossing.from_triangles, crossing.estimated_triangles) {
+            (None, _) => "never, on these rungs".to_string(),
+            (Some(from), Some(estimate)) => {
+                format!("from {from} triangles (ratio 1 at ~{estimate:.3e})")
+            }
+            (Some(from), None) => format!("from {from} triangles, the first rung priced"),
+        };
+        eprintln!("ladder: {key} no slower than {reference}: {at}");
+    }
+    if let Some(path) = plot {
+        ladder_chart(&rungs, &reference, path)?;
+        eprintln!("ladder: wrote {}", path.display());
+        found.plot = Some(path.display().to_string());
+    }
+    Ok(Some(found))
 }
 
 fn bench_scene(
