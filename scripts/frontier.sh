@@ -11,7 +11,8 @@
 #   TRAIN_ARGS="..."    extra `rayvis train` arguments (e.g. "--epochs 2
 #                       --train-samples 2000000" for a quick pass)
 #   FRONTIER_ARGS="..." extra `rayvis frontier` arguments (e.g. "--quick")
-# Runs already trained (OUT_DIR/runs/<scene>-<preset>/best.safetensors) are kept;
+# Each trained model is calibrated for the exact mode (`rayvis calibrate`) before the
+# frontier prices it. Runs already trained (OUT_DIR/runs/<scene>-<preset>/best.safetensors) are kept;
 # delete a run folder to retrain it. Builds the release binary first.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -47,6 +48,12 @@ for scene in $scenes; do
       echo "== training $preset on $scene → $run" >&2
       # shellcheck disable=SC2086
       "$bin" train "scenes/$scene.toml" -o "$run" "${flag[@]}" --threads "$threads" ${TRAIN_ARGS:-}
+    fi
+    # The exact mode's thresholds, stored in the model once (a model calibrated
+    # on this scene is left as it is).
+    if "$bin" --help | grep -q calibrate && ! grep -aq '"exact_calibration"' "$run/best.safetensors"; then
+      echo "== calibrating $run on $scene" >&2
+      "$bin" calibrate "$run/best.safetensors" --scene "scenes/$scene.toml" --threads "$threads"
     fi
     model_args+=(--model "$run")
   done

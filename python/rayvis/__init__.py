@@ -280,9 +280,12 @@ class Scene:
         normalised frame). One library call: Ctrl-C takes effect when it returns.
 
         ``visibility`` answers the shadow segments: ``"embree"``, ``"bvh"``,
-        ``"brute"``, or ``"neural"`` / ``"hybrid"`` with ``model`` (a
-        ``.safetensors`` file; hybrid uses the network where ``|σ(z) − ½| ≥
-        confidence``). Default: the ground truth (Embree, or the BVH without it).
+        ``"brute"``, or ``"neural"`` / ``"hybrid"`` / ``"exact"`` with ``model``
+        (a ``.safetensors`` file; hybrid uses the network where ``|σ(z) − ½| ≥
+        confidence``; exact uses it only where its calibration made no error,
+        the model file's from ``rayvis calibrate`` or one made on the spot, and
+        ray traces the rest, so that the image is the ground truth's). Default:
+        the ground truth (Embree, or the BVH without it).
         """
         rgb, (height, width) = self._native.render(
             spp, visibility, None if model is None else str(model), seed, confidence, threads

@@ -102,9 +102,10 @@ fn parse_visibility(name: Option<&str>) -> PyResult<VisibilityChoice> {
         }
         Some("neural") => VisibilityChoice::Neural,
         Some("hybrid") => VisibilityChoice::Hybrid,
+        Some("exact") => VisibilityChoice::Exact,
         Some(other) => {
             return Err(bad_argument(format!(
-                "visibility: expected \"embree\", \"bvh\", \"brute\", \"neural\" or \"hybrid\", got {other:?}"
+                "visibility: expected \"embree\", \"bvh\", \"brute\", \"neural\", \"hybrid\" or \"exact\", got {other:?}"
             )))
         }
     })

@@ -125,6 +125,23 @@ def test_render_shape_backends_and_seed(tmp_path):
         scene.render(visibility="neural")
 
 
+def test_the_exact_mode_renders_the_ground_truths_image(trained_model, tmp_path):
+    # A copy of the session's model, calibrated on a small stream so that the
+    # render need not make the full calibration itself.
+    model = tmp_path / "calibrated.safetensors"
+    model.write_bytes(trained_model.read_bytes())
+    cli = rayvis_cli(
+        "calibrate", str(model), "--scene", str(SPHERE), "--rays", "20000", "--held-out-rays", "2000"
+    )
+    assert cli.returncode == 0, cli.stderr
+    scene = rayvis.load_scene(SPHERE)
+    truth = scene.render(spp=1, seed=2)
+    exact = scene.render(spp=1, seed=2, visibility="exact", model=str(model))
+    assert np.array_equal(exact, truth)
+    with pytest.raises(rayvis.RayvisError, match='"exact"'):
+        scene.render(visibility="nope")
+
+
 def test_model_logits_probabilities_and_labels(trained_model):
     model = rayvis.Model.load(trained_model)
     assert model.scene == "sphere"
