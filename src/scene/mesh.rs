@@ -589,14 +589,10 @@ mod tests {
         for _ in 0..200 {
             text += &format!("f{face}\n");
         }
-        let started = std::time::Instant::now();
-        let result = parse(&text);
-        assert!(
-            started.elapsed().as_secs_f64() < 5.0,
-            "{:?}",
-            started.elapsed()
-        );
-        let message = result.unwrap_err().to_string();
+        // The budget counts ear tests, not time: it must stop the file at a
+        // face before its last (each face alone fits within the budget, all
+        // of them do not), naming that face's line.
+        let message = parse(&text).unwrap_err().to_string();
         assert!(message.contains("ear tests"), "{message}");
         let line: usize = message
             .split("line ")
@@ -607,7 +603,7 @@ mod tests {
             .unwrap()
             .parse()
             .unwrap();
-        assert!(line > corners && line <= corners + 200, "{message}");
+        assert!(line > corners + 1 && line < corners + 200, "{message}");
     }
 
     impl Mesh {
