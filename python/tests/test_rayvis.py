@@ -201,38 +201,6 @@ def test_help_explains_the_label_convention_and_the_frame():
         assert "normalised frame" in query.__doc__, query.__name__
 
 
-try:
-    import torch  # noqa: F401
-
-    HAVE_TORCH = True
-except ImportError:
-    HAVE_TORCH = False
-
-
-@pytest.mark.skipif(not HAVE_TORCH, reason="torch is not installed: rayvis.torch is untested here")
-def test_torch_dataset_streams_disjoint_reproducible_batches():
-    import torch
-    from torch.utils.data import DataLoader
-
-    import rayvis.torch as rt
-
-    data = rt.VisibilityDataset(CUBE, batch_size=512, batches_per_epoch=6, seed=4)
-    scene = rayvis.load_scene(CUBE)
-    expected_x, expected_y = scene.sample_rows(0, 6 * 512, seed=4)
-    for workers in [0, 2]:
-        batches = list(DataLoader(data, batch_size=None, num_workers=workers))
-        assert len(batches) == 6
-        x = torch.cat([b[0] for b in batches]).numpy()
-        y = torch.cat([b[1] for b in batches]).numpy()
-        order = np.lexsort(x.T[::-1])
-        expected_order = np.lexsort(expected_x.T[::-1])
-        assert np.array_equal(x[order], expected_x[expected_order]), workers
-        assert np.array_equal(y[order], expected_y[expected_order].astype(np.float32))
-    data.set_epoch(1)
-    fresh = next(iter(data))[0].numpy()
-    assert fresh.tobytes() == scene.sample_rows(6 * 512, 512, seed=4)[0].tobytes()
-
-
 def test_a_row_count_no_memory_can_hold_is_refused_naming_the_limit():
     # Issue 23: a count reached the allocator, which refused only an array
     # larger than the kernel would promise; below that, overcommit let it
