@@ -141,6 +141,109 @@ fn quick_eval_of_a_model_for_another_scene_with_force_writes_the_report_and_json
     let widths: Vec<&str> = bands.keys().map(String::as_str).collect();
     assert_eq!(widths, vec!["0.003", "0.01", "0.03"]);
     assert!(summary["preset"].is_null());
+    per_light_keys(&summary);
     assert!(out.join("index.html").is_file());
     assert!(out.join("summary.json").is_file());
+}
+
+/// The keys issue 22 adds to the quick evaluation's JSON, and the old ones kept.
+fn per_light_keys(summary: &serde_json::Value) {
+    // The keys every evaluation printed before the per-light figures.
+    for key in [
+        "scene",
+        "model",
+        "iou_by_distance",
+        "silhouette_accuracy",
+        "other_accuracy",
+        "false_negative_rate",
+        "false_positive_rate",
+        "flip_soft",
+        "mse",
+        "mse_hard",
+        "mse_soft",
+        "confusion",
+        "accuracy",
+        "query_ns",
+        "hybrid_confidence",
+        "timing",
+        "sweep",
+        "sweep_query_counts",
+        "report",
+        "mask_false_negative_rate",
+        "mask_false_positive_rate",
+        "network_query_ns",
+        "band_accuracy",
+        "flip_shadow",
+        "preset",
+        "iou_min",
+        "iou_mean",
+        "shadow_region",
+        "ground_routing",
+        "crossing",
+        "band_by_radius",
+        "box_projection_mse",
+        "hybrid_sweep",
+        "reference_iou",
+        "query_end",
+        "training",
+        "exact",
+        "segments",
+    ] {
+        assert!(summary.get(key).is_some(), "old key {key} kept");
+    }
+    // One entry per fixed light: the quick settings' 3 distances × 2 directions.
+    let lights = summary["iou_by_light"].as_array().unwrap();
+    assert_eq!(lights.len(), 3 * 2);
+    let number = |light: &serde_json::Value, key: &str| {
+        light[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key} in {light}"))
+    };
+    for light in lights {
+        for key in [
+            "distance",
+            "elevation",
+            "azimuth",
+            "radius",
+            "iou",
+            "leak",
+            "phantom",
+        ] {
+            number(light, key);
+        }
+        let clipped = number(light, "clipped_share");
+        assert!((0.0..=1.0).contains(&clipped), "{light}");
+        assert_eq!(number(light, "radius"), 0.0);
+    }
+    let elevations: std::collections::BTreeSet<i64> = lights
+        .iter()
+        .map(|l| number(l, "elevation").round() as i64)
+        .collect();
+    assert_eq!(elevations.into_iter().collect::<Vec<_>>(), vec![15, 70]);
+    // The minimum is over the lights outside the bounding sphere (d = 1.5, 7).
+    let outside: Vec<f64> = lights
+        .iter()
+        .filter(|l| !l["on_bounding_sphere"].as_bool().unwrap())
+        .map(|l| number(l, "iou"))
+        .collect();
+    assert_eq!(outside.len(), 4);
+    let lowest = outside.iter().copied().fold(f64::INFINITY, f64::min);
+    assert_eq!(summary["iou_min_over_lights"].as_f64().unwrap(), lowest);
+    // The random lights: the quick settings' three, in the training shell
+    // (r_min = 1, the scene's r_max = 7), radius in [0, 0.5].
+    let random = &summary["random_lights"];
+    let drawn = random["lights"].as_array().unwrap();
+    assert_eq!(drawn.len(), 3);
+    for light in drawn {
+        let distance = number(light, "distance");
+        assert!((1.0..=7.0 + 1e-4).contains(&distance), "{light}");
+        assert!((0.0..=0.5).contains(&number(light, "radius")), "{light}");
+    }
+    let lowest = drawn
+        .iter()
+        .map(|l| number(l, "iou"))
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(random["iou_min"].as_f64().unwrap(), lowest);
+    assert!(summary["mask_false_positive_rate_asked"].is_number());
+    assert_eq!(summary["mask_by_distance"].as_object().unwrap().len(), 3);
 }

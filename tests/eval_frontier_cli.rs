@@ -117,6 +117,16 @@ fn tiny_frontier_writes_csv_json_plot_and_page_with_every_kind_of_point() {
         assert!((0.0..=1.0).contains(&iou), "{row:?}");
     }
     assert_eq!(lines[5][column("min_iou")], "1", "Embree is the truth");
+    // Issue 22: the lowest single light and the random lights beside the
+    // per-distance mean; the hybrid's band accuracy is measured too.
+    for line in [1, 2, 4] {
+        let lowest: f64 = lines[line][column("min_iou_over_lights")].parse().unwrap();
+        assert!((0.0..=1.0).contains(&lowest), "{:?}", lines[line]);
+    }
+    let random: f64 = lines[1][column("random_min_iou")].parse().unwrap();
+    assert!((0.0..=1.0).contains(&random));
+    let band: f64 = lines[2][column("band_accuracy_0.01")].parse().unwrap();
+    assert!((0.0..=1.0).contains(&band));
     // The exact mode answers as the truth does wherever it renders: its
     // differing pixels are counted, and the network row reports its own
     // query cost beside the per-segment one.

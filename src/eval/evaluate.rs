@@ -16,8 +16,12 @@ use super::figures::{
 };
 use super::ground::{iou_by_distance, mask_confusion, DistanceIou, GroundSettings};
 use super::hybrid_sweep::{hybrid_sweep, HybridPoint};
+use super::per_light::{
+    fixed_clippings, fixed_light_set, mask_by_distance, mask_outside_sphere, LightSet,
+};
 use super::per_ray::{per_ray_accuracy, PerRayAccuracy};
 use super::query_end::{query_end_study, QueryEndStudy};
+use super::random_lights::{draw_random_lights, random_light_set};
 use super::renderer_cost::measure_renderer_cost;
 use super::report::Report;
 use super::report_text::{fill, Measurements};
@@ -25,7 +29,7 @@ use super::segment_cost::SegmentPricing;
 use super::settings::{Backends, EvalSettings, ModelInfo};
 use super::summary::{
     mean, query_ns, BoxProjectionMse, ConfusionSummary, CrossingSummary, EvalSummary,
-    ShadowRegionSummary,
+    RandomLightsSummary, ShadowRegionSummary,
 };
 use super::sweep::{light_sweep, SweepResult, SweepRow};
 use super::timing::{
@@ -63,6 +67,8 @@ pub(crate) struct Measured {
 /// The measurements on the ground masks.
 pub(crate) struct GroundMeasures {
     pub(crate) ious: Vec<DistanceIou>,
+    pub(crate) lights: LightSet,
+    pub(crate) random: LightSet,
     pub(crate) hybrid: Vec<HybridPoint>,
     pub(crate) reference_iou: BTreeMap<TimedBackend, f64>,
     pub(crate) query_end: QueryEndStudy,
@@ -131,9 +137,9 @@ fn measure(
         &scene.sampling,
         truth.as_ref(),
         model.classifier.as_ref(),
-        settings.seed,
-        settings.per_ray_count,
+        (settings.seed, settings.per_ray_count),
         (settings.band_angle, &settings.band_widths),
+        &ordered_confidences(&settings.confidences),
     );
 
     progress("box projection on the six walls of the 5×5×5 box");
@@ -200,6 +206,7 @@ fn measure_ground(
     progress("shadow-mask IoU on the ground plane by light distance");
     let neural = NeuralVisibility::new(classifier.clone(), truth.clone(), radii.0, radii.1);
     let ious = iou_by_distance(ground, radii, truth.as_ref(), &neural);
+    let (lights, random) = measure_lights(scene, settings, ground, &ious, truth.as_ref(), &neural);
     progress("the same masks with the hybrid at every τ and with the other back ends");
     let confidences = ordered_confidences(&settings.confidences);
     let hybrid = hybrid_sweep(
@@ -222,10 +229,31 @@ fn measure_ground(
     let query_end = query_end_study(ground, radii, truth, classifier);
     Ok(GroundMeasures {
         ious,
+        lights,
+        random,
         hybrid,
         reference_iou,
         query_end,
     })
+}
+
+/// The fixed lights one by one (with their clipped shares) and the random lights,
+/// `learned` against `truth`.
+fn measure_lights(
+    scene: &Scene,
+    settings: &EvalSettings,
+    ground: &GroundSettings,
+    ious: &[DistanceIou],
+    truth: &dyn Visibility,
+    learned: &dyn Visibility,
+) -> (LightSet, LightSet) {
+    let radii = (scene.normalisation.r_min, scene.sampling.r_max);
+    let clippings = fixed_clippings(ground, radii.0, truth);
+    let fixed = fixed_light_set(ious, &clippings, radii.0);
+    let drawn = draw_random_lights(settings.seed, &settings.random_lights, radii, ground);
+    let samples = settings.random_lights.samples;
+    let random = random_light_set(ground, &drawn, samples, radii, truth, learned);
+    (fixed, random)
 }
 
 /// Every back end on the crossing set of `segments`, and the classifier alone;
@@ -252,13 +280,15 @@ fn measure_crossing(
     Ok((summary, network))
 }
 
-/// The ground-plane masks of the thesis set-up at the settings' resolution and
-/// distances, on the scene's first receiver.
+/// The ground-plane masks of the thesis set-up at the settings' resolution,
+/// extent, distances and directions, on the scene's first receiver.
 fn ground_settings(scene: &Scene, settings: &EvalSettings) -> GroundSettings {
     let (plane_point, plane_normal) = ground_plane(scene);
     let mut ground = GroundSettings::thesis(plane_point, plane_normal);
     ground.resolution = settings.ground_resolution;
+    ground.extent = settings.ground_extent;
     ground.distances = settings.distances.clone();
+    ground.directions = settings.directions.clone();
     ground
 }
 
@@ -328,6 +358,19 @@ fn summarise(
         preset: model.training.preset.clone(),
         iou_min: iou_values.iter().copied().fold(f64::INFINITY, f64::min),
         iou_mean: mean(&iou_values),
+        iou_by_light: measured.ground.lights.lights.clone(),
+        iou_min_over_lights: measured.ground.lights.iou_min,
+        iou_mean_over_lights: measured.ground.lights.iou_mean,
+        worst_light: measured.ground.lights.worst_light().cloned(),
+        mask_by_distance: mask_by_distance(ious),
+        mask_outside_sphere: mask_outside_sphere(ious, scene.normalisation.r_min),
+        mask_false_positive_rate_asked: ious
+            .iter()
+            .fold(crate::metrics::Confusion::default(), |sum, r| {
+                sum.merged(r.confusion_asked)
+            })
+            .false_positive_rate(),
+        random_lights: RandomLightsSummary::of(&measured.ground.random, &settings.random_lights),
         shadow_region: ShadowRegionSummary {
             dilation: settings.sweep.shadow_dilation,
             mse_hard: sweep_mean(rows, false, |r| r.mse_shadow),
@@ -339,7 +382,7 @@ fn summarise(
         crossing: measured.crossing.clone(),
         band_by_radius: per_ray.by_radius.clone(),
         box_projection_mse: box_projection_mse(&measured.walls),
-        hybrid_sweep: with_crossing_ns(&measured.ground.hybrid, &measured.crossing.timing),
+        hybrid_sweep: completed_points(&measured.ground.hybrid, &measured.crossing.timing, per_ray),
         reference_iou: measured.ground.reference_iou.clone(),
         query_end: measured.ground.query_end.clone(),
         training: model.training.clone(),
@@ -362,16 +405,36 @@ fn box_projection_mse(walls: &[WallProjection]) -> BoxProjectionMse {
     }
 }
 
-/// The hybrid points with each τ's ns per query on the crossing set.
-fn with_crossing_ns(points: &[HybridPoint], crossing: &[TimingRow]) -> Vec<HybridPoint> {
+/// The hybrid points with each τ's ns per query on the crossing set and its
+/// silhouette-band accuracy at every band width of the per-ray rays.
+fn completed_points(
+    points: &[HybridPoint],
+    crossing: &[TimingRow],
+    per_ray: &PerRayAccuracy,
+) -> Vec<HybridPoint> {
+    let widths: Vec<f32> = per_ray.widths.iter().map(|w| w.angle).collect();
     points
         .iter()
         .map(|point| {
             let row = crossing.iter().find(|r| {
                 r.backend == TimedBackend::Hybrid && r.confidence == Some(point.confidence)
             });
+            let bands = per_ray
+                .hybrid
+                .iter()
+                .find(|h| h.confidence == point.confidence);
+            // The widths of `band_accuracy` (the main angle is listed first).
+            let band_accuracy = bands.map_or_else(Default::default, |h| {
+                h.bands
+                    .iter()
+                    .skip(1)
+                    .filter(|(angle, _)| widths.contains(angle))
+                    .map(|(angle, band)| (format!("{angle}"), band.accuracy()))
+                    .collect()
+            });
             HybridPoint {
                 crossing_ns: row.map(|r| r.ns_per_query),
+                band_accuracy,
                 ..point.clone()
             }
         })

@@ -42,7 +42,7 @@ pub struct ExactSummary {
     /// Lowest mean ground-shadow IoU over the light distances (the ground
     /// masks with the exact mode against the truth's).
     pub iou_min: f64,
-    /// Lowest ground-shadow IoU of any single light.
+    /// Lowest ground-shadow IoU of any single light outside the bounding sphere.
     pub iou_min_over_lights: f64,
     /// Image-space light leak of those masks.
     pub mask_false_negative_rate: f64,

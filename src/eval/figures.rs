@@ -14,20 +14,37 @@ use crate::support::chart::{draw_chart, Chart, Series, SeriesStyle};
 use crate::Result;
 use std::path::{Path, PathBuf};
 
-/// `iou_by_distance.png`: mean IoU over directions against light distance.
+/// `iou_by_distance.png`: the mean and the lowest IoU over directions against
+/// light distance.
 pub fn iou_plot(ious: &[DistanceIou], dir: &Path) -> Result<()> {
+    let lowest = |r: &DistanceIou| {
+        r.per_direction
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+    };
     let chart = Chart {
         title: "Shadow-mask IoU by light distance".into(),
         x_label: "light distance from the object's centre".into(),
         y_label: "IoU (learned vs ray traced)".into(),
         log_x: false,
         log_y: false,
-        series: vec![Series::new(
-            "mean over directions",
-            ious.iter().map(|r| (r.distance as f64, r.iou)).collect(),
-            SeriesStyle::LineAndMarkers,
-            0,
-        )],
+        series: vec![
+            Series::new(
+                "mean over directions",
+                ious.iter().map(|r| (r.distance as f64, r.iou)).collect(),
+                SeriesStyle::LineAndMarkers,
+                0,
+            ),
+            Series::new(
+                "lowest single light",
+                ious.iter()
+                    .map(|r| (r.distance as f64, lowest(r)))
+                    .collect(),
+                SeriesStyle::LineAndMarkers,
+                1,
+            ),
+        ],
     };
     draw_chart(&dir.join("iou_by_distance.png"), &chart, 640, 360)
 }

@@ -78,6 +78,10 @@ pub struct FrontierRow {
     pub min_iou: Option<f64>,
     /// Mean ground-shadow IoU over the light distances.
     pub mean_iou: Option<f64>,
+    /// Lowest IoU of any single fixed light outside the bounding sphere.
+    pub min_iou_over_lights: Option<f64>,
+    /// Lowest IoU of the random lights (learned points: the network's).
+    pub random_min_iou: Option<f64>,
     /// Silhouette-band accuracy at 0.01 rad.
     pub band_accuracy: Option<f64>,
     /// Image-space light leak rate.
@@ -223,6 +227,8 @@ fn model_rows(summary: &EvalSummary, label: &str) -> Vec<FrontierRow> {
         confidence: None,
         min_iou: Some(summary.iou_min),
         mean_iou: Some(summary.iou_mean),
+        min_iou_over_lights: Some(summary.iou_min_over_lights),
+        random_min_iou: Some(summary.random_lights.iou_min),
         band_accuracy: summary.band_accuracy.get("0.01").copied(),
         mask_false_negative_rate: Some(summary.mask_false_negative_rate),
         mask_false_positive_rate: Some(summary.mask_false_positive_rate),
@@ -248,7 +254,9 @@ fn model_rows(summary: &EvalSummary, label: &str) -> Vec<FrontierRow> {
             confidence: Some(point.confidence),
             min_iou: Some(point.min_iou),
             mean_iou: Some(point.mean_iou),
-            band_accuracy: None,
+            min_iou_over_lights: Some(point.min_iou_over_lights),
+            random_min_iou: None,
+            band_accuracy: point.band_accuracy.get("0.01").copied(),
             mask_false_negative_rate: Some(point.mask_false_negative_rate),
             mask_false_positive_rate: Some(point.mask_false_positive_rate),
             flip_shadow: None,
@@ -264,6 +272,8 @@ fn model_rows(summary: &EvalSummary, label: &str) -> Vec<FrontierRow> {
         kind: PointKind::Exact,
         min_iou: Some(exact.iou_min),
         mean_iou: None,
+        min_iou_over_lights: Some(exact.iou_min_over_lights),
+        random_min_iou: None,
         band_accuracy: None,
         mask_false_negative_rate: Some(exact.mask_false_negative_rate),
         mask_false_positive_rate: Some(exact.mask_false_positive_rate),
@@ -307,6 +317,10 @@ fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
             confidence: None,
             min_iou: iou,
             mean_iou: iou,
+            // The truth agrees with itself at every light; another tracer's
+            // single lights are not measured.
+            min_iou_over_lights: (kind == PointKind::Embree).then_some(1.0),
+            random_min_iou: (kind == PointKind::Embree).then_some(1.0),
             band_accuracy: None,
             mask_false_negative_rate: None,
             mask_false_positive_rate: None,
@@ -327,7 +341,7 @@ fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
 }
 
 /// The CSV header, in the order of [`csv_cells`].
-pub const CSV_HEADER: [&str; 21] = [
+pub const CSV_HEADER: [&str; 23] = [
     "scene",
     "label",
     "kind",
@@ -335,6 +349,8 @@ pub const CSV_HEADER: [&str; 21] = [
     "confidence",
     "min_iou",
     "mean_iou",
+    "min_iou_over_lights",
+    "random_min_iou",
     "band_accuracy_0.01",
     "mask_false_negative_rate",
     "mask_false_positive_rate",
@@ -363,6 +379,8 @@ pub fn csv_cells(row: &FrontierRow) -> Vec<String> {
         row.confidence.map_or(String::new(), |t| format!("{t}")),
         f(row.min_iou),
         f(row.mean_iou),
+        f(row.min_iou_over_lights),
+        f(row.random_min_iou),
         f(row.band_accuracy),
         f(row.mask_false_negative_rate),
         f(row.mask_false_positive_rate),
@@ -519,7 +537,8 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
          receiver back end, batch by batch — through the interface the renderer calls, routing, network and \
          fallback tracing included; the median of alternating rounds in the same run. The network alone is a \
          column of its own. IoU is the ground-shadow IoU by light distance (lowest and mean over the \
-         distances); light leak and phantom are image-space rates over the same masks; FLIP is over the soft \
+         distances, each distance a mean over its directions), the lowest of any single light outside the \
+         bounding sphere, and the lowest of the random lights; light leak and phantom are image-space rates over the same masks; FLIP is over the soft \
          sweep's shadow regions; differing pixels count the exact mode's sweep renders against the truth's. \
          Each model's full evaluation report is linked in the JSON and CSV."
             .into(),
@@ -538,8 +557,10 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
             "label",
             "kind",
             "τ",
-            "lowest IoU",
+            "lowest IoU (distance mean)",
             "mean IoU",
+            "lowest single light",
+            "lowest random light",
             "band acc. 0.01",
             "light leak",
             "phantom",
@@ -566,6 +587,8 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
                     dash(r.confidence.map(|t| format!("{t}"))),
                     dash(r.min_iou.map(number)),
                     dash(r.mean_iou.map(number)),
+                    dash(r.min_iou_over_lights.map(number)),
+                    dash(r.random_min_iou.map(number)),
                     dash(r.band_accuracy.map(percent)),
                     dash(r.mask_false_negative_rate.map(percent)),
                     dash(r.mask_false_positive_rate.map(percent)),
@@ -629,6 +652,8 @@ mod tests {
             confidence: None,
             min_iou: Some(1.0),
             mean_iou: Some(1.0),
+            min_iou_over_lights: None,
+            random_min_iou: Some(1.0),
             band_accuracy: None,
             mask_false_negative_rate: None,
             mask_false_positive_rate: None,
@@ -647,7 +672,7 @@ mod tests {
         let text = to_csv(&[row]);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines[0].split(',').count(), CSV_HEADER.len());
-        assert_eq!(lines[1], "s,l,embree,,,1,1,,,,,25.5,,25.5,,,,,,,");
+        assert_eq!(lines[1], "s,l,embree,,,1,1,,1,,,,,25.5,,25.5,,,,,,,");
     }
 
     #[test]

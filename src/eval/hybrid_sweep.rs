@@ -7,13 +7,19 @@
 //! fraction of the segments routed to the network that the hybrid ray traces
 //! because `|σ(z) − 0.5| < τ`; `traced_fraction` the fraction of all ground
 //! segments ray traced (those with an end inside the bounding sphere included).
+//! Beside the per-distance means, each τ has the lowest IoU of any single light
+//! outside the bounding sphere ([`super::per_light`]), the leak over those
+//! lights, the phantom rate over the asked pixels, and (filled by the evaluation
+//! from [`super::per_ray`]) its silhouette-band accuracy at every width.
 
 use super::ground::{iou_by_distance, mask_confusion, GroundSettings};
+use super::per_light::{fixed_light_set, mask_outside_sphere};
 use crate::visibility::hybrid::HybridVisibility;
 use crate::visibility::neural::RayClassifier;
 use crate::visibility::Visibility;
 use crate::Result;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::sync::Arc;
 
 /// The hybrid at one τ.
@@ -29,6 +35,15 @@ pub struct HybridPoint {
     pub mask_false_negative_rate: f64,
     /// Image-space false-positive (phantom) rate.
     pub mask_false_positive_rate: f64,
+    /// Lowest IoU of any single light outside the bounding sphere.
+    pub min_iou_over_lights: f64,
+    /// Light leak over the lights outside the bounding sphere.
+    pub leak_outside_sphere: f64,
+    /// Phantom rate over the pixels whose segment the network is asked.
+    pub mask_false_positive_rate_asked: f64,
+    /// Silhouette-band accuracy per band width (key: the width in radians as
+    /// text; filled from the per-ray rays when measured).
+    pub band_accuracy: BTreeMap<String, f64>,
     /// Fraction of the network's segments ray traced as unconfident.
     pub handed_back: f64,
     /// Fraction of every ground segment ray traced.
@@ -57,12 +72,21 @@ pub fn hybrid_sweep(
         });
         let counts = hybrid.counts();
         let unconfident = counts.traced.saturating_sub(routed.1);
+        let asked = rows
+            .iter()
+            .fold(crate::metrics::Confusion::default(), |sum, r| {
+                sum.merged(r.confusion_asked)
+            });
         points.push(HybridPoint {
             confidence: tau,
             min_iou: rows.iter().map(|r| r.iou).fold(f64::INFINITY, f64::min),
             mean_iou: rows.iter().map(|r| r.iou).sum::<f64>() / rows.len().max(1) as f64,
             mask_false_negative_rate: masks.false_negative_rate(),
             mask_false_positive_rate: masks.false_positive_rate(),
+            min_iou_over_lights: fixed_light_set(&rows, &[], r_min).iou_min,
+            leak_outside_sphere: mask_outside_sphere(&rows, r_min).leak,
+            mask_false_positive_rate_asked: asked.false_positive_rate(),
+            band_accuracy: BTreeMap::new(),
             handed_back: unconfident as f64 / routed.0.max(1) as f64,
             traced_fraction: counts.traced_fraction(),
             crossing_ns: None,
@@ -107,6 +131,12 @@ mod tests {
         assert!(points[0].mask_false_positive_rate > 0.0);
         assert_eq!(points[1].handed_back, 1.0);
         assert_eq!((points[1].min_iou, points[1].mean_iou), (1.0, 1.0));
+        assert_eq!(points[1].min_iou_over_lights, 1.0);
+        assert_eq!(points[1].leak_outside_sphere, 0.0);
+        // "Occluded" trusted everywhere: every lit pixel the network is asked
+        // about is a phantom, and some lit pixels are not asked.
+        assert_eq!(points[0].mask_false_positive_rate_asked, 1.0);
+        assert!(points[0].mask_false_positive_rate < 1.0);
         assert!(points[1].traced_fraction > 0.0 && points[1].traced_fraction < 1.0);
     }
 }

@@ -15,12 +15,18 @@
 //! `band_widths` (each its own band, the same rays); the rays are also split by
 //! radius band `|p| ∈ [r_min + k, r_min + k + 1)` (the last band closed at
 //! `r_max`), each with its silhouette band at the main angle.
+//!
+//! The hybrid at each confidence τ is measured on the same rays: where its
+//! thresholds ([`symmetric_thresholds`]) trust the logit it answers as the
+//! network does, elsewhere it ray traces with the ground truth and so answers
+//! the label.
 
 use crate::dataset::generate_rows;
 use crate::geometry::{Frame, Ray};
 use crate::metrics::Confusion;
 use crate::sampling::rng::Domain;
 use crate::scene::SamplingParams;
+use crate::visibility::hybrid::symmetric_thresholds;
 use crate::visibility::neural::RayClassifier;
 use crate::visibility::Visibility;
 use glam::Vec3;
@@ -51,6 +57,18 @@ pub struct PerRayAccuracy {
     pub widths: Vec<BandAccuracy>,
     /// The rays by radius band, each with its silhouette band at `band_angle`.
     pub by_radius: Vec<RadiusBand>,
+    /// The hybrid's silhouette bands at each confidence τ given.
+    pub hybrid: Vec<HybridBands>,
+}
+
+/// The hybrid at one τ on the same rays: its confusion in the silhouette band
+/// at the main angle and at each width of `band_widths`.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct HybridBands {
+    /// Confidence τ.
+    pub confidence: f32,
+    /// Per probe angle (the main one first, then `band_widths`): (angle, band confusion).
+    pub bands: Vec<(f32, Confusion)>,
 }
 
 /// The silhouette band at one probe angle.
@@ -84,6 +102,8 @@ struct Tally {
     angles: Vec<(Confusion, Confusion)>,
     /// Per radius band: (all, band at the main angle).
     radii: Vec<(Confusion, Confusion)>,
+    /// Per hybrid τ, per angle: the hybrid's band confusion.
+    hybrid: Vec<Vec<Confusion>>,
 }
 
 impl Tally {
@@ -102,6 +122,11 @@ impl Tally {
             .iter_mut()
             .zip(&other.radii)
             .for_each(|(a, b)| add(a, b));
+        for (mine, theirs) in self.hybrid.iter_mut().zip(&other.hybrid) {
+            for (a, b) in mine.iter_mut().zip(theirs) {
+                *a = a.merged(*b);
+            }
+        }
         self
     }
 }
@@ -112,14 +137,15 @@ fn radius_bands(r_min: f32, r_max: f32) -> usize {
 }
 
 /// Evaluate `classifier` on `count` Algorithm-1 rays labelled by `truth`, with the
-/// silhouette band at `band_angle` and at each of `band_widths` (radians).
+/// silhouette band at `band_angle` and at each of `band_widths` (radians), and the
+/// hybrid's bands at each of `confidences`.
 pub fn per_ray_accuracy(
     params: &SamplingParams,
     truth: &dyn Visibility,
     classifier: &dyn RayClassifier,
-    seed: u64,
-    count: usize,
+    (seed, count): (u64, usize),
     (band_angle, band_widths): (f32, &[f32]),
+    confidences: &[f32],
 ) -> PerRayAccuracy {
     let angles: Vec<f32> = std::iter::once(band_angle)
         .chain(band_widths.iter().copied())
@@ -147,36 +173,47 @@ pub fn per_ray_accuracy(
             // The network's answers (z > 0: occluded), then each ray's regions.
             let mut logits = vec![0.0f32; len];
             classifier.logits(&x, &mut logits);
+            let (rows, labels) = (&x, &y);
             tally(
                 truth,
-                &x,
-                &y,
-                &logits,
-                &angles,
+                (rows, labels, &logits),
+                (&angles, confidences),
                 (params.r_min, params.r_max),
             )
         })
         .collect();
     // Merge in chunk order.
     let total = parts.iter().fold(Tally::default(), |a, b| a.merged(b));
-    summarise(count, &angles, total, (params.r_min, params.r_max))
+    let mut result = summarise(count, &angles, &total, (params.r_min, params.r_max));
+    result.hybrid = confidences
+        .iter()
+        .zip(&total.hybrid)
+        .map(|(&confidence, bands)| HybridBands {
+            confidence,
+            bands: angles.iter().copied().zip(bands.iter().copied()).collect(),
+        })
+        .collect();
+    result
 }
 
-/// The sums over rows `x` (labels `y`, logits) for each probe angle and each
-/// radius band of `[r_min, r_max]`.
+/// The sums over rows `x` (labels `y`, logits) for each probe angle, each
+/// radius band of `[r_min, r_max]` and each hybrid confidence.
 fn tally(
     truth: &dyn Visibility,
-    x: &[f32],
-    y: &[u8],
-    logits: &[f32],
-    angles: &[f32],
+    (x, y, logits): (&[f32], &[u8], &[f32]),
+    (angles, confidences): (&[f32], &[f32]),
     (r_min, r_max): (f32, f32),
 ) -> Tally {
     let bands = radius_bands(r_min, r_max);
     let mut tally = Tally {
         angles: vec![Default::default(); angles.len()],
         radii: vec![Default::default(); bands],
+        hybrid: vec![vec![Confusion::default(); angles.len()]; confidences.len()],
     };
+    let thresholds: Vec<_> = confidences
+        .iter()
+        .map(|&t| symmetric_thresholds(t))
+        .collect();
     let in_band: Vec<Vec<bool>> = angles
         .iter()
         .map(|&angle| silhouette_band(truth, x, y, angle))
@@ -195,6 +232,15 @@ fn tally(
         if in_band[0][i] {
             tally.radii[index].1.add(occluded, predicted);
         }
+        // The hybrid: the network where trusted, the traced label elsewhere.
+        for (hybrid, threshold) in tally.hybrid.iter_mut().zip(&thresholds) {
+            let answer = threshold.answer(logits[i]).unwrap_or(occluded);
+            for (k, band) in in_band.iter().enumerate() {
+                if band[i] {
+                    hybrid[k].add(occluded, answer);
+                }
+            }
+        }
     }
     tally
 }
@@ -203,7 +249,7 @@ fn tally(
 fn summarise(
     count: usize,
     angles: &[f32],
-    total: Tally,
+    total: &Tally,
     (r_min, r_max): (f32, f32),
 ) -> PerRayAccuracy {
     let (band, other) = total.angles.first().copied().unwrap_or_default();
@@ -232,6 +278,7 @@ fn summarise(
         other,
         widths,
         by_radius,
+        hybrid: Vec::new(),
     }
 }
 
@@ -313,7 +360,7 @@ mod tests {
             radius: 0.5,
             sharpness: 100.0,
         };
-        let result = per_ray_accuracy(&params(), &truth, &oracle, 3, 5000, (0.01, &[]));
+        let result = per_ray_accuracy(&params(), &truth, &oracle, (3, 5000), (0.01, &[]), &[]);
         assert_eq!(result.rays, 5000);
         assert_eq!(result.confusion.total(), 5000);
         assert!(
@@ -326,10 +373,17 @@ mod tests {
             &params(),
             &truth,
             &Constant(-1.0),
-            3,
-            5000,
+            (3, 5000),
             (0.01, &[0.003, 0.03]),
+            &[0.0, 0.5],
         );
+        // The hybrid trusts "always visible" at τ = 0 and traces every ray at
+        // τ = 0.5: its band is all wrong on the occluded rays, then all right.
+        let at = |k: usize| visible.hybrid[k].bands[0].1;
+        assert_eq!(at(0), visible.band);
+        assert_eq!(at(1).accuracy(), 1.0);
+        assert_eq!(at(1).total(), visible.band.total());
+        assert_eq!(visible.hybrid[1].bands.len(), 3);
         // "Always visible": every occluded ray is a false negative, no false positive.
         assert_eq!(visible.confusion.false_negative_rate(), 1.0);
         assert_eq!(visible.confusion.false_positive_rate(), 0.0);
@@ -380,8 +434,9 @@ mod tests {
         let (x, y) = rows_at(&[-0.004, 0.02, -0.06, -0.2, 0.15].map(|d| grazing + d));
         assert_eq!(y, vec![1, 0, 1, 1, 0]);
         let logits = [5.0f32; 5];
-        let tally = tally(&truth, &x, &y, &logits, &[0.01, 0.003, 0.03], (1.0, 7.0));
-        let result = summarise(5, &[0.01, 0.003, 0.03], tally, (1.0, 7.0));
+        let angles = [0.01, 0.003, 0.03];
+        let tally = tally(&truth, (&x, &y, &logits), (&angles, &[]), (1.0, 7.0));
+        let result = summarise(5, &angles, &tally, (1.0, 7.0));
         // Main band (0.01): rows 1, 2 → one right of two; elsewhere rows 3, 4, 5 → 2/3.
         assert_eq!(result.band.accuracy(), 0.5);
         assert_eq!(result.other.accuracy(), 2.0 / 3.0);
@@ -398,5 +453,30 @@ mod tests {
         assert_eq!(result.by_radius[2].band.total(), 2);
         assert_eq!(result.by_radius[0].all.total(), 0);
         assert_eq!(result.by_radius[5].to, 7.0);
+    }
+
+    #[test]
+    fn the_hybrid_traces_the_unconfident_rays_of_the_band() {
+        // The rows above (labels 1, 0, 1, 1, 0); the logit 0.5 of the two visible
+        // rows is wrong. τ = 0.4 (|z| < ln 9 traced) traces them: every band
+        // right. τ = 0.1 (|z| < ln 1.5 ≈ 0.405 traced) trusts them: in the main
+        // band (rows 1, 2) one of two is right, in the 0.03 band (rows 1–3) two
+        // of three, in the 0.003 band (row 1) one of one.
+        let truth = sphere();
+        let grazing = 1.5 / 8.75f32.sqrt();
+        let (x, y) = rows_at(&[-0.004, 0.02, -0.06, -0.2, 0.15].map(|d| grazing + d));
+        let logits = [5.0f32, 0.5, 5.0, 5.0, 0.5];
+        let angles = [0.01, 0.003, 0.03];
+        let tally = tally(
+            &truth,
+            (&x, &y, &logits),
+            (&angles, &[0.4, 0.1]),
+            (1.0, 7.0),
+        );
+        let accuracy = |tau: usize, angle: usize| tally.hybrid[tau][angle].accuracy();
+        assert_eq!([accuracy(0, 0), accuracy(0, 1), accuracy(0, 2)], [1.0; 3]);
+        assert_eq!(accuracy(1, 0), 0.5);
+        assert_eq!(accuracy(1, 1), 1.0);
+        assert_eq!(accuracy(1, 2), 2.0 / 3.0);
     }
 }

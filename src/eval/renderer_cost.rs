@@ -12,6 +12,7 @@
 
 use super::exact::{exact_sweep, ExactSummary};
 use super::ground::{iou_by_distance, mask_confusion, GroundSettings};
+use super::per_light::fixed_light_set;
 use super::segment_cost::{price_segments, PricedModel, PricingSettings, SegmentPricing};
 use super::segment_workload::SegmentWorkload;
 use super::settings::{Backends, EvalSettings, ModelInfo};
@@ -68,10 +69,7 @@ pub fn measure_renderer_cost(
         traced_fraction: routing.traced_fraction(),
         routing,
         iou_min: ious.iter().map(|r| r.iou).fold(f64::INFINITY, f64::min),
-        iou_min_over_lights: ious
-            .iter()
-            .flat_map(|r| r.per_direction.iter().copied())
-            .fold(f64::INFINITY, f64::min),
+        iou_min_over_lights: fixed_light_set(&ious, &[], r_min).iou_min,
         mask_false_negative_rate: masks.false_negative_rate(),
         mask_false_positive_rate: masks.false_positive_rate(),
     };

@@ -88,14 +88,17 @@ pub fn timing_section(report: &mut Report, settings: &EvalSettings, summary: &Ev
 /// The hybrid over τ on the ground masks, with its cost on the crossing set.
 fn hybrid_table(s: &mut Vec<Block>, summary: &EvalSummary) {
     s.push(Block::Table {
-        caption: "The hybrid over τ on the ground masks (IoU and image-space rates) and its ns per query on the crossing set"
+        caption: "The hybrid over τ on the ground masks (IoU and image-space rates), its silhouette-band accuracy on the per-ray rays, and its ns per query on the crossing set"
             .into(),
         header: [
             "τ",
-            "lowest IoU",
+            "lowest IoU (distance mean)",
+            "lowest single light",
             "mean IoU",
             "light leak",
             "phantom",
+            "phantom (asked)",
+            "band accuracy, narrowest width first",
             "handed back to tracing",
             "ns / query (crossing)",
         ]
@@ -108,15 +111,35 @@ fn hybrid_table(s: &mut Vec<Block>, summary: &EvalSummary) {
                 vec![
                     format!("{}", p.confidence),
                     number(p.min_iou),
+                    number(p.min_iou_over_lights),
                     number(p.mean_iou),
                     percent(p.mask_false_negative_rate),
                     percent(p.mask_false_positive_rate),
+                    percent(p.mask_false_positive_rate_asked),
+                    band_text(&p.band_accuracy),
                     percent(p.handed_back),
                     p.crossing_ns.map_or("–".into(), number),
                 ]
             })
             .collect(),
     });
+}
+
+/// Band accuracies by width as "a / b / c" in the widths' order (– for none).
+fn band_text(bands: &std::collections::BTreeMap<String, f64>) -> String {
+    let mut widths: Vec<(&String, &f64)> = bands.iter().collect();
+    widths.sort_by(|a, b| {
+        let value = |k: &String| k.parse::<f64>().unwrap_or(f64::INFINITY);
+        value(a.0).total_cmp(&value(b.0))
+    });
+    if widths.is_empty() {
+        return "–".into();
+    }
+    widths
+        .iter()
+        .map(|(_, &accuracy)| percent(accuracy))
+        .collect::<Vec<_>>()
+        .join(" / ")
 }
 
 /// The network asked from the light end against from the shading point.

@@ -6,6 +6,7 @@ use super::ground::DistanceIou;
 use super::per_ray::PerRayAccuracy;
 use super::report::{number, percent, Block, Report};
 use super::report_cost::{query_end_section, renderer_cost_section, timing_section};
+use super::report_lights::{elevation_list, per_light_section};
 use super::settings::{EvalSettings, ModelInfo};
 use super::summary::EvalSummary;
 use super::sweep::SweepResult;
@@ -46,6 +47,7 @@ pub fn fill(report: &mut Report, m: &Measurements) {
     sweep_section(report, m);
     box_projection_section(report, m);
     ground_section(report, m);
+    per_light_section(report, m.settings, m.summary);
     per_ray_section(report, m);
     timing_section(report, m.settings, m.summary);
     renderer_cost_section(report, m.summary);
@@ -77,9 +79,22 @@ fn summary_section(report: &mut Report, m: &Measurements) {
 /// The headline table: image-space shadow errors first, per-ray figures after.
 fn headline_rows(summary: &EvalSummary) -> Vec<Vec<String>> {
     let row = |name: &str, value: String| vec![name.to_string(), value];
+    let worst = summary
+        .worst_light
+        .as_ref()
+        .map_or_else(|| "–".into(), |l| l.label());
     let mut rows = vec![
         row(
-            "ground-shadow IoU, lowest over distances",
+            "ground-shadow IoU, lowest over single lights outside the bounding sphere",
+            number(summary.iou_min_over_lights),
+        ),
+        row("the worst light", worst),
+        row(
+            "ground-shadow IoU, lowest over random lights",
+            number(summary.random_lights.iou_min),
+        ),
+        row(
+            "ground-shadow IoU, lowest over distances (mean over directions)",
             number(summary.iou_min),
         ),
         row(
@@ -93,6 +108,14 @@ fn headline_rows(summary: &EvalSummary) -> Vec<Vec<String>> {
         row(
             "phantom shadow (image space)",
             percent(summary.mask_false_positive_rate),
+        ),
+        row(
+            "phantom shadow (pixels the network is asked about)",
+            percent(summary.mask_false_positive_rate_asked),
+        ),
+        row(
+            "light leak outside the bounding sphere",
+            percent(summary.mask_outside_sphere.leak),
         ),
     ];
     for (width, accuracy) in &summary.band_accuracy {
@@ -258,19 +281,21 @@ fn wall_row(w: &WallProjection) -> Vec<String> {
 /// Shadow-mask IoU on the ground plane by light distance.
 fn ground_section(report: &mut Report, m: &Measurements) {
     let s = report.section("Shadow-mask IoU by light distance");
-    s.push(Block::Paragraph(
+    s.push(Block::Paragraph(format!(
         "IoU of the learned shadow mask against the ray-traced one on the ground plane, lights at each distance \
-         from the object's centre in six directions (elevations 45° and 70°), averaged. The thesis saw no learned \
+         from the object's centre in {} directions (elevations {}), averaged over the directions (the next \
+         section takes the minimum over single lights instead). The thesis saw no learned \
          shadow for lights beyond a radius of about 3. Light leak and phantom are image-space rates over the same \
          masks (the fraction of traced shadow pixels the learned mask lights, and of lit pixels it darkens). The \
          last three columns say how the learned back end answered the distance's segments: by the network, as \
          visible without it (the line misses the bounding sphere), or by ray tracing (an end inside the bounding \
-         sphere), so that no IoU is propped up by tracing unnoticed."
-            .into(),
-    ));
+         sphere), so that no IoU is propped up by tracing unnoticed.",
+        m.settings.directions.len(),
+        elevation_list(&m.settings.directions),
+    )));
     s.push(Block::Figure {
         source: "iou_by_distance.png".into(),
-        caption: "Mean IoU against light distance.".into(),
+        caption: "Mean and lowest single-light IoU against light distance.".into(),
     });
     s.push(Block::Table {
         caption: "IoU by distance".into(),

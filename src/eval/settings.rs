@@ -3,6 +3,7 @@
 //! is the full `rayvis eval`; [`EvalSettings::tiny`] the smoke-test size.
 
 use super::box_projection::BoxProjectionSettings;
+use super::random_lights::RandomLightSettings;
 use super::sweep::SweepSettings;
 use crate::accel::{build_backend, Backend, Tracer};
 use crate::nn::calibration::ExactCalibration;
@@ -121,6 +122,24 @@ impl TrainingRecord {
     }
 }
 
+/// The fixed lights' directions, (elevation, azimuth) in degrees: three azimuths
+/// at each of the elevations 15° and 30° (grazing) and the thesis's 45° and 70°,
+/// staggered from one elevation to the next.
+pub const STANDARD_DIRECTIONS: [(f32, f32); 12] = [
+    (15.0, 60.0),
+    (15.0, 180.0),
+    (15.0, 300.0),
+    (30.0, 0.0),
+    (30.0, 120.0),
+    (30.0, 240.0),
+    (45.0, 30.0),
+    (45.0, 150.0),
+    (45.0, 270.0),
+    (70.0, 90.0),
+    (70.0, 210.0),
+    (70.0, 330.0),
+];
+
 /// What to measure and how much.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct EvalSettings {
@@ -134,8 +153,14 @@ pub struct EvalSettings {
     pub box_projection: BoxProjectionSettings,
     /// Ground-plane resolution for IoU by distance.
     pub ground_resolution: u32,
-    /// Light distances for IoU.
+    /// Half size of the ground square of the IoU masks.
+    pub ground_extent: f32,
+    /// Light distances for IoU (one on the bounding sphere is reported apart).
     pub distances: Vec<f32>,
+    /// Light directions for IoU, (elevation, azimuth) in degrees.
+    pub directions: Vec<(f32, f32)>,
+    /// The random lights measured beside the fixed ones.
+    pub random_lights: RandomLightSettings,
     /// Algorithm-1 rays for per-ray accuracy.
     pub per_ray_count: usize,
     /// Silhouette-band probe angle (radians).
@@ -166,8 +191,17 @@ impl EvalSettings {
             image_size: None,
             sweep: SweepSettings::default(),
             box_projection: BoxProjectionSettings::default(),
-            ground_resolution: 96,
-            distances: (1..=7).map(|d| d as f32).collect(),
+            // ±6 at 144 pixels: the thesis's pixel size (±4 at 96) on a square
+            // that holds the longer shadows of the grazing lights.
+            ground_resolution: 144,
+            ground_extent: 6.0,
+            distances: vec![1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0],
+            directions: STANDARD_DIRECTIONS.to_vec(),
+            random_lights: RandomLightSettings {
+                count: 32,
+                max_radius: 0.5,
+                samples: 4,
+            },
             per_ray_count: 200_000,
             band_angle: 0.01,
             band_widths: vec![0.003, 0.01, 0.03],
@@ -188,7 +222,10 @@ impl EvalSettings {
         settings.sweep.spp = 1;
         settings.box_projection.resolution = 24;
         settings.ground_resolution = 24;
-        settings.distances = vec![1.0, 3.0, 7.0];
+        settings.distances = vec![1.0, 1.5, 7.0];
+        settings.directions = vec![(15.0, 60.0), (70.0, 90.0)];
+        settings.random_lights.count = 3;
+        settings.random_lights.samples = 2;
         settings.per_ray_count = 4000;
         settings.confidences = vec![0.1, 0.4];
         settings.timing_resolution = 24;

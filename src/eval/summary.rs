@@ -10,8 +10,10 @@
 
 use super::exact::ExactSummary;
 use super::hybrid_sweep::HybridPoint;
+use super::per_light::{LightEntry, LightSet, MaskRates};
 use super::per_ray::RadiusBand;
 use super::query_end::QueryEndStudy;
+use super::random_lights::RandomLightSettings;
 use super::segment_cost::SegmentPricing;
 use super::settings::TrainingRecord;
 use super::sweep::SweepRow;
@@ -98,10 +100,28 @@ pub struct EvalSummary {
     /// The model's training preset, when its file records one.
     pub preset: Option<String>,
 
-    /// Lowest mean IoU over the distances.
+    /// Lowest mean IoU over the distances (each distance's IoU a mean over its
+    /// directions, the bounding sphere's distance included).
     pub iou_min: f64,
     /// Mean IoU over the distances.
     pub iou_mean: f64,
+    /// Every fixed light (distance × direction), one entry each.
+    pub iou_by_light: Vec<LightEntry>,
+    /// Lowest IoU of any fixed light outside the bounding sphere.
+    pub iou_min_over_lights: f64,
+    /// Mean IoU of the fixed lights outside the bounding sphere.
+    pub iou_mean_over_lights: f64,
+    /// The fixed light of lowest IoU outside the bounding sphere.
+    pub worst_light: Option<LightEntry>,
+    /// Leak and phantom of the ground masks per nominal distance.
+    pub mask_by_distance: BTreeMap<String, MaskRates>,
+    /// Leak and phantom over the distances outside the bounding sphere.
+    pub mask_outside_sphere: MaskRates,
+    /// Phantom rate of the ground masks over the pixels whose segment the network
+    /// is asked (beside `mask_false_positive_rate`, over every lit pixel).
+    pub mask_false_positive_rate_asked: f64,
+    /// The random lights ([`super::random_lights`]), measured like the fixed ones.
+    pub random_lights: RandomLightsSummary,
     /// The sweep's errors over the shadow regions.
     pub shadow_region: ShadowRegionSummary,
     /// How the learned back end routed the ground segments, per distance.
@@ -128,6 +148,51 @@ pub struct EvalSummary {
     /// (`ns_per_segment` keyed by back end: the ground truth's name, `bvh`,
     /// `neural_model`, `hybrid_model`, `hybrid_model@τ`, `exact_model`).
     pub segments: SegmentPricing,
+}
+
+/// The `random_lights` object: how they were drawn, every light, and their
+/// minimum, mean and worst.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RandomLightsSummary {
+    /// Number of lights.
+    pub count: usize,
+    /// Largest sphere radius.
+    pub max_radius: f32,
+    /// Sample points per sphere light.
+    pub samples_per_light: usize,
+    /// Every light, in the order drawn.
+    pub lights: Vec<LightEntry>,
+    /// Lowest IoU.
+    pub iou_min: f64,
+    /// Mean IoU.
+    pub iou_mean: f64,
+    /// The light of lowest IoU.
+    pub worst_light: Option<LightEntry>,
+    /// Mean light leak over the lights.
+    pub leak_mean: f64,
+    /// Largest light leak of a light.
+    pub leak_max: f64,
+    /// Mean phantom rate over the asked pixels, over the lights.
+    pub phantom_asked_mean: f64,
+}
+
+impl RandomLightsSummary {
+    /// The summary of `set`, drawn with `settings`.
+    pub fn of(set: &LightSet, settings: &RandomLightSettings) -> Self {
+        let values = |f: fn(&LightEntry) -> f64| set.lights.iter().map(f).collect::<Vec<_>>();
+        RandomLightsSummary {
+            count: settings.count,
+            max_radius: settings.max_radius,
+            samples_per_light: settings.samples,
+            lights: set.lights.clone(),
+            iou_min: set.iou_min,
+            iou_mean: set.iou_mean,
+            worst_light: set.worst_light().cloned(),
+            leak_mean: mean(&values(|l| l.leak)),
+            leak_max: values(|l| l.leak).into_iter().fold(0.0, f64::max),
+            phantom_asked_mean: mean(&values(|l| l.phantom_asked)),
+        }
+    }
 }
 
 /// The sweep's errors over the shadow regions (see [`super::shadow_region`]).

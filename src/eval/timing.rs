@@ -20,7 +20,7 @@
 //! [`MIN_TIMED_ROWS`] rows per pass, so that a small set still gives every back end
 //! the same large, batched workload.
 
-use super::ground::{segments_to, GroundSettings};
+use super::ground::{segments_to, GroundSettings, THESIS_EXTENT};
 use super::settings::{Backends, EvalSettings, ModelInfo};
 use crate::accel::Backend;
 use crate::geometry::Ray;
@@ -122,10 +122,12 @@ pub fn disagreement(a: &[bool], b: &[bool]) -> f64 {
 }
 
 /// The timing query set: a `timing_resolution²` grid on the ground plane of
-/// `ground` to each of the sweep's point lights, light after light.
+/// `ground`, over the thesis's square (±[`THESIS_EXTENT`], whatever the IoU
+/// masks use), to each of the sweep's point lights, light after light.
 pub fn timing_segments(ground: &GroundSettings, settings: &EvalSettings) -> Vec<Ray> {
     let mut grid = ground.clone();
     grid.resolution = settings.timing_resolution;
+    grid.extent = THESIS_EXTENT;
     let points = grid.points();
     let sweep = &settings.sweep;
     sweep

@@ -34,6 +34,26 @@ pub enum Domain {
     Calibration = 9,
     /// The rays that check a calibration's thresholds.
     CalibrationHeldOut = 10,
+    /// The evaluation's random lights, keyed by light (read by
+    /// `eval::random_lights` only: never by training, a preset or a threshold).
+    RandomLights = 11,
+}
+
+impl Domain {
+    /// Every domain, in the order of their keys.
+    pub const ALL: [Domain; 11] = [
+        Domain::Dataset,
+        Domain::Render,
+        Domain::WeightInit,
+        Domain::Shuffle,
+        Domain::Validation,
+        Domain::Crosscheck,
+        Domain::Evaluation,
+        Domain::HardRays,
+        Domain::Calibration,
+        Domain::CalibrationHeldOut,
+        Domain::RandomLights,
+    ];
 }
 
 /// SplitMix64's finaliser: a bijective mix of 64 bits.
@@ -80,6 +100,48 @@ mod tests {
         assert_eq!(va, vb);
         assert_ne!(va, vc);
         assert_ne!(va, vd);
+    }
+
+    #[test]
+    fn the_random_light_stream_is_disjoint_from_every_other_domain() {
+        // `ALL` lists every variant once: the match is exhaustive, so a new
+        // domain that is not listed fails to compile here, and the keys 1…11
+        // are distinct.
+        let keys: Vec<u64> = Domain::ALL
+            .iter()
+            .map(|&d| match d {
+                Domain::Dataset
+                | Domain::Render
+                | Domain::WeightInit
+                | Domain::Shuffle
+                | Domain::Validation
+                | Domain::Crosscheck
+                | Domain::Evaluation
+                | Domain::HardRays
+                | Domain::Calibration
+                | Domain::CalibrationHeldOut
+                | Domain::RandomLights => d as u64,
+            })
+            .collect();
+        assert_eq!(keys, (1..=11).collect::<Vec<u64>>());
+        // For several seeds and light indices, the random-light stream's
+        // parameters and first draws differ from those of every other domain at
+        // every index near it (a training stream keyed by a nearby row or epoch).
+        for seed in [0, 1, 2, 42] {
+            for index in 0..32u64 {
+                let lights = stream_parameters(seed, Domain::RandomLights, index);
+                let mut rng = stream(seed, Domain::RandomLights, index);
+                let first: Vec<u32> = (0..4).map(|_| rng.next_u32()).collect();
+                for &other in Domain::ALL.iter().filter(|&&d| d != Domain::RandomLights) {
+                    for other_index in 0..32u64 {
+                        assert_ne!(lights, stream_parameters(seed, other, other_index));
+                        let mut o = stream(seed, other, other_index);
+                        let theirs: Vec<u32> = (0..4).map(|_| o.next_u32()).collect();
+                        assert_ne!(first, theirs, "{other:?} {other_index}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
