@@ -245,5 +245,9 @@ fn per_light_keys(summary: &serde_json::Value) {
         .fold(f64::INFINITY, f64::min);
     assert_eq!(random["iou_min"].as_f64().unwrap(), lowest);
     assert!(summary["mask_false_positive_rate_asked"].is_number());
+    let bvh = summary["reference_iou_min_over_lights"]["bvh"]
+        .as_f64()
+        .unwrap();
+    assert!((0.0..=1.0).contains(&bvh));
     assert_eq!(summary["mask_by_distance"].as_object().unwrap().len(), 3);
 }

@@ -119,7 +119,7 @@ fn tiny_frontier_writes_csv_json_plot_and_page_with_every_kind_of_point() {
     assert_eq!(lines[5][column("min_iou")], "1", "Embree is the truth");
     // Issue 22: the lowest single light and the random lights beside the
     // per-distance mean; the hybrid's band accuracy is measured too.
-    for line in [1, 2, 4] {
+    for line in [1, 2, 4, 6] {
         let lowest: f64 = lines[line][column("min_iou_over_lights")].parse().unwrap();
         assert!((0.0..=1.0).contains(&lowest), "{:?}", lines[line]);
     }

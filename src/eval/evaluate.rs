@@ -71,6 +71,7 @@ pub(crate) struct GroundMeasures {
     pub(crate) random: LightSet,
     pub(crate) hybrid: Vec<HybridPoint>,
     pub(crate) reference_iou: BTreeMap<TimedBackend, f64>,
+    pub(crate) reference_iou_min_over_lights: BTreeMap<TimedBackend, f64>,
     pub(crate) query_end: QueryEndStudy,
 }
 
@@ -216,15 +217,19 @@ fn measure_ground(
         classifier.clone(),
         &confidences,
     )?;
-    let reference_iou = backends
+    // Each other back end: its mean IoU and its lowest single light.
+    let references: Vec<(TimedBackend, f64, f64)> = backends
         .others
         .iter()
         .map(|other| {
             let rows = iou_by_distance(ground, radii, truth.as_ref(), other.tracer.as_ref());
             let iou = mean(&rows.iter().map(|r| r.iou).collect::<Vec<_>>());
-            (TimedBackend::from(other.kind), iou)
+            let lowest = fixed_light_set(&rows, &[], radii.0).iou_min;
+            (TimedBackend::from(other.kind), iou, lowest)
         })
         .collect();
+    let reference_iou = references.iter().map(|r| (r.0, r.1)).collect();
+    let reference_iou_min_over_lights = references.iter().map(|r| (r.0, r.2)).collect();
     progress("the network asked from the light end against from the shading point");
     let query_end = query_end_study(ground, radii, truth, classifier);
     Ok(GroundMeasures {
@@ -233,6 +238,7 @@ fn measure_ground(
         random,
         hybrid,
         reference_iou,
+        reference_iou_min_over_lights,
         query_end,
     })
 }
@@ -384,6 +390,7 @@ fn summarise(
         box_projection_mse: box_projection_mse(&measured.walls),
         hybrid_sweep: completed_points(&measured.ground.hybrid, &measured.crossing.timing, per_ray),
         reference_iou: measured.ground.reference_iou.clone(),
+        reference_iou_min_over_lights: measured.ground.reference_iou_min_over_lights.clone(),
         query_end: measured.ground.query_end.clone(),
         training: model.training.clone(),
         exact: measured.exact.clone(),

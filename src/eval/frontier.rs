@@ -4,8 +4,9 @@
 //! Contract. [`run_frontier`] evaluates each model with [`evaluate`] on the scene
 //! whose content hash its file records (a full report per model under
 //! `dir/<scene>/<label>/`), then writes `dir/frontier.csv`, `dir/frontier.json`,
-//! one plot per scene `dir/frontier_<scene>.png` (lowest ground-shadow IoU over
-//! the light distances against ns per query, log x) and `dir/index.html`.
+//! one plot per scene `dir/frontier_<scene>.png` (the lowest ground-shadow IoU of
+//! a single light outside the bounding sphere against ns per query, log x) and
+//! `dir/index.html`.
 //!
 //! One row per point: a model's learned back end (`network`), the same model's
 //! hybrid at every τ (`hybrid`), its exact mode (`exact`), and per scene the
@@ -318,8 +319,11 @@ fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
             min_iou: iou,
             mean_iou: iou,
             // The truth agrees with itself at every light; another tracer's
-            // single lights are not measured.
-            min_iou_over_lights: (kind == PointKind::Embree).then_some(1.0),
+            // random lights are not measured.
+            min_iou_over_lights: match kind {
+                PointKind::Embree => Some(1.0),
+                _ => summary.reference_iou_min_over_lights.get(&backend).copied(),
+            },
             random_min_iou: (kind == PointKind::Embree).then_some(1.0),
             band_accuracy: None,
             mask_false_negative_rate: None,
@@ -461,11 +465,11 @@ fn scene_names(rows: &[FrontierRow]) -> Vec<String> {
     names
 }
 
-/// One scene's plot: lowest IoU against ns per query (log x); one series per
+/// One scene's plot: the lowest single-light IoU against ns per query (log x); one series per
 /// model's network, one line per model's hybrid, the geometric back ends.
 fn frontier_plot(rows: &[FrontierRow], scene: &str, path: &Path) -> Result<()> {
     let of_scene: Vec<&FrontierRow> = rows.iter().filter(|r| r.scene == scene).collect();
-    let point = |r: &FrontierRow| Some((r.ns_per_segment?, r.min_iou?));
+    let point = |r: &FrontierRow| Some((r.ns_per_segment?, r.min_iou_over_lights?));
     let mut series: Vec<Series> = Vec::new();
     let mut labels: Vec<&str> = Vec::new();
     for r in &of_scene {
@@ -519,7 +523,7 @@ fn frontier_plot(rows: &[FrontierRow], scene: &str, path: &Path) -> Result<()> {
     let chart = Chart {
         title: format!("Accuracy against time — {scene}"),
         x_label: "ns per segment on the scene's own render segments (routing included)".into(),
-        y_label: "lowest ground-shadow IoU over distances".into(),
+        y_label: "lowest ground-shadow IoU of a single light".into(),
         log_x: true,
         log_y: false,
         series,
@@ -546,7 +550,7 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
     for name in plots {
         s.push(Block::Figure {
             source: name.clone(),
-            caption: format!("{name}: lowest IoU against ns per segment (log scale)."),
+            caption: format!("{name}: lowest single-light IoU against ns per segment (log scale)."),
         });
     }
     let dash = |v: Option<String>| v.unwrap_or_else(|| "—".into());

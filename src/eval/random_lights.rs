@@ -126,7 +126,11 @@ pub fn random_light_set(
             (result.elevation, result.azimuth) = ground.angles_of(light.position);
             let clip = clipping(ground, &light_samples, truth);
             let distance = light.position.length();
-            LightEntry::of(&result, (distance, distance), light.radius, radii.0, clip)
+            let mut entry =
+                LightEntry::of(&result, (distance, distance), light.radius, radii.0, clip);
+            // Drawn in the training shell: every random light counts.
+            entry.on_bounding_sphere = false;
+            entry
         })
         .collect();
     LightSet::of(entries)

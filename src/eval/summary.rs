@@ -137,6 +137,9 @@ pub struct EvalSummary {
     pub hybrid_sweep: Vec<HybridPoint>,
     /// Mean ground-shadow IoU of the other geometric back ends against the truth.
     pub reference_iou: BTreeMap<TimedBackend, f64>,
+    /// Lowest single-light IoU (outside the bounding sphere) of the other
+    /// geometric back ends against the truth.
+    pub reference_iou_min_over_lights: BTreeMap<TimedBackend, f64>,
     /// Querying the network from the light end against from the shading point.
     pub query_end: QueryEndStudy,
     /// How the model was trained (preset, samples, epochs, seconds, file size).
