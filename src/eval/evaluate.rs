@@ -17,7 +17,8 @@ use super::figures::{
 use super::ground::{iou_by_distance, mask_confusion, DistanceIou, GroundSettings};
 use super::hybrid_sweep::{hybrid_sweep, HybridPoint};
 use super::per_light::{
-    fixed_clippings, fixed_light_set, mask_by_distance, mask_outside_sphere, LightSet,
+    asked_phantom, fixed_clippings, fixed_light_set, mask_by_distance, mask_outside_sphere,
+    LightSet,
 };
 use super::per_ray::{per_ray_accuracy, PerRayAccuracy};
 use super::query_end::{query_end_study, QueryEndStudy};
@@ -370,12 +371,7 @@ fn summarise(
         worst_light: measured.ground.lights.worst_light().cloned(),
         mask_by_distance: mask_by_distance(ious),
         mask_outside_sphere: mask_outside_sphere(ious, scene.normalisation.r_min),
-        mask_false_positive_rate_asked: ious
-            .iter()
-            .fold(crate::metrics::Confusion::default(), |sum, r| {
-                sum.merged(r.confusion_asked)
-            })
-            .false_positive_rate(),
+        mask_false_positive_rate_asked: asked_phantom(ious),
         random_lights: RandomLightsSummary::of(&measured.ground.random, &settings.random_lights),
         shadow_region: ShadowRegionSummary {
             dilation: settings.sweep.shadow_dilation,

@@ -13,7 +13,7 @@
 //! from [`super::per_ray`]) its silhouette-band accuracy at every width.
 
 use super::ground::{iou_by_distance, mask_confusion, GroundSettings};
-use super::per_light::{fixed_light_set, mask_outside_sphere};
+use super::per_light::{asked_phantom, fixed_light_set, mask_outside_sphere};
 use crate::visibility::hybrid::HybridVisibility;
 use crate::visibility::neural::RayClassifier;
 use crate::visibility::Visibility;
@@ -72,11 +72,6 @@ pub fn hybrid_sweep(
         });
         let counts = hybrid.counts();
         let unconfident = counts.traced.saturating_sub(routed.1);
-        let asked = rows
-            .iter()
-            .fold(crate::metrics::Confusion::default(), |sum, r| {
-                sum.merged(r.confusion_asked)
-            });
         points.push(HybridPoint {
             confidence: tau,
             min_iou: rows.iter().map(|r| r.iou).fold(f64::INFINITY, f64::min),
@@ -85,7 +80,7 @@ pub fn hybrid_sweep(
             mask_false_positive_rate: masks.false_positive_rate(),
             min_iou_over_lights: fixed_light_set(&rows, &[], r_min).iou_min,
             leak_outside_sphere: mask_outside_sphere(&rows, r_min).leak,
-            mask_false_positive_rate_asked: asked.false_positive_rate(),
+            mask_false_positive_rate_asked: asked_phantom(&rows),
             band_accuracy: BTreeMap::new(),
             handed_back: unconfident as f64 / routed.0.max(1) as f64,
             traced_fraction: counts.traced_fraction(),

@@ -223,6 +223,15 @@ pub fn mask_by_distance(rows: &[DistanceIou]) -> BTreeMap<String, MaskRates> {
         .collect()
 }
 
+/// The phantom rate over the asked pixels of every distance's masks.
+pub fn asked_phantom(rows: &[DistanceIou]) -> f64 {
+    rows.iter()
+        .fold(Confusion::default(), |sum, row| {
+            sum.merged(row.confusion_asked)
+        })
+        .false_positive_rate()
+}
+
 /// Leak and phantom pooled over the distances outside the bounding sphere `r_min`.
 pub fn mask_outside_sphere(rows: &[DistanceIou], r_min: f32) -> MaskRates {
     let outside = rows
