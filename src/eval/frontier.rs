@@ -4,8 +4,9 @@
 //! Contract. [`run_frontier`] evaluates each model with [`evaluate`] on the scene
 //! whose content hash its file records (a full report per model under
 //! `dir/<scene>/<label>/`), then writes `dir/frontier.csv`, `dir/frontier.json`,
-//! one plot per scene `dir/frontier_<scene>.png` (lowest ground-shadow IoU over
-//! the light distances against ns per query, log x) and `dir/index.html`.
+//! one plot per scene `dir/frontier_<scene>.png` (the lowest ground-shadow IoU of
+//! a single light outside the bounding sphere against ns per query, log x) and
+//! `dir/index.html`.
 //!
 //! One row per point: a model's learned back end (`network`), the same model's
 //! hybrid at every τ (`hybrid`), its exact mode (`exact`), and per scene the
@@ -78,6 +79,10 @@ pub struct FrontierRow {
     pub min_iou: Option<f64>,
     /// Mean ground-shadow IoU over the light distances.
     pub mean_iou: Option<f64>,
+    /// Lowest IoU of any single fixed light outside the bounding sphere.
+    pub min_iou_over_lights: Option<f64>,
+    /// Lowest IoU of the random lights (learned points: the network's).
+    pub random_min_iou: Option<f64>,
     /// Silhouette-band accuracy at 0.01 rad.
     pub band_accuracy: Option<f64>,
     /// Image-space light leak rate.
@@ -223,6 +228,8 @@ fn model_rows(summary: &EvalSummary, label: &str) -> Vec<FrontierRow> {
         confidence: None,
         min_iou: Some(summary.iou_min),
         mean_iou: Some(summary.iou_mean),
+        min_iou_over_lights: Some(summary.iou_min_over_lights),
+        random_min_iou: Some(summary.random_lights.iou_min),
         band_accuracy: summary.band_accuracy.get("0.01").copied(),
         mask_false_negative_rate: Some(summary.mask_false_negative_rate),
         mask_false_positive_rate: Some(summary.mask_false_positive_rate),
@@ -248,7 +255,9 @@ fn model_rows(summary: &EvalSummary, label: &str) -> Vec<FrontierRow> {
             confidence: Some(point.confidence),
             min_iou: Some(point.min_iou),
             mean_iou: Some(point.mean_iou),
-            band_accuracy: None,
+            min_iou_over_lights: Some(point.min_iou_over_lights),
+            random_min_iou: None,
+            band_accuracy: point.band_accuracy.get("0.01").copied(),
             mask_false_negative_rate: Some(point.mask_false_negative_rate),
             mask_false_positive_rate: Some(point.mask_false_positive_rate),
             flip_shadow: None,
@@ -264,6 +273,8 @@ fn model_rows(summary: &EvalSummary, label: &str) -> Vec<FrontierRow> {
         kind: PointKind::Exact,
         min_iou: Some(exact.iou_min),
         mean_iou: None,
+        min_iou_over_lights: Some(exact.iou_min_over_lights),
+        random_min_iou: None,
         band_accuracy: None,
         mask_false_negative_rate: Some(exact.mask_false_negative_rate),
         mask_false_positive_rate: Some(exact.mask_false_positive_rate),
@@ -307,6 +318,13 @@ fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
             confidence: None,
             min_iou: iou,
             mean_iou: iou,
+            // The truth agrees with itself at every light; another tracer's
+            // random lights are not measured.
+            min_iou_over_lights: match kind {
+                PointKind::Embree => Some(1.0),
+                _ => summary.reference_iou_min_over_lights.get(&backend).copied(),
+            },
+            random_min_iou: (kind == PointKind::Embree).then_some(1.0),
             band_accuracy: None,
             mask_false_negative_rate: None,
             mask_false_positive_rate: None,
@@ -327,7 +345,7 @@ fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
 }
 
 /// The CSV header, in the order of [`csv_cells`].
-pub const CSV_HEADER: [&str; 21] = [
+pub const CSV_HEADER: [&str; 23] = [
     "scene",
     "label",
     "kind",
@@ -335,6 +353,8 @@ pub const CSV_HEADER: [&str; 21] = [
     "confidence",
     "min_iou",
     "mean_iou",
+    "min_iou_over_lights",
+    "random_min_iou",
     "band_accuracy_0.01",
     "mask_false_negative_rate",
     "mask_false_positive_rate",
@@ -363,6 +383,8 @@ pub fn csv_cells(row: &FrontierRow) -> Vec<String> {
         row.confidence.map_or(String::new(), |t| format!("{t}")),
         f(row.min_iou),
         f(row.mean_iou),
+        f(row.min_iou_over_lights),
+        f(row.random_min_iou),
         f(row.band_accuracy),
         f(row.mask_false_negative_rate),
         f(row.mask_false_positive_rate),
@@ -443,11 +465,11 @@ fn scene_names(rows: &[FrontierRow]) -> Vec<String> {
     names
 }
 
-/// One scene's plot: lowest IoU against ns per query (log x); one series per
+/// One scene's plot: the lowest single-light IoU against ns per query (log x); one series per
 /// model's network, one line per model's hybrid, the geometric back ends.
 fn frontier_plot(rows: &[FrontierRow], scene: &str, path: &Path) -> Result<()> {
     let of_scene: Vec<&FrontierRow> = rows.iter().filter(|r| r.scene == scene).collect();
-    let point = |r: &FrontierRow| Some((r.ns_per_segment?, r.min_iou?));
+    let point = |r: &FrontierRow| Some((r.ns_per_segment?, r.min_iou_over_lights?));
     let mut series: Vec<Series> = Vec::new();
     let mut labels: Vec<&str> = Vec::new();
     for r in &of_scene {
@@ -501,7 +523,7 @@ fn frontier_plot(rows: &[FrontierRow], scene: &str, path: &Path) -> Result<()> {
     let chart = Chart {
         title: format!("Accuracy against time — {scene}"),
         x_label: "ns per segment on the scene's own render segments (routing included)".into(),
-        y_label: "lowest ground-shadow IoU over distances".into(),
+        y_label: "lowest ground-shadow IoU of a single light".into(),
         log_x: true,
         log_y: false,
         series,
@@ -519,7 +541,8 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
          receiver back end, batch by batch — through the interface the renderer calls, routing, network and \
          fallback tracing included; the median of alternating rounds in the same run. The network alone is a \
          column of its own. IoU is the ground-shadow IoU by light distance (lowest and mean over the \
-         distances); light leak and phantom are image-space rates over the same masks; FLIP is over the soft \
+         distances, each distance a mean over its directions), the lowest of any single light outside the \
+         bounding sphere, and the lowest of the random lights; light leak and phantom are image-space rates over the same masks; FLIP is over the soft \
          sweep's shadow regions; differing pixels count the exact mode's sweep renders against the truth's. \
          Each model's full evaluation report is linked in the JSON and CSV."
             .into(),
@@ -527,7 +550,7 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
     for name in plots {
         s.push(Block::Figure {
             source: name.clone(),
-            caption: format!("{name}: lowest IoU against ns per segment (log scale)."),
+            caption: format!("{name}: lowest single-light IoU against ns per segment (log scale)."),
         });
     }
     let dash = |v: Option<String>| v.unwrap_or_else(|| "—".into());
@@ -538,8 +561,10 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
             "label",
             "kind",
             "τ",
-            "lowest IoU",
+            "lowest IoU (distance mean)",
             "mean IoU",
+            "lowest single light",
+            "lowest random light",
             "band acc. 0.01",
             "light leak",
             "phantom",
@@ -566,6 +591,8 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
                     dash(r.confidence.map(|t| format!("{t}"))),
                     dash(r.min_iou.map(number)),
                     dash(r.mean_iou.map(number)),
+                    dash(r.min_iou_over_lights.map(number)),
+                    dash(r.random_min_iou.map(number)),
                     dash(r.band_accuracy.map(percent)),
                     dash(r.mask_false_negative_rate.map(percent)),
                     dash(r.mask_false_positive_rate.map(percent)),
@@ -629,6 +656,8 @@ mod tests {
             confidence: None,
             min_iou: Some(1.0),
             mean_iou: Some(1.0),
+            min_iou_over_lights: None,
+            random_min_iou: Some(1.0),
             band_accuracy: None,
             mask_false_negative_rate: None,
             mask_false_positive_rate: None,
@@ -647,7 +676,7 @@ mod tests {
         let text = to_csv(&[row]);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines[0].split(',').count(), CSV_HEADER.len());
-        assert_eq!(lines[1], "s,l,embree,,,1,1,,,,,25.5,,25.5,,,,,,,");
+        assert_eq!(lines[1], "s,l,embree,,,1,1,,1,,,,,25.5,,25.5,,,,,,,");
     }
 
     #[test]
