@@ -16,9 +16,9 @@
 //! | layer | modules | what they hold |
 //! |---|---|---|
 //! | 0 | [`error`] | the crate's error type |
-//! | 1 | [`geometry`], [`metrics`], [`support`] | rays and frames; image and classification metrics; atomic output files, the thread pool, the plot font |
+//! | 1 | [`geometry`], [`metrics`], [`support`] | rays and frames; image and classification metrics; atomic output files, keyed random streams, the thread pool, the plot font |
 //! | 2 | [`scene`] | the scene format, meshes, validation, normalisation |
-//! | 3 | [`sampling`] | keyed random streams, warps, Algorithm 1 |
+//! | 3 | [`sampling`] | warps, Algorithm 1 (and the keyed streams, re-exported) |
 //! | 4 | [`nn`] | the network, its training step, optimiser and model files |
 //! | 5 | [`visibility`] | the batched `Visibility` trait; the neural and hybrid back ends |
 //! | 6 | [`accel`] | Embree, the BVH, brute force, closest-hit queries |

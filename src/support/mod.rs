@@ -2,8 +2,9 @@
 //! crate but [`crate::Error`]: bounded reads of the user's files, atomic output
 //! files, their partials, the no-clobber rule and the locks that tell live
 //! writers from dead ones, clean stops on signals, the thread pool, progress
-//! bars, the plot font, the one chart builder, the one PNG writer, a cache
-//! prefetch hint and the one switch between vector instruction sets.
+//! bars, the keyed random streams, the plot font, the one chart builder, the one
+//! PNG writer, a cache prefetch hint and the one switch between vector
+//! instruction sets.
 
 pub mod chart;
 pub mod clobber;
@@ -17,4 +18,5 @@ pub mod plot_font;
 pub mod png;
 pub mod prefetch;
 pub mod progress;
+pub mod rng;
 pub mod threads;
