@@ -21,6 +21,10 @@
 //! # torus = { major_radius = 1, minor_radius = 0.4, major_segments = 64, minor_segments = 32 }
 //! # sphere_mesh = { radius = 1, rings = 32, segments = 64 }
 //! # lattice = { cells = 2, rod_radius = 0.04, sides = 8 }  thin rods on a cubic grid
+//! # zoo = { kind = "tree", seed = 7 }  a procedural shape of the zoo (scene::zoo):
+//! #   kind: tree, star, lattice, knot, shell, plate or blob; seed: an integer ≥ 0,
+//! #   the shape a function of kind and seed alone; seeds ≥ 1000 are the held-out
+//! #   test half (scenes/zoo/README.md): nothing is tuned on them
 //! rotation_deg = [0, 45, 0]       # optional, about x then y then z, before normalisation
 //! subdivisions = 3                # optional: each triangle split into a grid of 4ⁿ
 //!                                 # (edges cut in 2ⁿ parts: same surface, 4ⁿ× the triangles)

@@ -22,6 +22,7 @@ pub mod procedural;
 pub mod records;
 pub mod triangulate;
 pub mod validated;
+pub mod zoo;
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};

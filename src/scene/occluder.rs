@@ -1,5 +1,6 @@
 //! The `[occluder]` table: exactly one shape (an OBJ mesh, an analytic sphere, a
-//! cube, a torus, a UV sphere mesh, a lattice of rods) and an optional rotation,
+//! cube, a torus, a UV sphere mesh, a lattice of rods, a shape of the zoo) and an
+//! optional rotation,
 //! and how each shape is checked and built into geometry in source units (rotated,
 //! not yet normalised). Every error names its field (`occluder.torus.minor_radius`).
 //!
@@ -7,6 +8,7 @@
 //! shape key or more than one is a parse error naming the keys it may hold (and
 //! toml's line), an unknown key one naming that key.
 
+use crate::scene::zoo::{self, ZooKind};
 use crate::scene::{mesh, procedural, Geometry, Sphere};
 use crate::{Error, Result};
 use glam::Vec3;
@@ -45,6 +47,8 @@ pub enum OccluderShape {
     SphereMesh(SphereMeshFile),
     /// `lattice`: a procedural lattice of thin rods.
     Lattice(LatticeFile),
+    /// `zoo`: a shape of the procedural zoo, from its kind and seed.
+    Zoo(ZooFile),
 }
 
 /// The keys `[occluder]` may hold: one per shape, `rotation_deg` and
@@ -58,12 +62,13 @@ enum OccluderKey {
     Torus,
     SphereMesh,
     Lattice,
+    Zoo,
     RotationDeg,
     Subdivisions,
 }
 
 /// The shape keys, as the errors list them.
-const SHAPE_KEYS: &str = "`mesh`, `sphere`, `cube`, `torus`, `sphere_mesh`, `lattice`";
+const SHAPE_KEYS: &str = "`mesh`, `sphere`, `cube`, `torus`, `sphere_mesh`, `lattice`, `zoo`";
 
 impl<'de> Deserialize<'de> for OccluderFile {
     /// The table key by key, each shape's value deserialised as its own record
@@ -92,6 +97,7 @@ impl<'de> Deserialize<'de> for OccluderFile {
                         OccluderKey::Torus => OccluderShape::Torus(map.next_value()?),
                         OccluderKey::SphereMesh => OccluderShape::SphereMesh(map.next_value()?),
                         OccluderKey::Lattice => OccluderShape::Lattice(map.next_value()?),
+                        OccluderKey::Zoo => OccluderShape::Zoo(map.next_value()?),
                         OccluderKey::RotationDeg => {
                             rotation_deg = Some(map.next_value()?);
                             continue;
@@ -190,6 +196,17 @@ pub struct LatticeFile {
     pub sides: u32,
 }
 
+/// `occluder.zoo`: the shape of `kind` and `seed` (see [`zoo`]); seeds from
+/// [`zoo::HELD_OUT_SEEDS_FROM`] on are the held-out test half.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ZooFile {
+    /// The kind's name: one of [`ZooKind::names`].
+    pub kind: String,
+    /// The seed (an integer ≥ 0): the shape is a function of kind and seed alone.
+    pub seed: u64,
+}
+
 fn one() -> f32 {
     1.0
 }
@@ -251,6 +268,7 @@ pub(super) fn build_occluder(
         OccluderShape::Torus(torus) => build_torus(torus).map_err(field)?,
         OccluderShape::SphereMesh(sphere) => build_sphere_mesh(sphere).map_err(field)?,
         OccluderShape::Lattice(lattice) => build_lattice(lattice).map_err(field)?,
+        OccluderShape::Zoo(shape) => build_zoo(shape).map_err(field)?,
     };
     if let Some(levels) = occluder.subdivisions {
         let triangles = geometry.triangle_count() as u64;
@@ -316,6 +334,21 @@ fn build_lattice(lattice: &LatticeFile) -> std::result::Result<Geometry, String>
     let rods = 3 * (lattice.cells as u64 + 1).pow(2);
     check_triangle_budget("occluder.lattice", rods * (4 * lattice.sides as u64 - 4))?;
     Ok(procedural::lattice(lattice.cells, radius, lattice.sides))
+}
+
+/// Check `occluder.zoo`'s kind and generate the shape (its triangle count is
+/// checked after generation: every kind stays far below the budget).
+fn build_zoo(shape: &ZooFile) -> std::result::Result<Geometry, String> {
+    let kind = ZooKind::from_name(&shape.kind).ok_or_else(|| {
+        format!(
+            "occluder.zoo.kind: unknown kind {:?}; the kinds are {}",
+            shape.kind,
+            ZooKind::names()
+        )
+    })?;
+    let geometry = zoo::generate(kind, shape.seed);
+    check_triangle_budget("occluder.zoo", geometry.triangle_count() as u64)?;
+    Ok(geometry)
 }
 
 /// Check a length is finite and > 0.

@@ -34,6 +34,11 @@ pub enum Domain {
     Calibration = 9,
     /// The rays that check a calibration's thresholds.
     CalibrationHeldOut = 10,
+    /// The procedural shape zoo's draws, keyed by the shape's kind (a shape is a
+    /// function of its kind and seed only; no training, evaluation or preset
+    /// stream shares this key). The value leaves room below it: keys need only
+    /// differ.
+    Zoo = 16,
 }
 
 /// SplitMix64's finaliser: a bijective mix of 64 bits.
