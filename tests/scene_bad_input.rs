@@ -290,6 +290,14 @@ const BAD_SCENES: &[(&str, &[&str])] = &[
     ("version = 1\n[occluder]\ntorus = { major_segments = 100000, minor_segments = 100000 }\n", &["occluder.torus", "exceed"]),
     ("version = 1\n[occluder]\nsphere_mesh = { rings = 1 }\n", &["occluder.sphere_mesh.rings"]),
     ("version = 1\n[occluder]\ncube = {}\nrotation_deg = [0, inf, 0]\n", &["occluder.rotation_deg"]),
+    ("version = 1\n[occluder]\nzoo = { kind = \"cloud\", seed = 1 }\n", &["occluder.zoo.kind", "\"cloud\"", "`tree`", "`star`", "`lattice`", "`knot`", "`shell`", "`plate`", "`blob`"]),
+    ("version = 1\n[occluder]\nzoo = { kind = \"tree\" }\n", &["line 3", "missing field `seed`"]),
+    ("version = 1\n[occluder]\nzoo = { seed = 4 }\n", &["line 3", "missing field `kind`"]),
+    ("version = 1\n[occluder]\nzoo = { kind = \"knot\", seed = -1 }\n", &["line 3", "-1"]),
+    ("version = 1\n[occluder]\nzoo = { kind = \"knot\", seed = 1.5 }\n", &["line 3", "seed"]),
+    ("version = 1\n[occluder]\nzoo = { kind = \"knot\", seed = 1, size = 2 }\n", &["line 3", "unknown field `size`"]),
+    ("version = 1\n[occluder]\nzoo = { kind = 3, seed = 1 }\n", &["line 3", "kind"]),
+    ("version = 1\n[occluder]\nzoo = { kind = \"blob\", seed = 1 }\ncube = {}\n", &["occluder: give exactly one", "`zoo`", "got 2"]),
     ("version = 1\n[occluder]\nmesh = \"nowhere.obj\"\n", &["occluder.mesh", "nowhere.obj: file not found"]),
     ("version = 1\n[occluder]\nmesh = \".\"\n", &["occluder.mesh", "is a directory"]),
     ("version = 1\n[occluder]\ncube = {}\n[sampling]\nalpha = 1.0\n", &["sampling.alpha", "[0, 1)", "got 1"]),
@@ -391,6 +399,7 @@ fn the_binary_exits_2_naming_the_file_for_every_bad_mesh_and_scene() {
         "unknown_key.toml",
         "negative_light_radius.toml",
         "bad_mesh.toml",
+        "bad_zoo_kind.toml",
     ] {
         paths.push(data(&format!("scenes/{name}")));
     }
@@ -412,6 +421,15 @@ fn the_binary_exits_2_naming_the_file_for_every_bad_mesh_and_scene() {
     assert_eq!(code, 2);
     assert!(
         stderr.contains("lights[0].radius: must be ≥ 0, got -1"),
+        "{stderr}"
+    );    let (code, _, stderr) = rayvis(&[
+        "info",
+        data("scenes/bad_zoo_kind.toml").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(
+        stderr.contains("occluder.zoo.kind: unknown kind \"spiral\"")
+            && stderr.contains("`tree`, `star`, `lattice`, `knot`, `shell`, `plate`, `blob`"),
         "{stderr}"
     );
 }
