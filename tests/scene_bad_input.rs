@@ -422,10 +422,8 @@ fn the_binary_exits_2_naming_the_file_for_every_bad_mesh_and_scene() {
     assert!(
         stderr.contains("lights[0].radius: must be ≥ 0, got -1"),
         "{stderr}"
-    );    let (code, _, stderr) = rayvis(&[
-        "info",
-        data("scenes/bad_zoo_kind.toml").to_str().unwrap(),
-    ]);
+    );
+    let (code, _, stderr) = rayvis(&["info", data("scenes/bad_zoo_kind.toml").to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(
         stderr.contains("occluder.zoo.kind: unknown kind \"spiral\"")

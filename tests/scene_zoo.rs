@@ -62,7 +62,10 @@ fn the_generator_is_deterministic_and_different_seeds_give_different_shapes() {
         assert!(first == elsewhere, "{kind:?}: another thread differs");
         for other in [4, 1003] {
             let different = bytes_of(&zoo::generate(kind, other));
-            assert!(first.0 != different.0, "{kind:?}: seeds 3 and {other} agree");
+            assert!(
+                first.0 != different.0,
+                "{kind:?}: seeds 3 and {other} agree"
+            );
         }
     }
 }
@@ -93,7 +96,10 @@ fn root(parent: &mut [usize], mut i: usize) -> usize {
 fn assert_closed_oriented_components(name: &str, geometry: &Geometry) -> usize {
     let mut directed: HashMap<(u32, u32), u32> = HashMap::new();
     for t in &geometry.triangles {
-        assert!(t[0] != t[1] && t[1] != t[2] && t[2] != t[0], "{name}: {t:?}");
+        assert!(
+            t[0] != t[1] && t[1] != t[2] && t[2] != t[0],
+            "{name}: {t:?}"
+        );
         for k in 0..3 {
             *directed.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
         }
@@ -109,7 +115,10 @@ fn assert_closed_oriented_components(name: &str, geometry: &Geometry) -> usize {
     let mut parent: Vec<usize> = (0..geometry.positions.len()).collect();
     for t in &geometry.triangles {
         for k in 1..3 {
-            let (a, b) = (root(&mut parent, t[0] as usize), root(&mut parent, t[k] as usize));
+            let (a, b) = (
+                root(&mut parent, t[0] as usize),
+                root(&mut parent, t[k] as usize),
+            );
             parent[a] = b;
         }
     }
@@ -119,7 +128,10 @@ fn assert_closed_oriented_components(name: &str, geometry: &Geometry) -> usize {
         *volumes.entry(root(&mut parent, t[0] as usize)).or_default() += a.dot(b.cross(c)) / 6.0;
     }
     for (component, volume) in &volumes {
-        assert!(*volume > 0.0, "{name}: component of vertex {component} has volume {volume}");
+        assert!(
+            *volume > 0.0,
+            "{name}: component of vertex {component} has volume {volume}"
+        );
     }
     volumes.len()
 }
@@ -142,8 +154,8 @@ fn every_zoo_scene_loads_closed_outward_non_degenerate_and_within_budget() {
     assert!(files.len() >= 24, "{} zoo scenes", files.len());
     for path in &files {
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
-        let scene = Scene::load(path, &SceneOverrides::default())
-            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let scene =
+            Scene::load(path, &SceneOverrides::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
         let geometry = &scene.geometry;
         let triangles = geometry.triangle_count() as u64;
         assert!(
@@ -159,7 +171,11 @@ fn every_zoo_scene_loads_closed_outward_non_degenerate_and_within_budget() {
         assert!(area > 1e-10, "{name}: a triangle of area {area}");
         // Normalisation as for every occluder: centred, inside r_min = 1.
         let bounds = geometry.bounds();
-        assert!(bounds.center().length() < 1e-5, "{name}: {}", bounds.center());
+        assert!(
+            bounds.center().length() < 1e-5,
+            "{name}: {}",
+            bounds.center()
+        );
         let limit = 1.0 / (1.0 + scene.sampling.alpha) + 1e-6;
         let farthest = geometry.farthest_vertex_distance_squared().sqrt();
         assert!(farthest <= limit, "{name}: a vertex at {farthest}");
@@ -195,7 +211,10 @@ fn the_zoo_files_state_and_keep_the_split() {
             zoo::is_held_out(seed),
             "{file}: seed {seed} against the split at {HELD_OUT_SEEDS_FROM}"
         );
-        assert!(pairs.insert((kind.clone(), seed)), "{file}: repeats a shape");
+        assert!(
+            pairs.insert((kind.clone(), seed)),
+            "{file}: repeats a shape"
+        );
         halves.entry(half).or_default().insert(kind);
         *counts.entry(half).or_default() += 1;
         assert_eq!(scene_setup(&path), bunny, "{file}: not the bunny's set-up");

@@ -122,7 +122,13 @@ impl Solid {
     /// point i spanned by `normals[i]` (unit, across the curve) and
     /// `normals[i] × tangent`: `2 · centres.len() · sides` triangles, closed
     /// because the curve is. Point i's tangent is the central difference.
-    pub fn push_swept_loop(&mut self, centres: &[DVec3], normals: &[DVec3], radius: f64, sides: u32) {
+    pub fn push_swept_loop(
+        &mut self,
+        centres: &[DVec3],
+        normals: &[DVec3],
+        radius: f64,
+        sides: u32,
+    ) {
         let (m, n) = (centres.len(), sides as usize);
         let first = self.next_index();
         for i in 0..m {
@@ -140,8 +146,12 @@ impl Solid {
         for i in 0..m {
             for j in 0..n {
                 // As the torus: ∂p/∂(along) × ∂p/∂(around) = normal at θ = 0, outward.
-                let (p00, p10, p11, p01) =
-                    (index(i, j), index(i + 1, j), index(i + 1, j + 1), index(i, j + 1));
+                let (p00, p10, p11, p01) = (
+                    index(i, j),
+                    index(i + 1, j),
+                    index(i + 1, j + 1),
+                    index(i, j + 1),
+                );
                 self.triangles.push([p00, p10, p11]);
                 self.triangles.push([p00, p11, p01]);
             }
@@ -179,7 +189,11 @@ mod tests {
         // Prismatoid of similar polygons: h/3 (A₁ + A₂ + √(A₁A₂)).
         let (a1, a2) = (polygon_area(9, 0.3), polygon_area(9, 0.1));
         let exact = height / 3.0 * (a1 + a2 + (a1 * a2).sqrt());
-        assert!((volume(&frustum) - exact).abs() < 1e-12, "{}", volume(&frustum));
+        assert!(
+            (volume(&frustum) - exact).abs() < 1e-12,
+            "{}",
+            volume(&frustum)
+        );
         assert_eq!(frustum.triangles.len(), 4 * 9 - 4);
         let mut cone = Solid::default();
         cone.push_cone(from, to, 0.2, 10);

@@ -156,7 +156,9 @@ fn thicken(sheet: &Sheet, top: impl Fn(DVec3) -> DVec3, bottom: impl Fn(DVec3) -
     let n = sheet.points.len() as u32;
     let mut solid = Solid::default();
     solid.positions.extend(sheet.points.iter().map(|&p| top(p)));
-    solid.positions.extend(sheet.points.iter().map(|&p| bottom(p)));
+    solid
+        .positions
+        .extend(sheet.points.iter().map(|&p| bottom(p)));
     let directed: FxHashSet<(u32, u32)> = sheet
         .triangles
         .iter()
@@ -367,8 +369,14 @@ mod tests {
     fn a_shell_holds_the_closed_form_volume_of_a_shell_less_its_hole_sectors() {
         let (thickness, radii) = (0.1, [0.5, 0.3]);
         let holes = vec![
-            Hole { centre: DVec3::Z, radius: radii[0] },
-            Hole { centre: -DVec3::X, radius: radii[1] },
+            Hole {
+                centre: DVec3::Z,
+                radius: radii[0],
+            },
+            Hole {
+                centre: -DVec3::X,
+                radius: radii[1],
+            },
         ];
         let solid = shell_solid(thickness, holes);
         // Shell (4π/3)(1 − (1 − t)³), less the share (1 − cos ρ)/2 of each hole.
@@ -383,7 +391,12 @@ mod tests {
     #[test]
     fn a_plate_holds_its_area_times_its_thickness_flat_and_folded() {
         let (half_depth, thickness) = (0.75, 0.04);
-        let hole = || vec![Hole { centre: DVec3::new(0.3, 0.1, 0.0), radius: 0.2 }];
+        let hole = || {
+            vec![Hole {
+                centre: DVec3::new(0.3, 0.1, 0.0),
+                radius: 0.2,
+            }]
+        };
         let exact = (2.0 * 2.0 * half_depth - std::f64::consts::PI * 0.04) * thickness;
         for angle in [0.0, 1.2] {
             let fold = Fold {
@@ -396,7 +409,10 @@ mod tests {
             // Bending keeps volume (the layers stretch and shrink alike about
             // the mid-plane); the inscribed hole polygon adds a little.
             let relative = (volume(&solid) - exact).abs() / exact;
-            assert!(relative < 5e-3, "fold {angle}: relative volume error {relative}");
+            assert!(
+                relative < 5e-3,
+                "fold {angle}: relative volume error {relative}"
+            );
         }
     }
 
@@ -417,7 +433,10 @@ mod tests {
             assert!((speed - 1.0).abs() < 1e-4, "s = {s}: speed {speed}");
             let h = 0.02;
             let apart = (fold.bend(p + h * DVec3::Z) - fold.bend(p - h * DVec3::Z)).length();
-            assert!((apart - 2.0 * h).abs() < 1e-9, "s = {s}: layers {apart} apart");
+            assert!(
+                (apart - 2.0 * h).abs() < 1e-9,
+                "s = {s}: layers {apart} apart"
+            );
         }
     }
 }
