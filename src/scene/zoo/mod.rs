@@ -9,8 +9,8 @@
 //! give different shapes. Every shape is a union of closed components, each
 //! closed and consistently wound (every edge shared by exactly two of its
 //! triangles, once in each direction, normals outward), with no zero-area
-//! triangle, between a few thousand and about 45 000 triangles, in units of
-//! about one (the scene loader normalises it like any occluder).
+//! triangle, from about 1 500 to about 40 000 triangles (far below the
+//! scene's budget), in units of about one (the scene loader normalises it like any occluder).
 //!
 //! The kinds: [`ZooKind::Tree`] (branching tubes), [`ZooKind::Star`] (thin
 //! spikes on a ball), [`ZooKind::Lattice`] (rods on a jittered grid),
