@@ -37,11 +37,16 @@ pub enum Domain {
     /// The evaluation's random lights, keyed by light (read by
     /// `eval::random_lights` only: never by training, a preset or a threshold).
     RandomLights = 11,
+    /// The procedural shape zoo's draws, keyed by the shape's kind (a shape is a
+    /// function of its kind and seed only; no training, evaluation or preset
+    /// stream shares this key). The value leaves room below it: keys need only
+    /// differ.
+    Zoo = 16,
 }
 
 impl Domain {
     /// Every domain, in the order of their keys.
-    pub const ALL: [Domain; 11] = [
+    pub const ALL: [Domain; 12] = [
         Domain::Dataset,
         Domain::Render,
         Domain::WeightInit,
@@ -53,6 +58,7 @@ impl Domain {
         Domain::Calibration,
         Domain::CalibrationHeldOut,
         Domain::RandomLights,
+        Domain::Zoo,
     ];
 }
 
@@ -120,10 +126,13 @@ mod tests {
                 | Domain::HardRays
                 | Domain::Calibration
                 | Domain::CalibrationHeldOut
-                | Domain::RandomLights => d as u64,
+                | Domain::RandomLights
+                | Domain::Zoo => d as u64,
             })
             .collect();
-        assert_eq!(keys, (1..=11).collect::<Vec<u64>>());
+        let mut expected: Vec<u64> = (1..=11).collect();
+        expected.push(16);
+        assert_eq!(keys, expected);
         // For several seeds and light indices, the random-light stream's
         // parameters and first draws differ from those of every other domain at
         // every index near it (a training stream keyed by a nearby row or epoch).
