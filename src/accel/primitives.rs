@@ -33,6 +33,45 @@ pub fn intersect_triangle(ray: &Ray, v0: Vec3, v1: Vec3, v2: Vec3) -> Option<Tri
     ShearedRay::new(ray).intersect(ray.t_max, v0, v1, v2)
 }
 
+/// Woop et al.'s per-ray constants: the axes `[kx, ky, kz]` (`kz` the largest
+/// direction component, `kx`/`ky` swapped when it is negative, which keeps the
+/// winding) and the shear `[sx, sy, sz] = [d_kx/d_kz, d_ky/d_kz, 1/d_kz]`. A vertex
+/// `a` relative to the origin maps to `(a_kx − sx·a_kz, a_ky − sy·a_kz, sz·a_kz)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shear {
+    /// `[kx, ky, kz]`.
+    pub axes: [usize; 3],
+    /// `[sx, sy, sz]`.
+    pub shear: [f32; 3],
+}
+
+impl Shear {
+    /// The permutation and shear of `direction` (without branches: the axis
+    /// of random directions is unpredictable).
+    #[inline]
+    pub fn new(direction: Vec3) -> Shear {
+        let d = direction.to_array();
+        let a = direction.abs().to_array();
+        // kz: x when it is the strictly largest of the three, else y when it
+        // beats z, else z (ties go to the later axis).
+        let x_beats_y = a[0] > a[1];
+        let x_wins = x_beats_y & (a[0] > a[2]);
+        let y_wins = !x_beats_y & (a[1] > a[2]);
+        let kz = 2 - 2 * usize::from(x_wins) - usize::from(y_wins);
+        const NEXT: [usize; 3] = [1, 2, 0];
+        let (mut kx, mut ky) = (NEXT[kz], NEXT[NEXT[kz]]);
+        // A negative kz flips the handedness: swap kx and ky.
+        if d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let shear = [d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]];
+        Shear {
+            axes: [kx, ky, kz],
+            shear,
+        }
+    }
+}
+
 /// A ray prepared for many watertight triangle tests.
 ///
 /// Woop et al.'s permutation (the largest direction component becomes z) and
@@ -52,25 +91,9 @@ impl ShearedRay {
     /// Precompute the permutation (largest direction component becomes z) and shear.
     #[inline]
     pub fn new(ray: &Ray) -> ShearedRay {
-        let dir = ray.direction;
-        let abs = dir.abs();
-        let kz = if abs.x > abs.y {
-            if abs.x > abs.z {
-                0
-            } else {
-                2
-            }
-        } else if abs.y > abs.z {
-            1
-        } else {
-            2
-        };
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        if dir[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
-        let (sx, sy, sz) = (dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]);
+        let Shear { axes, shear } = Shear::new(ray.direction);
+        let [kx, ky, kz] = axes;
+        let [sx, sy, sz] = shear;
         let unit = |axis: usize| Vec3::AXES[axis];
         ShearedRay {
             origin: ray.origin,

@@ -15,9 +15,14 @@ pub const MAX_COORDINATE: f32 = 1e18;
 /// components beyond 1.844e18, so Embree and the BVH answer any other ray "no hit".
 #[inline]
 pub fn is_traceable(ray: &Ray) -> bool {
-    ray.is_valid()
-        && ray.origin.abs().max_element() <= MAX_COORDINATE
-        && ray.direction.abs().max_element() <= MAX_COORDINATE
+    // Without branches (`&`, `|`): `|x| ≤ MAX_COORDINATE` is false for NaN and
+    // ±∞, so it checks finiteness too; `!=` counts −0.0 as zero, as `Vec3`'s does.
+    let within = |v: f32| v.abs() <= MAX_COORDINATE;
+    let (o, d) = (ray.origin, ray.direction);
+    (within(o.x) & within(o.y) & within(o.z))
+        & (within(d.x) & within(d.y) & within(d.z))
+        & ((d.x != 0.0) | (d.y != 0.0) | (d.z != 0.0))
+        & (ray.t_max >= 0.0)
 }
 
 /// Check that `geometry` has at least one primitive, finite vertices of magnitude
