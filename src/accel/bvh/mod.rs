@@ -16,6 +16,7 @@
 //! quantises and sorts in `f32`, and the frame keeps that independent of the
 //! scene's scale.
 
+pub mod leaves;
 pub mod traverse;
 pub mod validate;
 pub mod wide;
