@@ -55,10 +55,20 @@ fn main() {
     let scene = Scene::load(std::path::Path::new(scene_path), &SceneOverrides::default())
         .expect("scene loads");
     let rays = algorithm1_rays(&scene.sampling, 7, count);
+    let started = Instant::now();
     let bvh = Bvh::build(&scene.geometry).expect("bvh builds");
+    let bvh_build = started.elapsed().as_secs_f64();
+    let started = Instant::now();
     let embree = Embree::build(&scene.geometry)
         .expect("embree builds")
         .with_query_path(QueryPath::Single);
+    let embree_build = started.elapsed().as_secs_f64();
+    println!(
+        "build: bvh {bvh_build:.3} s ({:?}), embree {embree_build:.3} s",
+        bvh.summary()
+    );
+    let (nodes, packets) = bvh.occlusion_work(&rays[..rays.len().min(100_000)]);
+    println!("per ray: {nodes:.2} nodes visited, {packets:.2} packets tested");
     let (mut best_bvh, mut best_embree) = (f64::INFINITY, f64::INFINITY);
     for round in 0..rounds {
         let skip = (0.0, 0.0, 0);

@@ -23,6 +23,7 @@
 //! The sign of each component (its bit, so −0.0 counts as negative) picks which of
 //! a box's planes is near.
 
+use super::validate::is_traceable;
 use super::wide::{unpack_leaf, WideBvh, WideNode, LOWER, UPPER, WIDTH};
 use crate::geometry::Ray;
 use crate::support::isa::Isa;
@@ -56,22 +57,26 @@ impl BoxRay {
     /// Prepare `ray` (finite origin and direction, direction not zero).
     #[inline]
     pub fn new(ray: &Ray) -> BoxRay {
-        let largest = ray.direction.abs().max_element();
+        let [x, y, z] = ray.direction.to_array();
+        // `>` rather than `f32::max`: the components are finite, and this is a
+        // single instruction.
+        let larger = |a: f32, b: f32| if a > b { a } else { b };
+        let largest = larger(larger(x.abs(), y.abs()), z.abs());
         // 2^e with e = −floor(log2 largest): the largest component lands in [1, 2).
-        let exponent = ((largest.to_bits() >> 23) & 0xff) as i32 - 127;
-        let scale = f32::from_bits(((127 - exponent.clamp(-126, 126)) as u32) << 23);
-        let to_box = f32::from_bits(((127 + exponent.clamp(-126, 126)) as u32) << 23);
-        let direction = (ray.direction * scale).to_array();
-        let inverse = direction.map(|component| 1.0 / component);
+        let exponent = (((largest.to_bits() >> 23) & 0xff) as i32 - 127).clamp(-126, 126);
+        let scale = f32::from_bits(((127 - exponent) as u32) << 23);
+        let to_box = f32::from_bits(((127 + exponent) as u32) << 23);
+        let direction = [x * scale, y * scale, z * scale];
+        let inverse = [1.0 / direction[0], 1.0 / direction[1], 1.0 / direction[2]];
         // A set sign bit (−0.0 included) makes the upper plane the near one.
-        let negative = direction.map(|component| (component.to_bits() >> 31) as usize);
-        let near = [0, 1, 2].map(|axis| LOWER + axis + (UPPER - LOWER) * negative[axis]);
-        let far = [0, 1, 2].map(|axis| UPPER + axis - (UPPER - LOWER) * negative[axis]);
+        let negative = |axis: usize| (direction[axis].to_bits() >> 31) as usize;
+        let near = |axis: usize| LOWER + axis + (UPPER - LOWER) * negative(axis);
+        let far = |axis: usize| UPPER + axis - (UPPER - LOWER) * negative(axis);
         BoxRay {
             origin: ray.origin.to_array(),
             inverse,
-            near,
-            far,
+            near: [near(0), near(1), near(2)],
+            far: [far(0), far(1), far(2)],
             to_box,
             t_max: ray.t_max * to_box,
         }
@@ -142,21 +147,18 @@ mod avx2 {
         (mask & ((1 << WIDTH) - 1), entry)
     }
 
-    /// Any-hit traversal with the AVX2 kernel.
+    /// Any-hit traversal of every segment with the AVX2 kernel.
     #[target_feature(enable = "avx2")]
-    pub fn occluded<L: FnMut(std::ops::Range<usize>) -> bool>(
+    pub fn occluded_batch<O: super::Occluders>(
         bvh: &super::WideBvh,
-        ray: &BoxRay,
+        occluders: &O,
+        segments: &[crate::geometry::Ray],
+        answers: &mut [bool],
         stack: &mut [MaybeUninit<u32>],
-        leaf: L,
-    ) -> bool {
-        super::occluded_with(
-            bvh,
-            ray,
-            stack,
-            |node, t_max| node_hits(node, ray, t_max).0,
-            leaf,
-        )
+    ) {
+        super::occluded_batch_with(bvh, occluders, segments, answers, stack, |node, ray| {
+            node_hits(node, ray, ray.t_max).0
+        })
     }
 
     /// Nearest-first traversal with the AVX2 kernel.
@@ -207,27 +209,27 @@ fn prefetch_node(bvh: &WideBvh, index: u32) {
 }
 
 /// Any-hit traversal: true as soon as `leaf` reports a hit in one of the leaves
-/// whose boxes the ray touches. `stack` must hold `7·depth + 1` entries.
+/// whose boxes the ray touches (`kernel` gives the children a node's slab test
+/// keeps). `stack` must hold `7·depth + 1` entries.
 #[inline(always)]
 fn occluded_with<K, L>(
     bvh: &WideBvh,
-    ray: &BoxRay,
     stack: &mut [MaybeUninit<u32>],
     kernel: K,
     mut leaf: L,
 ) -> bool
 where
-    K: Fn(&WideNode, f32) -> u32,
+    K: Fn(&WideNode) -> u32,
     L: FnMut(Range<usize>) -> bool,
 {
     let mut top = 0;
     let mut current = 0u32;
     loop {
         let node = bvh.node(current);
-        let hits = kernel(node, ray.t_max);
+        let hits = kernel(node);
         // Start fetching the inner children hit while the leaves are tested.
         let mut inner = hits & node.inner;
-        let mut pending = inner;
+        let mut pending = if bvh.prefetch { inner } else { 0 };
         while pending != 0 {
             prefetch_node(
                 bvh,
@@ -262,6 +264,61 @@ where
         top -= 1;
         // SAFETY: every entry below the old `top` was written by a push.
         current = unsafe { stack[top].assume_init() };
+    }
+}
+
+/// [`occluded_with`] with the portable kernel, counting the nodes visited in
+/// `nodes`.
+pub fn occluded_counting(
+    bvh: &WideBvh,
+    ray: &BoxRay,
+    stack: &mut [MaybeUninit<u32>],
+    nodes: &mut usize,
+    leaf: impl FnMut(Range<usize>) -> bool,
+) -> bool {
+    let counter = std::cell::Cell::new(0usize);
+    let hit = occluded_with(
+        bvh,
+        stack,
+        |node| {
+            counter.set(counter.get() + 1);
+            node_hits_portable(node, ray, ray.t_max).0
+        },
+        leaf,
+    );
+    *nodes += counter.get();
+    hit
+}
+
+/// [`occluded_with`] over every segment of a batch: untraceable segments
+/// ([`is_traceable`]) are answered `false` without a walk, the others walk
+/// the tree with `kernel` and the occluders' leaf test, each with fresh
+/// per-ray leaf state.
+#[inline(always)]
+fn occluded_batch_with<O, K>(
+    bvh: &WideBvh,
+    occluders: &O,
+    segments: &[Ray],
+    answers: &mut [bool],
+    stack: &mut [MaybeUninit<u32>],
+    kernel: K,
+) where
+    O: Occluders,
+    K: Fn(&WideNode, &BoxRay) -> u32,
+{
+    for (segment, answer) in segments.iter().zip(answers.iter_mut()) {
+        if !is_traceable(segment) {
+            *answer = false;
+            continue;
+        }
+        let ray = BoxRay::new(segment);
+        let mut state = O::State::default();
+        *answer = occluded_with(
+            bvh,
+            stack,
+            |node| kernel(node, &ray),
+            |leaf| occluders.any_hit(&mut state, segment, leaf),
+        );
     }
 }
 
@@ -320,6 +377,18 @@ fn closest_with<K, L>(
     }
 }
 
+/// The leaf test of an any-hit traversal: what the leaf items of a tree are
+/// and how a segment is tested against a range of them. Implementations mark
+/// [`Occluders::any_hit`] `#[inline(always)]` so that it is compiled into each
+/// kernel's traversal.
+pub trait Occluders {
+    /// Per-segment state of the leaf tests (e.g. the ray prepared for the
+    /// triangle test at the first leaf it reaches), fresh for every segment.
+    type State: Default;
+    /// True when `segment` hits an item of `leaf`.
+    fn any_hit(&self, state: &mut Self::State, segment: &Ray, leaf: Range<usize>) -> bool;
+}
+
 /// The kernel to run, chosen once per tree by what the CPU supports.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kernel {
@@ -348,36 +417,44 @@ impl Kernel {
     }
 }
 
-/// Any-hit traversal of `bvh` for `ray` with `kernel`; `leaf` tests a leaf's
-/// primitive range on the caller's ray.
+/// The traversal stack for `bvh`: on the stack of the caller when the tree is
+/// shallow enough (almost always), else on the heap.
+macro_rules! with_stack {
+    ($bvh:expr, $item:ty, |$stack:ident| $body:expr) => {{
+        // Uninitialised: clearing 1 KiB per ray cost a tenth of the traversal.
+        let mut array = [MaybeUninit::<$item>::uninit(); STACK_SIZE];
+        let mut heap = Vec::new();
+        let $stack: &mut [MaybeUninit<$item>] = if 7 * $bvh.depth < STACK_SIZE {
+            &mut array
+        } else {
+            heap.resize(7 * $bvh.depth + 1, MaybeUninit::uninit());
+            &mut heap
+        };
+        $body
+    }};
+}
+
+/// Any-hit traversal of `bvh` for every segment of `segments` with `kernel`:
+/// `answers[i]` is true when `segments[i]` hits one of `occluders`' items (false
+/// for untraceable segments). One call per batch, so that the kernel's setup is
+/// paid once per batch, not per ray.
 #[inline]
-pub fn occluded<L: FnMut(Range<usize>) -> bool>(
+pub fn occluded_batch<O: Occluders>(
     bvh: &WideBvh,
     kernel: Kernel,
-    ray: &BoxRay,
-    leaf: L,
-) -> bool {
-    // Uninitialised: clearing 1 KiB per ray cost a tenth of the traversal.
-    let mut array = [MaybeUninit::<u32>::uninit(); STACK_SIZE];
-    let mut heap = Vec::new();
-    let stack: &mut [MaybeUninit<u32>] = if 7 * bvh.depth < STACK_SIZE {
-        &mut array
-    } else {
-        heap.resize(7 * bvh.depth + 1, MaybeUninit::uninit());
-        &mut heap
-    };
-    match kernel {
+    occluders: &O,
+    segments: &[Ray],
+    answers: &mut [bool],
+) {
+    assert_eq!(segments.len(), answers.len(), "one answer per segment");
+    with_stack!(bvh, u32, |stack| match kernel {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Kernel::Avx2` is only chosen when the CPU reports AVX2.
-        Kernel::Avx2 => unsafe { avx2::occluded(bvh, ray, stack, leaf) },
-        _ => occluded_with(
-            bvh,
-            ray,
-            stack,
-            |node, t| node_hits_portable(node, ray, t).0,
-            leaf,
-        ),
-    }
+        Kernel::Avx2 => unsafe { avx2::occluded_batch(bvh, occluders, segments, answers, stack) },
+        _ => occluded_batch_with(bvh, occluders, segments, answers, stack, |node, ray| {
+            node_hits_portable(node, ray, ray.t_max).0
+        }),
+    })
 }
 
 /// Nearest-first traversal of `bvh` for `ray` with `kernel`; `leaf` returns the
@@ -389,15 +466,7 @@ pub fn closest<L: FnMut(Range<usize>) -> Option<f32>>(
     ray: &BoxRay,
     leaf: L,
 ) {
-    let mut array = [MaybeUninit::<(u32, f32)>::uninit(); STACK_SIZE];
-    let mut heap = Vec::new();
-    let stack: &mut [MaybeUninit<(u32, f32)>] = if 7 * bvh.depth < STACK_SIZE {
-        &mut array
-    } else {
-        heap.resize(7 * bvh.depth + 1, MaybeUninit::uninit());
-        &mut heap
-    };
-    match kernel {
+    with_stack!(bvh, (u32, f32), |stack| match kernel {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Kernel::Avx2` is only chosen when the CPU reports AVX2.
         Kernel::Avx2 => unsafe { avx2::closest(bvh, ray, stack, leaf) },
@@ -408,7 +477,7 @@ pub fn closest<L: FnMut(Range<usize>) -> Option<f32>>(
             |node, t| node_hits_portable(node, ray, t),
             leaf,
         ),
-    }
+    })
 }
 
 #[cfg(test)]

@@ -1,8 +1,8 @@
-//! The BVH's node layout: an uncompressed 8-wide tree with the topology of obvhs's
-//! CWBVH (its SAH-driven BVH2 → BVH8 collapse) and exact `f32` child boxes.
+//! The BVH's node layout: an uncompressed 8-wide tree with exact `f32` child
+//! boxes (the topology comes from [`super::collapse`]).
 //!
-//! obvhs stores child boxes quantised to 8 bits per plane relative to the node,
-//! which suits a GPU's bandwidth; on a CPU, turning those bytes back into floats
+//! Quantised child boxes (obvhs's CWBVH, 8 bits per plane relative to the node)
+//! suit a GPU's bandwidth; on a CPU, turning those bytes back into floats
 //! dominated the traversal (see `docs/bvh.md`). Here each [`WideNode`] holds its
 //! eight children's boxes as six rows of eight floats (`lo x, lo y, lo z, hi x,
 //! hi y, hi z`), so one 8-lane load per plane tests all eight children.
@@ -12,15 +12,14 @@
 //! * a child slot is an internal node (bit set in [`WideNode::inner`]), a leaf (bit
 //!   set in [`WideNode::leaves`]) or empty (neither; its box is empty: `lo = +∞`,
 //!   `hi = −∞`, so every slab test misses it);
-//! * a leaf's entry in [`WideNode::children`] packs its first primitive (bits
-//!   0–27) and its primitive count minus one (bits 28–30), primitives being
-//!   indices into the leaf-ordered primitive arrays;
+//! * a leaf's entry in [`WideNode::children`] packs its first leaf item (bits
+//!   0–27) and its item count minus one (bits 28–30), items being indices into
+//!   the tree owner's leaf-ordered arrays (triangle packets, spheres);
 //! * every child box contains the boxes of everything below it, and each leaf's box
-//!   contains its primitives' boxes (which the caller has already inflated).
+//!   contains its items' boxes (which the caller has already inflated).
 
 use crate::{Error, Result};
 use obvhs::aabb::Aabb;
-use obvhs::cwbvh::CwBvh;
 
 /// Children per node.
 pub const WIDTH: usize = 8;
@@ -29,9 +28,9 @@ pub const WIDTH: usize = 8;
 pub const LOWER: usize = 0;
 /// Row of the upper x planes.
 pub const UPPER: usize = 3;
-/// Largest primitive count of one leaf (3 bits of the packed entry).
-pub const MAX_LEAF_PRIMITIVES: usize = 8;
-/// Largest number of primitives a tree can address (28 bits).
+/// Largest item count of one leaf (3 bits of the packed entry).
+pub const MAX_LEAF_ITEMS: usize = 8;
+/// Largest number of leaf items a tree can address (28 bits).
 pub const MAX_PRIMITIVES: usize = 1 << 28;
 
 /// One node: the boxes of its eight children and what each child is.
@@ -50,7 +49,7 @@ pub struct WideNode {
 
 impl WideNode {
     /// A node with eight empty slots.
-    fn empty() -> WideNode {
+    pub(super) fn empty() -> WideNode {
         let mut bounds = [[f32::INFINITY; WIDTH]; 6];
         for row in &mut bounds[UPPER..] {
             *row = [f32::NEG_INFINITY; WIDTH];
@@ -85,7 +84,7 @@ impl WideNode {
 /// Pack a leaf's first primitive and count.
 #[inline]
 pub fn pack_leaf(first: usize, count: usize) -> u32 {
-    debug_assert!(first < MAX_PRIMITIVES && (1..=MAX_LEAF_PRIMITIVES).contains(&count));
+    debug_assert!(first < MAX_PRIMITIVES && (1..=MAX_LEAF_ITEMS).contains(&count));
     first as u32 | ((count as u32 - 1) << 28)
 }
 
@@ -105,6 +104,9 @@ pub struct WideBvh {
     nodes: Vec<WideNode>,
     /// Depth of the tree (1 for a root whose children are all leaves).
     pub depth: usize,
+    /// Whether traversals prefetch the inner children they are about to visit
+    /// (worth it only when the tree does not stay in the caches).
+    pub prefetch: bool,
 }
 
 impl WideBvh {
@@ -117,74 +119,61 @@ impl WideBvh {
     #[inline(always)]
     pub fn node(&self, index: u32) -> &WideNode {
         debug_assert!((index as usize) < self.nodes.len());
-        // SAFETY: `from_cwbvh` checked every inner child index against the node
-        // count, the root exists (a CWBVH always has one), and `nodes` is private.
+        // SAFETY: `from_nodes` checked every inner child index against the node
+        // count and that the root exists, and `nodes` is private.
         unsafe { self.nodes.get_unchecked(index as usize) }
     }
 
-    /// Convert obvhs's CWBVH: `boxes[i]` is the (inflated) box of the primitive in
-    /// leaf slot `i`, i.e. of `cwbvh.primitive_indices[i]`.
-    pub fn from_cwbvh(cwbvh: &CwBvh, boxes: &[Aabb]) -> Result<WideBvh> {
-        if boxes.len() >= MAX_PRIMITIVES || boxes.len() != cwbvh.primitive_indices.len() {
-            return Err(Error::input(format!(
-                "the BVH holds at most {} primitives, got {}",
-                MAX_PRIMITIVES - 1,
-                boxes.len()
-            )));
+    /// A tree from nodes whose topology is set (children, `leaves`, `inner`) but
+    /// not their boxes: each leaf's box becomes the union of `item_boxes` over
+    /// its range, each inner child's the union of its node's slots, bottom up.
+    /// Fails when an inner child does not follow its parent or a leaf refers
+    /// past the end of `item_boxes`.
+    pub(super) fn from_nodes(mut nodes: Vec<WideNode>, item_boxes: &[Aabb]) -> Result<WideBvh> {
+        if nodes.is_empty() || item_boxes.len() >= MAX_PRIMITIVES {
+            return Err(Error::runtime(
+                "a BVH needs a root and fewer than 2^28 leaf items",
+            ));
         }
-        if cwbvh.nodes.is_empty() {
-            return Err(Error::runtime("obvhs built a BVH without a root node"));
-        }
-        let mut nodes = vec![WideNode::empty(); cwbvh.nodes.len()];
-        let mut node_boxes = vec![Aabb::empty(); cwbvh.nodes.len()];
-        let mut depths = vec![1usize; cwbvh.nodes.len()];
-        // Children have larger indices than their parents, so one pass from the last
-        // node up sees every child's box before its parent needs it.
-        for index in (0..cwbvh.nodes.len()).rev() {
-            let source = &cwbvh.nodes[index];
-            let node = &mut nodes[index];
+        let mut node_boxes = vec![Aabb::empty(); nodes.len()];
+        let mut depths = vec![1usize; nodes.len()];
+        for index in (0..nodes.len()).rev() {
             let mut total = Aabb::empty();
-            let mut inner_rank = 0;
             for slot in 0..WIDTH {
-                let meta = source.child_meta[slot];
-                if meta == 0 {
-                    continue;
-                }
-                let child_box = if source.imask & (1 << slot) != 0 {
-                    // Internal child: the nodes below are numbered in slot order.
-                    let child = source.child_base_idx as usize + inner_rank;
-                    inner_rank += 1;
-                    if child <= index || child >= cwbvh.nodes.len() {
+                let node = &nodes[index];
+                let entry = node.children[slot];
+                let child_box = if node.inner & (1 << slot) != 0 {
+                    let child = entry as usize;
+                    if child <= index || child >= nodes.len() {
                         return Err(Error::runtime(format!(
                             "BVH node {index} refers to child {child} out of order"
                         )));
                     }
-                    node.children[slot] = child as u32;
-                    node.inner |= 1 << slot;
                     depths[index] = depths[index].max(depths[child] + 1);
                     node_boxes[child]
-                } else {
-                    // Leaf child: low 5 bits offset, high 3 bits the count in unary.
-                    let first = source.primitive_base_idx as usize + (meta & 0x1f) as usize;
-                    let count = (meta >> 5).count_ones() as usize;
-                    if first + count > boxes.len() {
+                } else if node.leaves & (1 << slot) != 0 {
+                    let range = unpack_leaf(entry);
+                    if range.end > item_boxes.len() {
                         return Err(Error::runtime(format!(
-                            "BVH node {index} refers to primitives past the end"
+                            "BVH node {index} refers to leaf items past the end"
                         )));
                     }
-                    node.children[slot] = pack_leaf(first, count);
-                    node.leaves |= 1 << slot;
-                    boxes[first..first + count]
+                    item_boxes[range]
                         .iter()
                         .fold(Aabb::empty(), |sum, b| sum.union(b))
+                } else {
+                    continue;
                 };
-                node.set_box(slot, &child_box);
+                nodes[index].set_box(slot, &child_box);
                 total = total.union(&child_box);
             }
             node_boxes[index] = total;
         }
-        let depth = depths.first().copied().unwrap_or(1);
-        Ok(WideBvh { nodes, depth })
+        Ok(WideBvh {
+            nodes,
+            depth: depths[0],
+            prefetch: true,
+        })
     }
 
     /// Check the layout's contract (module docs) against the primitive boxes; the
