@@ -225,26 +225,54 @@ fn import_graph(source_root: &Path) -> BTreeMap<Vec<String>, BTreeSet<Vec<String
             .find(|prefix| modules.contains(prefix))
             .unwrap_or_else(|| vec![path[0].clone()])
     };
+    let codes: Vec<(Vec<String>, String)> = files
+        .iter()
+        .map(|file| {
+            let source = std::fs::read_to_string(file).unwrap();
+            let code = strip_test_items(&strip_comments_and_strings(&source));
+            (module_of(source_root, file), code)
+        })
+        .collect();
+    let macros = macro_modules(&codes);
     let mut graph = BTreeMap::new();
-    for file in &files {
-        let module = module_of(source_root, file);
-        let source = std::fs::read_to_string(file).unwrap();
-        let code = strip_test_items(&strip_comments_and_strings(&source));
+    for (module, code) in &codes {
+        let module = module.clone();
         let mut targets = BTreeSet::new();
-        for path in crate_paths(&code) {
+        for path in crate_paths(code) {
             let path = match path[0].as_str() {
                 "Error" | "Result" => vec!["error".to_string()],
+                name if macros.contains_key(name) => macros[name].clone(),
                 _ => path,
             };
             targets.insert(resolve(&path));
         }
-        for path in super_paths(&code, &module) {
+        for path in super_paths(code, &module) {
             targets.insert(resolve(&path));
         }
         targets.remove(&module);
         graph.insert(module, targets);
     }
     graph
+}
+
+/// The module of the file that defines each macro (`macro_rules! name`): a
+/// `#[macro_export]` macro is named `crate::name!` wherever it is defined, and
+/// naming it imports that module.
+fn macro_modules(codes: &[(Vec<String>, String)]) -> BTreeMap<String, Vec<String>> {
+    let mut macros = BTreeMap::new();
+    for (module, code) in codes {
+        let mut rest = code.as_str();
+        while let Some(start) = rest.find("macro_rules!") {
+            rest = &rest[start + "macro_rules!".len()..];
+            let name: String = rest
+                .trim_start()
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            macros.insert(name, module.clone());
+        }
+    }
+    macros
 }
 
 /// Paths named through `super::` from the file of module `module`, made absolute.
@@ -358,7 +386,7 @@ fn every_top_level_module_has_a_layer() {
 }
 
 /// The checker itself, on code written to break the rules: it must see through
-/// brace groups, `super::`, comments, strings and test modules.
+/// brace groups, `super::`, comments, strings, test modules and exported macros.
 #[test]
 fn the_checker_finds_upward_imports_and_cycles_it_is_shown() {
     let root = tempfile::tempdir().unwrap();
@@ -382,9 +410,26 @@ fn the_checker_finds_upward_imports_and_cycles_it_is_shown() {
     write("nn/mod.rs", "pub mod a;\npub mod b;\n");
     write("nn/a.rs", "use super::b::Thing;\n");
     write("nn/b.rs", "fn f() { crate::nn::a::g(); }\n");
+    // Exported macros belong to the module that defines them: geometry's may be
+    // named from nn, nn's not from geometry.
+    write(
+        "geometry/vector.rs",
+        "#[macro_export]\nmacro_rules! lanes { () => {} }\nfn f() { crate::widen!(); }\n",
+    );
+    write(
+        "nn/c.rs",
+        "#[macro_export]\nmacro_rules! widen { () => {} }\nfn f() { crate::lanes!(); }\n",
+    );
     let graph = import_graph(root.path());
     let upward = upward_imports(&graph);
-    assert_eq!(upward, vec!["scene → nn".to_string()], "{upward:?}");
+    assert_eq!(
+        upward,
+        vec![
+            "geometry::vector → nn::c".to_string(),
+            "scene → nn".to_string()
+        ],
+        "{upward:?}"
+    );
     let cycles = file_cycles(&graph);
     assert_eq!(cycles, vec!["nn::a → nn::b".to_string()], "{cycles:?}");
 }
