@@ -111,8 +111,8 @@ mod tests {
     #[test]
     fn the_random_light_stream_is_disjoint_from_every_other_domain() {
         // `ALL` lists every variant once: the match is exhaustive, so a new
-        // domain that is not listed fails to compile here, and the keys 1…11
-        // are distinct.
+        // domain that is not listed fails to compile here, and the keys (1…11
+        // and the zoo's 16) are distinct.
         let keys: Vec<u64> = Domain::ALL
             .iter()
             .map(|&d| match d {
