@@ -141,9 +141,14 @@ class Scene:
 
     @property
     def faces(self) -> np.ndarray:
-        """The occluder's triangles, uint32 ``(m, 3)`` indices into :attr:`vertices`:
-        the OBJ file's faces in its order (polygons triangulated), with the
-        vertices numbered in their order of first use by the faces."""
+        """The occluder's triangles, uint32 ``(m, 3)`` indices into :attr:`vertices`,
+        the triangles every back end traces. For a mesh occluder without
+        ``subdivisions``: the OBJ file's faces in its order (polygons
+        triangulated), with the vertices numbered in their order of first use
+        by the faces. With ``subdivisions`` each of those triangles is replaced,
+        in the same order, by its grid of 4ⁿ smaller ones, and the new edge and
+        interior points are numbered after the original vertices; procedural
+        occluders (torus, lattice, zoo, ...) are numbered by their generator."""
         return self._native.faces.reshape(-1, 3)
 
     def to_normalised(self, points, direction: bool = False) -> np.ndarray:
