@@ -241,7 +241,7 @@ pub fn renderer_cost_section(report: &mut Report, summary: &EvalSummary) {
     let exact = &summary.exact;
     s.push(Block::Paragraph(format!(
         "The exact mode trusts the network only where its logit is at most {} (visible) or at least {} (occluded), \
-         thresholds fitted on {} fresh Algorithm-1 rays ({}) and checked on {} held-out ones ({} errors). Over {} \
+         thresholds fitted on {} fresh Algorithm-1 rays ({}) and checked on {} held-out ones (errors there: {}). Over {} \
          renders of the light sweep ({} pixels), {} pixels differ from the ray-traced render (largest channel \
          difference {}); it ray traced {} of the receiver's segments. Ground-shadow IoU: lowest mean over the \
          distances {}, lowest single light {}; light leak {}, phantom {}.",
