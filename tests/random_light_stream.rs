@@ -1,8 +1,8 @@
 //! The random lights of the evaluation are lights nobody chose: their stream,
 //! `Domain::RandomLights`, is read by `src/eval/random_lights.rs` alone (and
-//! declared in `src/sampling/rng.rs`), never by training, a preset, the sampler
+//! declared in `src/support/rng.rs`), never by training, a preset, the sampler
 //! or a threshold. The keys themselves are checked distinct in
-//! `sampling::rng`'s tests; this checks who reads the stream.
+//! `support::rng`'s tests; this checks who reads the stream.
 
 use std::path::{Path, PathBuf};
 
@@ -42,7 +42,7 @@ fn only_the_random_lights_module_reads_the_random_light_stream() {
     readers.sort();
     assert_eq!(
         readers,
-        vec!["src/eval/random_lights.rs", "src/sampling/rng.rs"],
+        vec!["src/eval/random_lights.rs", "src/support/rng.rs"],
         "Domain::RandomLights must stay out of training, presets and sampling"
     );
 }
