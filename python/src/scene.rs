@@ -71,7 +71,11 @@ fn occluder_rotation(path: &Path) -> rayvis::Result<Option<Mat3>> {
     {
         return Ok(None);
     }
-    let bytes = rayvis::scene::mesh::read_input_file(path)?;
+    let bytes = rayvis::scene::mesh::read_input_file(
+        path,
+        rayvis::support::input::SCENE_FILE_LIMIT,
+        "a scene file",
+    )?;
     let text = rayvis::scene::mesh::decode_text(path, &bytes)?;
     let file = rayvis::scene::format::parse_scene_text(path, text)?;
     Ok(file
