@@ -159,21 +159,23 @@ impl Solid {
     }
 }
 
+/// Signed volume of `solid` by the divergence theorem (positive for a closed,
+/// outward-wound mesh): the zoo's tests check generated parts against closed forms.
+#[cfg(test)]
+pub(super) fn signed_volume(solid: &Solid) -> f64 {
+    solid
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| solid.positions[i as usize]);
+            a.dot(b.cross(c)) / 6.0
+        })
+        .sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// Signed volume by the divergence theorem.
-    fn volume(solid: &Solid) -> f64 {
-        solid
-            .triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| solid.positions[i as usize]);
-                a.dot(b.cross(c)) / 6.0
-            })
-            .sum()
-    }
 
     /// Area of the regular `sides`-gon of circumradius `radius`.
     fn polygon_area(sides: u32, radius: f64) -> f64 {
@@ -190,15 +192,19 @@ mod tests {
         let (a1, a2) = (polygon_area(9, 0.3), polygon_area(9, 0.1));
         let exact = height / 3.0 * (a1 + a2 + (a1 * a2).sqrt());
         assert!(
-            (volume(&frustum) - exact).abs() < 1e-12,
+            (signed_volume(&frustum) - exact).abs() < 1e-12,
             "{}",
-            volume(&frustum)
+            signed_volume(&frustum)
         );
         assert_eq!(frustum.triangles.len(), 4 * 9 - 4);
         let mut cone = Solid::default();
         cone.push_cone(from, to, 0.2, 10);
         let exact = polygon_area(10, 0.2) * height / 3.0;
-        assert!((volume(&cone) - exact).abs() < 1e-12, "{}", volume(&cone));
+        assert!(
+            (signed_volume(&cone) - exact).abs() < 1e-12,
+            "{}",
+            signed_volume(&cone)
+        );
         assert_eq!(cone.triangles.len(), 2 * 10 - 2);
     }
 
@@ -217,7 +223,7 @@ mod tests {
         // Pappus: the 12-gon's area times the length of its centre's path; the
         // inscribed 512-gon path is shorter by (2π/512)²/6 of 2π, well below 1e-4.
         let exact = polygon_area(12, radius) * std::f64::consts::TAU;
-        let relative = (volume(&solid) - exact).abs() / exact;
+        let relative = (signed_volume(&solid) - exact).abs() / exact;
         assert!(relative < 1e-4, "relative volume error {relative}");
     }
 }

@@ -351,19 +351,8 @@ impl Fold {
 
 #[cfg(test)]
 mod tests {
+    use super::super::parts::signed_volume;
     use super::*;
-
-    /// Signed volume by the divergence theorem.
-    fn volume(solid: &Solid) -> f64 {
-        solid
-            .triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| solid.positions[i as usize]);
-                a.dot(b.cross(c)) / 6.0
-            })
-            .sum()
-    }
 
     #[test]
     fn a_shell_holds_the_closed_form_volume_of_a_shell_less_its_hole_sectors() {
@@ -383,7 +372,7 @@ mod tests {
         let full = 4.0 / 3.0 * std::f64::consts::PI * (1.0 - (1.0f64 - thickness).powi(3));
         let kept = 1.0 - radii.iter().map(|r| (1.0 - r.cos()) / 2.0).sum::<f64>();
         let exact = full * kept;
-        let relative = (volume(&solid) - exact).abs() / exact;
+        let relative = (signed_volume(&solid) - exact).abs() / exact;
         // The inscribed icosphere loses about 0.1 %; the polygonal holes less.
         assert!(relative < 5e-3, "relative volume error {relative}");
     }
@@ -408,7 +397,7 @@ mod tests {
             let solid = plate_solid(half_depth, thickness, hole(), &fold);
             // Bending keeps volume (the layers stretch and shrink alike about
             // the mid-plane); the inscribed hole polygon adds a little.
-            let relative = (volume(&solid) - exact).abs() / exact;
+            let relative = (signed_volume(&solid) - exact).abs() / exact;
             assert!(
                 relative < 5e-3,
                 "fold {angle}: relative volume error {relative}"
