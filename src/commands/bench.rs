@@ -23,12 +23,12 @@
 //! ([`Backend::ground_truth`]: Embree, or the BVH in a build without Embree),
 //! named in `threaded.reference`; Embree's fields are then `null`.
 
+use super::bench_dataset::generation_rate;
 use super::bench_ladder::{ladder, ladder_chart, Ladder, LadderRung};
 use crate::accel::bvh::Bvh;
 use crate::accel::{build_backend, Backend, Tracer};
 use crate::commands::common::{model_file, print_json, SceneArgs};
 use crate::crosscheck::{algorithm1_rays, measure_backends, BackendThroughput};
-use crate::dataset::generate_rows;
 use crate::dataset::write::measure_occlusion_rate;
 use crate::eval::segment_cost::{price_segments, PricedModel, PricingSettings, SegmentPricing};
 use crate::eval::segment_workload::SegmentWorkload;
@@ -38,7 +38,6 @@ use crate::nn::model::Model;
 use crate::nn::network::Network;
 use crate::nn::preset::{Preset, PresetName};
 use crate::render::{render, RenderOptions, ShadowBackends};
-use crate::sampling::rng::Domain;
 use crate::scene::{with_radius, Scene};
 use crate::support::threads::with_threads;
 use crate::train::calibrate::{calibration_for, CalibrationSettings};
@@ -360,39 +359,6 @@ fn bench_scene(
         threaded,
         segments,
     })
-}
-
-/// Rows per second of dataset generation (sampling + `labels`' answers) on the
-/// current pool, best of `repeats`.
-fn generation_rate(scene: &Scene, labels: &dyn Tracer, rays: usize, repeats: usize) -> f64 {
-    const CHUNK: usize = 1 << 16;
-    let mut best = f64::INFINITY;
-    for _ in 0..repeats.max(1) {
-        let started = Instant::now();
-        let occluded: usize = (0..rays.div_ceil(CHUNK))
-            .into_par_iter()
-            .map_init(
-                || (vec![0.0f32; Ray::ROW * CHUNK], vec![0u8; CHUNK]),
-                |(x, y), chunk| {
-                    let start = chunk * CHUNK;
-                    let len = CHUNK.min(rays - start);
-                    generate_rows(
-                        &scene.sampling,
-                        labels,
-                        3,
-                        Domain::Dataset,
-                        start as u64,
-                        &mut x[..Ray::ROW * len],
-                        &mut y[..len],
-                    );
-                    y[..len].iter().map(|&v| v as usize).sum::<usize>()
-                },
-            )
-            .sum();
-        std::hint::black_box(occluded);
-        best = best.min(started.elapsed().as_secs_f64());
-    }
-    rays as f64 / best.max(1e-9)
 }
 
 /// Nanoseconds per query of the reference (from its measured rate), the BVH and

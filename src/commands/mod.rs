@@ -1,6 +1,7 @@
 //! One module per subcommand: its clap arguments and its `run` function.
 
 pub mod bench;
+pub mod bench_dataset;
 pub mod bench_ladder;
 pub mod calibrate;
 pub mod common;
