@@ -27,6 +27,7 @@
 
 use super::segment_workload::SegmentWorkload;
 use crate::geometry::Ray;
+use crate::support::rounds::{median, rotated_rounds};
 use crate::visibility::hybrid::{HybridVisibility, LogitThresholds};
 use crate::visibility::neural::{
     segment_query, NeuralVisibility, QueryCounts, RayClassifier, SegmentQuery,
@@ -303,23 +304,24 @@ fn timed_rounds(
     workload: &SegmentWorkload,
     settings: &PricingSettings,
 ) -> Vec<Vec<f64>> {
-    let count = contenders.len();
-    let mut times = vec![Vec::new(); count];
-    for round in 0..settings.rounds.max(1) {
-        for step in 0..count {
-            let index = (round + step) % count;
-            let contender = &contenders[index].1;
+    let mut passes: Vec<Box<dyn FnMut() -> f64 + '_>> = contenders
+        .iter()
+        .map(|(_, contender)| {
             let (copies, _) = contender.pass_size(workload, settings.min_segments);
-            let seconds = match contender {
+            let pass = move || match contender {
                 Contender::Backend(backend) => time_backend(backend.as_ref(), workload, copies),
                 Contender::Network(classifier, inputs) => {
                     time_network(classifier.as_ref(), inputs, copies)
                 }
             };
-            times[index].push(seconds);
-        }
-    }
-    times
+            Box::new(pass) as Box<dyn FnMut() -> f64 + '_>
+        })
+        .collect();
+    let mut passes: Vec<&mut dyn FnMut() -> f64> = passes
+        .iter_mut()
+        .map(|pass| pass.as_mut() as &mut dyn FnMut() -> f64)
+        .collect();
+    rotated_rounds(&mut passes, settings.rounds)
 }
 
 /// One pass of `backend` over the batches repeated `copies` times.
@@ -360,17 +362,6 @@ fn time_network(classifier: &dyn RayClassifier, inputs: &[Vec<f32>], copies: u64
         .sum();
     std::hint::black_box(sum);
     start.elapsed().as_secs_f64()
-}
-
-/// Median of `values` (mean of the middle two for an even count; 0 for none).
-pub fn median(values: &[f64]) -> f64 {
-    let mut sorted = values.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    match sorted.len() {
-        0 => 0.0,
-        n if n % 2 == 1 => sorted[n / 2],
-        n => 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]),
-    }
 }
 
 /// `[lowest, highest]` of `values` (`[0, 0]` for none).
@@ -502,10 +493,7 @@ mod tests {
     }
 
     #[test]
-    fn median_and_spread_of_a_few_rounds() {
-        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
-        assert_eq!(median(&[]), 0.0);
+    fn spread_of_a_few_rounds() {
         assert_eq!(spread(&[3.0, 1.0, 2.0]), [1.0, 3.0]);
         assert_eq!(spread(&[]), [0.0, 0.0]);
     }

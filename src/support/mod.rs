@@ -19,4 +19,5 @@ pub mod png;
 pub mod prefetch;
 pub mod progress;
 pub mod rng;
+pub mod rounds;
 pub mod threads;
