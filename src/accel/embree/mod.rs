@@ -21,7 +21,11 @@
 //! and streams side by side on Algorithm-1 rays, and streams were fastest (bunny,
 //! one thread: 9.1 / 10.3 / 11.7 / 13.1 M rays/s; 1M-triangle torus:
 //! 2.1 / 2.2 / 2.3 / 2.9, on a loaded 2-core machine). [`EmbreeOptions::queries`]
-//! picks another path.
+//! picks another path. Column batches ([`Visibility::occluded_columns`], what the
+//! sampler labels) go through the same path in column form: the default stream is
+//! `rtcOccludedNp`, which reads the columns in place. `rayvis bench` times every
+//! path on the dataset's own rays (`crate::dataset::label_paths`); docs/bvh.md
+//! gives the figures behind the choice.
 //! Closest-hit batches ([`Intersector::intersect_batch`]) go through
 //! `rtcIntersect16` packets ([`closest`]).
 
@@ -147,9 +151,9 @@ impl Embree {
         }
     }
 
-    /// Occlusion of `segments` through the chosen path, no FTZ/DAZ handling.
-    fn occluded_inner(&self, segments: &[Ray], occluded: &mut [bool]) {
-        match self.options.queries {
+    /// Occlusion of `segments` through `path`, no FTZ/DAZ handling.
+    fn occluded_inner(&self, path: QueryPath, segments: &[Ray], occluded: &mut [bool]) {
+        match path {
             QueryPath::Single => {
                 for (segment, answer) in segments.iter().zip(occluded.iter_mut()) {
                     *answer = self.occluded1(segment);
@@ -303,25 +307,41 @@ impl Visibility for Embree {
         true
     }
 
+    /// Through [`EmbreeOptions::queries`] ([`Embree::occluded_through`]).
     fn occluded(&self, segments: &[Ray], occluded: &mut [bool]) {
-        assert_eq!(segments.len(), occluded.len(), "one answer per segment");
-        if self.options.flush_denormals {
-            let _guard = DenormalsFlushed::new();
-            self.occluded_inner(segments, occluded);
-        } else {
-            self.occluded_inner(segments, occluded);
-        }
+        self.occluded_through(self.options.queries, segments, occluded);
     }
 
-    /// Packet paths fill `RTCRay16`/`RTCRay8` straight from the columns (lane by
-    /// lane copies of contiguous floats); the other paths use the provided version.
+    /// Through [`EmbreeOptions::queries`] ([`Embree::occluded_columns_through`]).
     fn occluded_columns(&self, columns: [&[f32]; 6], occluded: &mut [bool]) {
+        self.occluded_columns_through(self.options.queries, columns, occluded);
+    }
+}
+
+impl Embree {
+    /// [`Visibility::occluded`] through `path`, whatever the scene's own path.
+    pub fn occluded_through(&self, path: QueryPath, segments: &[Ray], occluded: &mut [bool]) {
+        assert_eq!(segments.len(), occluded.len(), "one answer per segment");
+        let _guard = self.options.flush_denormals.then(DenormalsFlushed::new);
+        self.occluded_inner(path, segments, occluded);
+    }
+
+    /// [`Visibility::occluded_columns`] through `path`, whatever the scene's own
+    /// column path (what `rayvis bench` times path by path). Packet paths fill
+    /// `RTCRay16`/`RTCRay8` straight from the columns (lane by lane copies of
+    /// contiguous floats); streams read the columns in place (`rtcOccludedNp`).
+    pub fn occluded_columns_through(
+        &self,
+        path: QueryPath,
+        columns: [&[f32]; 6],
+        occluded: &mut [bool],
+    ) {
         assert!(
             columns.iter().all(|c| c.len() == occluded.len()),
             "one answer per ray"
         );
         let _guard = self.options.flush_denormals.then(DenormalsFlushed::new);
-        match self.options.queries {
+        match path {
             QueryPath::Packet16 => self.occluded_packet_columns::<Packet16>(columns, occluded),
             QueryPath::Packet8 => self.occluded_packet_columns::<Packet8>(columns, occluded),
             QueryPath::Stream => soa::occluded(&self.scene, columns, occluded),
