@@ -429,11 +429,14 @@ pub struct BackendThroughput {
     pub embree_stream_mrays_per_s: Option<f64>,
     /// Embree 16-packets with FTZ/DAZ set.
     pub embree_packet16_ftz_daz_mrays_per_s: Option<f64>,
-    /// The BVH.
+    /// The BVH's batch path ([`Visibility::occluded`] on blocks of rays).
     pub bvh_mrays_per_s: f64,
-    /// BVH time per ray over Embree's default path (streams).
+    /// The BVH's single-ray path ([`Bvh::occluded1`], one call per ray).
+    pub bvh_single_mrays_per_s: f64,
+    /// BVH batch time per ray over Embree's default batch path (streams).
     pub bvh_over_embree_time: Option<f64>,
-    /// BVH time per ray over Embree single rays.
+    /// BVH single-ray time over Embree's single rays (`rtcOccluded1`): one call
+    /// per ray on both sides.
     pub bvh_over_embree_single_time: Option<f64>,
 }
 
@@ -446,6 +449,19 @@ fn single_thread_seconds(backend: &dyn Visibility, rays: &[Ray], repeats: usize)
         for chunk in rays.chunks(BLOCK) {
             backend.occluded(chunk, &mut answers[..chunk.len()]);
         }
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    best
+}
+
+/// Seconds for one pass of [`Bvh::occluded1`] over `rays` (one call per ray, as
+/// Embree's `rtcOccluded1` loop is timed) on the calling thread, best of `repeats`.
+fn bvh_single_ray_seconds(bvh: &Bvh, rays: &[Ray], repeats: usize) -> f64 {
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let start = Instant::now();
+        let hits = rays.iter().filter(|ray| bvh.occluded1(ray)).count();
+        std::hint::black_box(hits);
         best = best.min(start.elapsed().as_secs_f64());
     }
     best
@@ -500,9 +516,10 @@ pub fn measure_backends(
         (None, answers.iter().filter(|&&a| a).count())
     };
     let bvh_seconds = single_thread_seconds(&bvh, &queries, repeats);
+    let bvh_single_seconds = bvh_single_ray_seconds(&bvh, &queries, repeats);
     let mrays = |seconds: f64| queries.len() as f64 / seconds.max(1e-12) / 1e6;
     let path = |index: usize| embree.map(|seconds| mrays(seconds[index]));
-    let ratio = |index: usize| embree.map(|seconds| bvh_seconds / seconds[index].max(1e-12));
+    let ratio = |bvh: f64, index: usize| embree.map(|seconds| bvh / seconds[index].max(1e-12));
     Ok(BackendThroughput {
         rays: queries.len(),
         occluded_fraction: occluded as f64 / queries.len().max(1) as f64,
@@ -512,7 +529,8 @@ pub fn measure_backends(
         embree_stream_mrays_per_s: path(3),
         embree_packet16_ftz_daz_mrays_per_s: path(4),
         bvh_mrays_per_s: mrays(bvh_seconds),
-        bvh_over_embree_time: ratio(3),
-        bvh_over_embree_single_time: ratio(0),
+        bvh_single_mrays_per_s: mrays(bvh_single_seconds),
+        bvh_over_embree_time: ratio(bvh_seconds, 3),
+        bvh_over_embree_single_time: ratio(bvh_single_seconds, 0),
     })
 }
