@@ -7,6 +7,7 @@ use rayvis::nn::file::{write, ModelMetadata};
 use rayvis::nn::network::Network;
 use rayvis::nn::preset::{Preset, PresetName};
 use rayvis::scene::{Scene, SceneOverrides};
+use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -78,6 +79,8 @@ fn bench_json_has_every_section() {
         threaded["query_ns"]["neural_thesis"].as_f64(),
         threaded["query_ns"]["neural"].as_f64()
     );
+    check_single_ray_and_batch_ratios(one_thread, threaded);
+    check_label_paths(threaded);
     let renders = threaded["render"].as_array().unwrap();
     let names: Vec<&str> = renders
         .iter()
@@ -92,6 +95,62 @@ fn bench_json_has_every_section() {
     assert!(renders
         .iter()
         .all(|r| r["camera_samples_per_s"].as_f64().unwrap() > 0.0));
+}
+
+/// The single-ray ratio is the inverse of the two single-ray rates; the batch
+/// ratio is the BVH's per-query time over Embree's on the same threads.
+fn check_single_ray_and_batch_ratios(one_thread: &Value, threaded: &Value) {
+    let bvh_single = one_thread["bvh_single_mrays_per_s"].as_f64().unwrap();
+    assert!(bvh_single > 0.0 && bvh_single.is_finite(), "{one_thread}");
+    let batch = &threaded["bvh_over_embree_batch_time"];
+    if !cfg!(feature = "embree") {
+        assert!(one_thread["bvh_over_embree_single_time"].is_null());
+        assert!(batch.is_null(), "{threaded}");
+        return;
+    }
+    let embree_single = one_thread["embree_single_mrays_per_s"].as_f64().unwrap();
+    let single = one_thread["bvh_over_embree_single_time"].as_f64().unwrap();
+    assert!(
+        (single - embree_single / bvh_single).abs() < 1e-9 * single,
+        "{one_thread}"
+    );
+    let per_query = &threaded["query_ns"];
+    let expected = per_query["bvh"].as_f64().unwrap() / per_query["embree"].as_f64().unwrap();
+    assert!(
+        (batch.as_f64().unwrap() - expected).abs() < 1e-9 * expected,
+        "{threaded}"
+    );
+}
+
+/// Every Embree entry point is timed on the dataset's rays, and the fastest is
+/// the one named; without Embree the section is empty.
+fn check_label_paths(threaded: &Value) {
+    let rates = threaded["label_path_rays_per_s"].as_object().unwrap();
+    if !cfg!(feature = "embree") {
+        assert!(rates.is_empty(), "{threaded}");
+        assert!(threaded["fastest_label_path"].is_null());
+        assert!(threaded["samples_over_fastest"].is_null());
+        return;
+    }
+    let mut paths: Vec<&str> = rates.keys().map(String::as_str).collect();
+    paths.sort_unstable();
+    let expected = [
+        "rtcOccluded1",
+        "rtcOccluded16",
+        "rtcOccluded1M",
+        "rtcOccluded8",
+        "rtcOccludedNp",
+    ];
+    assert_eq!(paths, expected);
+    let (fastest, best) = rates
+        .iter()
+        .map(|(path, rate)| (path.as_str(), rate.as_f64().unwrap()))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    assert_eq!(threaded["fastest_label_path"], fastest);
+    let samples = threaded["samples_per_s"].as_f64().unwrap();
+    let over = threaded["samples_over_fastest"].as_f64().unwrap();
+    assert!((over - samples / best).abs() < 1e-9 * over, "{threaded}");
 }
 
 #[test]

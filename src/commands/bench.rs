@@ -23,7 +23,7 @@
 //! ([`Backend::ground_truth`]: Embree, or the BVH in a build without Embree),
 //! named in `threaded.reference`; Embree's fields are then `null`.
 
-use super::bench_dataset::generation_rate;
+use super::bench_dataset::{dataset_rates, print_label_paths};
 use super::bench_ladder::{ladder, ladder_chart, Ladder, LadderRung};
 use crate::accel::bvh::Bvh;
 use crate::accel::{build_backend, Backend, Tracer};
@@ -166,6 +166,17 @@ pub struct ThreadedBench {
     pub raw_reference_rays_per_s: f64,
     /// `samples_per_s / raw_reference_rays_per_s`.
     pub samples_over_raw: f64,
+    /// Embree's occlusion paths on the generator's own rays and threads, rays per
+    /// second by entry point (empty without Embree).
+    pub label_path_rays_per_s: BTreeMap<String, f64>,
+    /// The fastest of those paths (`null` without Embree).
+    pub fastest_label_path: Option<String>,
+    /// `samples_per_s` over the fastest path's rate (`null` without Embree).
+    pub samples_over_fastest: Option<f64>,
+    /// The BVH's batch time per query over Embree's batch path (`rtcOccluded1M`
+    /// streams) on these threads and the Algorithm-1 rays of `query_ns`
+    /// (`null` without Embree).
+    pub bvh_over_embree_batch_time: Option<f64>,
     /// Nanoseconds per shadow query, by back end.
     pub query_ns: QueryNanoseconds,
     /// Render throughput per geometric back end (`null` with `--no-render`).
@@ -297,12 +308,13 @@ fn bench_scene(
     let backends = measure_backends(&scene.geometry, &scene.sampling, args.rays, 7, args.repeats)?;
     let figure = |value: Option<f64>| value.map_or("n/a".to_string(), |v| format!("{v:.2}"));
     eprintln!(
-        "  back ends (1 thread, Mrays/s): embree single {}, packet8 {}, packet16 {}, stream {}, bvh {:.2}; bvh/embree time {}× (vs single rays {}×)",
+        "  back ends (1 thread, Mrays/s): embree single {}, packet8 {}, packet16 {}, stream {}, bvh batch {:.2}, bvh single {:.2}; bvh/embree time: batch/stream {}×, single/single {}×",
         figure(backends.embree_single_mrays_per_s),
         figure(backends.embree_packet8_mrays_per_s),
         figure(backends.embree_packet16_mrays_per_s),
         figure(backends.embree_stream_mrays_per_s),
         backends.bvh_mrays_per_s,
+        backends.bvh_single_mrays_per_s,
         figure(backends.bvh_over_embree_time),
         figure(backends.bvh_over_embree_single_time)
     );
@@ -313,8 +325,9 @@ fn bench_scene(
         args.threads,
         || -> Result<(Option<SegmentBench>, ThreadedBench)> {
             let queries = algorithm1_rays(&scene.sampling, 11, args.rays);
-            let raw_rate = measure_occlusion_rate(reference.as_ref(), &queries, args.repeats);
-            let samples_rate = generation_rate(scene, reference.as_ref(), args.rays, args.repeats);
+            let rates =
+                dataset_rates(scene, reference.as_ref(), &queries, args.rays, args.repeats)?;
+            let (raw_rate, samples_rate) = (rates.raw_reference_rays_per_s, rates.samples_per_s);
             eprintln!(
                 "  dataset ({} threads): {:.2} M samples/s vs raw {} {:.2} M rays/s = {:.2}×",
                 args.threads,
@@ -323,6 +336,7 @@ fn bench_scene(
                 raw_rate / 1e6,
                 samples_rate / raw_rate
             );
+            print_label_paths(&rates);
             let query_ns = query_costs(scene, reference_backend, &bvh, &queries, raw_rate, args)?;
             // The BVH renders beside the reference, unless it is the reference.
             let mut tracers: Vec<(Backend, &dyn Tracer)> =
@@ -345,6 +359,13 @@ fn bench_scene(
                     samples_per_s: samples_rate,
                     raw_reference_rays_per_s: raw_rate,
                     samples_over_raw: samples_rate / raw_rate,
+                    fastest_label_path: rates.fastest.as_ref().map(|(path, _)| path.clone()),
+                    samples_over_fastest: rates
+                        .fastest
+                        .as_ref()
+                        .map(|(_, rate)| samples_rate / rate),
+                    label_path_rays_per_s: rates.label_paths,
+                    bvh_over_embree_batch_time: query_ns.embree.map(|embree| query_ns.bvh / embree),
                     query_ns,
                     render,
                 },
