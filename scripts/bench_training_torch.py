@@ -55,8 +55,11 @@ def run(command: list, **kwargs) -> subprocess.CompletedProcess:
 
 
 def make_data(args, work: Path) -> tuple:
-    """The training and validation files (seeds 0 and 1), made once per work folder."""
-    train, validation = work / f"train-{args.rows}.npz", work / f"val-{args.val_rows}.npz"
+    """The training and validation files (seeds 0 and 1), made once per work
+    folder, scene and size."""
+    scene = Path(args.scene).stem
+    train = work / f"{scene}-train-{args.rows}.npz"
+    validation = work / f"{scene}-val-{args.val_rows}.npz"
     for path, rows, seed in [(train, args.rows, 0), (validation, args.val_rows, 1)]:
         if not path.exists():
             run([args.rayvis, "sample", args.scene, "-n", rows, "-o", path, "--seed", seed,
