@@ -23,7 +23,18 @@ use std::cell::RefCell;
 use std::path::Path;
 
 /// Rows per internal block of [`Model::logits_batch`] (activations stay in L2).
-const BLOCK_ROWS: usize = 256;
+pub const BLOCK_ROWS: usize = 256;
+
+/// The shape of one dense layer of a [`Model`], after folding.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LayerShape {
+    /// Inputs (the previous layer's width, or the encoding's).
+    pub inputs: usize,
+    /// Outputs (1 at the output layer).
+    pub outputs: usize,
+    /// Whether a ReLU follows the bias (every hidden layer; not the output).
+    pub relu: bool,
+}
 
 /// One dense layer after folding.
 #[derive(Clone, Debug, PartialEq)]
@@ -162,31 +173,80 @@ impl Model {
                 let width = self.input_size();
                 self.encoder
                     .encode(raw, &mut ping[..rows * width], encoding_scratch);
-                for layer in &self.layers {
-                    let output = &mut pong[..rows * layer.outputs];
-                    matmul::forward(
-                        rows,
-                        layer.outputs,
-                        layer.inputs,
-                        &ping[..rows * layer.inputs],
-                        &layer.weight,
-                        output,
-                        1,
-                    );
-                    for row in output.chunks_exact_mut(layer.outputs) {
-                        if layer.relu {
-                            row.iter_mut()
-                                .zip(&layer.bias)
-                                .for_each(|(o, b)| *o = (*o + b).max(0.0));
-                        } else {
-                            row.iter_mut().zip(&layer.bias).for_each(|(o, b)| *o += b);
-                        }
-                    }
+                for index in 0..self.layers.len() {
+                    self.layer_forward(index, rows, ping, pong);
                     std::mem::swap(ping, pong);
                 }
                 logits.copy_from_slice(&ping[..rows]);
             }
         });
+    }
+
+    /// The folded dense layers' shapes, input layer first, the output layer last.
+    pub fn layer_shapes(&self) -> Vec<LayerShape> {
+        self.layers
+            .iter()
+            .map(|layer| LayerShape {
+                inputs: layer.inputs,
+                outputs: layer.outputs,
+                relu: layer.relu,
+            })
+            .collect()
+    }
+
+    /// The encoding ready for inference (what [`Model::logits_batch`] encodes with).
+    pub fn encoder(&self) -> &InferenceEncoder {
+        &self.encoder
+    }
+
+    /// Floats of the folded dense layers' weights and biases.
+    pub fn dense_parameter_count(&self) -> usize {
+        self.layers
+            .iter()
+            .map(|layer| layer.weight.len() + layer.bias.len())
+            .sum()
+    }
+
+    /// Dense layer `index` on `rows` rows: `output = input · Wᵀ` (the product,
+    /// [`matmul::forward`]) into the first `rows × outputs` floats of `output`,
+    /// from the first `rows × inputs` floats of `input`.
+    ///
+    /// # Panics
+    /// If `index` is not a layer or a buffer is too short (caller bugs).
+    pub fn layer_product(&self, index: usize, rows: usize, input: &[f32], output: &mut [f32]) {
+        let layer = &self.layers[index];
+        matmul::forward(
+            rows,
+            layer.outputs,
+            layer.inputs,
+            &input[..rows * layer.inputs],
+            &layer.weight,
+            &mut output[..rows * layer.outputs],
+            1,
+        );
+    }
+
+    /// Dense layer `index`'s bias, then its ReLU when it has one, in place over the
+    /// first `rows × outputs` floats of `output` (the products of
+    /// [`Model::layer_product`]).
+    pub fn layer_bias_activation(&self, index: usize, rows: usize, output: &mut [f32]) {
+        let layer = &self.layers[index];
+        for row in output[..rows * layer.outputs].chunks_exact_mut(layer.outputs) {
+            if layer.relu {
+                row.iter_mut()
+                    .zip(&layer.bias)
+                    .for_each(|(o, b)| *o = (*o + b).max(0.0));
+            } else {
+                row.iter_mut().zip(&layer.bias).for_each(|(o, b)| *o += b);
+            }
+        }
+    }
+
+    /// Dense layer `index` whole: [`Model::layer_product`] then
+    /// [`Model::layer_bias_activation`] (what [`Model::logits_batch`] runs per layer).
+    pub fn layer_forward(&self, index: usize, rows: usize, input: &[f32], output: &mut [f32]) {
+        self.layer_product(index, rows, input, output);
+        self.layer_bias_activation(index, rows, output);
     }
 
     /// Probabilities `σ(logit)` of occlusion for raw rows `x`.

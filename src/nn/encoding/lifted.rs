@@ -23,7 +23,9 @@ pub struct LiftedBase {
 
 impl LiftedBase {
     /// Encode `raw` (`n × 6`) into the columns `columns` of `out`; `scratch`
-    /// holds the base values before their octaves.
+    /// holds the base values before their octaves. Either the base straight into
+    /// `out` ([`LiftedBase::base_fills_the_row`]), or [`LiftedBase::encode_base`]
+    /// then [`LiftedBase::lift`].
     pub fn encode_rows(
         &self,
         raw: &[f32],
@@ -31,18 +33,34 @@ impl LiftedBase {
         columns: Columns,
         scratch: &mut Vec<f32>,
     ) {
-        let base = self.base.input_size();
-        if self.octaves == 0 && columns.first == 0 && columns.stride == base {
+        if self.base_fills_the_row(columns) {
             // The base alone, the whole row: straight into `out`.
             self.base.encode(raw, self.radius, out);
             return;
         }
-        // The base (n × base), lifted by its octaves into the part's columns.
-        scratch.resize(raw.len() / Ray::ROW * base, 0.0);
+        self.encode_base(raw, scratch);
+        self.lift(scratch, out, columns);
+    }
+
+    /// Whether the part is the base alone over the whole row (no octaves, the
+    /// only columns), which [`LiftedBase::encode_rows`] writes straight into its
+    /// output.
+    pub fn base_fills_the_row(&self, columns: Columns) -> bool {
+        self.octaves == 0 && columns.first == 0 && columns.stride == self.base.input_size()
+    }
+
+    /// The base values of `raw`'s rows (`n × base width`) into `scratch` (resized).
+    pub fn encode_base(&self, raw: &[f32], scratch: &mut Vec<f32>) {
+        scratch.resize(raw.len() / Ray::ROW * self.base.input_size(), 0.0);
         self.base.encode(raw, self.radius, scratch);
+    }
+
+    /// The base values (of [`LiftedBase::encode_base`]) lifted by the octaves into
+    /// the part's `columns` of `out` (with no octaves, the values as they are).
+    pub fn lift(&self, base_values: &[f32], out: &mut [f32], columns: Columns) {
         encode_fourier(
-            scratch,
-            base,
+            base_values,
+            self.base.input_size(),
             self.octaves,
             &mut out[columns.first..],
             columns.stride,
