@@ -30,9 +30,12 @@
 //! the optimiser can update just those entries.
 //!
 //! As a part of an encoding (its parameters, forward and backward passes, lazy
-//! Adam over the touched entries, file tensors, inference): [`part`].
+//! Adam over the touched entries, file tensors, inference): [`part`]. The lookup
+//! of one level in two phases (corners, then gathers and interpolation), the
+//! same bits, for the inference profile: [`split`].
 
 pub mod part;
+pub mod split;
 
 pub use part::GridPart;
 
