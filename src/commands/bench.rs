@@ -16,7 +16,10 @@
 //! file's calibration for this scene or one made on the spot), priced in rotated rounds
 //! ([`crate::eval::segment_cost`]); the renderer's camera samples per second with
 //! the scene's light made soft (radius 0.5) at 4 spp. Without `--model` the
-//! segment section prices the geometric back ends only and says so. The `--json`
+//! segment section prices the geometric back ends only and says so. With
+//! `--profile`, each model's query is also split into its stages on the same
+//! segments, beside its roofline ([`crate::eval::inference_profile`], keyed by
+//! the model's name under the segment section's `profile`). The `--json`
 //! object is [`BenchSummary`].
 //!
 //! The multi-threaded sections measure against the build's ground-truth back end
@@ -30,6 +33,8 @@ use crate::commands::common::{model_file, print_json, SceneArgs};
 use crate::crosscheck::{algorithm1_rays, measure_backends, BackendThroughput};
 use crate::dataset::generate_rows;
 use crate::dataset::write::measure_occlusion_rate;
+use crate::eval::inference_profile::{print_profile, profile_model, ModelProfile, ProfileSettings};
+use crate::eval::roofline::CacheHierarchy;
 use crate::eval::segment_cost::{price_segments, PricedModel, PricingSettings, SegmentPricing};
 use crate::eval::segment_workload::SegmentWorkload;
 use crate::geometry::Ray;
@@ -83,6 +88,10 @@ pub struct Args {
     /// Skip the segment section.
     #[arg(long)]
     pub no_segments: bool,
+    /// Split each `--model`'s network query into its stages (routing, encoding,
+    /// each layer) on the segment section's segments, with its roofline.
+    #[arg(long)]
+    pub profile: bool,
     /// Draw the complexity ladder (ns per segment against triangles, every
     /// back end, log-log) of the scenes given into this PNG.
     #[arg(long, value_name = "OUT.png")]
@@ -139,6 +148,8 @@ pub struct SegmentBench {
     pub models: Vec<BenchModel>,
     /// Why no learned back end is priced, when none is.
     pub note: Option<String>,
+    /// With `--profile`: each model's stage split and roofline, by its `NAME`.
+    pub profile: Option<BTreeMap<String, ModelProfile>>,
 }
 
 /// A trained model of the segment section.
@@ -216,6 +227,11 @@ pub fn run(args: &Args) -> Result<()> {
             ));
         }
         crate::support::output::check_output_path(plot, args.force)?;
+    }
+    if args.profile && args.no_segments {
+        return Err(Error::input(
+            "--profile needs the segment section (drop --no-segments)",
+        ));
     }
     // Every model is loaded before any work, so that a bad path stops at once.
     let models = load_models(&args.models)?;
@@ -524,7 +540,7 @@ fn segment_section(
     scene: &Scene,
     reference: &Arc<dyn Tracer>,
     bvh: &Arc<Bvh>,
-    models: &[LoadedModel],
+    loaded: &[LoadedModel],
     args: &Args,
 ) -> Result<SegmentBench> {
     let workload = SegmentWorkload::record(scene, reference.as_ref())?;
@@ -536,7 +552,7 @@ fn segment_section(
     };
     // Each model's exact mode, calibrated on this scene (the file's, or made now).
     let mut priced = Vec::new();
-    for m in models {
+    for m in loaded {
         let (calibration, _) = calibration_for(
             scene,
             m.model.metadata().exact_calibration.as_ref(),
@@ -563,16 +579,33 @@ fn segment_section(
         &priced,
         &settings,
     )?;
-    let models: Vec<BenchModel> = models.iter().map(|m| bench_model(m, scene)).collect();
+    let models: Vec<BenchModel> = loaded.iter().map(|m| bench_model(m, scene)).collect();
     let note = models.is_empty().then(|| {
         "no trained model given (--model NAME=PATH): only the geometric back ends are priced"
             .to_string()
     });
     print_segment_section(&pricing, &models, note.as_deref());
+    let profile = args.profile.then(|| {
+        let settings = ProfileSettings {
+            rounds: args.segment_rounds,
+            min_queries: 1 << 17,
+            r_min: settings.r_min,
+            r_max: settings.r_max,
+        };
+        let caches = CacheHierarchy::detect();
+        (loaded.iter())
+            .map(|m| {
+                let profile = profile_model(&m.model, &workload, &settings, &caches);
+                print_profile(&m.name, &profile);
+                (m.name.clone(), profile)
+            })
+            .collect()
+    });
     Ok(SegmentBench {
         pricing,
         models,
         note,
+        profile,
     })
 }
 

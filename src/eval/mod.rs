@@ -1,6 +1,7 @@
 //! Evaluation of learned visibility against ray tracing (thesis Chapter 5, plus
 //! image metrics from later work): metrics, FLIP, images, the box projection, the
-//! light sweep, per-ray accuracy, timing, and the HTML report.
+//! light sweep, per-ray accuracy, timing, the inference profile and roofline,
+//! and the HTML report.
 
 pub mod box_projection;
 pub mod demo;
@@ -13,6 +14,7 @@ pub mod frontier;
 pub mod ground;
 pub mod hybrid_sweep;
 pub mod image;
+pub mod inference_profile;
 pub mod learning;
 pub mod model_info;
 pub mod per_light;
@@ -24,6 +26,7 @@ pub mod report;
 pub mod report_cost;
 pub mod report_lights;
 pub mod report_text;
+pub mod roofline;
 pub mod segment_cost;
 pub mod segment_workload;
 pub mod settings;
