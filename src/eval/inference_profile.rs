@@ -40,7 +40,7 @@
 //! measured) and the split's buffers.
 
 use super::roofline::{roofline, CacheHierarchy, Roofline};
-use super::segment_cost::median;
+use crate::support::rounds::median;
 use super::segment_workload::SegmentWorkload;
 use crate::geometry::Ray;
 use crate::nn::encoding::grid::split::{interpolate_level, level_corners, CORNERS};
