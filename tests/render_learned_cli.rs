@@ -247,3 +247,47 @@ fn the_exact_mode_renders_the_embree_image_bit_for_bit_with_a_trained_network() 
         "the exact render differs from Embree's"
     );
 }
+
+#[test]
+fn a_run_folder_stands_for_its_best_model_and_an_empty_folder_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    std::fs::create_dir(&run).unwrap();
+    write_model(&run.join("best.safetensors"));
+    let out = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let from_file = render(&[
+        "-o",
+        &out("file.exr"),
+        "--visibility",
+        "neural",
+        "--model",
+        run.join("best.safetensors").to_str().unwrap(),
+    ]);
+    assert!(from_file.status.success(), "{from_file:?}");
+    let from_folder = render(&[
+        "-o",
+        &out("folder.exr"),
+        "--visibility",
+        "neural",
+        "--model",
+        run.to_str().unwrap(),
+    ]);
+    assert!(from_folder.status.success(), "{from_folder:?}");
+    assert_eq!(
+        std::fs::read(out("file.exr")).unwrap(),
+        std::fs::read(out("folder.exr")).unwrap()
+    );
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let refused = render(&[
+        "-o",
+        &out("none.exr"),
+        "--visibility",
+        "neural",
+        "--model",
+        empty.to_str().unwrap(),
+    ]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("not a training run"));
+    assert!(!Path::new(&out("none.exr")).exists(), "no partial output");
+}

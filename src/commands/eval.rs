@@ -7,7 +7,7 @@
 //! [0, 0.5], an output path that is a file, a report folder that holds files
 //! unless `--force` ([`crate::support::output::claim_folder`]).
 
-use super::common::{print_json, SceneArgs};
+use super::common::{model_file, print_json, SceneArgs};
 use super::eval_args::EvalArgs;
 use crate::eval::evaluate::evaluate;
 use crate::eval::model_info::load_model;
@@ -22,7 +22,8 @@ use std::path::PathBuf;
 pub struct Args {
     /// Scene file (.toml).
     pub scene: PathBuf,
-    /// Trained model (.safetensors from `rayvis train`).
+    /// Trained model: a .safetensors file, or a `rayvis train` run folder (its
+    /// best.safetensors).
     #[arg(long, value_name = "M")]
     pub model: PathBuf,
     /// Report folder (created if missing).
@@ -57,7 +58,9 @@ pub fn run(args: &Args) -> Result<()> {
         ));
     }
     let scene = args.scene_args.load(&args.scene)?;
-    let model = load_model(&args.model, &scene, args.force, &|m| eprintln!("{m}"))?;
+    let model = load_model(&model_file(&args.model)?, &scene, args.force, &|m| {
+        eprintln!("{m}")
+    })?;
     crate::support::output::claim_folder(&args.output, args.force)?;
     let summary = with_threads(args.threads, || -> Result<EvalSummary> {
         let backends = Backends::standard(&scene.geometry)?;

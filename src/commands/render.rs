@@ -40,7 +40,8 @@ pub struct Args {
     /// `rayvis calibrate`, or makes one for this run).
     #[arg(long, value_enum, default_value_t = VisibilityChoice::ground_truth())]
     pub visibility: VisibilityChoice,
-    /// Trained model (.safetensors) for `--visibility neural|hybrid|exact`.
+    /// Trained model for `--visibility neural|hybrid|exact`: a .safetensors file, or
+    /// a `rayvis train` run folder (its best.safetensors).
     #[arg(long, value_name = "MODEL")]
     pub model: Option<PathBuf>,
     /// Hybrid confidence τ ∈ [0, 0.5]: use the network where |σ(z) − 0.5| ≥ τ.

@@ -4,6 +4,7 @@
 //! leaving the occluder itself (self-shadowing, thesis §6.2.1) and camera rays are
 //! ray traced by the ground truth ([`Backend::ground_truth`]).
 
+use super::common::model_file;
 use crate::accel::{build_backend, Backend, Tracer};
 use crate::eval::model_info::load_model;
 use crate::nn::calibration::ExactCalibration;
@@ -130,7 +131,9 @@ impl ChosenVisibility {
                 "--model: required with --visibility neural, hybrid or exact",
             ));
         };
-        let info = load_model(model_path, scene, force, &|w| eprintln!("{w}"))?;
+        let info = load_model(&model_file(model_path)?, scene, force, &|w| {
+            eprintln!("{w}")
+        })?;
         let tracer = build_backend(Backend::ground_truth(), &scene.geometry)?;
         let fallback: Arc<dyn Visibility> = tracer.clone();
         let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);

@@ -7,8 +7,9 @@
 //! pieces of [`BLOCK_ROWS`], the pieces spread over the current rayon pool —
 //! except `rtcOccluded1M`, which takes the rays as structures (its only form).
 //! [`LabelPaths::new`] checks first that every path gives the same answers. The
-//! caller times the passes side by side ([`crate::support::rounds`]). The dataset labels through Embree's default
-//! path in column form, `rtcOccludedNp` (docs/bvh.md has the figures).
+//! caller times the passes side by side ([`crate::support::rounds`]). The dataset
+//! labels through Embree's default path in column form, `rtcOccludedNp`
+//! (docs/bvh.md has the figures).
 
 use crate::accel::embree::{Embree, EmbreeOptions, QueryPath};
 use crate::dataset::generate::BLOCK_ROWS;

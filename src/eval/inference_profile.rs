@@ -40,7 +40,6 @@
 //! measured) and the split's buffers.
 
 use super::roofline::{roofline, CacheHierarchy, Roofline};
-use crate::support::rounds::median;
 use super::segment_workload::SegmentWorkload;
 use crate::geometry::Ray;
 use crate::nn::encoding::grid::split::{interpolate_level, level_corners, CORNERS};
@@ -48,6 +47,7 @@ use crate::nn::encoding::grid::{chord_point_rows, encode_grid};
 use crate::nn::encoding::part::Columns;
 use crate::nn::encoding::{Encoder, GridLevel, GridSpec, LiftedBase};
 use crate::nn::model::{Model, BLOCK_ROWS};
+use crate::support::rounds::median;
 use crate::visibility::neural::prepare_batch;
 use glam::Vec3;
 use serde::Serialize;
