@@ -295,18 +295,52 @@ fn encode_levels<const F: usize>(
             .zip(out.chunks_exact_mut(layout.stride))
         {
             for (k, &x) in row_points.iter().enumerate() {
-                // Σ_c w_c · table[vertex_c], the corners in order.
                 let (indices, weights) = corners(level, x);
-                let mut sums = [0.0f32; F];
-                for (&index, &weight) in indices.iter().zip(&weights) {
-                    let entry = &level_table[index as usize * F..index as usize * F + F];
-                    for f in 0..F {
-                        sums[f] += weight * entry[f];
-                    }
-                }
                 let first = layout.column + k * layout.per_point + l * F;
-                encoded[first..first + F].copy_from_slice(&sums);
+                encoded[first..first + F].copy_from_slice(&corner_sum::<F>(
+                    level_table,
+                    &indices,
+                    &weights,
+                ));
             }
+        }
+    }
+}
+
+/// `Σ_c w_c · table[vertex_c]` over a point's corners in order, from 0, one
+/// multiply and one add per term (`level_table` is the level's entries, `F`
+/// floats each): the one interpolation the fused lookup and its split share.
+#[inline(always)]
+pub(crate) fn corner_sum<const F: usize>(
+    level_table: &[f32],
+    indices: &[u32],
+    weights: &[f32],
+) -> [f32; F] {
+    let mut sums = [0.0f32; F];
+    for (&index, &weight) in indices.iter().zip(weights) {
+        let entry = &level_table[index as usize * F..index as usize * F + F];
+        for f in 0..F {
+            sums[f] += weight * entry[f];
+        }
+    }
+    sums
+}
+
+/// [`corner_sum`] for `slot.len()` features without their own instance,
+/// written into `slot`.
+#[inline(always)]
+pub(crate) fn corner_sum_into(
+    level_table: &[f32],
+    indices: &[u32],
+    weights: &[f32],
+    slot: &mut [f32],
+) {
+    let features = slot.len();
+    slot.fill(0.0);
+    for (&index, &weight) in indices.iter().zip(weights) {
+        let start = index as usize * features;
+        for (value, &entry) in slot.iter_mut().zip(&level_table[start..start + features]) {
+            *value += weight * entry;
         }
     }
 }
@@ -328,14 +362,13 @@ fn encode_levels_any(
             for (k, &x) in row_points.iter().enumerate() {
                 let (indices, weights) = corners(level, x);
                 let first = layout.column + k * layout.per_point + l * features;
-                let slot = &mut encoded[first..first + features];
-                slot.fill(0.0);
-                for (&index, &weight) in indices.iter().zip(&weights) {
-                    let start = level.offset + index as usize * features;
-                    for (value, &entry) in slot.iter_mut().zip(&table[start..start + features]) {
-                        *value += weight * entry;
-                    }
-                }
+                let level_table = &table[level.offset..];
+                corner_sum_into(
+                    level_table,
+                    &indices,
+                    &weights,
+                    &mut encoded[first..first + features],
+                );
             }
         }
     }

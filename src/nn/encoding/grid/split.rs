@@ -10,7 +10,7 @@
 //! per term. The production path keeps the phases fused; this split exists so
 //! that each phase can be timed on its own.
 
-use super::{corners, Destination, GridLevel, GridSpec};
+use super::{corner_sum, corner_sum_into, corners, Destination, GridLevel, GridSpec};
 use glam::Vec3;
 
 /// Corners per point (a cell's eight vertices).
@@ -95,16 +95,12 @@ fn interpolate<const F: usize>(
             .zip(row_weights.chunks_exact(CORNERS))
             .enumerate()
         {
-            // Σ_c w_c · table[vertex_c], the corners in order (encode_grid's sums).
-            let mut sums = [0.0f32; F];
-            for (&index, &weight) in point_indices.iter().zip(point_weights) {
-                let entry = &level_table[index as usize * F..index as usize * F + F];
-                for f in 0..F {
-                    sums[f] += weight * entry[f];
-                }
-            }
             let first = layout.column + k * layout.per_point + l * F;
-            encoded[first..first + F].copy_from_slice(&sums);
+            encoded[first..first + F].copy_from_slice(&corner_sum::<F>(
+                level_table,
+                point_indices,
+                point_weights,
+            ));
         }
     }
 }
@@ -131,14 +127,12 @@ fn interpolate_any(
             .enumerate()
         {
             let first = layout.column + k * layout.per_point + l * features;
-            let slot = &mut encoded[first..first + features];
-            slot.fill(0.0);
-            for (&index, &weight) in point_indices.iter().zip(point_weights) {
-                let start = level.offset + index as usize * features;
-                for (value, &entry) in slot.iter_mut().zip(&table[start..start + features]) {
-                    *value += weight * entry;
-                }
-            }
+            corner_sum_into(
+                &table[level.offset..],
+                point_indices,
+                point_weights,
+                &mut encoded[first..first + features],
+            );
         }
     }
 }
