@@ -70,8 +70,10 @@ pub fn model_file(path: &Path) -> Result<PathBuf> {
         }
         return Ok(best);
     }
-    if !path.is_file() {
+    if !path.exists() {
         return Err(Error::in_file(path, "--model: no such file or folder"));
     }
+    // Anything else that exists (a FIFO, a device) goes to the bounded reader,
+    // which names what is wrong with it.
     Ok(path.to_path_buf())
 }
