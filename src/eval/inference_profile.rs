@@ -14,8 +14,8 @@
 //! |---|---|
 //! | `encoding.base` | the base parameterisation (the chord: [`LiftedBase::encode_base`]) |
 //! | `encoding.fourier` | the Fourier octaves, or the copy into the row without them ([`LiftedBase::lift`]) |
-//! | `encoding.grid.points` | the points along the chord ([`chord_point_rows`]) |
-//! | `encoding.grid.corners` | per level, every point's 8 corner indices (dense or hashed) and trilinear weights ([`level_corners`]) |
+//! | `encoding.grid.points` | the points along the chord ([`chord_point_rows`]), in blocks of lanes ([`point_blocks`]) |
+//! | `encoding.grid.corners` | per level, every block's 8 corner indices (dense or hashed) and trilinear weights ([`level_corners`]) |
 //! | `encoding.grid.gathers` | per level, the table gathers and the interpolation ([`interpolate_level`]) |
 //! | `layer.K.product` | hidden layer K's product `a · Wᵀ` ([`Model::layer_product`]) |
 //! | `layer.K.bias_relu` | its bias and ReLU ([`Model::layer_bias_activation`]) |
@@ -42,7 +42,9 @@
 use super::roofline::{roofline, CacheHierarchy, Roofline};
 use super::segment_workload::SegmentWorkload;
 use crate::geometry::Ray;
-use crate::nn::encoding::grid::split::{interpolate_level, level_corners, CORNERS};
+use crate::nn::encoding::grid::split::{
+    interpolate_level, level_corners, point_blocks, PointBlocks,
+};
 use crate::nn::encoding::grid::{chord_point_rows, encode_grid};
 use crate::nn::encoding::part::Columns;
 use crate::nn::encoding::{Encoder, GridLevel, GridSpec, LiftedBase};
@@ -211,8 +213,7 @@ struct Buffers {
     pong: Vec<f32>,
     base: Vec<f32>,
     points: Vec<Vec3>,
-    indices: Vec<u32>,
-    weights: Vec<f32>,
+    blocks: PointBlocks,
 }
 
 /// Seconds per stage, accumulated over a pass, and the clock reads made.
@@ -243,8 +244,7 @@ fn staged_block(plan: &Plan<'_>, raw: &[f32], buffers: &mut Buffers, clock: &mut
         pong,
         base,
         points,
-        indices,
-        weights,
+        blocks,
     } = buffers;
     let mut stage = 0;
     let mut time = Instant::now();
@@ -266,26 +266,14 @@ fn staged_block(plan: &Plan<'_>, raw: &[f32], buffers: &mut Buffers, clock: &mut
         let table = &model.encoder().parameters()[grid.parameters.clone()];
         let count = rows * grid.spec.points as usize;
         points.resize(count, Vec3::ZERO);
-        indices.resize(count * CORNERS, 0);
-        weights.resize(count * CORNERS, 0.0);
         chord_point_rows(&grid.spec, raw, grid.radius, points);
+        let place = (grid.columns.stride, grid.columns.first);
+        point_blocks(&grid.spec, &grid.levels, points, place, blocks);
         time = clock.lap(stage, time);
         for (index, level) in grid.levels.iter().enumerate() {
-            level_corners(level, points, indices, weights);
+            level_corners(level, blocks);
             time = clock.lap(stage + 1, time);
-            let (stride, column) = (grid.columns.stride, grid.columns.first);
-            let out = &mut *encoded;
-            interpolate_level(
-                &grid.spec,
-                &grid.levels,
-                index,
-                indices,
-                weights,
-                table,
-                out,
-                stride,
-                column,
-            );
+            interpolate_level(&grid.spec, &grid.levels, index, blocks, table, encoded);
             time = clock.lap(stage + 2, time);
         }
         stage += 3;

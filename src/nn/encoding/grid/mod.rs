@@ -30,10 +30,12 @@
 //! the optimiser can update just those entries.
 //!
 //! As a part of an encoding (its parameters, forward and backward passes, lazy
-//! Adam over the touched entries, file tensors, inference): [`part`]. The lookup
-//! of one level in two phases (corners, then gathers and interpolation), the
-//! same bits, for the inference profile: [`split`].
+//! Adam over the touched entries, file tensors, inference): [`part`]. The
+//! forward lookup across a block of points at once, the scalar lookup's bits:
+//! [`lanes`]. The lookup of one level in two phases (corners, then gathers and
+//! interpolation), the same bits, for the inference profile: [`split`].
 
+pub mod lanes;
 pub mod part;
 pub mod split;
 
@@ -242,7 +244,8 @@ pub fn chord_point_rows(spec: &GridSpec, raw: &[f32], radius: f32, points: &mut 
 /// [`chord_point_rows`]).
 ///
 /// Level-major: one level at a time over all rows, so that a level's table stays
-/// in cache while it is read.
+/// in cache while it is read; for 1, 2, 4 or 8 features, [`LANES`](lanes::LANES)
+/// points at a time ([`lanes`]: the same bits as the scalar lookup).
 pub fn encode_grid(
     spec: &GridSpec,
     levels: &[GridLevel],
@@ -259,13 +262,8 @@ pub fn encode_grid(
         per_point: levels.len() * spec.features as usize,
         points: count,
     };
-    // A fixed feature count lets the compiler keep a point's sums in registers.
-    match spec.features {
-        1 => encode_levels::<1>(levels, points, table, out, layout),
-        2 => encode_levels::<2>(levels, points, table, out, layout),
-        4 => encode_levels::<4>(levels, points, table, out, layout),
-        8 => encode_levels::<8>(levels, points, table, out, layout),
-        features => encode_levels_any(features as usize, levels, points, table, out, layout),
+    if !lanes::encode_lanes(spec.features, levels, points, table, out, layout) {
+        encode_levels_any(spec.features as usize, levels, points, table, out, layout);
     }
 }
 
@@ -280,37 +278,11 @@ struct Destination {
     points: usize,
 }
 
-/// [`encode_grid`]'s level loop for `F` features.
-fn encode_levels<const F: usize>(
-    levels: &[GridLevel],
-    points: &[Vec3],
-    table: &[f32],
-    out: &mut [f32],
-    layout: Destination,
-) {
-    for (l, level) in levels.iter().enumerate() {
-        let level_table = &table[level.offset..level.offset + level.entries * F];
-        for (row_points, encoded) in points
-            .chunks_exact(layout.points)
-            .zip(out.chunks_exact_mut(layout.stride))
-        {
-            for (k, &x) in row_points.iter().enumerate() {
-                let (indices, weights) = corners(level, x);
-                let first = layout.column + k * layout.per_point + l * F;
-                encoded[first..first + F].copy_from_slice(&corner_sum::<F>(
-                    level_table,
-                    &indices,
-                    &weights,
-                ));
-            }
-        }
-    }
-}
-
 /// `Σ_c w_c · table[vertex_c]` over a point's corners in order, from 0, one
 /// multiply and one add per term (`level_table` is the level's entries, `F`
-/// floats each): the one interpolation the fused lookup and its split share.
-#[inline(always)]
+/// floats each): the scalar reference the lane lookup ([`lanes`]) is tested
+/// against.
+#[cfg(test)]
 pub(crate) fn corner_sum<const F: usize>(
     level_table: &[f32],
     indices: &[u32],

@@ -1,137 +1,112 @@
 //! The grid's lookup of one level in two phases, for the inference profile
-//! (`crate::eval::inference_profile`): first every point's eight corner indices
+//! (`crate::eval::inference_profile`): first every block's eight corner indices
 //! (dense or hashed) and trilinear weights, then the table gathers and the
 //! interpolation from them.
 //!
-//! Contract. [`level_corners`] then [`interpolate_level`] for each level write
-//! exactly the floats, bit for bit, that [`super::encode_grid`] writes: the same
-//! corner computation ([`super::corners`]), the same sums `Σ_c w_c ·
-//! table[vertex_c]` from 0 with the corners in order, one multiply and one add
-//! per term. The production path keeps the phases fused; this split exists so
-//! that each phase can be timed on its own.
+//! Contract. [`point_blocks`], then [`level_corners`] and [`interpolate_level`]
+//! for each level write exactly the floats, bit for bit, that
+//! [`super::encode_grid`] writes: the same lane functions ([`super::lanes`]) on
+//! the same blocks of points. The production path keeps the phases fused; this
+//! split exists so that each phase can be timed on its own.
 
-use super::{corner_sum, corner_sum_into, corners, Destination, GridLevel, GridSpec};
+use super::lanes::{
+    corners_of_blocks, interpolate_blocks, load_blocks, point_offsets, CornerLanes, PointLanes,
+    LANES,
+};
+use super::{corner_sum_into, corners, Destination, GridLevel, GridSpec};
 use glam::Vec3;
 
-/// Corners per point (a cell's eight vertices).
-pub const CORNERS: usize = 8;
-
-/// Every point's corner indices into `level`'s entries and its trilinear
-/// weights, `CORNERS` of each per point, point after point (`indices` and
-/// `weights` hold `CORNERS · points.len()` values).
-pub fn level_corners(level: &GridLevel, points: &[Vec3], indices: &mut [u32], weights: &mut [f32]) {
-    for ((&x, point_indices), point_weights) in points
-        .iter()
-        .zip(indices.chunks_exact_mut(CORNERS))
-        .zip(weights.chunks_exact_mut(CORNERS))
-    {
-        let (corner_indices, corner_weights) = corners(level, x);
-        point_indices.copy_from_slice(&corner_indices);
-        point_weights.copy_from_slice(&corner_weights);
-    }
+/// The points' blocks and output offsets the two phases share.
+#[derive(Clone, Debug, Default)]
+pub struct PointBlocks {
+    /// The points in blocks of [`LANES`], the last padded.
+    blocks: Vec<PointLanes>,
+    /// Each point's first grid column in the encoded rows.
+    offsets: Vec<usize>,
+    /// Each block's corners at the level being looked up.
+    corners: Vec<CornerLanes>,
 }
 
-/// Level `level_index`'s features of every row from the corners of
-/// [`level_corners`] (rows of `spec.points` points each): the gathers from
-/// `table` (the whole grid's) and the interpolation, into the columns
-/// [`super::encode_grid`] gives that level in `out` (`n × stride`, the grid's
-/// first column `column`).
-#[allow(clippy::too_many_arguments)] // encode_grid's arguments, one level's corners
-pub fn interpolate_level(
+/// The blocks of `points` (`n × P`, rows of `spec.points`) and where their
+/// features go in `out` (`n × stride`, the grid's first column `column`).
+pub fn point_blocks(
     spec: &GridSpec,
     levels: &[GridLevel],
-    level_index: usize,
-    indices: &[u32],
-    weights: &[f32],
-    table: &[f32],
-    out: &mut [f32],
-    stride: usize,
-    column: usize,
+    points: &[Vec3],
+    (stride, column): (usize, usize),
+    blocks: &mut PointBlocks,
 ) {
-    let layout = Destination {
+    let layout = destination(spec, levels, stride, column);
+    load_blocks(points, &mut blocks.blocks);
+    point_offsets(&layout, points.len(), &mut blocks.offsets);
+    blocks
+        .corners
+        .resize(blocks.blocks.len(), CornerLanes::default());
+}
+
+/// Where encode_grid puts each point's features.
+fn destination(spec: &GridSpec, levels: &[GridLevel], stride: usize, column: usize) -> Destination {
+    Destination {
         stride,
         column,
         per_point: levels.len() * spec.features as usize,
         points: spec.points as usize,
-    };
-    let level = &levels[level_index];
-    let corners = (indices, weights);
-    // The feature counts encode_grid specialises, specialised alike.
-    match spec.features {
-        1 => interpolate::<1>(level, level_index, corners, table, out, layout),
-        2 => interpolate::<2>(level, level_index, corners, table, out, layout),
-        4 => interpolate::<4>(level, level_index, corners, table, out, layout),
-        8 => interpolate::<8>(level, level_index, corners, table, out, layout),
-        features => interpolate_any(
-            features as usize,
-            level,
-            level_index,
-            corners,
-            table,
-            out,
-            layout,
-        ),
     }
 }
 
-/// [`interpolate_level`] for `F` features.
-fn interpolate<const F: usize>(
-    level: &GridLevel,
-    l: usize,
-    (indices, weights): (&[u32], &[f32]),
+/// Every block's corner indices into `level`'s entries and trilinear weights
+/// (the production [`corners_of_blocks`]).
+pub fn level_corners(level: &GridLevel, blocks: &mut PointBlocks) {
+    corners_of_blocks(level, &blocks.blocks, &mut blocks.corners);
+}
+
+/// Level `level_index`'s features of every point from the corners of
+/// [`level_corners`]: the gathers from `table` (the whole grid's) and the
+/// interpolation (the production [`interpolate_blocks`]), into the columns
+/// [`super::encode_grid`] gives that level in `out`.
+pub fn interpolate_level(
+    spec: &GridSpec,
+    levels: &[GridLevel],
+    level_index: usize,
+    blocks: &PointBlocks,
     table: &[f32],
     out: &mut [f32],
-    layout: Destination,
 ) {
-    let level_table = &table[level.offset..level.offset + level.entries * F];
-    let per_row = layout.points * CORNERS;
-    for ((row_indices, row_weights), encoded) in indices
-        .chunks_exact(per_row)
-        .zip(weights.chunks_exact(per_row))
-        .zip(out.chunks_exact_mut(layout.stride))
-    {
-        for (k, (point_indices, point_weights)) in row_indices
-            .chunks_exact(CORNERS)
-            .zip(row_weights.chunks_exact(CORNERS))
-            .enumerate()
-        {
-            let first = layout.column + k * layout.per_point + l * F;
-            encoded[first..first + F].copy_from_slice(&corner_sum::<F>(
-                level_table,
-                point_indices,
-                point_weights,
-            ));
-        }
+    let level = &levels[level_index];
+    let features = spec.features as usize;
+    let level_table = &table[level.offset..level.offset + level.entries * features];
+    let (corners, offsets) = (&blocks.corners[..], &blocks.offsets[..]);
+    let column = level_index * features;
+    // The feature counts encode_grid runs in lanes, alike.
+    match features {
+        1 => interpolate_blocks::<1>(level_table, corners, offsets, column, out),
+        2 => interpolate_blocks::<2>(level_table, corners, offsets, column, out),
+        4 => interpolate_blocks::<4>(level_table, corners, offsets, column, out),
+        8 => interpolate_blocks::<8>(level_table, corners, offsets, column, out),
+        _ => interpolate_any(features, level, level_index, blocks, table, out),
     }
 }
 
-/// [`interpolate`] for a feature count without its own instance.
+/// [`interpolate_level`] for a feature count without a lane instance: the scalar
+/// lookup encode_grid uses for it, from each point's own corners.
 fn interpolate_any(
     features: usize,
     level: &GridLevel,
     l: usize,
-    (indices, weights): (&[u32], &[f32]),
+    blocks: &PointBlocks,
     table: &[f32],
     out: &mut [f32],
-    layout: Destination,
 ) {
-    let per_row = layout.points * CORNERS;
-    for ((row_indices, row_weights), encoded) in indices
-        .chunks_exact(per_row)
-        .zip(weights.chunks_exact(per_row))
-        .zip(out.chunks_exact_mut(layout.stride))
-    {
-        for (k, (point_indices, point_weights)) in row_indices
-            .chunks_exact(CORNERS)
-            .zip(row_weights.chunks_exact(CORNERS))
-            .enumerate()
-        {
-            let first = layout.column + k * layout.per_point + l * features;
+    for (points, offsets) in blocks.blocks.iter().zip(blocks.offsets.chunks(LANES)) {
+        for (lane, &offset) in offsets.iter().enumerate() {
+            let x = Vec3::new(points.x[lane], points.y[lane], points.z[lane]);
+            let (indices, weights) = corners(level, x);
+            let first = offset + l * features;
             corner_sum_into(
                 &table[level.offset..],
-                point_indices,
-                point_weights,
-                &mut encoded[first..first + features],
+                &indices,
+                &weights,
+                &mut out[first..first + features],
             );
         }
     }
@@ -139,6 +114,7 @@ fn interpolate_any(
 
 #[cfg(test)]
 mod tests {
+    use super::super::lanes::CORNERS;
     use super::super::{chord_point_rows, encode_grid};
     use super::*;
     use crate::sampling::rng::{stream, uniform_f32, Domain};
@@ -187,18 +163,25 @@ mod tests {
             for column in split.chunks_exact_mut(stride) {
                 column[1..stride - 1].fill(f32::NAN);
             }
-            let mut indices = vec![0u32; points.len() * CORNERS];
-            let mut weights = vec![0.0f32; points.len() * CORNERS];
+            let mut blocks = PointBlocks::default();
+            point_blocks(&spec, &levels, &points, (stride, 1), &mut blocks);
             for (index, level) in levels.iter().enumerate() {
-                level_corners(level, &points, &mut indices, &mut weights);
-                assert!(indices.iter().all(|&i| (i as usize) < level.entries));
-                for point_weights in weights.chunks_exact(CORNERS) {
-                    let total: f32 = point_weights.iter().sum();
-                    assert!((total - 1.0).abs() < 1e-5, "weights sum to {total}");
+                level_corners(level, &mut blocks);
+                for (corners, points) in blocks.corners.iter().zip(&blocks.blocks) {
+                    for c in 0..CORNERS {
+                        assert!(corners.indices[c]
+                            .iter()
+                            .all(|&i| (i as usize) < level.entries));
+                    }
+                    for lane in 0..LANES {
+                        let total: f32 = (0..CORNERS).map(|c| corners.weights[c][lane]).sum();
+                        assert!(
+                            (total - 1.0).abs() < 1e-5,
+                            "{points:?}: weights sum to {total}"
+                        );
+                    }
                 }
-                interpolate_level(
-                    &spec, &levels, index, &indices, &weights, &table, &mut split, stride, 1,
-                );
+                interpolate_level(&spec, &levels, index, &blocks, &table, &mut split);
             }
             let bits = |values: &[f32]| values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&split), bits(&fused), "F = {features}");
