@@ -169,22 +169,73 @@ pub(crate) struct PreparedBatch {
     pub skipped: u64,
 }
 
+/// Sort `segments` into network inputs, segments to trace and skipped ones, as
+/// [`segment_query`] routes each (the same inputs, bit for bit, in segment
+/// order). Every segment's route and input are computed without a branch on
+/// the route, and each is written to both lists' next slots, which only the
+/// matching route advances: the mix of routes in a batch is close to random,
+/// and a branch per segment would be mispredicted about as often as not.
 pub(crate) fn prepare_batch(segments: &[Ray], r_min: f32, r_max: f32) -> PreparedBatch {
-    let mut batch = PreparedBatch::default();
-    batch.inputs.reserve(segments.len() * Ray::ROW);
+    let count = segments.len();
+    let mut inputs = vec![0.0f32; (count + 1) * Ray::ROW];
+    let mut network_index = vec![0usize; count + 1];
+    let mut trace_index = vec![0usize; count + 1];
+    let (mut queried, mut traced) = (0, 0);
     for (index, segment) in segments.iter().enumerate() {
-        match segment_query(segment, r_min, r_max) {
-            SegmentQuery::Visible => batch.skipped += 1,
-            SegmentQuery::Network { p, omega } => {
-                batch
-                    .inputs
-                    .extend_from_slice(&[p.x, p.y, p.z, omega.x, omega.y, omega.z]);
-                batch.network_index.push(index);
-            }
-            SegmentQuery::Trace => batch.trace_index.push(index),
-        }
+        let (route, p, omega) = segment_route(segment, r_min, r_max);
+        inputs[queried * Ray::ROW..(queried + 1) * Ray::ROW]
+            .copy_from_slice(&[p.x, p.y, p.z, omega.x, omega.y, omega.z]);
+        network_index[queried] = index;
+        trace_index[traced] = index;
+        queried += (route == Route::Network) as usize;
+        traced += (route == Route::Trace) as usize;
     }
-    batch
+    inputs.truncate(queried * Ray::ROW);
+    network_index.truncate(queried);
+    trace_index.truncate(traced);
+    PreparedBatch {
+        inputs,
+        network_index,
+        trace_index,
+        skipped: (count - queried - traced) as u64,
+    }
+}
+
+/// A segment's route, without its input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Route {
+    Visible,
+    Network,
+    Trace,
+}
+
+/// [`segment_query`]'s route and, for [`Route::Network`], its `(p, ω)`: the
+/// same operations on every value, evaluated for every segment (for the other
+/// routes the point is meaningless and unused); the route from the same
+/// comparisons, combined without short-circuits.
+#[inline(always)]
+fn segment_route(segment: &Ray, r_min: f32, r_max: f32) -> (Route, Vec3, Vec3) {
+    let direction = segment.direction.normalize();
+    let origin = segment.origin;
+    let along = origin.dot(direction);
+    let h_squared = (origin - along * direction).length_squared();
+    let r_squared = r_min * r_min;
+    let t_max = segment.t_max * segment.direction.length();
+    let half_chord = (r_squared - h_squared).sqrt();
+    let t0 = -along - half_chord;
+    let t1 = -along + half_chord;
+    let t_outer = -along + (r_max * r_max - h_squared).max(0.0).sqrt();
+    let t_p = t_max.min(t_outer.max(t1));
+    let visible = !segment.is_valid() | (h_squared >= r_squared) | (t1 <= 0.0) | (t0 >= t_max);
+    let trace = (t0 <= 0.0) | (t1 >= t_max);
+    let route = if visible {
+        Route::Visible
+    } else if trace {
+        Route::Trace
+    } else {
+        Route::Network
+    };
+    (route, origin + t_p * direction, -direction)
 }
 
 /// Ray trace `indices` of `segments` with `tracer`, writing into `occluded`.
@@ -397,6 +448,76 @@ mod tests {
     fn segment(from: Vec3, to: Vec3) -> Ray {
         let d = to - from;
         Ray::with_t_max(from, d.normalize(), d.length())
+    }
+
+    #[test]
+    fn the_batch_routes_every_segment_as_segment_query_does_bit_for_bit() {
+        use crate::sampling::rng::{stream, uniform_f32, Domain};
+        let mut rng = stream(3, Domain::Validation, 77);
+        let mut draw = |scale: f32| scale * (2.0 * uniform_f32(&mut rng) - 1.0);
+        // Segments from inside, across and outside the sphere, unnormalised
+        // directions, and the invalid kinds.
+        let mut segments: Vec<Ray> = (0..3000)
+            .map(|_| {
+                let origin = Vec3::new(draw(4.0), draw(4.0), draw(4.0));
+                let direction = Vec3::new(draw(2.0), draw(2.0), draw(2.0));
+                Ray {
+                    origin,
+                    direction,
+                    t_max: draw(6.0).abs(),
+                }
+            })
+            .collect();
+        let base = segments[0];
+        segments.extend([
+            Ray {
+                t_max: f32::NAN,
+                ..base
+            },
+            Ray {
+                t_max: -1.0,
+                ..base
+            },
+            Ray {
+                t_max: f32::INFINITY,
+                ..base
+            },
+            Ray {
+                direction: Vec3::ZERO,
+                ..base
+            },
+            Ray {
+                origin: Vec3::new(f32::NAN, 0.0, 0.0),
+                ..base
+            },
+            Ray {
+                direction: Vec3::new(0.0, f32::INFINITY, 0.0),
+                ..base
+            },
+        ]);
+        let batch = prepare_batch(&segments, 1.0, 3.0);
+        let mut expected = PreparedBatch::default();
+        for (index, segment) in segments.iter().enumerate() {
+            match segment_query(segment, 1.0, 3.0) {
+                SegmentQuery::Visible => expected.skipped += 1,
+                SegmentQuery::Network { p, omega } => {
+                    expected
+                        .inputs
+                        .extend_from_slice(&[p.x, p.y, p.z, omega.x, omega.y, omega.z]);
+                    expected.network_index.push(index);
+                }
+                SegmentQuery::Trace => expected.trace_index.push(index),
+            }
+        }
+        // Every route occurs, so the comparison covers each.
+        assert!(expected.skipped > 0 && !expected.network_index.is_empty());
+        assert!(!expected.trace_index.is_empty());
+        let bits = |values: &[f32]| values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&batch.inputs), bits(&expected.inputs));
+        assert_eq!(batch.network_index, expected.network_index);
+        assert_eq!(batch.trace_index, expected.trace_index);
+        assert_eq!(batch.skipped, expected.skipped);
+        assert_eq!(prepare_batch(&[], 1.0, 3.0).inputs.len(), 0);
     }
 
     #[test]
