@@ -104,21 +104,44 @@ impl GroundSettings {
 
     /// The sample points of the plane, row-major.
     pub fn points(&self) -> Vec<Vec3> {
+        self.points_in(self.whole_window(), self.resolution)
+    }
+
+    /// The whole evaluated square as a [`Window`].
+    pub fn whole_window(&self) -> Window {
+        Window {
+            centre: [0.0, 0.0],
+            half_size: self.extent,
+        }
+    }
+
+    /// The pixel centres of an `n × n` grid over `window`, row-major, row 0 at +v,
+    /// in the frame of [`GroundSettings::points`].
+    pub fn points_in(&self, window: Window, n: u32) -> Vec<Vec3> {
         let normal = self.plane_normal.normalize();
         let frame = Frame::from_z(normal);
         // Foot of the origin on the plane.
-        let centre = normal * self.plane_point.dot(normal);
-        // Pixel centres of an n × n grid over [−extent, extent]², row 0 at +v.
-        let n = self.resolution;
-        let pixel = 2.0 * self.extent / n as f32;
+        let foot = normal * self.plane_point.dot(normal);
+        let pixel = 2.0 * window.half_size / n as f32;
+        let [u0, v0] = window.centre;
         (0..n * n)
             .map(|k| {
-                let u = -self.extent + ((k % n) as f32 + 0.5) * pixel;
-                let v = self.extent - ((k / n) as f32 + 0.5) * pixel;
-                centre + frame.to_world(Vec3::new(u, v, 0.0))
+                let u = u0 - window.half_size + ((k % n) as f32 + 0.5) * pixel;
+                let v = v0 + window.half_size - ((k / n) as f32 + 0.5) * pixel;
+                foot + frame.to_world(Vec3::new(u, v, 0.0))
             })
             .collect()
     }
+}
+
+/// A square of the receiver plane: centre `(u, v)` in the plane's frame (the
+/// origin is the foot of the object's centre) and half size.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Window {
+    /// Centre `(u, v)`.
+    pub centre: [f32; 2],
+    /// Half the side.
+    pub half_size: f32,
 }
 
 /// Segments from `points` to `light`, shortened toward the light.

@@ -6,7 +6,10 @@
 //! [`drawn_epochs`] (1, 1 + k, 1 + 2k, … and E, with k = ⌈E / 8⌉), the ground
 //! shadow masks of the learned back end (the epoch's model through
 //! [`NeuralVisibility`], as rendering asks it) for the light sweep's five point
-//! lights, on a square of half size 4 of the scene's first receiver. After each
+//! lights, on the scene's first receiver, each light's column on its own window
+//! fitted to its traced shadow ([`super::crop::shadow_window`]: the shadow and a
+//! margin, so that a shadow a few dozen pixels across on the thesis's ±4 square
+//! fills its tile). After each
 //! drawn epoch it rewrites `learning_process.png` and `learning_process.json` in
 //! the run folder, so an interrupted run keeps what it drew; a resumed run draws
 //! from the epoch it resumes at.
@@ -15,9 +18,11 @@
 //! then one row per drawn epoch; one column per light, left to right
 //! `p_x = −3, −1.5, 0, 1.5, 3` (`p_y = 1`, `p_z = 2`). Pixels: white lit in both,
 //! dark grey shadow in both, orange a light leak (traced shadow the model lights),
-//! blue a phantom shadow. The JSON holds each drawn epoch's IoU per light.
+//! blue a phantom shadow. The JSON holds each light's window (centre and half
+//! size in the plane's frame) and each drawn epoch's IoU per light on it.
 
-use super::ground::{segments_to, GroundSettings};
+use super::crop::shadow_window;
+use super::ground::{segments_to, GroundSettings, Window};
 use super::image::{grid, upscale, Rgb8Image};
 use super::sweep::SweepSettings;
 use crate::accel::{build_backend, Backend};
@@ -68,6 +73,7 @@ pub struct LearningStrip {
     truth: Arc<dyn Visibility>,
     radii: (f32, f32),
     lights: Vec<Vec3>,
+    windows: Vec<Window>,
     segments: Vec<Vec<Ray>>,
     traced: Vec<Vec<bool>>,
     drawn: Vec<u64>,
@@ -83,17 +89,23 @@ impl LearningStrip {
             Some(Receiver::Plane { point, normal }) => (*point, normal.normalize()),
             None => (Vec3::new(0.0, 0.0, -1.0), Vec3::Z),
         };
-        let mut ground = GroundSettings::thesis(point, normal);
-        ground.resolution = STRIP_RESOLUTION;
-        let points = ground.points();
+        let ground = GroundSettings::thesis(point, normal);
         let sweep = SweepSettings::default();
         let lights: Vec<Vec3> = sweep
             .x_positions
             .iter()
             .map(|&x| Vec3::new(x, sweep.y, sweep.z))
             .collect();
-        // The segments and the traced masks are the same at every epoch.
-        let segments: Vec<Vec<Ray>> = lights.iter().map(|&l| segments_to(&points, l)).collect();
+        // The windows, the segments and the traced masks are the same at every epoch.
+        let windows: Vec<Window> = lights
+            .iter()
+            .map(|&l| shadow_window(&ground, l, truth.as_ref()))
+            .collect();
+        let segments: Vec<Vec<Ray>> = lights
+            .iter()
+            .zip(&windows)
+            .map(|(&l, &w)| segments_to(&ground.points_in(w, STRIP_RESOLUTION), l))
+            .collect();
         let traced = segments
             .iter()
             .map(|s| answers(truth.as_ref(), s))
@@ -102,6 +114,7 @@ impl LearningStrip {
             truth,
             radii: (scene.normalisation.r_min, scene.sampling.r_max),
             lights,
+            windows,
             segments,
             traced,
             drawn: drawn_epochs(epochs),
@@ -167,6 +180,7 @@ impl LearningStrip {
         grid(&tiles, self.lights.len(), 4).write_png(&self.dir.join("learning_process.png"))?;
         let json = serde_json::json!({
             "lights": self.lights.iter().map(|l| l.to_array()).collect::<Vec<_>>(),
+            "windows": self.windows,
             "resolution": n,
             "frames": frames,
         });
@@ -181,7 +195,7 @@ impl LearningStrip {
 }
 
 /// `backend`'s answers for `segments`, in batches as rendering sends them.
-fn answers(backend: &dyn Visibility, segments: &[Ray]) -> Vec<bool> {
+pub fn answers(backend: &dyn Visibility, segments: &[Ray]) -> Vec<bool> {
     let mut out = vec![false; segments.len()];
     for (batch, answers) in segments.chunks(4096).zip(out.chunks_mut(4096)) {
         backend.occluded(batch, answers);
@@ -266,5 +280,40 @@ mod tests {
             .map(|f| f["epoch"].as_u64().unwrap())
             .collect();
         assert_eq!(epochs, vec![1, 2]);
+        assert_eq!(json["windows"].as_array().unwrap().len(), 5);
+    }
+
+    #[test]
+    fn each_light_tile_is_cropped_to_its_whole_shadow() {
+        let dir = tempfile::tempdir().unwrap();
+        let scene = analytic_sphere_scene(16, 12);
+        let truth: Arc<dyn Visibility> = Arc::new(BruteForce::new(&scene.geometry));
+        let strip = LearningStrip::new(&scene, truth, 1, dir.path());
+        let n = STRIP_RESOLUTION as usize;
+        let share = |mask: &[bool]| mask.iter().filter(|&&t| t).count() as f64 / mask.len() as f64;
+        let ground = GroundSettings::thesis(Vec3::new(0.0, 0.0, -1.0), Vec3::Z);
+        let whole = ground.points_in(ground.whole_window(), STRIP_RESOLUTION);
+        for (traced, &light) in strip.traced.iter().zip(&strip.lights) {
+            // The shadow fills much of its tile (an oblique light's elliptic shadow
+            // in a square 1.3 times its length covers a quarter or more), several times
+            // its share of the uncropped ±4 square (4.5 times here) ...
+            let uncropped = answers(strip.truth.as_ref(), &segments_to(&whole, light));
+            assert!(
+                share(traced) > 0.2,
+                "shadow covers {} of its tile",
+                share(traced)
+            );
+            assert!(
+                share(traced) > 3.0 * share(&uncropped),
+                "{} against {}",
+                share(traced),
+                share(&uncropped)
+            );
+            // ... and is whole: no shadow pixel on the tile's border.
+            let on_border = (0..n * n)
+                .filter(|&k| traced[k])
+                .any(|k| k % n == 0 || k / n == 0 || k % n == n - 1 || k / n == n - 1);
+            assert!(!on_border);
+        }
     }
 }

@@ -4,6 +4,7 @@
 //! and the HTML report.
 
 pub mod box_projection;
+pub mod crop;
 pub mod demo;
 pub mod evaluate;
 pub mod exact;
