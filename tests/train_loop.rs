@@ -70,10 +70,13 @@ fn weights(path: &Path) -> (Vec<f32>, Vec<f32>) {
 #[test]
 fn a_short_run_learns_the_sphere_and_writes_every_output() {
     let directory = tempfile::tempdir().unwrap();
-    let options = with_preset(small_options(), |p| {
-        p.epochs = 3;
-        p.train_samples = 20_000;
-    });
+    let options = TrainOptions {
+        seed: 11,
+        ..with_preset(small_options(), |p| {
+            p.epochs = 3;
+            p.train_samples = 20_000;
+        })
+    };
     let summary = train_from(&sphere_source(1), &provenance(), &options, directory.path()).unwrap();
     assert_eq!(summary.history.len(), 3);
     let best = &summary.history[summary.best_epoch as usize - 1];
@@ -114,6 +117,9 @@ fn a_short_run_learns_the_sphere_and_writes_every_output() {
     let model = rayvis::nn::model::Model::load(&summary.best_model).unwrap();
     assert_eq!(model.metadata().scene_hash, "sphere-test");
     assert_eq!(model.metadata().epoch, summary.best_epoch);
+    // The run's seed is in the file, so that runs of one configuration can be
+    // told apart (`rayvis frontier --seeds`).
+    assert_eq!(model.metadata().training_seed, Some(11));
 }
 
 #[test]

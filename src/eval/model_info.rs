@@ -5,8 +5,9 @@
 //! warned about either way.
 //!
 //! How the model was trained ([`TrainingRecord`]: preset, samples, epochs,
-//! seconds) is read from the file's safetensors metadata keys `preset`,
-//! `training_samples`, `training_epochs` and `training_seconds` when present
+//! seconds, seed, settings) is read from the file's safetensors metadata keys
+//! `preset`, `training_samples`, `training_epochs`, `training_seconds`,
+//! `training_seed` and `preset_settings` when present
 //! (values as text, JSON strings and numbers accepted; the seconds, which the
 //! trainer leaves out of the file, from the `metrics.jsonl` of the run folder the
 //! model sits in); files that predate them give `None`, shown as "—".
@@ -93,6 +94,11 @@ pub fn training_record(path: &Path) -> Result<TrainingRecord> {
         epochs,
         seconds,
         model_bytes: bytes.len() as u64,
+        seed: number("training_seed").map(|v| v as u64),
+        settings: info
+            .get("preset_settings")
+            .filter(|v| v.as_str() != "null")
+            .cloned(),
     })
 }
 

@@ -97,6 +97,12 @@ pub struct TrainingRecord {
     pub seconds: Option<f64>,
     /// Size of the model file in bytes.
     pub model_bytes: u64,
+    /// The training run's seed.
+    pub seed: Option<u64>,
+    /// The preset record as run (`preset_settings`, JSON text): models with the
+    /// same record and different seeds are one configuration.
+    #[serde(skip)]
+    pub settings: Option<String>,
 }
 
 impl TrainingRecord {
@@ -116,6 +122,10 @@ impl TrainingRecord {
             (
                 "training time".into(),
                 or_dash(self.seconds.map(|v| format!("{v:.1} s"))),
+            ),
+            (
+                "training seed".into(),
+                or_dash(self.seed.map(|v| v.to_string())),
             ),
             ("model file".into(), format!("{} bytes", self.model_bytes)),
         ]

@@ -20,7 +20,9 @@
 //! unknown), `preset_settings` (JSON of the [`Preset`] as run, flags applied, or
 //! `null`), `training_samples` (rows seen), `training_epochs` and
 //! `training_seconds` (JSON numbers, or `null`; the trainer writes `null` for the
-//! seconds, which live in the run's `metrics.jsonl`). A checkpoint adds its own keys,
+//! seconds, which live in the run's `metrics.jsonl`), and `training_seed` (the
+//! run's `--seed`, a JSON number; absent in files that predate it, and then
+//! unknown). A checkpoint adds its own keys,
 //! returned as `extra_metadata`.
 //!
 //! Checkpoints add `content_blake3` ([`CHECKSUM_KEY`]): a BLAKE3 over every other
@@ -84,6 +86,8 @@ pub struct ModelMetadata {
     pub training_epochs: Option<u64>,
     /// Seconds of training (data generation and steps, validation excluded).
     pub training_seconds: Option<f64>,
+    /// The training run's seed, when recorded.
+    pub training_seed: Option<u64>,
     /// The exact mode's calibration, once made (`rayvis calibrate`).
     pub exact_calibration: Option<ExactCalibration>,
 }
@@ -106,6 +110,7 @@ impl ModelMetadata {
             training_samples: None,
             training_epochs: None,
             training_seconds: None,
+            training_seed: None,
             exact_calibration: None,
         }
     }
@@ -136,7 +141,7 @@ pub struct NetworkFile {
     pub extra_tensors: HashMap<String, Vec<f32>>,
 }
 
-const MODEL_KEYS: [&str; 18] = [
+const MODEL_KEYS: [&str; 19] = [
     "format",
     "version",
     "architecture",
@@ -154,6 +159,7 @@ const MODEL_KEYS: [&str; 18] = [
     "training_samples",
     "training_epochs",
     "training_seconds",
+    "training_seed",
     "exact_calibration",
 ];
 
@@ -280,6 +286,10 @@ fn serialise(
     info.insert("training_samples".into(), json(&metadata.training_samples));
     info.insert("training_epochs".into(), json(&metadata.training_epochs));
     info.insert("training_seconds".into(), json(&metadata.training_seconds));
+    // Only when known, so that files of untrained networks keep their bytes.
+    if let Some(seed) = metadata.training_seed {
+        info.insert("training_seed".into(), seed.to_string());
+    }
     // Only once calibrated, so that an uncalibrated model's bytes stay as they were.
     if let Some(calibration) = &metadata.exact_calibration {
         info.insert("exact_calibration".into(), json(calibration));
@@ -575,6 +585,7 @@ fn read_metadata(path: &Path, info: &HashMap<String, String>) -> Result<ModelMet
         training_samples: optional_field(info, "training_samples", &not_model)?,
         training_epochs: optional_field(info, "training_epochs", &not_model)?,
         training_seconds: optional_field(info, "training_seconds", &not_model)?,
+        training_seed: optional_field(info, "training_seed", &not_model)?,
         exact_calibration: optional_field(info, "exact_calibration", &not_model)?,
     })
 }

@@ -51,6 +51,7 @@ impl Run<'_> {
             training_samples: Some(rows_trained(history, epoch)),
             training_epochs: Some(epoch),
             training_seconds: None,
+            training_seed: Some(self.options.seed),
             exact_calibration: None,
         }
     }
