@@ -144,6 +144,17 @@ fn quick_eval_of_a_model_for_another_scene_with_force_writes_the_report_and_json
     per_light_keys(&summary);
     assert!(out.join("index.html").is_file());
     assert!(out.join("summary.json").is_file());
+    // The worst light's figure: three tiles of truth, learned and compared,
+    // linked from the report.
+    let figure = summary["worst_light_figure"]["file"].as_str().unwrap();
+    let window_iou = summary["worst_light_figure"]["window_iou"]
+        .as_f64()
+        .unwrap();
+    assert!((0.0..=1.0).contains(&window_iou));
+    let png = image::open(out.join(figure)).unwrap();
+    assert_eq!((png.width(), png.height()), (3 * 256 + 2 * 4, 256));
+    let page = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(page.contains(figure));
 }
 
 /// The keys issue 22 adds to the quick evaluation's JSON, and the old ones kept.

@@ -13,6 +13,7 @@ use super::box_projection::{box_projection, WallProjection};
 use super::exact::ExactSummary;
 use super::figures::{
     box_figures, confusion_figure, copy_model_figures, error_vs_time_plot, iou_plot,
+    worst_light_figure, WorstLightFigure,
 };
 use super::ground::{iou_by_distance, mask_confusion, DistanceIou, GroundSettings};
 use super::hybrid_sweep::{hybrid_sweep, HybridPoint};
@@ -55,6 +56,7 @@ pub(crate) struct Measured {
     pub(crate) walls: Vec<WallProjection>,
     pub(crate) box_figures: Vec<(f32, String)>,
     pub(crate) ground: GroundMeasures,
+    pub(crate) worst_light_figure: Option<WorstLightFigure>,
     pub(crate) sweep: SweepResult,
     pub(crate) sweep_counts: QueryCounts,
     pub(crate) timing: Vec<TimingRow>,
@@ -156,6 +158,16 @@ fn measure(
     let ground = ground_settings(scene, settings);
     let ground_measures = measure_ground(scene, model, backends, settings, &ground, progress)?;
     iou_plot(&ground_measures.ious, dir)?;
+    let worst_light_figure = match ground_measures.lights.worst_light() {
+        Some(light) => Some(worst_light_figure(
+            &ground,
+            Vec3::from(light.position),
+            truth.as_ref(),
+            &neural,
+            dir,
+        )?),
+        None => None,
+    };
 
     progress("light sweep: ray traced vs learned renders (point light, then sphere light)");
     neural.reset_counts();
@@ -181,6 +193,7 @@ fn measure(
         walls,
         box_figures,
         ground: ground_measures,
+        worst_light_figure,
         sweep,
         sweep_counts,
         timing,
@@ -369,6 +382,7 @@ fn summarise(
         iou_min_over_lights: measured.ground.lights.iou_min,
         iou_mean_over_lights: measured.ground.lights.iou_mean,
         worst_light: measured.ground.lights.worst_light().cloned(),
+        worst_light_figure: measured.worst_light_figure.clone(),
         mask_by_distance: mask_by_distance(ious),
         mask_outside_sphere: mask_outside_sphere(ious, scene.normalisation.r_min),
         mask_false_positive_rate_asked: asked_phantom(ious),

@@ -5,13 +5,17 @@
 //! and returns the file names (relative to `dir`) that the report links.
 
 use super::box_projection::{BoxProjectionSettings, WallProjection};
-use super::ground::DistanceIou;
+use super::crop::shadow_window;
+use super::ground::{segments_to, DistanceIou, GroundSettings, Window};
 use super::image::{grid, outline_over, upscale, Rgb8Image, MAGMA, VIRIDIS};
+use super::learning::{answers, compare_colour};
 use super::settings::ModelInfo;
 use super::timing::{TimedBackend, TimingRow};
-use crate::metrics::Confusion;
+use crate::metrics::{iou, Confusion};
 use crate::support::chart::{draw_chart, Chart, Series, SeriesStyle};
+use crate::visibility::Visibility;
 use crate::Result;
+use glam::Vec3;
 use std::path::{Path, PathBuf};
 
 /// `iou_by_distance.png`: the mean and the lowest IoU over directions against
@@ -141,6 +145,62 @@ pub fn confusion_figure(confusion: &Confusion, path: &Path) -> Result<()> {
     upscale(&image, 120).write_png(path)
 }
 
+/// Samples along each side of the worst light's masks.
+pub const WORST_LIGHT_RESOLUTION: u32 = 128;
+
+/// File name of the worst light's figure in the report folder.
+pub const WORST_LIGHT_FIGURE: &str = "worst_light.png";
+
+/// The worst light's figure as the summary records it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct WorstLightFigure {
+    /// File name in the report folder.
+    pub file: String,
+    /// The window of the plane it shows.
+    pub window: Window,
+    /// Samples along each side of the window.
+    pub resolution: u32,
+    /// IoU of the learned mask against the traced one on this window (finer
+    /// pixels than the evaluation's square, so it differs from the light's IoU).
+    pub window_iou: f64,
+}
+
+/// [`WORST_LIGHT_FIGURE`]: the ground masks of the point light at `light` on a
+/// window fitted to its traced shadow ([`shadow_window`]), side by side: ray
+/// traced, learned, and the two compared (dark grey shadow in both, orange a
+/// light leak, blue a phantom).
+pub fn worst_light_figure(
+    ground: &GroundSettings,
+    light: Vec3,
+    truth: &dyn Visibility,
+    learned: &dyn Visibility,
+    dir: &Path,
+) -> Result<WorstLightFigure> {
+    let n = WORST_LIGHT_RESOLUTION;
+    let window = shadow_window(ground, light, truth);
+    let segments = segments_to(&ground.points_in(window, n), light);
+    let (traced, answered) = (answers(truth, &segments), answers(learned, &segments));
+    let tile = |colour: &dyn Fn(usize) -> [u8; 3]| {
+        let mut image = Rgb8Image::filled(n, n, [255; 3]);
+        for k in 0..segments.len() {
+            image.set(k as u32 % n, k as u32 / n, colour(k));
+        }
+        upscale(&image, 2)
+    };
+    let tiles = [
+        tile(&|k| compare_colour(traced[k], traced[k])),
+        tile(&|k| compare_colour(answered[k], answered[k])),
+        tile(&|k| compare_colour(traced[k], answered[k])),
+    ];
+    grid(&tiles, 3, 4).write_png(&dir.join(WORST_LIGHT_FIGURE))?;
+    Ok(WorstLightFigure {
+        file: WORST_LIGHT_FIGURE.to_string(),
+        window,
+        resolution: n,
+        window_iou: iou(&traced, &answered),
+    })
+}
+
 /// Copy the PNGs of the model's run folder (training curves, confusion matrix).
 pub fn copy_model_figures(model: &ModelInfo, dir: &Path) -> Result<Vec<(String, String)>> {
     let mut copied = Vec::new();
@@ -180,4 +240,52 @@ pub fn copy_model_figures(model: &ModelInfo, dir: &Path) -> Result<Vec<(String, 
         }
     }
     Ok(copied)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::brute::BruteForce;
+    use crate::eval::fixtures::analytic_sphere_scene;
+    use crate::visibility::neural::classifiers::Constant;
+    use crate::visibility::neural::NeuralVisibility;
+    use std::sync::Arc;
+
+    #[test]
+    fn the_worst_light_figure_shows_truth_learned_and_their_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let scene = analytic_sphere_scene(16, 12);
+        let truth: Arc<dyn Visibility> = Arc::new(BruteForce::new(&scene.geometry));
+        let ground = GroundSettings::thesis(Vec3::new(0.0, 0.0, -1.0), Vec3::Z);
+        let light = Vec3::new(1.0, 0.5, 3.0);
+        // A network that answers "visible" everywhere: every traced shadow pixel
+        // is a light leak.
+        let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
+        let lit = NeuralVisibility::new(Arc::new(Constant(-10.0)), truth.clone(), r_min, r_max);
+        let figure = worst_light_figure(&ground, light, truth.as_ref(), &lit, dir.path()).unwrap();
+        assert_eq!(figure.window_iou, 0.0);
+        let png = image::open(dir.path().join(figure.file)).unwrap().to_rgb8();
+        let side = 2 * WORST_LIGHT_RESOLUTION;
+        assert_eq!((png.width(), png.height()), (3 * side + 8, side));
+        let colours = |tile: u32| -> Vec<[u8; 3]> {
+            let x0 = tile * (side + 4);
+            (x0..x0 + side)
+                .flat_map(|x| (0..side).map(move |y| (x, y)))
+                .map(|(x, y)| png.get_pixel(x, y).0)
+                .collect()
+        };
+        let (shadow, leak) = (compare_colour(true, true), compare_colour(true, false));
+        assert!(colours(0).contains(&shadow));
+        assert!(!colours(1).contains(&shadow));
+        assert!(colours(2).contains(&leak) && !colours(2).contains(&shadow));
+        // The truth against itself: no error pixel at all.
+        let figure =
+            worst_light_figure(&ground, light, truth.as_ref(), truth.as_ref(), dir.path()).unwrap();
+        assert_eq!(figure.window_iou, 1.0);
+        let png = image::open(dir.path().join(WORST_LIGHT_FIGURE))
+            .unwrap()
+            .to_rgb8();
+        let errors = [leak, compare_colour(false, true)];
+        assert!(png.pixels().all(|p| !errors.contains(&p.0)));
+    }
 }

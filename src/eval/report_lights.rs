@@ -35,6 +35,22 @@ pub fn per_light_section(report: &mut Report, settings: &EvalSettings, summary: 
             percent(worst.phantom_asked),
             clipped(worst),
         )));
+        if let Some(figure) = &summary.worst_light_figure {
+            s.push(Block::Figure {
+                source: figure.file.clone(),
+                caption: format!(
+                    "The worst fixed light ({}), on a window of half size {} fitted to its ray-traced shadow, at \
+                     {} × {} samples: ray traced, learned, and the two compared (dark grey shadow in both, orange \
+                     light leak, blue phantom shadow). IoU on this window {} (on the evaluated square {}).",
+                    worst.label(),
+                    number(figure.window.half_size as f64),
+                    figure.resolution,
+                    figure.resolution,
+                    number(figure.window_iou),
+                    number(worst.iou),
+                ),
+            });
+        }
     }
     s.push(grid_table(&summary.iou_by_light));
     s.push(distance_table(summary));

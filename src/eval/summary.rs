@@ -9,6 +9,7 @@
 //! [`crate::metrics::Confusion`]); a value that could not be measured is `null`.
 
 use super::exact::ExactSummary;
+use super::figures::WorstLightFigure;
 use super::hybrid_sweep::HybridPoint;
 use super::per_light::{LightEntry, LightSet, MaskRates};
 use super::per_ray::RadiusBand;
@@ -113,6 +114,9 @@ pub struct EvalSummary {
     pub iou_mean_over_lights: f64,
     /// The fixed light of lowest IoU outside the bounding sphere.
     pub worst_light: Option<LightEntry>,
+    /// The worst fixed light's figure (truth, learned, compared) in the report
+    /// folder, when there is a worst light.
+    pub worst_light_figure: Option<WorstLightFigure>,
     /// Leak and phantom of the ground masks per nominal distance.
     pub mask_by_distance: BTreeMap<String, MaskRates>,
     /// Leak and phantom over the distances outside the bounding sphere.
