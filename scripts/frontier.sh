@@ -8,17 +8,23 @@
 #   PRESETS="..."       presets to train (default: every preset `rayvis train --help`
 #                       lists; "default" when this rayvis has no --preset)
 #   THREADS=2           threads for training and for the timed queries
+#   SEEDS=1             training seeds per scene and preset (0 … SEEDS−1); with
+#                       more than one, run folders are <scene>-<preset>-s<seed> and
+#                       `rayvis frontier --seeds SEEDS` reports each point's mean
+#                       and range over them
 #   TRAIN_ARGS="..."    extra `rayvis train` arguments (e.g. "--epochs 2
 #                       --train-samples 2000000" for a quick pass)
 #   FRONTIER_ARGS="..." extra `rayvis frontier` arguments (e.g. "--quick")
 # Each trained model is calibrated for the exact mode (`rayvis calibrate`) before the
-# frontier prices it. Runs already trained (OUT_DIR/runs/<scene>-<preset>/best.safetensors) are kept;
+# frontier prices it. Runs already trained (OUT_DIR/runs/<scene>-<preset>[-s<seed>]/best.safetensors) are kept;
 # delete a run folder to retrain it. Builds the release binary first.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-frontier-out}"
 scenes="${SCENES:-sphere cube bunny torus lattice}"
 threads="${THREADS:-2}"
+seeds="${SEEDS:-1}"
+case "$seeds" in ''|*[!0-9]*|0) echo "frontier.sh: SEEDS must be a positive integer (got '$seeds')" >&2; exit 2;; esac
 cargo build --release --quiet
 bin="${CARGO_TARGET_DIR:-target}/release/rayvis"
 
@@ -41,13 +47,15 @@ model_args=()
 for scene in $scenes; do
   scene_args+=(--scene "scenes/$scene.toml")
   for preset in $presets; do
+   for seed in $(seq 0 $((seeds - 1))); do
     run="$out/runs/$scene-$preset"
+    [ "$seeds" -gt 1 ] && run="$run-s$seed"
     if [ ! -f "$run/best.safetensors" ]; then
       flag=()
       [ "$preset_flag" = 1 ] && flag=(--preset "$preset")
-      echo "== training $preset on $scene → $run" >&2
+      echo "== training $preset on $scene (seed $seed) → $run" >&2
       # shellcheck disable=SC2086
-      "$bin" train "scenes/$scene.toml" -o "$run" "${flag[@]}" --threads "$threads" ${TRAIN_ARGS:-}
+      "$bin" train "scenes/$scene.toml" -o "$run" "${flag[@]}" --seed "$seed" --threads "$threads" ${TRAIN_ARGS:-}
     fi
     # The exact mode's thresholds, stored in the model once (a model calibrated
     # on this scene is left as it is).
@@ -56,9 +64,12 @@ for scene in $scenes; do
       "$bin" calibrate "$run/best.safetensors" --scene "scenes/$scene.toml" --threads "$threads"
     fi
     model_args+=(--model "$run")
+   done
   done
 done
+seed_args=()
+[ "$seeds" -gt 1 ] && seed_args=(--seeds "$seeds")
 
 # shellcheck disable=SC2086
-"$bin" frontier "${scene_args[@]}" "${model_args[@]}" -o "$out/frontier" --threads "$threads" ${FRONTIER_ARGS:-}
+"$bin" frontier "${scene_args[@]}" "${model_args[@]}" "${seed_args[@]}" -o "$out/frontier" --threads "$threads" ${FRONTIER_ARGS:-}
 echo "frontier: $out/frontier/index.html, frontier.csv, frontier.json"

@@ -3,11 +3,13 @@
 //! predates them, given as a file and as a run folder. The CSV, JSON, plot and
 //! page are written with a network point and hybrid points per model and Embree
 //! and BVH points; absent training figures stay empty. Bad input exits 2 naming
-//! the model, before any output.
+//! the model, before any output. With `--seeds`, a configuration's models are
+//! grouped by their recorded seeds and every point spread over them.
 
 use rayvis::nn::encoding::Encoding;
 use rayvis::nn::file::{write, ModelMetadata};
 use rayvis::nn::network::Network;
+use rayvis::nn::preset::{Preset, PresetName};
 use rayvis::nn::spec::Architecture;
 use rayvis::scene::{Scene, SceneOverrides};
 use std::path::{Path, PathBuf};
@@ -31,6 +33,14 @@ fn write_model(path: &Path, scene: &str, seed: u64, extra: &[(&str, &str)]) {
 }
 
 fn frontier(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rayvis"))
+        .arg("frontier")
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn frontier_owned(args: &[String]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_rayvis"))
         .arg("frontier")
         .args(args)
@@ -145,6 +155,9 @@ fn tiny_frontier_writes_csv_json_plot_and_page_with_every_kind_of_point() {
     let page = std::fs::read_to_string(out.join("index.html")).unwrap();
     assert!(page.contains("frontier_sphere.png") && page.contains("—"));
     assert!(out.join("sphere/fast/index.html").is_file());
+    // Each model's worst light, linked from the frontier page into its report folder.
+    assert!(page.contains("sphere/fast/worst_light.png"));
+    assert!(out.join("sphere/fast/worst_light.png").is_file());
     assert!(out.join("sphere/old-run/summary.json").is_file());
     let stdout = String::from_utf8_lossy(&o.stdout);
     let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
@@ -193,4 +206,92 @@ fn a_model_for_no_given_scene_or_a_missing_one_exits_2_naming_it() {
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(!out.exists(), "no output from bad input");
+}
+
+/// A model of the sphere recording a preset, its record as run and a seed.
+fn write_seeded_model(path: &Path, seed: Option<u64>) {
+    let scene = Scene::load(&scene_path("sphere.toml"), &SceneOverrides::default()).unwrap();
+    let network = Network::new(Architecture::thesis(6), Encoding::Raw, 7).unwrap();
+    let mut metadata = ModelMetadata::untrained_for_scene(&network, &scene);
+    metadata.preset = Some("fast".into());
+    metadata.preset_settings = Some(Preset::builtin(PresetName::Fast));
+    metadata.training_seed = seed;
+    write(path, &network, &metadata, &[], &[]).unwrap();
+}
+
+#[test]
+fn seeds_group_a_configuration_and_spread_every_point_or_exit_2_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let models: Vec<PathBuf> = [4, 9]
+        .iter()
+        .map(|&seed| {
+            let path = dir.path().join(format!("fast-{seed}.safetensors"));
+            write_seeded_model(&path, Some(seed));
+            path
+        })
+        .collect();
+    let scene = scene_path("sphere.toml");
+    let out = dir.path().join("frontier");
+    let args = |seeds: &str, out: &Path| -> Vec<String> {
+        let mut args = vec!["--scene".to_string(), scene.display().to_string()];
+        for m in &models {
+            args.extend(["--model".to_string(), m.display().to_string()]);
+        }
+        args.extend(
+            [
+                "-o",
+                out.to_str().unwrap(),
+                "--quick",
+                "--seeds",
+                seeds,
+                "--json",
+            ]
+            .map(String::from),
+        );
+        args
+    };
+    // Three seeds asked, two given: an input error naming the configuration and
+    // its seeds, before any output.
+    let o = frontier_owned(&(args("3", &out)));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("sphere / fast") && stderr(&o).contains("[4, 9]"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.exists());
+    let o = frontier_owned(&(args("2", &out)));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(out.join("sphere/fast-s4/index.html").is_file());
+    assert!(out.join("sphere/fast-s9/index.html").is_file());
+    let csv = std::fs::read_to_string(out.join("frontier_seeds.csv")).unwrap();
+    let network = csv
+        .lines()
+        .find(|l| l.starts_with("sphere,fast,network,"))
+        .unwrap_or_else(|| panic!("{csv}"));
+    assert!(network.contains(",4 9,"), "{network}");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    // The two models are the same network, so every accuracy's range is a point;
+    // each seed's run times the segments again, so the timings have a range.
+    let spread = last["spread"].as_array().unwrap();
+    let point = spread.iter().find(|p| p["kind"] == "network").unwrap();
+    let iou = &point["figures"]["min_iou_over_lights"];
+    assert_eq!(iou["min"], iou["max"]);
+    let ns = &point["figures"]["ns_per_segment"];
+    assert!(ns["min"].as_f64().unwrap() <= ns["mean"].as_f64().unwrap());
+    assert!(ns["mean"].as_f64().unwrap() <= ns["max"].as_f64().unwrap());
+    let page = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(page.contains("Over training seeds"));
+    // A model that records no seed cannot be grouped: exit 2 naming the file.
+    write_seeded_model(&models[1], None);
+    let elsewhere = dir.path().join("frontier-2");
+    let o = frontier_owned(&(args("2", &elsewhere)));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("fast-9.safetensors") && stderr(&o).contains("seed"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!elsewhere.exists());
 }

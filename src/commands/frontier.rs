@@ -15,6 +15,7 @@ use super::common::{model_file, print_json};
 use super::eval_args::EvalArgs;
 use crate::eval::frontier::{match_scenes, run_frontier, FrontierModel};
 use crate::eval::model_info::load_model;
+use crate::eval::seeds::seed_groups;
 use crate::nn::model::Model;
 use crate::scene::{Scene, SceneOverrides};
 use crate::support::threads::with_threads;
@@ -45,6 +46,11 @@ pub struct Args {
     /// Print one JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,
+    /// Every configuration (scene, preset, record as run) must be given with N
+    /// models of distinct training seeds; each point is also reported as its mean
+    /// and range over them (frontier_seeds.csv, the page's "Over training seeds").
+    #[arg(long, value_name = "N")]
+    pub seeds: Option<usize>,
 }
 
 /// Run `rayvis frontier`.
@@ -86,6 +92,10 @@ pub fn run(args: &Args) -> Result<()> {
             Ok(FrontierModel { scene, model })
         })
         .collect::<Result<_>>()?;
+    let groups = match args.seeds {
+        Some(required) => Some(seed_groups(&models, required)?),
+        None => None,
+    };
     crate::support::output::claim_folder(&args.output, args.force)?;
     let result = with_threads(args.threads, || {
         let bar = crate::support::progress::spinner();
@@ -94,7 +104,7 @@ pub fn run(args: &Args) -> Result<()> {
             bar.println(format!("[{:6.1} s] {stage}", start.elapsed().as_secs_f64()));
             bar.set_message(stage.to_string());
         };
-        let result = run_frontier(&models, &settings, &args.output, &progress);
+        let result = run_frontier(&models, groups.as_ref(), &settings, &args.output, &progress);
         bar.finish_and_clear();
         result
     })??;

@@ -23,6 +23,7 @@
 use super::evaluate::{evaluate, Progress};
 use super::renderer_cost::MODEL_KEY;
 use super::report::{number, percent, Block, Report};
+use super::seeds::{spread_csv, spread_rows, SeedGroups, SpreadRow};
 use super::settings::{Backends, EvalSettings, ModelInfo};
 use super::summary::EvalSummary;
 use super::timing::TimedBackend;
@@ -50,7 +51,8 @@ pub enum PointKind {
 }
 
 impl PointKind {
-    fn name(self) -> &'static str {
+    /// The kind as the CSV, the JSON and the page name it.
+    pub fn name(self) -> &'static str {
         match self {
             PointKind::Network => "network",
             PointKind::Hybrid => "hybrid",
@@ -134,6 +136,12 @@ pub struct FrontierResult {
     pub plots: Vec<String>,
     /// `index.html`.
     pub report: String,
+    /// With `--seeds`: every point of every configuration over its seeds.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub spread: Vec<SpreadRow>,
+    /// With `--seeds`: `frontier_seeds.csv`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spread_csv: Option<String>,
 }
 
 /// A label for each model: its preset, else its run folder, else its file stem;
@@ -165,7 +173,7 @@ pub fn model_labels(models: &[FrontierModel]) -> Vec<String> {
 }
 
 /// Letters, digits, `-` and `_` kept; anything else becomes `_`.
-fn sanitise(name: &str) -> String {
+pub(crate) fn sanitise(name: &str) -> String {
     name.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
@@ -177,16 +185,24 @@ fn sanitise(name: &str) -> String {
         .collect()
 }
 
-/// Evaluate every model and write the frontier into `dir` (created beforehand).
+/// Evaluate every model and write the frontier into `dir` (created beforehand);
+/// with `seeds` (from [`super::seeds::seed_groups`]), models are labelled by
+/// configuration and seed and every point is also spread over the seeds.
 pub fn run_frontier(
     models: &[FrontierModel],
+    seeds: Option<&SeedGroups>,
     settings: &EvalSettings,
     dir: &Path,
     progress: Progress,
 ) -> Result<FrontierResult> {
-    let labels = model_labels(models);
+    let labels = match seeds {
+        Some(groups) => (0..models.len()).map(|k| groups.label(k)).collect(),
+        None => model_labels(models),
+    };
     let mut rows = Vec::new();
-    for (entry, label) in models.iter().zip(&labels) {
+    let mut runs = Vec::new();
+    let mut worst_lights = Vec::new();
+    for (index, (entry, label)) in models.iter().zip(&labels).enumerate() {
         let scene = entry.scene;
         progress(&format!(
             "{} / {label}: evaluating {}",
@@ -200,10 +216,84 @@ pub fn run_frontier(
         let summary = evaluate(scene, &entry.model, &backends, settings, &out, &|stage| {
             progress(&format!("  {stage}"))
         })?;
-        rows.extend(model_rows(&summary, label));
-        rows.extend(geometric_rows(&summary));
+        let mut model_points = model_rows(&summary, label);
+        model_points.extend(geometric_rows(&summary));
+        if let Some(groups) = seeds {
+            let configuration = groups.configurations[index].clone();
+            runs.push((configuration, groups.seeds[index], model_points.clone()));
+        }
+        rows.extend(model_points);
+        if let (Some(figure), Some(light)) = (&summary.worst_light_figure, &summary.worst_light) {
+            worst_lights.push(WorstLight {
+                source: format!("{}/{label}/{}", sanitise(&scene.name), figure.file),
+                caption: format!(
+                    "{} / {label}: its worst fixed light ({}, IoU {}) — ray traced, learned, compared \
+                     (orange light leak, blue phantom shadow).",
+                    scene.name,
+                    light.label(),
+                    number(light.iou)
+                ),
+            });
+        }
     }
-    write_outputs(rows, dir)
+    let spread = spread_rows(&runs);
+    write_outputs(rows, spread, &worst_lights, dir)
+}
+
+/// The page's section "Over training seeds": mean (lowest–highest) per figure.
+fn seeds_section(report: &mut Report, spread: &[SpreadRow]) {
+    let s = report.section("Over training seeds");
+    s.push(Block::Paragraph(
+        "Each configuration (scene, preset and its record as run) trained with every seed given: each point's \
+         figures as the mean over the seeds and, in brackets, the lowest and highest. The geometric back ends are \
+         timed again in every model's run, so their range is the timing's spread. Every value is in \
+         frontier_seeds.csv."
+            .into(),
+    ));
+    let figures = [
+        ("min_iou_over_lights", "lowest single light"),
+        ("random_min_iou", "lowest random light"),
+        ("band_accuracy", "band acc. 0.01"),
+        ("mask_false_negative_rate", "light leak"),
+        ("flip_shadow", "FLIP (shadow)"),
+        ("ns_per_segment", "ns / segment"),
+        ("traced_fraction", "traced"),
+        ("training_seconds", "training s"),
+    ];
+    let mut header: Vec<String> = ["scene", "configuration", "kind", "τ", "seeds"]
+        .map(String::from)
+        .to_vec();
+    header.extend(figures.iter().map(|(_, title)| title.to_string()));
+    let rows = spread
+        .iter()
+        .map(|r| {
+            let seeds: Vec<String> = r.seeds.iter().map(u64::to_string).collect();
+            let mut cells = vec![
+                r.scene.clone(),
+                r.configuration.clone(),
+                r.kind.name().into(),
+                r.confidence.map_or("—".into(), |t| format!("{t}")),
+                seeds.join(", "),
+            ];
+            cells.extend(figures.iter().map(|(name, _)| match r.figures.get(*name) {
+                Some(v) => format!("{} ({}–{})", number(v.mean), number(v.min), number(v.max)),
+                None => "—".into(),
+            }));
+            cells
+        })
+        .collect();
+    s.push(Block::Table {
+        caption: "Every point over the seeds: mean (lowest–highest)".into(),
+        header,
+        rows,
+    });
+}
+
+/// A model's worst-light figure, as the frontier page links it.
+struct WorstLight {
+    /// Path relative to the frontier folder.
+    source: String,
+    caption: String,
 }
 
 /// The key of the evaluated model's `back end` in the segment pricing.
@@ -403,7 +493,7 @@ pub fn csv_cells(row: &FrontierRow) -> Vec<String> {
 }
 
 /// One CSV field: quoted when it holds a comma, a quote or a line break.
-fn csv_field(text: &str) -> String {
+pub(crate) fn csv_field(text: &str) -> String {
     if text.contains([',', '"', '\n', '\r']) {
         format!("\"{}\"", text.replace('"', "\"\""))
     } else {
@@ -425,7 +515,12 @@ pub fn to_csv(rows: &[FrontierRow]) -> String {
 }
 
 /// Write the CSV, the JSON, the plots and the page.
-fn write_outputs(rows: Vec<FrontierRow>, dir: &Path) -> Result<FrontierResult> {
+fn write_outputs(
+    rows: Vec<FrontierRow>,
+    spread: Vec<SpreadRow>,
+    worst_lights: &[WorstLight],
+    dir: &Path,
+) -> Result<FrontierResult> {
     let write_text = |name: &str, text: String| -> Result<String> {
         let path = dir.join(name);
         write_atomically(&path, |file| {
@@ -444,13 +539,23 @@ fn write_outputs(rows: Vec<FrontierRow>, dir: &Path) -> Result<FrontierResult> {
         frontier_plot(&rows, &scene, &dir.join(&name))?;
         plots.push(name);
     }
-    let report = frontier_page(&rows, &plots).write(dir)?;
+    let spread_csv = match spread.is_empty() {
+        true => None,
+        false => Some(write_text("frontier_seeds.csv", spread_csv(&spread))?),
+    };
+    let mut page = frontier_page(&rows, &plots, worst_lights);
+    if !spread.is_empty() {
+        seeds_section(&mut page, &spread);
+    }
+    let report = page.write(dir)?;
     Ok(FrontierResult {
         rows,
         csv,
         json,
         plots,
         report: report.display().to_string(),
+        spread,
+        spread_csv,
     })
 }
 
@@ -532,7 +637,7 @@ fn frontier_plot(rows: &[FrontierRow], scene: &str, path: &Path) -> Result<()> {
 }
 
 /// `index.html`: the table and the plots.
-fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
+fn frontier_page(rows: &[FrontierRow], plots: &[String], worst_lights: &[WorstLight]) -> Report {
     let mut report = Report::new("rayvis frontier: what accuracy costs in time");
     let s = report.section("The frontier");
     s.push(Block::Paragraph(
@@ -610,6 +715,20 @@ fn frontier_page(rows: &[FrontierRow], plots: &[String]) -> Report {
             })
             .collect(),
     });
+    if !worst_lights.is_empty() {
+        let s = report.section("The worst light of each model");
+        s.push(Block::Paragraph(
+            "Each model's lowest-IoU fixed light outside the bounding sphere, its ground masks on a window \
+             fitted to the ray-traced shadow."
+                .into(),
+        ));
+        for light in worst_lights {
+            s.push(Block::Figure {
+                source: light.source.clone(),
+                caption: light.caption.clone(),
+            });
+        }
+    }
     report
 }
 

@@ -28,6 +28,7 @@ pub mod report_cost;
 pub mod report_lights;
 pub mod report_text;
 pub mod roofline;
+pub mod seeds;
 pub mod segment_cost;
 pub mod segment_workload;
 pub mod settings;
