@@ -261,4 +261,11 @@ fn per_light_keys(summary: &serde_json::Value) {
         .unwrap();
     assert!((0.0..=1.0).contains(&bvh));
     assert_eq!(summary["mask_by_distance"].as_object().unwrap().len(), 3);
+    // The hybrid measured like the network: each τ's sweep FLIP, both light types.
+    for point in summary["hybrid_sweep"].as_array().unwrap() {
+        for key in ["flip_shadow", "flip_shadow_hard"] {
+            let flip = number(point, key);
+            assert!((0.0..=1.0).contains(&flip), "{key} in {point}");
+        }
+    }
 }

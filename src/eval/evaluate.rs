@@ -16,7 +16,7 @@ use super::figures::{
     worst_light_figure, WorstLightFigure,
 };
 use super::ground::{iou_by_distance, mask_confusion, DistanceIou, GroundSettings};
-use super::hybrid_sweep::{hybrid_sweep, HybridPoint};
+use super::hybrid_sweep::{hybrid_flip, hybrid_sweep, HybridPoint};
 use super::per_light::{
     asked_phantom, fixed_clippings, fixed_light_set, mask_by_distance, mask_outside_sphere,
     LightSet,
@@ -33,7 +33,7 @@ use super::summary::{
     mean, query_ns, BoxProjectionMse, ConfusionSummary, CrossingSummary, EvalSummary,
     RandomLightsSummary, ShadowRegionSummary,
 };
-use super::sweep::{light_sweep, SweepResult, SweepRow};
+use super::sweep::{light_sweep, sweep_mean, SweepResult};
 use super::timing::{
     crossing_segments, ordered_confidences, time_classifier, timing_segments, timing_table,
     TimedBackend, TimingRow, MIN_TIMED_ROWS,
@@ -156,7 +156,7 @@ fn measure(
     let box_figures = box_figures(&walls, &settings.box_projection, dir)?;
 
     let ground = ground_settings(scene, settings);
-    let ground_measures = measure_ground(scene, model, backends, settings, &ground, progress)?;
+    let mut ground_measures = measure_ground(scene, model, backends, settings, &ground, progress)?;
     iou_plot(&ground_measures.ious, dir)?;
     let worst_light_figure = match ground_measures.lights.worst_light() {
         Some(light) => Some(worst_light_figure(
@@ -174,6 +174,15 @@ fn measure(
     let tracer = backends.truth.tracer.as_ref();
     let sweep = light_sweep(scene, tracer, &neural, &settings.sweep, dir)?;
     let sweep_counts = neural.counts();
+    progress("the light sweep again with the hybrid at every τ (its FLIP)");
+    let learned = (truth.clone(), model.classifier.clone());
+    hybrid_flip(
+        scene,
+        tracer,
+        learned,
+        &settings.sweep,
+        &mut ground_measures.hybrid,
+    )?;
 
     progress(
         "timing every back end on the same shadow segments, then on those the network answers",
@@ -317,16 +326,6 @@ fn ground_plane(scene: &Scene) -> (Vec3, Vec3) {
         Some(Receiver::Plane { point, normal }) => (*point, normal.normalize()),
         None => (Vec3::new(0.0, 0.0, -1.0), Vec3::Z),
     }
-}
-
-/// Mean of `value` over the sweep rows of one light type (soft: radius > 0).
-fn sweep_mean(rows: &[SweepRow], soft: bool, value: fn(&SweepRow) -> f64) -> f64 {
-    let values: Vec<f64> = rows
-        .iter()
-        .filter(|r| (r.radius > 0.0) == soft)
-        .map(value)
-        .collect();
-    mean(&values)
 }
 
 /// The `--json` record of the measurements.

@@ -350,7 +350,7 @@ fn model_rows(summary: &EvalSummary, label: &str) -> Vec<FrontierRow> {
             band_accuracy: point.band_accuracy.get("0.01").copied(),
             mask_false_negative_rate: Some(point.mask_false_negative_rate),
             mask_false_positive_rate: Some(point.mask_false_positive_rate),
-            flip_shadow: None,
+            flip_shadow: point.flip_shadow,
             ns_per_segment: ns(&key),
             ns_per_network_query: None,
             handed_back: Some(point.handed_back),

@@ -10,10 +10,15 @@
 //! Beside the per-distance means, each τ has the lowest IoU of any single light
 //! outside the bounding sphere ([`super::per_light`]), the leak over those
 //! lights, the phantom rate over the asked pixels, and (filled by the evaluation
-//! from [`super::per_ray`]) its silhouette-band accuracy at every width.
+//! from [`super::per_ray`]) its silhouette-band accuracy at every width, and
+//! ([`hybrid_flip`]) the light sweep's shadow-region FLIP rendered with the
+//! hybrid at that τ, as the learned back end's is.
 
 use super::ground::{iou_by_distance, mask_confusion, GroundSettings};
 use super::per_light::{asked_phantom, fixed_light_set, mask_outside_sphere};
+use super::sweep::{sweep_mean, sweep_rows, SweepSettings};
+use crate::accel::Tracer;
+use crate::scene::Scene;
 use crate::visibility::hybrid::HybridVisibility;
 use crate::visibility::neural::RayClassifier;
 use crate::visibility::Visibility;
@@ -50,6 +55,11 @@ pub struct HybridPoint {
     pub traced_fraction: f64,
     /// ns per query on the crossing set (filled from the timing, when measured).
     pub crossing_ns: Option<f64>,
+    /// Shadow-region FLIP of the sphere-light sweep rendered with this hybrid
+    /// (filled by [`hybrid_flip`], when measured).
+    pub flip_shadow: Option<f64>,
+    /// The same for the point-light sweep.
+    pub flip_shadow_hard: Option<f64>,
 }
 
 /// The hybrid at each of `confidences` on the ground masks of `ground`.
@@ -85,9 +95,37 @@ pub fn hybrid_sweep(
             handed_back: unconfident as f64 / routed.0.max(1) as f64,
             traced_fraction: counts.traced_fraction(),
             crossing_ns: None,
+            flip_shadow: None,
+            flip_shadow_hard: None,
         });
     }
     Ok(points)
+}
+
+/// Each point's sweep FLIP: the light sweep of `settings` rendered with the
+/// hybrid at the point's τ on the receiver's segments (self-shadowing ray traced,
+/// as for the learned back end), against `tracer`'s renders.
+pub fn hybrid_flip(
+    scene: &Scene,
+    tracer: &dyn Tracer,
+    (truth, classifier): (Arc<dyn Visibility>, Arc<dyn RayClassifier>),
+    settings: &SweepSettings,
+    points: &mut [HybridPoint],
+) -> Result<()> {
+    let (r_min, r_max) = (scene.normalisation.r_min, scene.sampling.r_max);
+    for point in points {
+        let hybrid = HybridVisibility::new(
+            classifier.clone(),
+            truth.clone(),
+            r_min,
+            r_max,
+            point.confidence,
+        )?;
+        let rows = sweep_rows(scene, tracer, &hybrid, settings)?;
+        point.flip_shadow = Some(sweep_mean(&rows, true, |r| r.flip_shadow));
+        point.flip_shadow_hard = Some(sweep_mean(&rows, false, |r| r.flip_shadow));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -133,5 +171,38 @@ mod tests {
         assert_eq!(points[0].mask_false_positive_rate_asked, 1.0);
         assert!(points[0].mask_false_positive_rate < 1.0);
         assert!(points[1].traced_fraction > 0.0 && points[1].traced_fraction < 1.0);
+    }
+
+    #[test]
+    fn a_hybrid_that_traces_everything_renders_the_truth_and_one_that_traces_nothing_does_not() {
+        let scene = crate::eval::fixtures::analytic_sphere_scene(24, 16);
+        let tracer = BruteForce::new(&scene.geometry);
+        let truth: Arc<dyn Visibility> = Arc::new(BruteForce::new(&scene.geometry));
+        let mut ground = GroundSettings::thesis(Vec3::new(0.0, 0.0, -1.0), Vec3::Z);
+        ground.resolution = 8;
+        ground.distances = vec![3.0];
+        // Logit 0.1: trusted (occluded) at τ = 0, traced at τ = 0.45.
+        let classifier: Arc<dyn RayClassifier> = Arc::new(Constant(0.1));
+        let radii = (scene.normalisation.r_min, scene.sampling.r_max);
+        let mut points = hybrid_sweep(
+            &ground,
+            radii,
+            truth.clone(),
+            classifier.clone(),
+            &[0.0, 0.45],
+        )
+        .unwrap();
+        let settings = SweepSettings {
+            x_positions: vec![-1.5, 1.5],
+            spp: 1,
+            ..SweepSettings::default()
+        };
+        hybrid_flip(&scene, &tracer, (truth, classifier), &settings, &mut points).unwrap();
+        // Everything traced: the same renders as the truth's, FLIP exactly 0.
+        assert_eq!(points[1].flip_shadow, Some(0.0));
+        assert_eq!(points[1].flip_shadow_hard, Some(0.0));
+        // "Occluded" trusted everywhere darkens lit receiver pixels: FLIP > 0.
+        assert!(points[0].flip_shadow.unwrap() > 0.0);
+        assert!(points[0].flip_shadow_hard.unwrap() > 0.0);
     }
 }

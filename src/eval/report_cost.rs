@@ -99,6 +99,7 @@ fn hybrid_table(s: &mut Vec<Block>, summary: &EvalSummary) {
             "phantom",
             "phantom (asked)",
             "band accuracy, narrowest width first",
+            "FLIP (shadow), sphere / point light",
             "handed back to tracing",
             "ns / query (crossing)",
         ]
@@ -117,6 +118,10 @@ fn hybrid_table(s: &mut Vec<Block>, summary: &EvalSummary) {
                     percent(p.mask_false_positive_rate),
                     percent(p.mask_false_positive_rate_asked),
                     band_text(&p.band_accuracy),
+                    match (p.flip_shadow, p.flip_shadow_hard) {
+                        (Some(soft), Some(hard)) => format!("{} / {}", number(soft), number(hard)),
+                        _ => "–".into(),
+                    },
                     percent(p.handed_back),
                     p.crossing_ns.map_or("–".into(), number),
                 ]

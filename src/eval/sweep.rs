@@ -249,19 +249,53 @@ pub fn light_sweep(
     settings: &SweepSettings,
     dir: &Path,
 ) -> Result<SweepResult> {
+    Ok(SweepResult {
+        rows: sweep_pairs(scene, tracer, learned, settings, Some(dir))?,
+        hard_figure: HARD_FIGURE.into(),
+        soft_figure: SOFT_FIGURE.into(),
+    })
+}
+
+/// The sweep's rows for `learned`, without its figures (the hybrid at each τ).
+pub fn sweep_rows(
+    scene: &Scene,
+    tracer: &dyn Tracer,
+    learned: &dyn Visibility,
+    settings: &SweepSettings,
+) -> Result<Vec<SweepRow>> {
+    sweep_pairs(scene, tracer, learned, settings, None)
+}
+
+/// Both light types' rows; their panels written into `figures` when given.
+fn sweep_pairs(
+    scene: &Scene,
+    tracer: &dyn Tracer,
+    learned: &dyn Visibility,
+    settings: &SweepSettings,
+    figures: Option<&Path>,
+) -> Result<Vec<SweepRow>> {
     let receiver = receiver_pixels(scene, tracer)?;
     let mut rows = Vec::new();
     for (radius, name) in [(0.0f32, HARD_FIGURE), (settings.soft_radius, SOFT_FIGURE)] {
         let pairs = render_pairs(scene, tracer, learned, settings, radius)?;
         let (type_rows, panel) = sweep_panel(&pairs, radius, &receiver, settings.shadow_dilation);
-        panel.write_png(&dir.join(name))?;
+        if let Some(dir) = figures {
+            panel.write_png(&dir.join(name))?;
+        }
         rows.extend(type_rows);
     }
-    Ok(SweepResult {
-        rows,
-        hard_figure: HARD_FIGURE.into(),
-        soft_figure: SOFT_FIGURE.into(),
-    })
+    Ok(rows)
+}
+
+/// Mean of `value` over the sweep rows of one light type (soft: radius > 0); 0
+/// without rows.
+pub fn sweep_mean(rows: &[SweepRow], soft: bool, value: fn(&SweepRow) -> f64) -> f64 {
+    let values: Vec<f64> = rows
+        .iter()
+        .filter(|r| (r.radius > 0.0) == soft)
+        .map(value)
+        .collect();
+    values.iter().sum::<f64>() / values.len().max(1) as f64
 }
 
 /// File of the point-light panel.
