@@ -180,7 +180,7 @@ pub const FIGURES: [Figure; 12] = [
 /// The points of each configuration over its seeds: `runs` holds, per model,
 /// its configuration, its seed and the rows its evaluation gave (module docs).
 pub fn spread_rows(runs: &[(String, u64, Vec<FrontierRow>)]) -> Vec<SpreadRow> {
-    // The distinct points, in order of first appearance.
+    // The distinct points, in order of first appearance, a kind's τ increasing.
     let mut points: Vec<(String, String, PointKind, Option<f32>)> = Vec::new();
     for (configuration, _, rows) in runs {
         for row in rows {
@@ -195,7 +195,18 @@ pub fn spread_rows(runs: &[(String, u64, Vec<FrontierRow>)]) -> Vec<SpreadRow> {
             }
         }
     }
-    points
+    let group = |p: &(String, String, PointKind, Option<f32>)| {
+        points
+            .iter()
+            .position(|q| (&q.0, &q.1, q.2) == (&p.0, &p.1, p.2))
+            .unwrap_or(0)
+    };
+    let mut ordered = points.clone();
+    ordered.sort_by(|a, b| {
+        let tau = |p: &(String, String, PointKind, Option<f32>)| p.3.unwrap_or(f32::NEG_INFINITY);
+        group(a).cmp(&group(b)).then(tau(a).total_cmp(&tau(b)))
+    });
+    ordered
         .into_iter()
         .map(|(scene, configuration, kind, confidence)| {
             // This point's row in each seed's run.
@@ -335,6 +346,16 @@ mod tests {
         assert!(!network.figures.contains_key("flip_shadow"));
         let hybrid = &spread[1];
         assert_eq!(hybrid.confidence, Some(0.3));
+        // A kind's points come in increasing τ, whatever the runs' order.
+        let mut later = runs.clone();
+        later[0]
+            .2
+            .insert(1, row("bunny", PointKind::Hybrid, Some(0.45), 0.99));
+        later[1]
+            .2
+            .push(row("bunny", PointKind::Hybrid, Some(0.45), 0.99));
+        let taus: Vec<Option<f32>> = spread_rows(&later).iter().map(|r| r.confidence).collect();
+        assert_eq!(taus, vec![None, Some(0.3), Some(0.45), None]);
         assert_eq!(hybrid.figures["min_iou_over_lights"].min, 0.97);
         assert_eq!(spread[2].configuration, "fast");
         assert_eq!(spread[2].seeds, vec![0]);
