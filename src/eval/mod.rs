@@ -12,6 +12,7 @@ pub mod figures;
 pub mod fixtures;
 pub mod flip;
 pub mod frontier;
+pub mod frontier_page;
 pub mod ground;
 pub mod hybrid_sweep;
 pub mod image;
