@@ -156,33 +156,22 @@ fn measure(
     let box_figures = box_figures(&walls, &settings.box_projection, dir)?;
 
     let ground = ground_settings(scene, settings);
-    let mut ground_measures = measure_ground(scene, model, backends, settings, &ground, progress)?;
+    let ground_measures = measure_ground(scene, model, backends, settings, &ground, progress)?;
     iou_plot(&ground_measures.ious, dir)?;
-    let worst_light_figure = match ground_measures.lights.worst_light() {
-        Some(light) => Some(worst_light_figure(
-            &ground,
-            Vec3::from(light.position),
-            truth.as_ref(),
-            &neural,
-            dir,
-        )?),
-        None => None,
-    };
+    let worst_light_figure = ground_measures
+        .lights
+        .worst_light()
+        .map(|light| {
+            let position = Vec3::from(light.position);
+            worst_light_figure(&ground, position, truth.as_ref(), &neural, dir)
+        })
+        .transpose()?;
 
     progress("light sweep: ray traced vs learned renders (point light, then sphere light)");
     neural.reset_counts();
     let tracer = backends.truth.tracer.as_ref();
     let sweep = light_sweep(scene, tracer, &neural, &settings.sweep, dir)?;
     let sweep_counts = neural.counts();
-    progress("the light sweep again with the hybrid at every τ (its FLIP)");
-    let learned = (truth.clone(), model.classifier.clone());
-    hybrid_flip(
-        scene,
-        tracer,
-        learned,
-        &settings.sweep,
-        &mut ground_measures.hybrid,
-    )?;
 
     progress(
         "timing every back end on the same shadow segments, then on those the network answers",
@@ -233,13 +222,17 @@ fn measure_ground(
     let (lights, random) = measure_lights(scene, settings, ground, &ious, truth.as_ref(), &neural);
     progress("the same masks with the hybrid at every τ and with the other back ends");
     let confidences = ordered_confidences(&settings.confidences);
-    let hybrid = hybrid_sweep(
+    let mut hybrid = hybrid_sweep(
         ground,
         radii,
         truth.clone(),
         classifier.clone(),
         &confidences,
     )?;
+    progress("the light sweep rendered with the hybrid at every τ (its FLIP)");
+    let tracer = backends.truth.tracer.as_ref();
+    let learned = (truth.clone(), classifier.clone());
+    hybrid_flip(scene, tracer, learned, &settings.sweep, &mut hybrid)?;
     // Each other back end: its mean IoU and its lowest single light.
     let references: Vec<(TimedBackend, f64, f64)> = backends
         .others
