@@ -128,6 +128,17 @@ fn progress_note(run_dir: &Path, epoch: u64, epochs: u64) -> String {
     format!("epoch {epoch} of {epochs} was in progress; {kept}")
 }
 
+/// What the signal handler says once every epoch of the run is done and the
+/// final reports are being written: the last checkpoint, which a resume finishes
+/// from.
+pub(super) fn finished_note(run_dir: &Path, epochs: u64) -> String {
+    format!(
+        "all {epochs} epochs were completed; the last completed epoch, {epochs}, is kept in {}; \
+         the final reports were being written",
+        checkpoint::path(run_dir, epochs).display()
+    )
+}
+
 /// The validation rows, and which of them lie in the silhouette band.
 struct Validation<'a> {
     rows: &'a Rows,

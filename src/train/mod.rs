@@ -250,7 +250,10 @@ pub fn train_from(
     };
     let mut throughput = Throughput::default();
     let trained = pool.install(|| run_epochs(&run, &mut state, &mut throughput));
-    crate::support::interrupt::set_progress(None, true);
+    // From here a stop leaves every epoch's checkpoint: say which one a resume uses.
+    let completed = state.history.len() as u64;
+    let note = (completed > 0).then(|| epochs::finished_note(run_dir, completed));
+    crate::support::interrupt::set_progress(note, true);
     trained?;
     if state.history.is_empty() {
         return Err(Error::runtime("no epoch was trained"));
