@@ -6,7 +6,7 @@
 //! measured; it reads no file and links only figures the frontier folder holds
 //! (the plots, and each model's `worst_light.png` in its report folder).
 
-use super::frontier::FrontierRow;
+use super::frontier_row::FrontierRow;
 use super::report::{number, percent, Block, Report};
 use super::seeds::SpreadRow;
 

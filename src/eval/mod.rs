@@ -13,6 +13,7 @@ pub mod fixtures;
 pub mod flip;
 pub mod frontier;
 pub mod frontier_page;
+pub mod frontier_row;
 pub mod ground;
 pub mod hybrid_sweep;
 pub mod image;

@@ -16,7 +16,7 @@
 //! figure's mean, lowest and highest value over the seeds, for the figures every
 //! seed has.
 
-use super::frontier::{FrontierModel, FrontierRow, PointKind};
+use super::frontier_row::{csv_field, sanitise, FrontierModel, FrontierRow, PointKind};
 use crate::{Error, Result};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -107,7 +107,7 @@ fn configuration_labels(keys: &[(String, String, String)]) -> Vec<String> {
                 .filter(|k| k.0 == key.0 && k.1 == key.1)
                 .position(|k| *k == key)
                 .unwrap_or(0);
-            let base = crate::eval::frontier::sanitise(&key.1);
+            let base = sanitise(&key.1);
             match rank {
                 0 => base,
                 r => format!("{base}-{}", r + 1),
@@ -266,10 +266,7 @@ pub fn spread_csv(rows: &[SpreadRow]) -> String {
                 None => cells.extend(std::iter::repeat_n(String::new(), 3)),
             }
         }
-        let quoted: Vec<String> = cells
-            .iter()
-            .map(|c| super::frontier::csv_field(c))
-            .collect();
+        let quoted: Vec<String> = cells.iter().map(|c| csv_field(c)).collect();
         text += &(quoted.join(",") + "\n");
     }
     text
