@@ -246,11 +246,6 @@ fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
             _ => summary.reference_iou.get(&backend).copied(),
         };
         Some(FrontierRow {
-            scene: summary.scene.clone(),
-            label: kind.name().into(),
-            kind,
-            preset: None,
-            confidence: None,
             min_iou: iou,
             mean_iou: iou,
             // The truth agrees with itself at every light; another tracer's
@@ -260,20 +255,9 @@ fn geometric_rows(summary: &EvalSummary) -> Vec<FrontierRow> {
                 _ => summary.reference_iou_min_over_lights.get(&backend).copied(),
             },
             random_min_iou: (kind == PointKind::Embree).then_some(1.0),
-            band_accuracy: None,
-            mask_false_negative_rate: None,
-            mask_false_positive_rate: None,
-            flip_shadow: None,
             ns_per_segment: Some(ns),
-            ns_per_network_query: None,
             embree_ns,
-            handed_back: None,
-            traced_fraction: None,
-            differing_pixels: None,
-            model_bytes: None,
-            training_seconds: None,
-            training_samples: None,
-            report: None,
+            ..FrontierRow::unmeasured(&summary.scene, kind.name(), kind)
         })
     })
     .collect()

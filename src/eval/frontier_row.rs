@@ -90,6 +90,37 @@ pub struct FrontierRow {
     pub report: Option<String>,
 }
 
+impl FrontierRow {
+    /// A point of `kind` on `scene` labelled `label`, with no figure yet.
+    pub fn unmeasured(scene: &str, label: &str, kind: PointKind) -> FrontierRow {
+        FrontierRow {
+            scene: scene.to_string(),
+            label: label.to_string(),
+            kind,
+            preset: None,
+            confidence: None,
+            min_iou: None,
+            mean_iou: None,
+            min_iou_over_lights: None,
+            random_min_iou: None,
+            band_accuracy: None,
+            mask_false_negative_rate: None,
+            mask_false_positive_rate: None,
+            flip_shadow: None,
+            ns_per_segment: None,
+            ns_per_network_query: None,
+            embree_ns: None,
+            handed_back: None,
+            traced_fraction: None,
+            differing_pixels: None,
+            model_bytes: None,
+            training_seconds: None,
+            training_samples: None,
+            report: None,
+        }
+    }
+}
+
 /// A model to place on the frontier, with its scene.
 pub struct FrontierModel<'a> {
     /// The scene it was trained for.

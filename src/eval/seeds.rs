@@ -278,29 +278,10 @@ mod tests {
 
     fn row(scene: &str, kind: PointKind, confidence: Option<f32>, iou: f64) -> FrontierRow {
         FrontierRow {
-            scene: scene.into(),
-            label: String::new(),
-            kind,
-            preset: None,
             confidence,
-            min_iou: None,
-            mean_iou: None,
             min_iou_over_lights: Some(iou),
-            random_min_iou: None,
-            band_accuracy: None,
-            mask_false_negative_rate: None,
-            mask_false_positive_rate: None,
-            flip_shadow: None,
             ns_per_segment: Some(100.0 * iou),
-            ns_per_network_query: None,
-            embree_ns: None,
-            handed_back: None,
-            traced_fraction: None,
-            differing_pixels: None,
-            model_bytes: None,
-            training_seconds: None,
-            training_samples: None,
-            report: None,
+            ..FrontierRow::unmeasured(scene, "", kind)
         }
     }
 
