@@ -492,29 +492,12 @@ mod tests {
         assert_eq!(csv_field("a,b"), "\"a,b\"");
         assert_eq!(csv_field("say \"hi\""), "\"say \"\"hi\"\"\"");
         let row = FrontierRow {
-            scene: "s".into(),
-            label: "l".into(),
-            kind: PointKind::Embree,
-            preset: None,
-            confidence: None,
             min_iou: Some(1.0),
             mean_iou: Some(1.0),
-            min_iou_over_lights: None,
             random_min_iou: Some(1.0),
-            band_accuracy: None,
-            mask_false_negative_rate: None,
-            mask_false_positive_rate: None,
-            flip_shadow: None,
             ns_per_segment: Some(25.5),
-            ns_per_network_query: None,
             embree_ns: Some(25.5),
-            handed_back: None,
-            traced_fraction: None,
-            differing_pixels: None,
-            model_bytes: None,
-            training_seconds: None,
-            training_samples: None,
-            report: None,
+            ..FrontierRow::unmeasured("s", "l", PointKind::Embree)
         };
         let text = to_csv(&[row]);
         let lines: Vec<&str> = text.lines().collect();
